@@ -1,0 +1,137 @@
+"""The ``cgda`` command: select, teach, run.
+
+Bad input ends with one line on standard error naming the file (and line) and exit status 2.
+The simulator is imported only by the commands that need it, so ``cgda select`` starts fast without it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from cgda.errors import CGDAError, InputError, SettingsError
+from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, as every other error of the tool."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _add_select(commands) -> None:
+    parser = commands.add_parser("select", help="DMF: keep the consistent demonstrations and relevant features",
+                                 description="Dissimilarity Mapping Filtering on a folder of demonstrations.")
+    parser.add_argument("path", type=Path, help="folder of demonstration files, or one .npz archive")
+    parser.add_argument("--normalization", choices=list(NORMALIZATIONS), default="none")
+    parser.add_argument("--limits", type=Path, help='JSON {"feature": [lo, hi], ...} for --normalization physical')
+    parser.add_argument("--reduction", choices=list(REDUCTIONS), default="columns")
+    parser.add_argument("--dissimilarity", choices=list(DISSIMILARITIES), default="dtw")
+    parser.add_argument("--mapping", choices=list(MAPPINGS), default="sum")
+    parser.add_argument("--filter", choices=list(FILTERS), default="zscore")
+    parser.add_argument("--alpha", type=float, default=0.5, help="discard where z > alpha (default 0.5)")
+    parser.add_argument("--band", type=int, help="Sakoe-Chiba half-width of the DTW (default: no window)")
+    parser.add_argument("--no-demonstration-selection", action="store_true")
+    parser.add_argument("--no-feature-selection", action="store_true")
+    parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
+    parser.add_argument("--first-feature-column", type=int, default=2,
+                        help="headerless files: the first feature column (2)")
+    parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
+    parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
+    parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
+    parser.set_defaults(run=_select)
+
+
+def _read_limits(path: Path | None) -> dict | None:
+    if path is None:
+        return None
+    try:
+        limits = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise InputError(path, error.strerror or str(error)) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid JSON ({error})") from None
+    if not isinstance(limits, dict):
+        raise InputError(path, 'expected {"feature": [lo, hi], ...}')
+    return limits
+
+
+def _check_out(out: Path | None, inputs: Path) -> None:
+    """The input is never modified: refuse an output folder that is, or holds, the input."""
+    if out is None:
+        return
+    source = inputs.resolve()
+    folder = source if source.is_dir() else source.parent
+    target = out.resolve()
+    if target == folder or target in folder.parents:
+        raise SettingsError(f"--out {out} would write over the input {inputs}; choose another folder")
+    if target.exists() and not target.is_dir():
+        raise SettingsError(f"--out {out} exists and is not a folder")
+
+
+def _select(args: argparse.Namespace) -> int:
+    from cgda.demonstrations import load_demonstrations
+    from cgda.report import json_text, write_selection
+    from cgda.selection import dmf
+
+    if args.no_demonstration_selection and args.no_feature_selection:
+        raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
+    if args.normalization == "physical" and args.limits is None:
+        raise SettingsError("--normalization physical needs --limits FILE")
+    _check_out(args.out, args.path)
+    demonstrations = load_demonstrations(args.path, time_column=args.time_column,
+                                         first_feature_column=args.first_feature_column)
+    result = dmf(demonstrations, demonstration_selection=not args.no_demonstration_selection,
+                 feature_selection=not args.no_feature_selection, normalization=args.normalization,
+                 reduction=args.reduction, dissimilarity=args.dissimilarity, mapping=args.mapping,
+                 filter=args.filter, alpha=args.alpha, limits=_read_limits(args.limits), band=args.band,
+                 n_jobs=args.n_jobs)
+    text = json_text(result.to_dict())
+    if args.out is not None:
+        write_selection(result, args.out)
+    if args.json_path == "-":
+        sys.stdout.write(text)
+    elif args.json_path:
+        from cgda.demonstrations import atomic_write
+
+        atomic_write(Path(args.json_path), text)
+    if args.json_path != "-":
+        _summary(result)
+    return 0
+
+
+def _summary(result) -> None:
+    for selection in (result.demonstrations, result.features):
+        if selection is not None:
+            print(f"{selection.kind}: kept {len(selection.kept)} of {len(selection.names)}; discarded: "
+                  f"{', '.join(selection.discarded) or 'none'}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="cgda", description="Continuous Goal-Directed Actions: teach, select, generalize, "
+                                              "execute and verify a robot action.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_select(commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except CGDAError as error:
+        print(f"cgda {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"cgda {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,454 @@
+"""Demonstrations: feature trajectories recorded while a person shows an action, and their files.
+
+One data convention holds everywhere inside cgda: a demonstration is its times ``(n_steps,)``, its values
+``(n_steps, n_features)`` and the names of its features; a set is several demonstrations with the same
+features. Files are validated once, here, on the way in.
+
+File formats (one file per demonstration, in a folder whose names are sorted naturally):
+
+- ``lab``: the lab's headerless, whitespace-separated text (``.csv``): column 0 an id, column 1 the time in
+  seconds, the features from column 2 (``time_column`` / ``first_feature_column`` change that; the 2015
+  recordings had the time in column 0). Feature names come from ``demonstrations.json`` beside the files,
+  else they are ``f1 .. fM``.
+- ``csv``: comma-separated with a header row: a ``time`` column, an optional ``id`` column, named features.
+- ``npz``: numpy archive with ``times``, ``values`` and ``feature_names``.
+
+A whole set can also live in one ``.npz`` archive (:func:`save_archive`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cgda.errors import InputError, SettingsError
+
+DEMONSTRATION_SUFFIXES = (".csv", ".tsv", ".dat", ".npz")
+METADATA_FILE = "demonstrations.json"
+FORMATS = ("lab", "csv", "npz")
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One recorded demonstration.
+
+    Attributes
+    ----------
+    name : str
+        Its name (the file's stem), for example ``"demo-01"``.
+    times : array, shape (n_steps,)
+        Time stamps [s], never decreasing.
+    values : array, shape (n_steps, n_features)
+        The feature trajectory.
+    feature_names : tuple of str, length n_features
+    """
+
+    name: str
+    times: np.ndarray
+    values: np.ndarray
+    feature_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        times, values = _frozen(self.times), _frozen(self.values)
+        if values.ndim != 2 or times.shape != (values.shape[0],):
+            raise ValueError(f"{self.name}: times {times.shape} and values {values.shape} do not match")
+        if len(self.feature_names) != values.shape[1]:
+            raise ValueError(f"{self.name}: {len(self.feature_names)} names for {values.shape[1]} features")
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "feature_names", tuple(self.feature_names))
+
+    @property
+    def n_steps(self) -> int:
+        return self.values.shape[0]
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last sample."""
+        return float(self.times[-1] - self.times[0])
+
+    def select_features(self, names: Sequence[str]) -> Demonstration:
+        """The same demonstration with only the named features, in that order."""
+        columns = [_feature_index(self.feature_names, name) for name in names]
+        return Demonstration(self.name, self.times, self.values[:, columns], tuple(names))
+
+
+def _feature_index(feature_names: Sequence[str], name: str) -> int:
+    try:
+        return list(feature_names).index(name)
+    except ValueError:
+        raise SettingsError(f"unknown feature {name!r}; features: {', '.join(feature_names)}") from None
+
+
+@dataclass(frozen=True)
+class DemonstrationSet:
+    """Several demonstrations of one action, with the same features.
+
+    Attributes
+    ----------
+    demonstrations : tuple of Demonstration
+    metadata : dict
+        What ``demonstrations.json`` said beside the files (task, units, rate, ...), passed through.
+    file_format : str
+        The format the set was read from, so that copies are written the same way.
+    """
+
+    demonstrations: tuple[Demonstration, ...]
+    metadata: dict = field(default_factory=dict)
+    file_format: str = "lab"
+
+    def __post_init__(self) -> None:
+        demonstrations = tuple(self.demonstrations)
+        if not demonstrations:
+            raise ValueError("a demonstration set needs at least one demonstration")
+        names = demonstrations[0].feature_names
+        for demonstration in demonstrations[1:]:
+            if demonstration.feature_names != names:
+                raise ValueError(f"{demonstration.name}: features differ from {demonstrations[0].name}'s")
+        object.__setattr__(self, "demonstrations", demonstrations)
+
+    def __len__(self) -> int:
+        return len(self.demonstrations)
+
+    def __iter__(self) -> Iterator[Demonstration]:
+        return iter(self.demonstrations)
+
+    def __getitem__(self, index: int) -> Demonstration:
+        return self.demonstrations[index]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.demonstrations)
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        return self.demonstrations[0].feature_names
+
+    @property
+    def values(self) -> list[np.ndarray]:
+        """Each demonstration's values, shapes (n_steps_i, n_features)."""
+        return [d.values for d in self.demonstrations]
+
+    def subset(self, indices: Iterable[int]) -> DemonstrationSet:
+        """The demonstrations at these indices, in that order."""
+        return DemonstrationSet(tuple(self.demonstrations[i] for i in indices), self.metadata, self.file_format)
+
+    def select_features(self, names: Sequence[str]) -> DemonstrationSet:
+        return DemonstrationSet(tuple(d.select_features(names) for d in self), self.metadata, self.file_format)
+
+
+# ---------------------------------------------------------------------------------------------- reading
+
+
+def natural_key(name: str) -> list:
+    """Sort key under which ``demo-2`` comes before ``demo-10``."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
+
+
+def load_demonstrations(
+    path: str | os.PathLike, *, time_column: int = 1, first_feature_column: int = 2
+) -> DemonstrationSet:
+    """Read a folder of demonstration files (or one ``.npz`` archive of a set) and validate it.
+
+    Parameters
+    ----------
+    path : folder or file
+    time_column, first_feature_column : int
+        Where the time and the first feature are in headerless (lab) files; ignored for the others.
+
+    Raises
+    ------
+    InputError
+        With the file and line of the first problem found.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "no such file or folder")
+    if time_column < 0 or first_feature_column < 0:
+        raise SettingsError("--time-column and --first-feature-column must be >= 0")
+    if path.is_file():
+        if path.suffix == ".npz" and _is_archive(path):
+            return _load_archive(path)
+        files, folder = [path], path.parent
+    else:
+        folder = path
+        files = sorted(
+            (p for p in path.iterdir() if p.is_file() and p.suffix.lower() in DEMONSTRATION_SUFFIXES),
+            key=lambda p: natural_key(p.name),
+        )
+        if not files:
+            raise InputError(path, f"no demonstration files ({', '.join(DEMONSTRATION_SUFFIXES)}) in this folder")
+    metadata = _read_metadata(folder / METADATA_FILE)
+    demonstrations, formats = [], set()
+    for file in files:
+        demonstration, file_format = _load_file(file, metadata, time_column, first_feature_column)
+        if demonstrations and demonstration.values.shape[1] != demonstrations[0].values.shape[1]:
+            raise InputError(
+                file,
+                f"{demonstration.values.shape[1]} features, but {files[0].name} has "
+                f"{demonstrations[0].values.shape[1]}",
+            )
+        if demonstrations and demonstration.feature_names != demonstrations[0].feature_names:
+            raise InputError(file, f"feature names differ from those of {files[0].name}")
+        demonstrations.append(demonstration)
+        formats.add(file_format)
+    return DemonstrationSet(tuple(demonstrations), metadata, formats.pop() if len(formats) == 1 else "csv")
+
+
+def _read_metadata(path: Path) -> dict:
+    if not path.exists():
+        return {}
+    try:
+        metadata = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid JSON ({error})") from None
+    if not isinstance(metadata, dict):
+        raise InputError(path, "expected a JSON object")
+    features = metadata.get("features")
+    if features is not None and not (isinstance(features, list) and all(isinstance(f, str) for f in features)):
+        raise InputError(path, '"features" must be a list of names')
+    return metadata
+
+
+def _load_file(
+    path: Path, metadata: dict, time_column: int, first_feature_column: int
+) -> tuple[Demonstration, str]:
+    if path.suffix.lower() == ".npz":
+        return _load_npz(path), "npz"
+    header, rows, lines = _read_table(path)
+    if header is None:
+        n_columns = rows.shape[1]
+        if max(time_column, first_feature_column) >= n_columns:
+            raise InputError(path, f"{n_columns} columns: no time column {time_column} or feature column "
+                                   f"{first_feature_column}", lines[0])
+        feature_columns = [c for c in range(first_feature_column, n_columns) if c != time_column]
+        names = metadata.get("features") or [f"f{k + 1}" for k in range(len(feature_columns))]
+        if len(names) != len(feature_columns):
+            raise InputError(path, f"{len(feature_columns)} features, but {METADATA_FILE} names {len(names)}")
+        times, file_format = rows[:, time_column], "lab"
+    else:
+        lowered = [name.strip().lower() for name in header]
+        if "time" not in lowered:
+            raise InputError(path, "the header has no 'time' column", 1)
+        time_index = lowered.index("time")
+        feature_columns = [c for c, name in enumerate(lowered) if name not in ("time", "id")]
+        names = [header[c].strip() for c in feature_columns]
+        times, file_format = rows[:, time_index], "csv"
+    if not feature_columns:
+        raise InputError(path, "no feature columns")
+    _check_times(path, times, lines)
+    return Demonstration(path.stem, times, rows[:, feature_columns], tuple(names)), file_format
+
+
+def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
+    """Parse a text table: its header (or None), rows ``(n_rows, n_columns)`` and each row's line number."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(path, "not a text file (not UTF-8)") from None
+    numbered = [(number, line.strip()) for number, line in enumerate(text.splitlines(), 1)]
+    numbered = [(number, line) for number, line in numbered if line and not line.startswith("#")]
+    if not numbered:
+        raise InputError(path, "empty file")
+    delimiter = "," if "," in numbered[0][1] else None
+    split = [(number, [cell.strip() for cell in line.split(delimiter)]) for number, line in numbered]
+    header = None
+    if any(not _is_number(cell) for cell in split[0][1]):
+        header = split[0][1]
+        split = split[1:]
+    if len(split) < 2:
+        raise InputError(path, f"{len(split)} data row(s); a demonstration needs at least 2")
+    n_columns = len(header) if header is not None else len(split[0][1])
+    rows = np.empty((len(split), n_columns))
+    for r, (number, cells) in enumerate(split):
+        if len(cells) != n_columns:
+            raise InputError(path, f"ragged row: {len(cells)} columns, expected {n_columns}", number)
+        for c, cell in enumerate(cells):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(path, f"column {c}: not a number: {cell!r}", number) from None
+            if not math.isfinite(value):
+                raise InputError(path, f"column {c}: not a finite number: {cell!r}", number)
+            rows[r, c] = value
+    return header, rows, [number for number, _ in split]
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_times(path: Path, times: np.ndarray, lines: Sequence[int]) -> None:
+    backwards = np.flatnonzero(np.diff(times) < 0)
+    if backwards.size:
+        k = backwards[0] + 1
+        raise InputError(path, f"time goes backwards ({times[k]!r} after {times[k - 1]!r})", lines[k])
+
+
+def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:
+    if values.ndim != 2 or times.ndim != 1 or values.shape[0] != times.shape[0]:
+        raise InputError(path, f"times {times.shape} and values {values.shape} do not match")
+    if values.shape[0] < 2:
+        raise InputError(path, f"{values.shape[0]} row(s); a demonstration needs at least 2")
+    bad = np.flatnonzero(~np.isfinite(values).all(axis=1) | ~np.isfinite(times))
+    if bad.size:
+        raise InputError(path, f"row {bad[0]}: not a finite number")
+    _check_times(path, times, [f"row {k}" for k in range(len(times))])
+
+
+def _open_npz(path: Path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return {key: archive[key] for key in archive.files}
+    except (OSError, ValueError) as error:
+        raise InputError(path, f"not a readable .npz archive ({error})") from None
+
+
+def _load_npz(path: Path) -> Demonstration:
+    content = _open_npz(path)
+    missing = {"times", "values", "feature_names"} - content.keys()
+    if missing:
+        raise InputError(path, f"missing arrays: {', '.join(sorted(missing))}")
+    times, values = np.asarray(content["times"], float), np.asarray(content["values"], float)
+    _check_values(path, times, values)
+    names = tuple(str(n) for n in content["feature_names"])
+    if len(names) != values.shape[1]:
+        raise InputError(path, f"{values.shape[1]} features but {len(names)} feature names")
+    return Demonstration(path.stem, times, values, names)
+
+
+def _is_archive(path: Path) -> bool:
+    return "names" in _open_npz(path)
+
+
+def _load_archive(path: Path) -> DemonstrationSet:
+    content = _open_npz(path)
+    names = [str(n) for n in content["names"]]
+    features = tuple(str(n) for n in content.get("feature_names", []))
+    demonstrations = []
+    for k, name in enumerate(names):
+        if f"times_{k}" not in content or f"values_{k}" not in content:
+            raise InputError(path, f"demonstration {name!r}: missing times_{k} or values_{k}")
+        times, values = np.asarray(content[f"times_{k}"], float), np.asarray(content[f"values_{k}"], float)
+        _check_values(Path(f"{path}[{name}]"), times, values)
+        if values.shape[1] != len(features):
+            raise InputError(path, f"demonstration {name!r}: {values.shape[1]} features, expected {len(features)}")
+        demonstrations.append(Demonstration(name, times, values, features))
+    if not demonstrations:
+        raise InputError(path, "the archive holds no demonstrations")
+    metadata = json.loads(str(content["metadata"])) if "metadata" in content else {}
+    return DemonstrationSet(tuple(demonstrations), metadata, "npz")
+
+
+# ---------------------------------------------------------------------------------------------- writing
+
+
+def atomic_write(path: Path, data: str | bytes) -> None:
+    """Write a file so that it is either whole or absent: a crash never leaves half of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(descriptor, "wb") as stream:
+            stream.write(data.encode("utf-8") if isinstance(data, str) else data)
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
+
+
+def _number(value: float) -> str:
+    return repr(float(value))
+
+
+def demonstration_text(demonstration: Demonstration, file_format: str) -> str:
+    """A demonstration as the text of a ``lab`` or ``csv`` file (numbers round-trip exactly)."""
+    rows = zip(demonstration.times.tolist(), demonstration.values.tolist())
+    if file_format == "lab":
+        return "".join(
+            f"{k} {_number(t)} {' '.join(map(_number, row))}\n" for k, (t, row) in enumerate(rows)
+        )
+    if file_format == "csv":
+        header = ",".join(("time",) + demonstration.feature_names) + "\n"
+        return header + "".join(f"{_number(t)},{','.join(map(_number, row))}\n" for t, row in rows)
+    raise SettingsError(f"no text form for format {file_format!r}; valid: lab, csv")
+
+
+def _npz_bytes(arrays: dict) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def save_demonstrations(
+    demonstrations: DemonstrationSet, folder: str | os.PathLike, *, file_format: str | None = None,
+    metadata: dict | None = None,
+) -> list[Path]:
+    """Write one file per demonstration into ``folder``, plus ``demonstrations.json``.
+
+    Parameters
+    ----------
+    file_format : {"lab", "csv", "npz"}, optional
+        Defaults to the format the set was read from.
+    metadata : dict, optional
+        Written to ``demonstrations.json`` (the set's own metadata if None); its ``features`` entry is
+        always set to the set's feature names.
+
+    Returns
+    -------
+    The paths written.
+    """
+    file_format = file_format or demonstrations.file_format
+    if file_format not in FORMATS:
+        raise SettingsError(f"unknown format {file_format!r}; valid: {', '.join(FORMATS)}")
+    folder = Path(folder)
+    written = []
+    for demonstration in demonstrations:
+        if file_format == "npz":
+            path = folder / f"{demonstration.name}.npz"
+            atomic_write(path, _npz_bytes({"times": demonstration.times, "values": demonstration.values,
+                                           "feature_names": np.array(demonstration.feature_names)}))
+        else:
+            path = folder / f"{demonstration.name}.csv"
+            atomic_write(path, demonstration_text(demonstration, file_format))
+        written.append(path)
+    metadata = dict(demonstrations.metadata if metadata is None else metadata)
+    metadata["features"] = list(demonstrations.feature_names)
+    described = metadata.get("demonstrations")
+    if isinstance(described, list):
+        kept = set(demonstrations.names)
+        metadata["demonstrations"] = [d for d in described if not isinstance(d, dict) or d.get("name") in kept]
+    path = folder / METADATA_FILE
+    atomic_write(path, json.dumps(metadata, indent=2) + "\n")
+    return written + [path]
+
+
+def save_archive(demonstrations: DemonstrationSet, path: str | os.PathLike) -> Path:
+    """Write a whole set into one ``.npz`` archive that :func:`load_demonstrations` reads back."""
+    arrays = {"names": np.array(demonstrations.names), "feature_names": np.array(demonstrations.feature_names),
+              "metadata": np.array(json.dumps(demonstrations.metadata))}
+    for k, demonstration in enumerate(demonstrations):
+        arrays[f"times_{k}"] = demonstration.times
+        arrays[f"values_{k}"] = demonstration.values
+    path = Path(path)
+    atomic_write(path, _npz_bytes(arrays))
+    return path

@@ -1,0 +1,30 @@
+"""The one exception hierarchy of cgda; the CLI turns any of these into one line and exit status 2."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class CGDAError(Exception):
+    """Root of every error cgda raises on purpose."""
+
+
+class InputError(CGDAError):
+    """Bad input data: the message names the file and, where there is one, the line."""
+
+    def __init__(self, path: object, problem: str, line: int | None = None):
+        where = f"{path}:{line}" if line is not None else f"{path}"
+        super().__init__(f"{where}: {problem}")
+        self.path = path
+        self.line = line
+
+
+class UnknownChoiceError(CGDAError, ValueError):
+    """A stage or option name that is not registered; the message lists the valid ones."""
+
+    def __init__(self, kind: str, name: object, valid: Iterable[str]):
+        super().__init__(f"unknown {kind} {name!r}; valid: {', '.join(sorted(valid))}")
+
+
+class SettingsError(CGDAError, ValueError):
+    """Settings that cannot work together (for example limits with hi <= lo)."""

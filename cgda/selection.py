@@ -1,0 +1,194 @@
+"""DMF's two selectors: drop the inconsistent demonstrations, then the irrelevant features.
+
+Each selector is a pipeline of named stages (:mod:`cgda.stages`): normalize -> (reduce) -> dissimilarity
+-> mapping -> filter. Results are frozen and hold everything a report needs, so reports never recompute.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cgda.demonstrations import DemonstrationSet
+from cgda.errors import SettingsError
+from cgda.stages import (DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS, check_limits,
+                         choose)
+
+
+def _frozen(array: np.ndarray | None) -> np.ndarray | None:
+    if array is None:
+        return None
+    array = np.array(array)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The outcome of one selector.
+
+    Attributes
+    ----------
+    kind : {"demonstrations", "features"}
+    names : tuple of str, length n
+        What was selected among (demonstration names or feature names).
+    distance_matrices : array, shape (R, R) for demonstrations, (n_features, R, R) for features
+    scores : array, shape (n,)
+        The mapped values V, before filtering.
+    zscores : array, shape (n,)
+    discard : array of bool, shape (n,)
+    settings : dict
+    embedding : array, shape (n, k), optional
+        The MDS coordinates, where the mapping made them.
+    """
+
+    kind: str
+    names: tuple[str, ...]
+    distance_matrices: np.ndarray
+    scores: np.ndarray
+    zscores: np.ndarray
+    discard: np.ndarray
+    settings: dict
+    embedding: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("distance_matrices", "scores", "zscores", "discard", "embedding"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        object.__setattr__(self, "names", tuple(self.names))
+
+    @property
+    def kept_indices(self) -> tuple[int, ...]:
+        return tuple(int(k) for k in np.flatnonzero(~self.discard))
+
+    @property
+    def discarded_indices(self) -> tuple[int, ...]:
+        return tuple(int(k) for k in np.flatnonzero(self.discard))
+
+    @property
+    def kept(self) -> tuple[str, ...]:
+        return tuple(self.names[k] for k in self.kept_indices)
+
+    @property
+    def discarded(self) -> tuple[str, ...]:
+        return tuple(self.names[k] for k in self.discarded_indices)
+
+    def to_dict(self) -> dict:
+        """The block of the ``cgda select`` JSON contract."""
+        return {"names": list(self.names), "scores": self.scores.tolist(), "zscores": self.zscores.tolist(),
+                "kept": list(self.kept), "discarded": list(self.discarded)}
+
+
+@dataclass(frozen=True)
+class DMFResult:
+    """Both selectors in sequence, and the demonstrations that survive them.
+
+    Attributes
+    ----------
+    demonstrations : Selection or None
+        None where demonstration selection was not run.
+    features : Selection or None
+    kept : DemonstrationSet
+        The kept demonstrations with only the kept features.
+    settings : dict
+    """
+
+    demonstrations: Selection | None
+    features: Selection | None
+    kept: DemonstrationSet
+    settings: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The ``cgda select`` JSON contract (ARCHITECTURE.md)."""
+        out: dict = {"settings": dict(self.settings)}
+        if self.demonstrations is not None:
+            out["demonstrations"] = self.demonstrations.to_dict()
+        if self.features is not None:
+            out["features"] = self.features.to_dict()
+        return out
+
+
+def _settings(normalization: str, dissimilarity: str, mapping: str, filter: str, alpha: float,
+              band: int | None, **extra: object) -> dict:
+    for registry, kind, name in ((NORMALIZATIONS, "normalization", normalization),
+                                 (DISSIMILARITIES, "dissimilarity", dissimilarity),
+                                 (MAPPINGS, "mapping", mapping), (FILTERS, "filter", filter)):
+        choose(registry, kind, name)
+    if not np.isfinite(alpha):
+        raise SettingsError(f"alpha must be a finite number, not {alpha}")
+    return {"normalization": normalization, **extra, "filter": filter, "alpha": float(alpha),
+            "dissimilarity": dissimilarity, "mapping": mapping, "band": band}
+
+
+def _normalized(demonstrations: DemonstrationSet, normalization: str,
+                limits: Mapping[str, Sequence[float]] | None) -> list[np.ndarray]:
+    limit_array = None if limits is None else check_limits(limits, demonstrations.feature_names)
+    return choose(NORMALIZATIONS, "normalization", normalization)(demonstrations.values, limit_array)
+
+
+def select_demonstrations(
+    demonstrations: DemonstrationSet, *, normalization: str = "none", reduction: str = "columns",
+    dissimilarity: str = "dtw", mapping: str = "sum", filter: str = "zscore", alpha: float = 0.5,
+    limits: Mapping[str, Sequence[float]] | None = None, band: int | None = None, n_jobs: int = -1,
+) -> Selection:
+    """DMF as a demonstration selector: discard the demonstrations unlike the others.
+
+    normalize each -> reduce each to a series -> R x R dissimilarity -> V per demonstration -> filter.
+    """
+    settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band, reduction=reduction)
+    reduce = choose(REDUCTIONS, "reduction", reduction)
+    if len(demonstrations) < 2:
+        raise SettingsError(f"demonstration selection needs at least 2 demonstrations, not {len(demonstrations)}")
+    series = [reduce(v) for v in _normalized(demonstrations, normalization, limits)]
+    matrix = DISSIMILARITIES[dissimilarity](series, band=band, n_jobs=n_jobs)
+    scores, embedding = MAPPINGS[mapping](matrix)
+    z, discard = FILTERS[filter](scores, embedding, alpha)
+    return Selection("demonstrations", demonstrations.names, matrix, scores, z, discard, settings, embedding)
+
+
+def select_features(
+    demonstrations: DemonstrationSet, *, normalization: str = "none", dissimilarity: str = "dtw",
+    mapping: str = "sum", filter: str = "zscore", alpha: float = 0.5,
+    limits: Mapping[str, Sequence[float]] | None = None, band: int | None = None, n_jobs: int = -1,
+) -> Selection:
+    """DMF as a feature selector: discard the features that vary most between demonstrations.
+
+    normalize -> one R x R DTW matrix per feature -> V_total = sum of all its entries (eq. 10) -> filter
+    across features.
+    """
+    settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band)
+    if mapping != "sum":
+        raise SettingsError(f"feature selection maps each feature's matrix by its sum; mapping {mapping!r} "
+                            "applies to demonstration selection only")
+    normalized = _normalized(demonstrations, normalization, limits)
+    dissimilar = DISSIMILARITIES[dissimilarity]
+    matrices = np.stack([dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
+                         for f in range(len(demonstrations.feature_names))])
+    scores = matrices.sum(axis=(1, 2))
+    z, discard = FILTERS[filter](scores, None, alpha)
+    return Selection("features", demonstrations.feature_names, matrices, scores, z, discard, settings)
+
+
+def dmf(
+    demonstrations: DemonstrationSet, *, demonstration_selection: bool = True, feature_selection: bool = True,
+    normalization: str = "none", reduction: str = "columns", dissimilarity: str = "dtw", mapping: str = "sum",
+    filter: str = "zscore", alpha: float = 0.5, limits: Mapping[str, Sequence[float]] | None = None,
+    band: int | None = None, n_jobs: int = -1,
+) -> DMFResult:
+    """Demonstration selection on all demonstrations, then feature selection on the raw data of the kept ones."""
+    common = dict(normalization=normalization, dissimilarity=dissimilarity, filter=filter, alpha=alpha,
+                  limits=limits, band=band, n_jobs=n_jobs)
+    settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band, reduction=reduction)
+    choose(REDUCTIONS, "reduction", reduction)
+    chosen_demonstrations = None
+    kept = demonstrations
+    if demonstration_selection:
+        chosen_demonstrations = select_demonstrations(demonstrations, reduction=reduction, mapping=mapping,
+                                                      **common)
+        kept = demonstrations.subset(chosen_demonstrations.kept_indices)
+    chosen_features = None
+    if feature_selection:
+        chosen_features = select_features(kept, **common)
+        kept = kept.select_features(chosen_features.kept)
+    return DMFResult(chosen_demonstrations, chosen_features, kept, settings)

@@ -1,0 +1,230 @@
+"""The pluggable stages of DMF, each a plain function chosen by name (DMF.md gives their exact semantics).
+
+Every registry below is where an unknown name's error message gets its list of valid choices.
+
+- normalization: ``list of (n_steps_r, n_features) -> list of (n_steps_r, n_features)``
+- reduction: ``(n_steps, n_features) -> (n_points, n_dims)``, the series the dissimilarity compares
+- dissimilarity: ``list of (n_points_r, n_dims) -> (R, R)``
+- mapping: ``(R, R) -> (scores (R,), embedding (R, k) or None)``
+- filter: ``(scores (R,), embedding, alpha) -> (zscores (R,), discard (R,) bool)``
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from cgda.dtw import distance_matrix
+from cgda.errors import SettingsError, UnknownChoiceError
+
+Values = Sequence[np.ndarray]
+
+
+def choose(registry: Mapping[str, Callable], kind: str, name: str) -> Callable:
+    """The stage registered under ``name``, or an error that lists the valid names."""
+    try:
+        return registry[name]
+    except (KeyError, TypeError):
+        raise UnknownChoiceError(kind, name, registry) from None
+
+
+def _safe_scale(scale: np.ndarray) -> np.ndarray:
+    """A constant feature keeps scale 1, so it becomes 0 (or stays as it is) instead of NaN."""
+    return np.where(scale == 0, 1.0, scale)
+
+
+# ------------------------------------------------------------------------------------------ normalization
+
+
+def _no_normalization(values: Values, limits: np.ndarray | None = None) -> list[np.ndarray]:
+    return list(values)
+
+
+def _minmax(values: Values, limits: np.ndarray | None = None) -> list[np.ndarray]:
+    """(x - min) / (max - min), min and max of each feature within each demonstration."""
+    return [(v - v.min(axis=0)) / _safe_scale(v.max(axis=0) - v.min(axis=0)) for v in values]
+
+
+def _standardize(values: Values, limits: np.ndarray | None = None) -> list[np.ndarray]:
+    """(x - mean) / std within each demonstration, population std."""
+    return [(v - v.mean(axis=0)) / _safe_scale(v.std(axis=0)) for v in values]
+
+
+def _whole_experiment(values: Values, limits: np.ndarray | None = None) -> list[np.ndarray]:
+    """x / max, the max of each feature over all demonstrations; no minimum is subtracted."""
+    maximum = _safe_scale(np.max([v.max(axis=0) for v in values], axis=0))
+    return [v / maximum for v in values]
+
+
+def _physical(values: Values, limits: np.ndarray | None = None) -> list[np.ndarray]:
+    """(x - lo) / (hi - lo) with the sensor's fixed limits, ``limits`` of shape (2, n_features)."""
+    if limits is None:
+        raise SettingsError("physical normalization needs limits (--limits FILE)")
+    lo, hi = np.asarray(limits, float)
+    return [(v - lo) / (hi - lo) for v in values]
+
+
+NORMALIZATIONS: dict[str, Callable] = {
+    "none": _no_normalization,
+    "minmax": _minmax,
+    "standardize": _standardize,
+    "whole-experiment": _whole_experiment,
+    "physical": _physical,
+}
+
+
+def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[str]) -> np.ndarray:
+    """Per-feature physical limits ``{name: [lo, hi]}`` as an array of shape (2, n_features)."""
+    missing = [name for name in feature_names if name not in limits]
+    if missing:
+        raise SettingsError(f"no physical limits for features: {', '.join(missing)}")
+    array = np.empty((2, len(feature_names)))
+    for k, name in enumerate(feature_names):
+        pair = limits[name]
+        if len(pair) != 2 or not all(np.isfinite(pair)):
+            raise SettingsError(f"limits of {name!r} must be two finite numbers [lo, hi], not {pair!r}")
+        if pair[1] <= pair[0]:
+            raise SettingsError(f"limits of {name!r}: hi {pair[1]} <= lo {pair[0]}")
+        array[:, k] = pair
+    return array
+
+
+# ---------------------------------------------------------------------------------------------- reduction
+
+
+REDUCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    # Sum the features at each time step: a 1-D signal of length n_steps.
+    "columns": lambda values: values.sum(axis=1, keepdims=True),
+    # Sum each feature over time: a vector of length n_features that DTW treats as a sequence (the paper's).
+    "rows": lambda values: values.sum(axis=0)[:, None],
+    # Keep the whole matrix for multivariate DTW.
+    "none": lambda values: values,
+}
+
+
+# ------------------------------------------------------------------------------------------ dissimilarity
+
+
+def _dtw(series: Values, band: int | None = None, n_jobs: int = -1) -> np.ndarray:
+    return distance_matrix(series, band=band, n_jobs=n_jobs)
+
+
+def resample(series: np.ndarray, n_points: int) -> np.ndarray:
+    """Linear resampling over normalized time: (n_steps, n_dims) -> (n_points, n_dims)."""
+    old = np.linspace(0.0, 1.0, series.shape[0])
+    new = np.linspace(0.0, 1.0, n_points)
+    return np.stack([np.interp(new, old, column) for column in series.T], axis=1)
+
+
+def _euclidean(series: Values, band: int | None = None, n_jobs: int = -1) -> np.ndarray:
+    """Euclidean distance after resampling every series to the longest one's length."""
+    n_points = max(s.shape[0] for s in series)
+    flat = np.stack([resample(s, n_points).ravel() for s in series])
+    squared = (flat**2).sum(axis=1)
+    matrix = np.sqrt(np.maximum(squared[:, None] + squared[None, :] - 2 * flat @ flat.T, 0.0))
+    np.fill_diagonal(matrix, 0.0)
+    return matrix
+
+
+DISSIMILARITIES: dict[str, Callable] = {"dtw": _dtw, "euclidean": _euclidean}
+
+
+# ---------------------------------------------------------------------------------------------- mapping
+
+
+def classical_mds(matrix: np.ndarray, n_components: int = 2) -> np.ndarray:
+    """Classical (Torgerson) metric MDS of a distance matrix (R, R) -> coordinates (R, n_components).
+
+    Deterministic up to each axis's sign, which is fixed so that the largest coordinate is positive.
+    """
+    R = matrix.shape[0]
+    centring = np.eye(R) - np.full((R, R), 1.0 / R)
+    gram = -0.5 * centring @ (matrix**2) @ centring
+    eigenvalues, eigenvectors = np.linalg.eigh(gram)
+    order = np.argsort(eigenvalues)[::-1][:n_components]
+    coordinates = eigenvectors[:, order] * np.sqrt(np.maximum(eigenvalues[order], 0.0))
+    signs = np.sign(coordinates[np.abs(coordinates).argmax(axis=0), np.arange(coordinates.shape[1])])
+    return coordinates * np.where(signs == 0, 1.0, signs)
+
+
+def _sum_mapping(matrix: np.ndarray) -> tuple[np.ndarray, None]:
+    """V_i = sum_j DM[i, j] (the paper's eq. 8)."""
+    return matrix.sum(axis=1), None
+
+
+def _mds_mapping(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """MDS to 2-D; V_i = distance of demonstration i from the embedding's centroid."""
+    embedding = classical_mds(matrix, n_components=min(2, matrix.shape[0]))
+    return np.linalg.norm(embedding - embedding.mean(axis=0), axis=1), embedding
+
+
+MAPPINGS: dict[str, Callable] = {"sum": _sum_mapping, "mds": _mds_mapping}
+
+
+# ---------------------------------------------------------------------------------------------- filtering
+
+
+def zscores(scores: np.ndarray) -> np.ndarray:
+    """(V - mean) / std with the population std; all zeros where every V is equal."""
+    # Equal values can still give a std of 1e-17 through rounding; compare them exactly instead.
+    if np.all(scores == scores[0]):
+        return np.zeros_like(scores)
+    return (scores - scores.mean()) / scores.std()
+
+
+def robust_zscores(scores: np.ndarray) -> np.ndarray:
+    """(V - median) / (1.4826 MAD); where the MAD is 0 but V is not constant, 1.2533 x mean absolute deviation."""
+    deviation = np.abs(scores - np.median(scores))
+    scale = 1.4826 * np.median(deviation)
+    if scale == 0:
+        scale = 1.2533 * deviation.mean()
+    return np.zeros_like(scores) if scale == 0 else (scores - np.median(scores)) / scale
+
+
+def dbscan_labels(points: np.ndarray, eps: float = 1.5, min_samples: int = 2) -> np.ndarray:
+    """DBSCAN cluster labels of points (R, k); -1 marks noise (an outlier)."""
+    R = points.shape[0]
+    distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+    neighbours = [np.flatnonzero(distances[i] <= eps) for i in range(R)]
+    core = np.array([len(n) >= min_samples for n in neighbours])
+    labels = np.full(R, -1)
+    cluster = 0
+    for seed in range(R):
+        if labels[seed] != -1 or not core[seed]:
+            continue
+        labels[seed] = cluster
+        frontier = list(neighbours[seed])
+        while frontier:
+            point = frontier.pop()
+            if labels[point] == -1:
+                labels[point] = cluster
+                if core[point]:
+                    frontier.extend(neighbours[point])
+        cluster += 1
+    return labels
+
+
+def _zscore_filter(scores, embedding, alpha):
+    z = zscores(scores)
+    return z, z > alpha
+
+
+def _robust_zscore_filter(scores, embedding, alpha):
+    z = robust_zscores(scores)
+    return z, z > alpha
+
+
+def _dbscan_filter(scores, embedding, alpha):
+    """The lab's alternative: standard scaling, then DBSCAN(eps 1.5, min_samples 2); noise is discarded."""
+    points = scores[:, None] if embedding is None else embedding
+    spread = points.std(axis=0)
+    scaled = (points - points.mean(axis=0)) / np.where(spread == 0, 1.0, spread)
+    return zscores(scores), dbscan_labels(scaled) == -1
+
+
+FILTERS: dict[str, Callable] = {
+    "zscore": _zscore_filter,
+    "robust-zscore": _robust_zscore_filter,
+    "dbscan": _dbscan_filter,
+}

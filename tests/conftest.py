@@ -1,0 +1,31 @@
+"""Shared test set-up: the `slow` marker and the lab's recordings in ../shared."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+ICRA2018 = SHARED / "datasets" / "icra2018"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--runslow", action="store_true", help="also run the slow simulation tests (CI does)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--runslow"):
+        return
+    skip = pytest.mark.skip(reason="slow simulation test: run with --runslow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def icra2018() -> Path:
+    """The lab's ICRA 2018 recordings, or a skip where ../shared is not beside the checkout."""
+    if not ICRA2018.is_dir():
+        pytest.skip(f"the lab's recordings are not at {ICRA2018} (../shared is absent)")
+    return ICRA2018
