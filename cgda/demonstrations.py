@@ -296,11 +296,15 @@ def _is_number(cell: str) -> bool:
     return True
 
 
-def _check_times(path: Path, times: np.ndarray, lines: Sequence[int]) -> None:
+def _check_times(path: Path, times: np.ndarray, lines: Sequence[int] | None = None) -> None:
+    """Times never decrease; ``lines`` are the rows' line numbers in a text file (None: rows of an array)."""
     backwards = np.flatnonzero(np.diff(times) < 0)
     if backwards.size:
-        k = backwards[0] + 1
-        raise InputError(path, f"time goes backwards ({times[k]!r} after {times[k - 1]!r})", lines[k])
+        k = int(backwards[0]) + 1
+        problem = f"time goes backwards ({float(times[k])!r} after {float(times[k - 1])!r})"
+        if lines is None:
+            raise InputError(path, f"row {k}: {problem}")
+        raise InputError(path, problem, lines[k])
 
 
 def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:
@@ -311,7 +315,7 @@ def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:
     bad = np.flatnonzero(~np.isfinite(values).all(axis=1) | ~np.isfinite(times))
     if bad.size:
         raise InputError(path, f"row {bad[0]}: not a finite number")
-    _check_times(path, times, [f"row {k}" for k in range(len(times))])
+    _check_times(path, times)
 
 
 def _open_npz(path: Path) -> dict:
