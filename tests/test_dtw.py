@@ -9,24 +9,7 @@ from hypothesis import strategies as st
 
 from cgda.dtw import distance_matrix, dtw_cost, dtw_path
 from cgda.errors import SettingsError, UnknownChoiceError
-
-
-def reference_dtw(a, b, band=None, metric="l1", normalize=True):
-    """The textbook full-matrix recurrence, in plain Python."""
-    a = np.asarray(a, float).reshape(len(a), -1)
-    b = np.asarray(b, float).reshape(len(b), -1)
-    P, Q = len(a), len(b)
-    width = max(P, Q) if band is None else max(band, abs(P - Q))
-    D = [[float("inf")] * (Q + 1) for _ in range(P + 1)]
-    D[0][0] = 0.0
-    for i in range(P):
-        for j in range(Q):
-            if abs(i - j) > width:
-                continue
-            difference = [abs(x - y) for x, y in zip(a[i], b[j])]
-            cost = sum(difference) if metric == "l1" else sum(d * d for d in difference) ** 0.5
-            D[i + 1][j + 1] = cost + min(D[i][j], D[i][j + 1], D[i + 1][j])
-    return D[P][Q] / (P + Q) if normalize else D[P][Q]
+from reference import reference_dtw
 
 
 series_pairs = st.tuples(st.integers(1, 40), st.integers(1, 40), st.integers(1, 5), st.integers(0, 2**32 - 1))
