@@ -61,6 +61,29 @@ def _cost_row(a, i, b_t, metric, out):
 
 
 @njit(cache=True, nogil=True)
+def _cost_rows(a, i, b_t, metric, upper, lower):
+    """:func:`_cost_row` for samples i and i + 1 at once: each sample of ``b`` is loaded once for both."""
+    upper[:] = 0.0
+    lower[:] = 0.0
+    for k in range(b_t.shape[0]):
+        x, y = a[i, k], a[i + 1, k]
+        row = b_t[k]
+        if metric == 0:
+            for j in range(row.shape[0]):
+                upper[j] += abs(x - row[j])
+                lower[j] += abs(y - row[j])
+        else:
+            for j in range(row.shape[0]):
+                dx, dy = x - row[j], y - row[j]
+                upper[j] += dx * dx
+                lower[j] += dy * dy
+    if metric == 1:
+        for j in range(upper.shape[0]):
+            upper[j] = np.sqrt(upper[j])
+            lower[j] = np.sqrt(lower[j])
+
+
+@njit(cache=True, nogil=True)
 def _accumulated_unbanded(a, b, metric):
     """Unbanded DTW of ``a`` (P, d) and ``b`` (Q, d): the hot loop of DMF.
 
@@ -81,8 +104,7 @@ def _accumulated_unbanded(a, b, metric):
     i = 0
     while i + 1 < P:
         lower[0] = inf
-        _cost_row(a, i, b_t, metric, cost_upper)
-        _cost_row(a, i + 1, b_t, metric, cost_lower)
+        _cost_rows(a, i, b_t, metric, cost_upper, cost_lower)
         left_upper = cost_upper[0] + min(prev[0], prev[1])
         upper[1] = left_upper
         left_lower = inf
