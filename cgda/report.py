@@ -5,11 +5,12 @@ from __future__ import annotations
 import io
 import json
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from cgda.demonstrations import atomic_write, save_demonstrations
+from cgda.demonstrations import DemonstrationSet, atomic_write, save_demonstrations
 from cgda.selection import DMFResult, Selection
 
 
@@ -70,3 +71,71 @@ def write_selection(result: DMFResult, out: str | os.PathLike) -> list[Path]:
             atomic_write(path, plot_zscores(selection))
             written.append(path)
     return written
+
+
+def plot_trajectories(demonstrations: DemonstrationSet, feature_names: Sequence[str], title: str,
+                      highlight: Sequence[str] = ()) -> bytes:
+    """One panel per feature, one line per demonstration over its own time (the paper's Figs. 5 and 6).
+
+    Demonstrations named in ``highlight`` (for example the incorrect ones) are drawn thick and labelled.
+    """
+    import matplotlib.pyplot as plt
+
+    new_figure()
+    figure, panels = plt.subplots(len(feature_names), 1, figsize=(7.0, 2.0 * len(feature_names)), sharex=True)
+    panels = np.atleast_1d(panels)
+    columns = [demonstrations.feature_names.index(name) for name in feature_names]
+    for demonstration in demonstrations:
+        marked = demonstration.name in highlight
+        times = demonstration.times - demonstration.times[0]
+        for panel, column in zip(panels, columns):
+            panel.plot(times, demonstration.values[:, column], linewidth=2.2 if marked else 0.9,
+                       label=demonstration.name if marked else None, alpha=1.0 if marked else 0.7)
+    for panel, name in zip(panels, feature_names):
+        panel.set_ylabel(name)
+    if highlight:
+        panels[0].legend(loc="best", fontsize=8)
+    panels[0].set_title(title)
+    panels[-1].set_xlabel("time [s]")
+    return figure_bytes(figure)
+
+
+def plot_goal_comparison(feature_names: Sequence[str], goal: np.ndarray, curves: Mapping[str, np.ndarray]) -> bytes:
+    """Each goal feature against other trajectories of it over normalized time.
+
+    Parameters
+    ----------
+    goal : array, shape (K, n_features)
+    curves : name -> array (n_steps, n_features), for example the kinematic prediction and the perceived replay.
+    """
+    import matplotlib.pyplot as plt
+
+    new_figure()
+    n = len(feature_names)
+    n_columns = 3 if n > 4 else n
+    n_rows = -(-n // n_columns)
+    figure, panels = plt.subplots(n_rows, n_columns, figsize=(3.4 * n_columns, 2.4 * n_rows), squeeze=False)
+    for k, name in enumerate(feature_names):
+        panel = panels.flat[k]
+        panel.plot(np.linspace(0, 1, len(goal)), goal[:, k], "k-o", markersize=3, linewidth=2, label="goal")
+        for label, curve in curves.items():
+            panel.plot(np.linspace(0, 1, len(curve)), curve[:, k], linewidth=1.2, label=label)
+        panel.set_title(name, fontsize=9)
+    for panel in panels.flat[n:]:
+        panel.set_visible(False)
+    panels.flat[0].legend(fontsize=7)
+    figure.supxlabel("normalized time")
+    figure.tight_layout()
+    return figure_bytes(figure)
+
+
+def plot_fitness(history: np.ndarray, title: str = "CMA-ES fitness") -> bytes:
+    """Best fitness so far against evaluations; ``history`` has shape (n_generations, 2)."""
+    figure, axes = new_figure(6.0, 3.4)
+    axes.plot(history[:, 0], history[:, 1], linewidth=1.5)
+    axes.set_yscale("log")
+    axes.set_xlabel("evaluations")
+    axes.set_ylabel("best fitness (DTW)")
+    axes.set_title(title)
+    axes.grid(True, which="both", alpha=0.3)
+    return figure_bytes(figure)
