@@ -140,12 +140,45 @@ def _teach(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run(commands) -> None:
+    parser = commands.add_parser("run", help="a whole experiment: teach, select, generalize, execute, verify",
+                                 description="Run the experiment a TOML configuration describes; options "
+                                             "override the file.")
+    parser.add_argument("config", type=Path, help="experiment configuration, e.g. experiments/block_moving.toml")
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--strategy", choices=("fte", "iet"))
+    parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from cgda.config import load_config, override
+    from cgda.experiment import run_experiment
+
+    config = override(load_config(args.config), "experiment", "seed", args.seed)
+    config = override(config, "execute", "strategy", args.strategy)
+    name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
+    out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
+    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
+    execution = report["execution"]
+    outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
+                        if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))
+    print(f"{name}: {execution['strategy'].upper()} {execution['evaluations']} evaluations, best fitness "
+          f"{execution['best_fitness']:.4g}, perceived error {execution['perceived_error']:.4g}; {outcome}")
+    print(f"results in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cgda", description="Continuous Goal-Directed Actions: teach, select, generalize, "
                                               "execute and verify a robot action.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_select(commands)
     _add_teach(commands)
+    _add_run(commands)
     return parser
 
 

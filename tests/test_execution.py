@@ -1,0 +1,284 @@
+"""Execution by CMA-ES on a planar three-link arm whose features are computed analytically.
+
+cgda is robot-agnostic, so a small exact environment is a real one: the goal is what a known motion does in
+it, and the search must find a motion that does the same.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
+
+from cgda.dtw import dtw_cost
+from cgda.errors import InputError, SettingsError, UnknownChoiceError
+from cgda.execution import (
+    STRATEGIES,
+    Environment,
+    ExecutionResult,
+    execute,
+    genes_to_waypoints,
+    waypoints_to_trajectory,
+)
+
+STEPS = 8  # samples per segment
+KNOWN_WAYPOINTS = np.array([[-0.6, 0.2, 0.1], [0.0, 0.4, 0.3], [0.6, 0.1, 0.0]])  # [rad]
+
+
+class PlanarArm:
+    """Three revolute joints in a plane; the hand paints the targets it passes near.
+
+    Features: hand x, y [m], and the percentage of targets the hand has come within ``radius`` of so far,
+    which depends on the whole path, as the lab's painted wall does.
+    """
+
+    feature_names = ("x", "y", "painted")
+
+    def __init__(self, targets: np.ndarray, radius: float = 0.05):
+        self.lengths = np.array([0.4, 0.3, 0.2])  # [m]
+        self.joint_lower = np.array([-1.5, -2.0, -2.0])  # [rad]
+        self.joint_upper = np.array([1.5, 2.0, 2.0])  # [rad]
+        self.start = np.array([0.0, 0.3, 0.3])  # [rad]
+        self.targets = np.asarray(targets, dtype=float)  # (M, 2) [m]
+        self.radius = radius  # [m]
+
+    def hand(self, joints: np.ndarray) -> np.ndarray:
+        """Hand positions (..., 2) [m] of joint positions (..., 3) [rad]."""
+        angles = np.cumsum(joints, axis=-1)
+        return np.stack([(self.lengths * np.cos(angles)).sum(-1), (self.lengths * np.sin(angles)).sum(-1)], -1)
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        hand = self.hand(trajectories)  # (n, n_steps, 2)
+        near = np.linalg.norm(hand[:, :, None, :] - self.targets, axis=-1) < self.radius
+        painted = 100.0 * np.logical_or.accumulate(near, axis=1).mean(axis=-1, keepdims=True)
+        return np.concatenate([hand, painted], axis=-1)
+
+
+def _known_trajectory(arm: PlanarArm) -> np.ndarray:
+    return waypoints_to_trajectory(arm.start, KNOWN_WAYPOINTS, STEPS)
+
+
+@pytest.fixture(scope="module")
+def arm() -> PlanarArm:
+    # Four targets along the known motion's path: it paints 25 % per quarter of its duration.
+    sketch = PlanarArm(np.empty((0, 2)))
+    return PlanarArm(sketch.hand(_known_trajectory(sketch))[[6, 12, 18, 24]])
+
+
+@pytest.fixture(scope="module")
+def goal(arm: PlanarArm) -> np.ndarray:
+    """The known motion's features, shape (25, 3): x, y, painted."""
+    return arm.rollout(_known_trajectory(arm)[None])[0]
+
+
+def _run(arm: PlanarArm, goal_values: np.ndarray, names=("x", "y"), **settings) -> ExecutionResult:
+    settings = {"n_waypoints": 3, "steps_per_segment": STEPS, "progress": False, **settings}
+    return execute(arm, goal_values, names, **settings)
+
+
+def _assert_same(a: ExecutionResult, b: ExecutionResult) -> None:
+    for name in ("best_waypoints", "best_trajectory", "best_features", "history", "stages"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert (a.best_fitness, a.evaluations, a.stop_reason, a.settings) == \
+           (b.best_fitness, b.evaluations, b.stop_reason, b.settings)
+
+
+# ------------------------------------------------------------------------------------------- motion
+
+
+def test_the_planar_arm_meets_the_protocol(arm, goal):
+    assert isinstance(arm, Environment)
+    assert goal[0, 2] == 0.0 and goal[-1, 2] == 100.0 and np.all(np.diff(goal[:, 2]) >= 0)
+
+
+def test_trajectory_is_pchip_through_start_and_waypoints_at_rest_at_both_ends():
+    rng = np.random.default_rng(1)
+    start, waypoints = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, (4, 3))
+    trajectory = waypoints_to_trajectory(start, waypoints, 5)
+    assert trajectory.shape == (4 * 5 + 1, 3)
+    np.testing.assert_array_equal(trajectory[0], start)
+    np.testing.assert_array_equal(trajectory[5::5], waypoints)
+    # Independently: scipy's PCHIP velocities at the interior knots, zero at the ends.
+    knots = np.vstack([start, waypoints])
+    times = np.arange(5)
+    velocities = PchipInterpolator(times, knots).derivative()(times)
+    velocities[[0, -1]] = 0.0
+    expected = CubicHermiteSpline(times, knots, velocities)(np.linspace(0, 4, 21))
+    np.testing.assert_allclose(trajectory, expected, atol=1e-12)
+
+
+def test_trajectory_never_leaves_the_joint_limits(arm):
+    rng = np.random.default_rng(2)
+    # Genes at and beyond the bounds, where an overshooting spline would leave the limits.
+    genes = rng.choice([-0.5, 0.0, 0.05, 0.95, 1.0, 1.5], size=(500, 5 * 3))
+    waypoints = genes_to_waypoints(genes, arm.joint_lower, arm.joint_upper)
+    assert waypoints.shape == (500, 5, 3)
+    trajectories = waypoints_to_trajectory(arm.start, waypoints, 10)
+    assert trajectories.shape == (500, 51, 3)
+    assert np.all(trajectories >= arm.joint_lower) and np.all(trajectories <= arm.joint_upper)
+    # No overshoot at all: each joint's range over the motion is exactly that of its knots.
+    knots = np.concatenate([np.broadcast_to(arm.start, (500, 1, 3)), waypoints], axis=1)
+    np.testing.assert_array_equal(trajectories.min(axis=1), knots.min(axis=1))
+    np.testing.assert_array_equal(trajectories.max(axis=1), knots.max(axis=1))
+    np.testing.assert_array_equal(trajectories[7], waypoints_to_trajectory(arm.start, waypoints[7], 10))
+
+
+def test_genes_span_the_joint_range():
+    lower, upper = np.array([-1.0, 0.0]), np.array([1.0, 2.0])
+    np.testing.assert_array_equal(genes_to_waypoints(np.array([0.0, 1.0, 0.5, 0.25]), lower, upper),
+                                  [[-1.0, 2.0], [0.0, 0.5]])
+
+
+# ------------------------------------------------------------------------------------------- search
+
+
+def test_fte_reproduces_a_known_motion_s_hand_path_and_stops_on_target(arm, goal):
+    start_fitness = dtw_cost(arm.rollout(np.tile(arm.start, (25, 1))[None])[0, :, :2], goal[:, :2])
+    result = _run(arm, goal[:, :2], max_evaluations=1500, target_fitness=0.005)
+    assert start_fitness > 0.15
+    assert result.stop_reason == "target" and result.best_fitness <= 0.005
+    assert result.evaluations < 1500 and result.evaluations == result.history[-1, 0]
+    np.testing.assert_allclose(result.best_features[-1], goal[-1, :2], atol=0.02)  # [m]
+    # The result is self-consistent: its motion, sensed again, gives its features and fitness.
+    np.testing.assert_array_equal(result.best_trajectory,
+                                  waypoints_to_trajectory(arm.start, result.best_waypoints, STEPS))
+    np.testing.assert_array_equal(result.best_features, arm.rollout(result.best_trajectory[None])[0, :, :2])
+    assert result.best_fitness == dtw_cost(result.best_features, goal[:, :2])
+
+
+def test_iet_reproduces_a_known_motion_s_hand_path(arm, goal):
+    result = _run(arm, goal[:, :2], strategy="iet", max_evaluations=1500, target_fitness=0.02)
+    assert result.best_fitness <= 0.02 and result.stop_reason == "target"
+    assert list(np.unique(result.stages)) == [0, 1, 2]
+    assert result.best_fitness == dtw_cost(arm.rollout(result.best_trajectory[None])[0, :, :2], goal[:, :2])
+
+
+@pytest.mark.parametrize("strategy", ["fte", "iet"])
+def test_a_path_dependent_paint_goal_is_painted_whole(arm, goal, strategy):
+    start_fitness = dtw_cost(np.zeros(25), goal[:, 2])
+    result = _run(arm, goal[:, 2:], ("painted",), strategy=strategy, max_evaluations=1500, target_fitness=0.0)
+    assert start_fitness >= 25.0
+    assert result.best_fitness == 0.0 and result.stop_reason == "target" and result.evaluations < 1500
+    # Zero DTW cost: the same painted levels in the same order, each for its own time.
+    assert np.array_equal(np.unique(result.best_features[:, 0]), [0, 25, 50, 75, 100])
+    assert np.all(np.diff(result.best_features[:, 0]) >= 0)
+
+
+def test_goal_features_are_matched_by_name_not_position(arm, goal):
+    forward = _run(arm, goal[:, :2], ("x", "y"), max_evaluations=200)
+    swapped = _run(arm, goal[:, [1, 0]], ("y", "x"), max_evaluations=200)
+    np.testing.assert_array_equal(forward.best_waypoints, swapped.best_waypoints)
+    np.testing.assert_array_equal(forward.best_features, swapped.best_features[:, [1, 0]])
+
+
+def test_iet_compares_each_prefix_with_the_same_fraction_of_the_goal():
+    assert [stage.goal_points for stage in STRATEGIES["iet"](5, 17)] == [4, 7, 11, 14, 17]
+    assert [stage.goal_points for stage in STRATEGIES["iet"](5, 6)] == [2, 3, 4, 5, 6]  # the lab's i + 1
+    assert [(stage.first, stage.count) for stage in STRATEGIES["fte"](5, 17)] == [(0, 5)]
+
+
+def test_the_budget_is_never_exceeded_and_history_only_improves(arm, goal):
+    for strategy in ("fte", "iet"):
+        result = _run(arm, goal, ("x", "y", "painted"), strategy=strategy, max_evaluations=300, population=9)
+        assert result.stop_reason == "budget" and 300 - 9 < result.evaluations <= 300
+        assert np.all(np.diff(result.history[:, 0]) == 9)
+        for stage in np.unique(result.stages):
+            assert np.all(np.diff(result.history[result.stages == stage, 1]) <= 0)
+        assert result.best_waypoints.shape == (3, 3) and result.best_features.shape == (25, 3)
+
+
+class GlobalRandomUser(PlanarArm):
+    """The arm in a simulator that draws from numpy's global generator for its own purposes."""
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        np.random.random(trajectories.shape[0])
+        return super().rollout(trajectories)
+
+
+def test_same_seed_same_result_whatever_the_global_random_state(arm, goal):
+    first = _run(arm, goal[:, :2], strategy="iet", max_evaluations=300, seed=7)
+    noisy = GlobalRandomUser(arm.targets)
+    _assert_same(first, _run(noisy, goal[:, :2], strategy="iet", max_evaluations=300, seed=7))
+    other = _run(arm, goal[:, :2], strategy="iet", max_evaluations=300, seed=8)
+    assert not np.array_equal(first.best_waypoints, other.best_waypoints)
+
+
+# ------------------------------------------------------------------------------------------- checkpoints
+
+
+@pytest.mark.parametrize("strategy", ["fte", "iet"])
+def test_resuming_an_interrupted_run_ends_as_an_uninterrupted_one(arm, goal, tmp_path, strategy):
+    # The stage budget is set, not derived from max_evaluations, so that it stays the same on resume.
+    settings = {"strategy": strategy, "stage_evaluations": 200, "seed": 3}
+    straight = _run(arm, goal, ("x", "y", "painted"), max_evaluations=600, **settings)
+    path = tmp_path / "run.checkpoint"
+    # 294 = 196 (stage 1: 28 generations of 7) + 14 generations: room for those, not for the completion
+    # rollout too, which the budget must keep for an unfinished IET run.
+    interrupted = _run(arm, goal, ("x", "y", "painted"), max_evaluations=294, checkpoint=path, **settings)
+    assert interrupted.evaluations <= 294 and interrupted.stop_reason == "budget"
+    if strategy == "iet":
+        # Stopped in stage 2 of 3: the last waypoint holds the second one's pose.
+        assert interrupted.stages[-1] == 1
+        np.testing.assert_array_equal(interrupted.best_waypoints[2], interrupted.best_waypoints[1])
+        assert interrupted.best_fitness == dtw_cost(interrupted.best_features, goal)
+    np.random.seed(12345)  # a new process would not have the interrupted one's global random state
+    resumed = _run(arm, goal, ("x", "y", "painted"), max_evaluations=600, checkpoint=path, resume=True, **settings)
+    _assert_same(straight, resumed)
+    again = _run(arm, goal, ("x", "y", "painted"), max_evaluations=600, checkpoint=path, resume=True, **settings)
+    _assert_same(straight, again)  # a finished run resumed with the same budget does nothing more
+
+
+def test_resume_without_a_checkpoint_file_starts_afresh(arm, goal, tmp_path):
+    path = tmp_path / "new.checkpoint"
+    resumed = _run(arm, goal[:, :2], max_evaluations=120, checkpoint=path, resume=True)
+    _assert_same(_run(arm, goal[:, :2], max_evaluations=120), resumed)
+    assert path.exists()
+
+
+def test_a_checkpoint_refuses_other_settings_other_goals_and_foreign_files(arm, goal, tmp_path):
+    path = tmp_path / "run.checkpoint"
+    _run(arm, goal[:, :2], max_evaluations=60, checkpoint=path)
+    with pytest.raises(InputError, match="sigma0=0.3 \\(now 0.2\\)"):
+        _run(arm, goal[:, :2], max_evaluations=60, sigma0=0.2, checkpoint=path, resume=True)
+    with pytest.raises(InputError, match="different goal"):
+        _run(arm, goal[:, :2] + 0.1, max_evaluations=60, checkpoint=path, resume=True)
+    path.write_bytes(b"not a pickle")
+    with pytest.raises(InputError, match="not a readable execution checkpoint"):
+        _run(arm, goal[:, :2], max_evaluations=60, checkpoint=path, resume=True)
+
+
+# ------------------------------------------------------------------------------------------- interface
+
+
+def test_unknown_strategy_and_feature_list_the_valid_ones(arm, goal):
+    with pytest.raises(UnknownChoiceError, match="unknown strategy 'oet'; valid: fte, iet"):
+        _run(arm, goal[:, :2], strategy="oet")
+    with pytest.raises(UnknownChoiceError, match="unknown feature 'z'; valid: painted, x, y"):
+        _run(arm, goal[:, :2], ("x", "z"))
+
+
+def test_settings_that_cannot_work_are_refused(arm, goal):
+    with pytest.raises(SettingsError, match="less than 10: one generation of 10$"):
+        _run(arm, goal[:, :2], max_evaluations=9)
+    with pytest.raises(SettingsError, match="less than 8: one generation of 7 and the completed motion's"):
+        _run(arm, goal[:, :2], strategy="iet", max_evaluations=7, stage_evaluations=7)
+    with pytest.raises(SettingsError, match="stage_evaluations=2 is less than one generation \\(7\\)"):
+        _run(arm, goal[:, :2], strategy="iet", max_evaluations=8)
+    smallest = _run(arm, goal[:, :2], strategy="iet", max_evaluations=8, stage_evaluations=7)
+    assert smallest.evaluations == 8 and smallest.best_waypoints.shape == (3, 3)
+    with pytest.raises(SettingsError, match="resume needs a checkpoint"):
+        _run(arm, goal[:, :2], resume=True)
+    with pytest.raises(SettingsError, match="goal_values"):
+        _run(arm, goal, ("x", "y"))
+
+
+def test_result_to_dict_is_json_and_progress_is_one_line_on_stderr(arm, goal, capsys):
+    result = _run(arm, goal[:, :2], strategy="iet", max_evaluations=100, progress=True)
+    assert json.loads(json.dumps(result.to_dict())) == result.to_dict()
+    assert result.to_dict()["best_waypoints"] == result.best_waypoints.tolist()
+    assert result.to_dict()["settings"]["stage_evaluations"] == 33
+    err = capsys.readouterr().err
+    assert err.endswith("\n") and err.count("\n") == 1
+    assert err.rstrip().split("\r")[-1].startswith(f"IET stage 3/3: {result.evaluations}/100 evaluations, best ")
