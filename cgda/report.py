@@ -50,7 +50,8 @@ def plot_zscores(selection: Selection, title: str | None = None) -> bytes:
         axes.legend(loc="upper left")
     axes.axhline(0.0, color="grey", linewidth=0.5)
     axes.set_ylabel("z-score")
-    axes.set_title(title or f"{selection.kind.capitalize()} selection ({settings['normalization']}"
+    heading = {"demonstrations": "Demonstration", "features": "Feature"}[selection.kind]
+    axes.set_title(title or f"{heading} selection ({settings['normalization']}"
                    + (f", {settings['reduction']}" if "reduction" in settings else "") + ")")
     return figure_bytes(figure)
 
