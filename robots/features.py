@@ -1,0 +1,66 @@
+"""Task features from the world's state: pure functions of object positions.
+
+The same functions serve the taught demonstrations (positions perceived through the camera), the fast
+kinematic environment (positions from forward kinematics of the held object) and the sensed one, so that a
+feature means the same thing wherever it comes from.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: The DMF paper's 13 block-moving features, in its order (red is block 1, green block 2).
+BLOCK_FEATURES = ("x1", "y1", "z1", "x2", "y2", "z2", "x1-x2", "y1-y2", "z1-z2",
+                  "|x1-x2|", "|y1-y2|", "|z1-z2|", "distance")
+#: The paint task's one feature: the percentage of the wall painted.
+PAINT_FEATURES = ("painted",)
+UNITS = {**{name: "m" for name in BLOCK_FEATURES}, "painted": "%"}
+
+
+def block_features(red: np.ndarray, green: np.ndarray) -> np.ndarray:
+    """The 13 block features of each sample.
+
+    Parameters
+    ----------
+    red, green : array, shape (..., 3)
+        Centroids of the red (1) and the green (2) block [m].
+
+    Returns
+    -------
+    array, shape (..., 13)
+        x1 y1 z1, x2 y2 z2, the differences 1 - 2, their absolute values, the Euclidean distance
+        (:data:`BLOCK_FEATURES`) [m].
+    """
+    red, green = np.asarray(red, dtype=float), np.asarray(green, dtype=float)
+    difference = red - green
+    distance = np.linalg.norm(difference, axis=-1, keepdims=True)
+    return np.concatenate([red, green, difference, np.abs(difference), distance], axis=-1)
+
+
+def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+    """Which squares are painted at each step, as the held object moves along a path.
+
+    A square is painted from the first step at which the object comes within ``radius`` of its centre, and
+    stays painted.
+
+    Parameters
+    ----------
+    path : array, shape (..., n_steps, 3)
+        Positions of the held object [m]; leading dimensions are a batch.
+    centres : array, shape (n_squares, 3)
+        Centres of the wall's squares [m].
+    radius : float
+        [m]
+
+    Returns
+    -------
+    array of bool, shape (..., n_steps, n_squares)
+    """
+    path, centres = np.asarray(path, dtype=float), np.asarray(centres, dtype=float)
+    near = np.linalg.norm(path[..., :, None, :] - centres, axis=-1) <= radius
+    return np.logical_or.accumulate(near, axis=-2)
+
+
+def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+    """Percentage of the wall painted at each step, shape (..., n_steps) [%] (see :func:`painted_squares`)."""
+    return 100.0 * painted_squares(path, centres, radius).mean(axis=-1)
