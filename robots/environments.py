@@ -24,7 +24,7 @@ from cgda.errors import SettingsError, UnknownChoiceError
 from robots.camera import Camera
 from robots.features import BLOCK_FEATURES, PAINT_FEATURES, block_features, painted_percentage, painted_squares
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, WallPerception
+from robots.perception import BlockPerception, WallPerception, hold_last_seen
 from robots.scenes import BlockScene, PaintScene
 from robots.simulation import Simulation
 
@@ -251,7 +251,8 @@ class SensedEnvironment:
             else:
                 perceived.append([perception.percentage(frame)])
         simulation.release()
-        perceived, truth = np.array(perceived, dtype=float), setup.features_from_path(np.array(true_path))
+        perceived = hold_last_seen(np.array(perceived, dtype=float), f"replay of {setup.task}")
+        truth = setup.features_from_path(np.array(true_path))
         return Verification(self.feature_names, perceived, truth, self._outcome(perceived, truth))
 
     def _outcome(self, perceived: np.ndarray, truth: np.ndarray) -> dict:

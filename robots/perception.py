@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from cgda.errors import CGDAError
 from robots.camera import Frame, back_project_pixels, project
 from robots.features import block_features
 from robots.scenes import PaintWall
@@ -248,3 +249,28 @@ class WallPerception:
     def percentage(self, frame: Frame) -> float:
         """Percentage of the wall painted [%]."""
         return 100.0 * float(self.painted_squares(frame).mean())
+
+
+def hold_last_seen(values: np.ndarray, name: str) -> np.ndarray:
+    """Hold the last value seen where a frame saw nothing (NaN), as a tracker does; before the first, the first.
+
+    Parameters
+    ----------
+    values : array, shape (n_steps, n_features)
+        Features per frame, NaN where an object was not seen (hidden by the arm, say).
+    name : str
+        What is being sensed, for the error message.
+
+    Raises
+    ------
+    CGDAError
+        If a feature was never seen at all.
+    """
+    values = np.array(values, dtype=float)
+    for column in values.T:
+        seen = np.flatnonzero(np.isfinite(column))
+        if seen.size == 0:
+            raise CGDAError(f"{name}: the camera never saw the objects; the scene is out of its view")
+        index = np.maximum.accumulate(np.where(np.isfinite(column), np.arange(len(column)), -1))
+        column[:] = np.where(index >= 0, column[np.maximum(index, 0)], column[seen[0]])
+    return values

@@ -23,11 +23,11 @@ import numpy as np
 
 from cgda.demonstrations import (DEMONSTRATION_SUFFIXES, METADATA_FILE, Demonstration, DemonstrationSet,
                                  atomic_write, demonstration_text, save_demonstrations)
-from cgda.errors import CGDAError, SettingsError
+from cgda.errors import SettingsError
 from robots.camera import Camera
 from robots.features import BLOCK_FEATURES, PAINT_FEATURES, UNITS, painted_percentage, painted_squares
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, WallPerception
+from robots.perception import BlockPerception, WallPerception, hold_last_seen
 from robots.scenes import BlockScene, PaintScene
 from robots.simulation import Simulation
 from robots.teachers import RATE_HZ, BlockTeacher, Motion, PaintTeacher
@@ -120,21 +120,6 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _fill_gaps(values: np.ndarray, name: str) -> np.ndarray:
-    """Hold the last value seen where a frame saw nothing (NaN), as a tracker does; before the first, the first.
-
-    values : array, shape (n_steps, n_features)
-    """
-    values = values.copy()
-    for column in values.T:
-        seen = np.flatnonzero(np.isfinite(column))
-        if seen.size == 0:
-            raise CGDAError(f"{name}: the camera never saw the objects; the scene is out of its view")
-        index = np.maximum.accumulate(np.where(np.isfinite(column), np.arange(len(column)), -1))
-        column[:] = np.where(index >= 0, column[np.maximum(index, 0)], column[seen[0]])
-    return values
-
-
 def _validate(task: str, demos: int, incorrect: int, width: int, height: int, out: Path) -> None:
     if task not in TASKS:
         raise SettingsError(f"unknown task {task!r}; valid: {', '.join(TASKS)}")
@@ -204,7 +189,7 @@ def teach(task: str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out:
             for k, motion in enumerate(motions):
                 name = f"demo-{k + 1:02d}"
                 values = np.array(list(_sense(recorder, camera, motion, bar, k + 1, demos)))
-                recorded.append(Demonstration(name, motion.times, _fill_gaps(values, name), recorder.features))
+                recorded.append(Demonstration(name, motion.times, hold_last_seen(values, name), recorder.features))
         finally:
             bar.close()
         renderer_used = simulation.renderer
