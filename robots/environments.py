@@ -33,7 +33,7 @@ EVOLVED_JOINTS = 4  # shoulder (3) and elbow
 SPAN = 1.0  # [rad] how far from its start angle the search may turn each joint
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
-BRUSH_STANDOFF = 0.15  # [m] the brush starts this far in front of the wall's centre
+BRUSH_STANDOFF = 0.08  # [m] the brush starts this far in front of the wall's centre
 
 
 def reach(humanoid: Humanoid, target: np.ndarray, q0: np.ndarray, joints: np.ndarray, *,
@@ -133,10 +133,15 @@ def task_setup(task: str, *, seed: int = 0, model: str = "talos", span: float = 
         low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
         held_start = np.clip(held_start, low + 0.5 * scene.block_size, high)
         features = BLOCK_FEATURES
+        seed_pose = humanoid.arm_reference
     else:
-        held_start = scene.wall.centres.mean(axis=0) - [BRUSH_STANDOFF, 0.0, 0.0]
+        centre = scene.wall.centres.mean(axis=0)
+        held_start = centre - [BRUSH_STANDOFF, 0.0, 0.0]
         features = PAINT_FEATURES
-    arm_start = reach(humanoid, held_start, humanoid.arm_reference, evolved)
+        # The arm reaches a point in several ways; start in the one that reaches the wall's centre, so the
+        # whole wall lies within the search's span.
+        seed_pose = reach(humanoid, centre, humanoid.arm_reference, evolved)
+    arm_start = reach(humanoid, held_start, seed_pose, evolved)
     lower = np.maximum(humanoid.lower[evolved], arm_start[evolved] - span)
     upper = np.minimum(humanoid.upper[evolved], arm_start[evolved] + span)
     return TaskSetup(task, humanoid, scene, features, tuple(humanoid.arm_joint_names[k] for k in evolved),
