@@ -1,0 +1,206 @@
+"""Fitness evaluations per second in the executor's inner loop, against the named anchors, in the same run.
+
+One evaluation: the joint trajectory of one candidate (W = 5 waypoints, 10 steps per segment: 51 samples)
+-> the held object's path -> the task's features at every sample -> DTW (``population_fitness``) to a fixed
+goal (a reference motion's features at the experiments' goal points: 10 for block-moving, 17 for paint).
+Batches: a CMA-ES population (16) and a large batch (256). Per task, the path comes from
+
+- **ours**: ``KinematicEnvironment.rollout`` of the whole batch (numba product of exponentials);
+- **pinocchio-loop**: Pinocchio's ``forwardKinematics`` + ``updateFramePlacement`` of the hand frame, one
+  configuration per Python call, times the grasp offset;
+- **pybullet-step**: a PyBullet ``Simulation`` without camera, ``set_arm`` then ``hand_pose`` per sample.
+  No object is held: holding one would add a hand pose and an object reset per sample, so this anchor's
+  rate is an upper bound for PyBullet;
+- **pybullet-sensed**: ``SensedEnvironment`` verification of ONE motion at 320 x 240 (render + perceive
+  every sample; EGL where it loads, else PyBullet's software renderer), to show why the inner loop does not
+  render.
+
+Two more rows split ours: its forward kinematics alone and the DTW alone (the features are the rest).
+
+The features, the DTW and the goal are the same code for all, and the anchors' features are checked against
+ours (max |difference|, in m or %) so that the comparison is fair. Last, a short real ``execute`` run
+(FTE, population 16, 400 evaluations) on the kinematic environment gives evaluations/s with CMA-ES included.
+Timings are the best of ``--repeat`` runs; ``--quick`` uses a large batch of 64 and skips pybullet-sensed.
+
+    .venv/bin/python benchmarks/bench_execution.py [--repeat 3] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from cgda.errors import SettingsError
+from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
+from robots.environments import TASKS, KinematicEnvironment, SensedEnvironment, TaskSetup, task_setup
+from robots.features import UNITS
+from robots.simulation import Simulation, quiet
+
+N_WAYPOINTS = 5
+STEPS_PER_SEGMENT = 10
+POPULATION = 16
+GOAL_POINTS = {"block-moving": 10, "paint": 17}  # as in experiments/*.toml
+EXECUTE_EVALUATIONS = 400
+OURS = "ours (numba FK)"
+TOLERANCE = {"m": 1e-6, "%": 1e-9}  # anchors' features against ours
+
+
+def best_time(function: Callable[[], object], repeat: int) -> float:
+    """The fastest of ``repeat`` runs [s] (the least disturbed by the other processes of a shared machine)."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def candidate_trajectories(setup: TaskSetup, n: int, seed: int) -> np.ndarray:
+    """Joint trajectories (n, 51, J) [rad] of candidates drawn uniformly over the search space."""
+    genes = np.random.default_rng(seed).uniform(size=(n, N_WAYPOINTS * setup.start.shape[0]))
+    waypoints = genes_to_waypoints(genes, setup.joint_lower, setup.joint_upper)
+    return waypoints_to_trajectory(setup.start, waypoints, STEPS_PER_SEGMENT)
+
+
+class PinocchioLoop:
+    """Anchor: the task's features with Pinocchio's forward kinematics, one configuration per Python call."""
+
+    def __init__(self, setup: TaskSetup):
+        humanoid = setup.humanoid
+        self.setup = setup
+        self.model = humanoid.model
+        self.data = self.model.createData()
+        self.frame = self.model.getFrameId(humanoid.hand_frame)
+        self.grasp = pin.SE3(np.eye(3), humanoid.grasp_offset)
+        self.arm_q = [self.model.idx_qs[self.model.getJointId(name)] for name in humanoid.arm_joint_names]
+        self.reference = humanoid.reference_configuration
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        arm = self.setup.arm_trajectories(trajectories)
+        q = np.broadcast_to(self.reference, arm.shape[:-1] + self.reference.shape).copy()
+        q[..., self.arm_q] = arm
+        flat = q.reshape(-1, self.reference.shape[0])
+        path = np.empty((flat.shape[0], 3))
+        for index, configuration in enumerate(flat):
+            pin.forwardKinematics(self.model, self.data, configuration)
+            path[index] = (pin.updateFramePlacement(self.model, self.data, self.frame) * self.grasp).translation
+        return self.setup.features_from_path(path.reshape(arm.shape[:-1] + (3,)))
+
+
+class PyBulletStep:
+    """Anchor: the task's features read from PyBullet, the arm reset to every sample in turn."""
+
+    def __init__(self, setup: TaskSetup):
+        self.setup = setup
+        # No camera, so the renderer is never used; "tiny" saves loading the EGL plugin.
+        with quiet():
+            self.simulation = Simulation(setup.humanoid, renderer="tiny")
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        arm = self.setup.arm_trajectories(trajectories)
+        flat = arm.reshape(-1, arm.shape[-1])
+        path = np.empty((flat.shape[0], 3))
+        for index, angles in enumerate(flat):
+            self.simulation.set_arm(angles)
+            path[index] = self.simulation.hand_pose()[:3, 3]
+        return self.setup.features_from_path(path.reshape(arm.shape[:-1] + (3,)))
+
+    def close(self) -> None:
+        self.simulation.close()
+
+
+def sensed_seconds(setup: TaskSetup, trajectory: np.ndarray, goal: np.ndarray) -> tuple[str, float, float]:
+    """(renderer, seconds, max |true - ours|) of one sensed evaluation of ``trajectory`` at 320 x 240."""
+    for renderer in ("egl", "tiny"):
+        with SensedEnvironment(setup, width=320, height=240, renderer=renderer) as sensed:
+            try:
+                # A two-sample replay builds the world and warms the renderer up outside the timing.
+                with quiet():
+                    sensed.verify(trajectory[:2])
+            except SettingsError:
+                continue  # no EGL here: the software renderer
+            start = time.perf_counter()
+            verification = sensed.verify(trajectory)
+            population_fitness(verification.perceived[None], goal)
+            elapsed = time.perf_counter() - start
+        truth_error = np.abs(verification.truth - KinematicEnvironment(setup).rollout(trajectory[None])[0]).max()
+        return renderer, elapsed, float(truth_error)
+    raise SettingsError("neither PyBullet renderer works here")
+
+
+def run(task: str, batches: tuple[int, ...], repeat: int, sensed: bool) -> bool:
+    """Print the task's table; True if the anchors' features agree with ours."""
+    setup = task_setup(task)
+    ours = KinematicEnvironment(setup)
+    reference = ours.rollout(candidate_trajectories(setup, 1, seed=1))[0]
+    goal = reference[np.linspace(0, reference.shape[0] - 1, GOAL_POINTS[task]).round().astype(int)]
+    unit = "/".join(sorted({UNITS[name] for name in setup.feature_names}))
+    pinocchio, pybullet = PinocchioLoop(setup), PyBulletStep(setup)
+    methods = {OURS: ours.rollout, "pinocchio-loop": pinocchio.rollout, "pybullet-step": pybullet.rollout}
+    n_features = len(setup.feature_names)
+    print(f"\n{task}: {n_features} feature{'s' * (n_features > 1)} [{unit}], {setup.start.shape[0]} joints, "
+          f"{N_WAYPOINTS * STEPS_PER_SEGMENT + 1} samples per motion, goal of {goal.shape[0]} points")
+    print(f"  {'batch':>5}  {'method':16} {'evaluations/s':>14} {'us/evaluation':>14} {'ours/anchor':>12}")
+    agree = True
+    ours_rate = {}  # batch -> evaluations/s
+    for batch in batches:
+        trajectories = candidate_trajectories(setup, batch, seed=0)
+        population_fitness(ours.rollout(trajectories[:2]), goal)  # load numba's cache outside the timing
+        rates = {}
+        for name, rollout in methods.items():
+            elapsed = best_time(lambda: population_fitness(rollout(trajectories), goal), repeat)
+            rates[name] = batch / elapsed
+            ratio = "" if name == OURS else f"{rates[OURS] / rates[name]:11.1f}x"
+            print(f"  {batch:5d}  {name:16} {rates[name]:14,.0f} {elapsed / batch * 1e6:14.1f} {ratio:>12}")
+        ours_rate[batch] = rates[OURS]
+        # Where ours spends its time: the forward kinematics, then the DTW; features are the rest.
+        kinematics = best_time(lambda: ours.held_path(trajectories), repeat)
+        features = ours.rollout(trajectories)
+        dtw = best_time(lambda: population_fitness(features, goal), repeat)
+        for part, seconds in (("(ours: FK only)", kinematics), ("(DTW only)", dtw)):
+            print(f"  {batch:5d}  {part:16} {batch / seconds:14,.0f} {seconds / batch * 1e6:14.1f}")
+        for name in ("pinocchio-loop", "pybullet-step"):
+            error = float(np.abs(methods[name](trajectories) - features).max())
+            within = error < TOLERANCE[unit]
+            agree &= within
+            print(f"         max |{name} - ours| = {error:.1e} {unit}"
+                  + ("" if within else f"  EXCEEDS the tolerance of {TOLERANCE[unit]:.0e} {unit}"))
+    pybullet.close()
+    if sensed:
+        trajectory = candidate_trajectories(setup, 1, seed=0)[0]
+        renderer, seconds, truth_error = sensed_seconds(setup, trajectory, goal)
+        print(f"  {1:5d}  {'pybullet-sensed':16} {1 / seconds:14.2f} {seconds * 1e6:14,.0f} "
+              f"{ours_rate[POPULATION] * seconds:11,.0f}x   ({renderer}, 320x240, {seconds:.2f} s; "
+              f"max |simulator truth - ours| = {truth_error:.1e} {unit})")
+    def search():
+        return execute(ours, goal, setup.feature_names, n_waypoints=N_WAYPOINTS, steps_per_segment=STEPS_PER_SEGMENT,
+                       population=POPULATION, max_evaluations=EXECUTE_EVALUATIONS, progress=False)
+
+    # The first run warms cma up outside the timing; the timed runs repeat its result (same seed).
+    result = search()
+    elapsed = best_time(search, repeat)
+    print(f"  execute FTE, population {POPULATION}: {result.evaluations} evaluations in {elapsed:.3f} s = "
+          f"{result.evaluations / elapsed:,.0f} evaluations/s end to end ({result.stop_reason}, best fitness "
+          f"{result.best_fitness:.3g}); the inner loop alone is "
+          f"{100 * result.evaluations / ours_rate[POPULATION] / elapsed:.0f} % of that time")
+    return agree
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="a large batch of 64 instead of 256, no sensed replay")
+    args = parser.parse_args()
+    batches = (POPULATION, 64 if args.quick else 256)
+    agree = [run(task, batches, args.repeat, sensed=not args.quick) for task in TASKS]
+    if not all(agree):
+        sys.exit("the anchors' features differ from ours: the comparison is not fair")
+
+
+if __name__ == "__main__":
+    main()
