@@ -21,10 +21,10 @@ import contextlib
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
 
 from cgda.errors import SettingsError
-from robots.simulation import Simulation, quiet
+# pybullet is imported where its start-up banner is silenced.
+from robots.simulation import Simulation, pybullet, quiet
 
 TALOS_HORIZONTAL_FOV = 1.01229096616  # [rad]
 NEAR = 0.2  # [m]

@@ -9,26 +9,28 @@ same frame, in metres.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import pkgutil
 import sys
 from collections.abc import Iterator, Sequence
 
 import numpy as np
-import pybullet
 from scipy.spatial.transform import Rotation
 
 from cgda.errors import SettingsError, UnknownChoiceError
 from robots.humanoid import Humanoid
 
 RENDERERS = ("auto", "egl", "tiny")
+_C_LIBRARY = ctypes.CDLL(None)
 
 
 @contextlib.contextmanager
 def quiet() -> Iterator[None]:
     """Silence what C code prints to stdout and stderr (PyBullet's loaders and plugins are chatty).
 
-    Python's own streams are flushed first, and the file descriptors are restored even on error.
+    Python's own streams are flushed first; so is the C library's buffer before the descriptors are restored
+    (even on error), or what C code printed into it would come out later on the real stdout.
     """
     sys.stdout.flush()
     sys.stderr.flush()
@@ -39,10 +41,16 @@ def quiet() -> Iterator[None]:
         os.dup2(null, 2)
         yield
     finally:
+        _C_LIBRARY.fflush(None)
         os.dup2(saved[0], 1)
         os.dup2(saved[1], 2)
         for descriptor in saved + [null]:
             os.close(descriptor)
+
+
+# pybullet prints its build time when imported.
+with quiet():
+    import pybullet  # noqa: E402
 
 
 def pose_matrix(position: Sequence[float], quaternion: Sequence[float]) -> np.ndarray:
