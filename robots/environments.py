@@ -24,7 +24,7 @@ from cgda.errors import SettingsError, UnknownChoiceError
 from robots.camera import Camera
 from robots.features import BLOCK_FEATURES, PAINT_FEATURES, block_features, painted_percentage, painted_squares
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, WallPerception, hold_last_seen
+from robots.perception import BlockPerception, WallPerception, hold_last_seen, tracked_block_features
 from robots.scenes import BlockScene, PaintScene
 from robots.simulation import Simulation
 
@@ -252,11 +252,12 @@ class SensedEnvironment:
             frame = camera.capture()
             true_path.append(simulation.position(held))
             if painted is None:
-                perceived.append(perception.features(frame))
+                perceived.append(np.concatenate(perception.locate(frame)))
             else:
                 perceived.append([perception.percentage(frame)])
         simulation.release()
-        perceived = hold_last_seen(np.array(perceived, dtype=float), f"replay of {setup.task}")
+        track = tracked_block_features if painted is None else hold_last_seen
+        perceived = track(np.array(perceived, dtype=float), f"replay of {setup.task}")
         truth = setup.features_from_path(np.array(true_path))
         return Verification(self.feature_names, perceived, truth, self._outcome(perceived, truth))
 

@@ -155,6 +155,10 @@ class BlockPerception:
     red, green : ColourRange
     min_pixels : int
         Fewer pixels than this and the block is not seen (NaN).
+    min_visible : float
+        A block showing less than this fraction of one face's area is taken as hidden (NaN) too: the arm in
+        front of it leaves a sliver whose extremes are not the block's, and a tracker holds its last estimate
+        rather than believe it [-].
     margin : int
         [px]
     """
@@ -164,6 +168,7 @@ class BlockPerception:
     red: ColourRange = RED
     green: ColourRange = GREEN
     min_pixels: int = 20
+    min_visible: float = 0.25
     margin: int = 10
 
     def region_of_interest(self, frame: Frame) -> tuple[int, int, int, int] | None:
@@ -195,7 +200,10 @@ class BlockPerception:
             if len(points) < self.min_pixels:
                 centres.append(np.full(3, np.nan))
                 continue
-            footprint = np.linalg.norm(points.mean(axis=0) - frame.pose[:3, 3]) / k.fx
+            footprint = np.linalg.norm(points.mean(axis=0) - frame.pose[:3, 3]) / k.fx  # [m] per pixel
+            if len(points) < self.min_visible * (self.block_size / footprint) ** 2:
+                centres.append(np.full(3, np.nan))
+                continue
             centres.append(cube_centre(points, self.block_size, frame.pose[:3, 3], footprint))
         return centres[0], centres[1]
 
@@ -274,3 +282,24 @@ def hold_last_seen(values: np.ndarray, name: str) -> np.ndarray:
         index = np.maximum.accumulate(np.where(np.isfinite(column), np.arange(len(column)), -1))
         column[:] = np.where(index >= 0, column[np.maximum(index, 0)], column[seen[0]])
     return values
+
+
+def tracked_block_features(located: np.ndarray, name: str) -> np.ndarray:
+    """The 13 block features of a sequence of frames, each block held where it was last seen.
+
+    The positions are held, not the features: a difference of a held red and a moving green must not mix two
+    frames.
+
+    Parameters
+    ----------
+    located : array, shape (n_steps, 6)
+        Red then green centre per frame [m] (:meth:`BlockPerception.locate`), NaN where a block was hidden.
+    name : str
+        What is being sensed, for the error message.
+
+    Returns
+    -------
+    array, shape (n_steps, 13)
+    """
+    held = hold_last_seen(located, name)
+    return block_features(held[:, :3], held[:, 3:])

@@ -27,7 +27,7 @@ from cgda.errors import SettingsError
 from robots.camera import Camera
 from robots.features import BLOCK_FEATURES, PAINT_FEATURES, UNITS, painted_percentage, painted_squares
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, WallPerception, hold_last_seen
+from robots.perception import BlockPerception, WallPerception, hold_last_seen, tracked_block_features
 from robots.scenes import BlockScene, PaintScene
 from robots.simulation import Simulation
 from robots.teachers import RATE_HZ, BlockTeacher, Motion, PaintTeacher
@@ -57,7 +57,12 @@ class _Blocks:
             self.simulation.set_position(name, motion.paths[name][step])
 
     def sense(self, frame) -> np.ndarray:
-        return self.perception.features(frame)
+        """Red and green centres, shape (6,) [m], NaN where hidden."""
+        return np.concatenate(self.perception.locate(frame))
+
+    @staticmethod
+    def track(sensed: np.ndarray, name: str) -> np.ndarray:
+        return tracked_block_features(sensed, name)
 
     def truth(self, motion: Motion) -> np.ndarray:
         return np.hstack([motion.paths["red"], motion.paths["green"]])
@@ -87,6 +92,10 @@ class _Paint:
 
     def sense(self, frame) -> np.ndarray:
         return np.array([self.perception.percentage(frame)])
+
+    @staticmethod
+    def track(sensed: np.ndarray, name: str) -> np.ndarray:
+        return hold_last_seen(sensed, name)
 
     def truth(self, motion: Motion) -> np.ndarray:
         wall = self.scene.wall
@@ -189,7 +198,7 @@ def teach(task: str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out:
             for k, motion in enumerate(motions):
                 name = f"demo-{k + 1:02d}"
                 values = np.array(list(_sense(recorder, camera, motion, bar, k + 1, demos)))
-                recorded.append(Demonstration(name, motion.times, hold_last_seen(values, name), recorder.features))
+                recorded.append(Demonstration(name, motion.times, recorder.track(values, name), recorder.features))
         finally:
             bar.close()
         renderer_used = simulation.renderer
