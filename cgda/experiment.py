@@ -121,7 +121,8 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
     clock = time.perf_counter()
     _say("verify: replaying the best motion in PyBullet, sensed by the head camera", progress)
-    verification = sensed.verify(execution.best_trajectory)
+    with sensed:
+        verification = sensed.verify(execution.best_trajectory)
     columns = [list(verification.feature_names).index(name) for name in goal.feature_names]
     perceived = verification.perceived[:, columns]
     predicted = execution.best_features
