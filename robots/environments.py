@@ -183,8 +183,9 @@ class Verification:
     truth : array, shape (n_steps, F)
         The same features from the simulator's true object positions.
     outcome : dict
-        The task's result as perceived (and true): for paint ``final_painted_percent``; for blocks
-        ``green_on_red_error_m``, the distance of the green block's centre from the top of the red one.
+        The task's result as perceived after the robot let go and withdrew its arm (and true): for paint
+        ``final_painted_percent``; for blocks ``green_on_red_error_m``, the distance of the green block's centre
+        from the top of the red one.
     """
 
     feature_names: tuple[str, ...]
@@ -255,24 +256,32 @@ class SensedEnvironment:
                 perceived.append(np.concatenate(perception.locate(frame)))
             else:
                 perceived.append([perception.percentage(frame)])
+        # Then, as a robot would, it lets go, withdraws the arm to its start pose and takes one more look, with
+        # nothing of it in front of the scene: that look is the outcome.
         simulation.release()
+        simulation.set_arm(setup.arm_start)
+        last_look = camera.capture()
         track = tracked_block_features if painted is None else hold_last_seen
         perceived = track(np.array(perceived, dtype=float), f"replay of {setup.task}")
         truth = setup.features_from_path(np.array(true_path))
-        return Verification(self.feature_names, perceived, truth, self._outcome(perceived, truth))
+        if painted is None:
+            looked = tracked_block_features(np.vstack([perceived[-1:, :6], np.concatenate(perception.locate(last_look))]),
+                                            "the last look")[-1]
+        else:
+            looked = np.array([perception.percentage(last_look)])
+        return Verification(self.feature_names, perceived, truth, self._outcome(looked, truth[-1]))
 
-    def _outcome(self, perceived: np.ndarray, truth: np.ndarray) -> dict:
+    def _outcome(self, looked: np.ndarray, truth: np.ndarray) -> dict:
+        """The task's result from the last look's features (F,) and the true final features (F,)."""
         if self.setup.task == "paint":
-            return {"final_painted_percent": float(perceived[-1, 0]),
-                    "true_final_painted_percent": float(truth[-1, 0])}
+            return {"final_painted_percent": float(looked[0]), "true_final_painted_percent": float(truth[0])}
         on_top = np.array([0.0, 0.0, self.setup.scene.block_size])
 
         def gap(features: np.ndarray) -> float:
-            red, green = features[-1, 0:3], features[-1, 3:6]
-            return float(np.linalg.norm(green - (red + on_top)))
+            return float(np.linalg.norm(features[3:6] - (features[0:3] + on_top)))
 
-        return {"green_on_red_error_m": gap(perceived), "true_green_on_red_error_m": gap(truth),
-                "final_red": perceived[-1, 0:3].tolist(), "final_green": perceived[-1, 3:6].tolist()}
+        return {"green_on_red_error_m": gap(looked), "true_green_on_red_error_m": gap(truth),
+                "final_red": looked[0:3].tolist(), "final_green": looked[3:6].tolist()}
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
         """Joint trajectories (n, n_steps, J) [rad] -> perceived features (n, n_steps, F), one replay each."""
