@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,19 +21,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from reference import reference_dtw  # noqa: E402
+from timing import best_time  # noqa: E402
 
 from cgda.demonstrations import load_demonstrations  # noqa: E402
 from cgda.dtw import distance_matrix  # noqa: E402
-
-
-def best_time(function, repeat: int) -> float:
-    """The fastest of ``repeat`` runs [s] (the least disturbed by the other processes of a shared machine)."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def random_walks(n_series: int, n_steps: int, n_dims: int, seed: int = 0) -> list[np.ndarray]:

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -40,6 +39,7 @@ from cgda.execution import execute, genes_to_waypoints, population_fitness, wayp
 from robots.environments import TASKS, KinematicEnvironment, SensedEnvironment, TaskSetup, task_setup
 from robots.features import UNITS
 from robots.simulation import Simulation, quiet
+from timing import best_time
 
 N_WAYPOINTS = 5
 STEPS_PER_SEGMENT = 10
@@ -48,16 +48,6 @@ GOAL_POINTS = {"block-moving": 10, "paint": 17}  # as in experiments/*.toml
 EXECUTE_EVALUATIONS = 400
 OURS = "ours (numba FK)"
 TOLERANCE = {"m": 1e-6, "%": 1e-9}  # anchors' features against ours
-
-
-def best_time(function: Callable[[], object], repeat: int) -> float:
-    """The fastest of ``repeat`` runs [s] (the least disturbed by the other processes of a shared machine)."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def candidate_trajectories(setup: TaskSetup, n: int, seed: int) -> np.ndarray:
