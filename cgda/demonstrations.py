@@ -36,8 +36,9 @@ METADATA_FILE = "demonstrations.json"
 FORMATS = ("lab", "csv", "npz")
 
 
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float)
+def read_only(array: np.ndarray, dtype: type | None = float) -> np.ndarray:
+    """A copy that cannot be written to, for the arrays of frozen results (None keeps the dtype)."""
+    array = np.array(array, dtype=dtype)
     array.setflags(write=False)
     return array
 
@@ -63,7 +64,7 @@ class Demonstration:
     feature_names: tuple[str, ...]
 
     def __post_init__(self) -> None:
-        times, values = _frozen(self.times), _frozen(self.values)
+        times, values = read_only(self.times), read_only(self.values)
         if values.ndim != 2 or times.shape != (values.shape[0],):
             raise ValueError(f"{self.name}: times {times.shape} and values {values.shape} do not match")
         if len(self.feature_names) != values.shape[1]:

@@ -13,7 +13,8 @@ The output folder holds::
     checkpoint.pkl         the executor's state, from which a run resumes
     perceived.csv          the features the head camera perceived during the replay
     report.json            the summary (see :func:`run_experiment`)
-    *.png                  trajectories, goal against executed and perceived features, fitness
+    *.png                  trajectories, goal against executed and perceived features, fitness, and the
+                           head camera's last look once the robot has let go and withdrawn its arm
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from cgda.demonstrations import Demonstration, DemonstrationSet, atomic_write, l
 from cgda.dtw import dtw_cost
 from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
-from cgda.report import (json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores)
+from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores, png_image
 from cgda.selection import dmf
 
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
@@ -134,6 +135,7 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     atomic_write(out / "goal-vs-executed.png", plot_goal_comparison(
         goal.feature_names, goal_values, {"predicted (kinematics)": predicted, "perceived (camera)": perceived}))
     atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
+    atomic_write(out / "last-look.png", png_image(verification.last_look))
     report = {
         "experiment": config["experiment"]["name"],
         "seed": seed,

@@ -26,18 +26,12 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
-from cgda.demonstrations import Demonstration, DemonstrationSet, atomic_write, load_demonstrations
+from cgda.demonstrations import Demonstration, DemonstrationSet, atomic_write, load_demonstrations, read_only
 from cgda.dtw import METRICS, distance_matrix, dtw_path
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
 
 GOAL_FORMAT = "cgda-goal-trajectory"
 GOAL_SUFFIXES = (".json", ".csv")
-
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True)
@@ -68,7 +62,7 @@ class GoalTrajectory:
     details: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        times, values = _frozen(self.times), _frozen(self.values)
+        times, values = read_only(self.times), read_only(self.values)
         if values.ndim != 2 or times.shape != (values.shape[0],):
             raise ValueError(f"times {times.shape} and values {values.shape} do not match")
         if len(self.feature_names) != values.shape[1]:

@@ -28,6 +28,15 @@ def figure_bytes(figure) -> bytes:
     return buffer.getvalue()
 
 
+def png_image(rgb: np.ndarray) -> bytes:
+    """An RGB image (height, width, 3) of uint8 as PNG bytes."""
+    import matplotlib.image
+
+    buffer = io.BytesIO()
+    matplotlib.image.imsave(buffer, rgb, format="png")
+    return buffer.getvalue()
+
+
 def new_figure(width: float = 7.0, height: float = 3.6):
     import matplotlib
 

@@ -11,18 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cgda.demonstrations import DemonstrationSet
+from cgda.demonstrations import DemonstrationSet, read_only
 from cgda.errors import SettingsError
 from cgda.stages import (DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS, check_limits,
                          choose)
-
-
-def _frozen(array: np.ndarray | None) -> np.ndarray | None:
-    if array is None:
-        return None
-    array = np.array(array)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True)
@@ -55,7 +47,8 @@ class Selection:
 
     def __post_init__(self) -> None:
         for name in ("distance_matrices", "scores", "zscores", "discard", "embedding"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
+            value = getattr(self, name)
+            object.__setattr__(self, name, None if value is None else read_only(value, dtype=None))
         object.__setattr__(self, "names", tuple(self.names))
 
     @property

@@ -186,12 +186,15 @@ class Verification:
         The task's result as perceived after the robot let go and withdrew its arm (and true): for paint
         ``final_painted_percent``; for blocks ``green_on_red_error_m``, the distance of the green block's centre
         from the top of the red one.
+    last_look : array of uint8, shape (height, width, 3)
+        The head camera's colour image of that last look.
     """
 
     feature_names: tuple[str, ...]
     perceived: np.ndarray
     truth: np.ndarray
     outcome: dict
+    last_look: np.ndarray
 
 
 class SensedEnvironment:
@@ -269,7 +272,7 @@ class SensedEnvironment:
                                             "the last look")[-1]
         else:
             looked = np.array([perception.percentage(last_look)])
-        return Verification(self.feature_names, perceived, truth, self._outcome(looked, truth[-1]))
+        return Verification(self.feature_names, perceived, truth, self._outcome(looked, truth[-1]), last_look.rgb)
 
     def _outcome(self, looked: np.ndarray, truth: np.ndarray) -> dict:
         """The task's result from the last look's features (F,) and the true final features (F,)."""
