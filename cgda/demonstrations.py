@@ -32,6 +32,8 @@ import numpy as np
 from cgda.errors import InputError, SettingsError
 
 DEMONSTRATION_SUFFIXES = (".csv", ".tsv", ".dat", ".npz")
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 METADATA_FILE = "demonstrations.json"
 FORMATS = ("lab", "csv", "npz")
 
@@ -373,6 +375,8 @@ def atomic_write(path: Path, data: str | bytes) -> None:
     try:
         with os.fdopen(descriptor, "wb") as stream:
             stream.write(data.encode("utf-8") if isinstance(data, str) else data)
+        # mkstemp makes the file private; give it the permissions an ordinary new file would have.
+        os.chmod(temporary, 0o666 & ~_UMASK)
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)

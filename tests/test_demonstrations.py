@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
 
-from cgda.demonstrations import (Demonstration, DemonstrationSet, load_demonstrations, save_archive,
+from cgda.demonstrations import (Demonstration, DemonstrationSet, atomic_write, load_demonstrations, save_archive,
                                  save_demonstrations)
 from cgda.errors import InputError
 
@@ -111,3 +112,12 @@ def test_npz_with_nan(tmp_path):
              feature_names=np.array(["x"]))
     with pytest.raises(InputError, match=r"a\.npz: row 1: not a finite number"):
         load_demonstrations(tmp_path)
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    path = tmp_path / "a.txt"
+    atomic_write(path, "x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+    assert path.read_text() == "x" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
