@@ -108,16 +108,26 @@ def test_perceived_blocks_match_the_ground_truth(taught_blocks):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("reduction", ["columns", "rows"])
+@pytest.mark.parametrize("reduction", ["rows", "none"])
 def test_dmf_keeps_the_correct_demonstrations_and_the_relevant_features(taught_blocks, reduction):
     metadata = json.loads((taught_blocks / "demonstrations.json").read_text())
     correct = tuple(d["name"] for d in metadata["demonstrations"] if not d["incorrect"])
     result = dmf(load_demonstrations(taught_blocks), normalization="none", reduction=reduction, alpha=0.5)
-    if reduction == "columns" and result.demonstrations.kept != correct:
-        pytest.xfail("seed 0: summing the 13 features cancels most of one incorrect demonstration (DMF.md's "
-                     "'columns' caveat); see the issue's note")
     assert result.demonstrations.kept == correct
     assert set(result.features.discarded) == {"x2", "y2", "x1-x2", "y1-y2"}
+
+
+@pytest.mark.slow
+def test_summing_columns_masks_one_incorrect_demonstration_on_seed_0(taught_blocks):
+    """The paper's 'columns' reduction, on this seed: the known miss, pinned so that a change shows.
+
+    Summing the 13 features per step cancels most of x2 + y2 + z2, and the larger outlier (demo-08, z about 3)
+    inflates the spread so that demo-10 stays under alpha; it never discards a correct demonstration.
+    """
+    metadata = json.loads((taught_blocks / "demonstrations.json").read_text())
+    incorrect = {d["name"] for d in metadata["demonstrations"] if d["incorrect"]}
+    result = dmf(load_demonstrations(taught_blocks), normalization="none", reduction="columns", alpha=0.5)
+    assert result.demonstrations.discarded == ("demo-08",) and incorrect == {"demo-08", "demo-10"}
 
 
 @pytest.mark.slow
