@@ -15,7 +15,7 @@ from cgda.errors import InputError
 
 # Every section and key an experiment understands, with its default; None marks "no default: optional".
 DEFAULTS: dict[str, dict] = {
-    "experiment": {"name": "experiment", "seed": 0, "recognize": False},
+    "experiment": {"name": "experiment", "seed": 0},
     "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480},
     "select": {"demonstration_selection": True, "feature_selection": True, "normalization": "none",
                "reduction": "columns", "dissimilarity": "dtw", "mapping": "sum", "filter": "zscore",

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from cgda.config import config_text
-from cgda.demonstrations import Demonstration, DemonstrationSet, atomic_write, load_demonstrations, save_demonstrations
+from cgda.demonstrations import (METADATA_FILE, Demonstration, DemonstrationSet, atomic_write, demonstration_text,
+                                 load_demonstrations, save_demonstrations)
 from cgda.dtw import dtw_cost
 from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
@@ -77,10 +78,16 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
     clock = time.perf_counter()
     taught = config["teach"]
-    _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)", progress)
-    teach(taught["task"], demos=taught["demos"], incorrect=taught["incorrect"], seed=seed,
-          out=out / "demonstrations", progress=progress, width=taught["width"], height=taught["height"])
-    demonstrations = load_demonstrations(out / "demonstrations")
+    folder = out / "demonstrations"
+    # A resumed run reuses what it taught: the same configuration teaches the same set.
+    if resume and (folder / METADATA_FILE).exists():
+        _say(f"teach: reusing the demonstrations in {folder}", progress)
+    else:
+        _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
+             progress)
+        teach(taught["task"], demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
+              progress=progress, width=taught["width"], height=taught["height"])
+    demonstrations = load_demonstrations(folder)
     timing["teach"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
@@ -118,7 +125,7 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     timing["execute"] = time.perf_counter() - clock
     motion_times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
     motion = Demonstration("motion", motion_times, execution.best_trajectory, kinematic.joint_names)
-    atomic_write(out / "motion.csv", _csv(motion))
+    atomic_write(out / "motion.csv", demonstration_text(motion, "csv"))
 
     clock = time.perf_counter()
     _say("verify: replaying the best motion in PyBullet, sensed by the head camera", progress)
@@ -154,12 +161,6 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     }
     atomic_write(out / "report.json", json_text(report))
     return report
-
-
-def _csv(demonstration: Demonstration) -> str:
-    from cgda.demonstrations import demonstration_text
-
-    return demonstration_text(demonstration, "csv")
 
 
 def _summarize_selection(selection, progress: bool) -> None:
