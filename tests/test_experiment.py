@@ -50,3 +50,20 @@ def test_block_moving_ends_with_green_on_red(tmp_path, seed, capsys):
     for name in ("goal.json", "motion.csv", "selection.json", "trajectories-red.png", "trajectories-green.png",
                  "zscores-demonstrations.png", "zscores-features.png", "goal-vs-executed.png", "fitness.png"):
         assert (out / name).stat().st_size > 0, name
+
+
+@pytest.mark.slow
+def test_resume_reuses_the_teaching_and_finds_the_same_motion(tmp_path):
+    config = override(small(load_config(EXPERIMENTS / "block_moving.toml")), "execute", "max_evaluations", 480)
+    path = tmp_path / "block_moving.toml"
+    path.write_text(config_text(config))
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    first = json.loads((out / "report.json").read_text())
+    taught = (out / "demonstrations" / "demo-01.csv").stat().st_mtime_ns
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--resume"]) == 0
+    again = json.loads((out / "report.json").read_text())
+    assert (out / "demonstrations" / "demo-01.csv").stat().st_mtime_ns == taught
+    assert again["execution"]["best_fitness"] == first["execution"]["best_fitness"]
+    assert again["execution"]["evaluations"] == first["execution"]["evaluations"]
+    assert again["timing"]["teach"] < 1.0
