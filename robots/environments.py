@@ -9,9 +9,10 @@
   demonstrations) turns it into features.
 
 The robot starts holding the object: the green block, lifted just off the table beside the red one (the side
-follows the seed), or the paint brush in front of the wall. The search moves the shoulder and the elbow
-(:data:`EVOLVED_JOINTS` of the arm's first joints), within ``span`` of the start pose and the URDF's limits; the
-wrist keeps its start angles, as the lab fixed one of TEO's joints.
+follows the seed), or the paint brush touching the wall's centre. The search moves the arm's joints in
+:data:`EVOLVED_JOINTS` (for blocks the shoulder and the elbow; for paint the shoulder's roll and yaw and the
+elbow, three joints as the lab evolved on TEO), within ``span`` of the start pose and the URDF's limits; the
+other joints keep their start angles, as the lab fixed one of TEO's joints.
 """
 
 from __future__ import annotations
@@ -29,11 +30,15 @@ from robots.scenes import BlockScene, PaintScene
 from robots.simulation import Simulation
 
 TASKS = ("block-moving", "paint")
-EVOLVED_JOINTS = 4  # shoulder (3) and elbow
+#: The arm joints the search moves, by task (indices into the arm's joints, shoulder to wrist). Blocks: the
+#: shoulder (3) and the elbow. Paint: the shoulder's roll and yaw and the elbow (Talos's arm joints 2 to 4):
+#: the roll turns the brush about an axis through the shoulder normal to the wall, so it moves the brush in
+#: the wall's plane, and the elbow and the yaw move it across that; the shoulder's first joint keeps the
+#: angle that brings the brush to the wall's centre.
+EVOLVED_JOINTS = {"block-moving": (0, 1, 2, 3), "paint": (1, 2, 3)}
 SPAN = 1.0  # [rad] how far from its start angle the search may turn each joint
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
-BRUSH_STANDOFF = 0.08  # [m] the brush starts this far in front of the wall's centre
 
 
 def reach(humanoid: Humanoid, target: np.ndarray, q0: np.ndarray, joints: np.ndarray, *,
@@ -90,6 +95,10 @@ class TaskSetup:
         The whole arm at the start; the joints not evolved stay there.
     held_start : array, shape (3,) [m]
         Where the held object's centre starts.
+    arm_withdrawn : array, shape (n_arm_joints,) [rad]
+        Where the arm withdraws to, after letting go, for the camera's last look: the start pose for blocks
+        (the green block starts beside the red one, away from it), the arm of the posture, hanging at the
+        robot's side, for paint (the brush starts on the wall, where the hand would hide squares).
     """
 
     task: str
@@ -103,6 +112,11 @@ class TaskSetup:
     arm_start: np.ndarray
     held_start: np.ndarray
     evolved: np.ndarray = field(repr=False)
+    arm_withdrawn: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.arm_withdrawn is None:
+            object.__setattr__(self, "arm_withdrawn", self.arm_start)
 
     def arm_trajectories(self, trajectories: np.ndarray) -> np.ndarray:
         """Evolved-joint trajectories (..., n_steps, J) -> whole-arm trajectories (..., n_steps, n_arm_joints)."""
@@ -125,7 +139,7 @@ def task_setup(task: str, *, seed: int = 0, model: str = "talos", span: float = 
         raise UnknownChoiceError("task", task, TASKS)
     scene = BlockScene() if task == "block-moving" else PaintScene()
     humanoid = Humanoid(model, posture=scene.posture)
-    evolved = np.arange(EVOLVED_JOINTS)
+    evolved = np.array(EVOLVED_JOINTS[task])
     if task == "block-moving":
         # Beside the red block, away from the robot's body (y < red's) or in front of it, chosen by the seed.
         angle = np.random.default_rng(seed).uniform(-0.75 * np.pi, 0.25 * np.pi) - 0.25 * np.pi
@@ -136,16 +150,20 @@ def task_setup(task: str, *, seed: int = 0, model: str = "talos", span: float = 
         seed_pose = humanoid.arm_reference
     else:
         centre = scene.wall.centres.mean(axis=0)
-        held_start = centre - [BRUSH_STANDOFF, 0.0, 0.0]
+        # The brush starts touching the wall's centre (a corner of four squares, none of them painted yet):
+        # its centre a brush radius in front of the plane, as the teacher's brush paints.
+        held_start = centre - [scene.brush_radius, 0.0, 0.0]
         features = PAINT_FEATURES
-        # The arm reaches a point in several ways; start in the one that reaches the wall's centre, so the
-        # whole wall lies within the search's span.
-        seed_pose = reach(humanoid, centre, humanoid.arm_reference, evolved)
+        # The arm reaches a point in several ways; start in the one in which the shoulder and the elbow reach the
+        # wall's centre (this fixes the joints not evolved), so the whole wall lies within the search's span.
+        seed_pose = reach(humanoid, centre, humanoid.arm_reference, np.arange(4))
     arm_start = reach(humanoid, held_start, seed_pose, evolved)
     lower = np.maximum(humanoid.lower[evolved], arm_start[evolved] - span)
     upper = np.minimum(humanoid.upper[evolved], arm_start[evolved] + span)
+    withdrawn = humanoid.arm_reference if task == "paint" else arm_start
     return TaskSetup(task, humanoid, scene, features, tuple(humanoid.arm_joint_names[k] for k in evolved),
-                     lower, upper, arm_start[evolved].copy(), arm_start, np.asarray(held_start, float), evolved)
+                     lower, upper, arm_start[evolved].copy(), arm_start, np.asarray(held_start, float), evolved,
+                     withdrawn)
 
 
 class KinematicEnvironment:
@@ -259,10 +277,10 @@ class SensedEnvironment:
                 perceived.append(np.concatenate(perception.locate(frame)))
             else:
                 perceived.append([perception.percentage(frame)])
-        # Then, as a robot would, it lets go, withdraws the arm to its start pose and takes one more look, with
-        # nothing of it in front of the scene: that look is the outcome.
+        # Then, as a robot would, it lets go, withdraws the arm (TaskSetup.arm_withdrawn) and takes one more look,
+        # with nothing of it in front of the scene: that look is the outcome.
         simulation.release()
-        simulation.set_arm(setup.arm_start)
+        simulation.set_arm(setup.arm_withdrawn)
         last_look = camera.capture()
         track = tracked_block_features if painted is None else hold_last_seen
         perceived = track(np.array(perceived, dtype=float), f"replay of {setup.task}")

@@ -38,10 +38,12 @@ def block_features(red: np.ndarray, green: np.ndarray) -> np.ndarray:
 
 
 def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
-    """Which squares are painted at each step, as the held object moves along a path.
+    """Which squares are painted at each step, as the held object sweeps along a path.
 
-    A square is painted from the first step at which the object comes within ``radius`` of its centre, and
-    stays painted.
+    The object moves continuously, in a straight line from each sample to the next: a square is painted at
+    the first step whose sweep (the segment from the previous sample, or the first sample itself) comes
+    within ``radius`` of its centre, and stays painted. A fast brush thus paints what it passes between two
+    samples, and the result does not depend on how densely a motion is sampled.
 
     Parameters
     ----------
@@ -57,8 +59,15 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.
     array of bool, shape (..., n_steps, n_squares)
     """
     path, centres = np.asarray(path, dtype=float), np.asarray(centres, dtype=float)
-    near = np.linalg.norm(path[..., :, None, :] - centres, axis=-1) <= radius
-    return np.logical_or.accumulate(near, axis=-2)
+    start = path[..., :-1, None, :]  # (..., n_steps - 1, 1, 3): each segment's first end
+    along = path[..., 1:, None, :] - start
+    length2 = np.sum(along * along, axis=-1)
+    # The segment's point nearest each centre: its parameter in [0, 1] (0 for a segment of zero length).
+    t = np.clip(np.sum((centres - start) * along, axis=-1) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
+    nearest = start + t[..., None] * along - centres
+    swept = np.sum(nearest * nearest, axis=-1) <= radius * radius
+    first = np.sum((path[..., :1, None, :] - centres) ** 2, axis=-1) <= radius * radius
+    return np.logical_or.accumulate(np.concatenate([first, swept], axis=-2), axis=-2)
 
 
 def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
