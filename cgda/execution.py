@@ -46,7 +46,7 @@ from typing import Protocol, TextIO, runtime_checkable
 import cma
 import numpy as np
 
-from cgda.demonstrations import atomic_write
+from cgda.demonstrations import atomic_write, read_only
 from cgda.dtw import dtw_cost
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
 
@@ -218,12 +218,6 @@ STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {"fte": _fte_s
 # ------------------------------------------------------------------------------------------- results
 
 
-def _frozen(array: np.ndarray, dtype: type = float) -> np.ndarray:
-    array = np.array(array, dtype=dtype)
-    array.setflags(write=False)
-    return array
-
-
 @dataclass(frozen=True)
 class ExecutionResult:
     """The best motion found and how the search went.
@@ -270,8 +264,8 @@ class ExecutionResult:
 
     def __post_init__(self) -> None:
         for name in ("best_waypoints", "best_trajectory", "best_features", "history"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
-        object.__setattr__(self, "stages", _frozen(self.stages, int))
+            object.__setattr__(self, name, read_only(getattr(self, name)))
+        object.__setattr__(self, "stages", read_only(self.stages, int))
         object.__setattr__(self, "feature_names", tuple(self.feature_names))
 
     def to_dict(self) -> dict:
