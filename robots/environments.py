@@ -112,11 +112,7 @@ class TaskSetup:
     arm_start: np.ndarray
     held_start: np.ndarray
     evolved: np.ndarray = field(repr=False)
-    arm_withdrawn: np.ndarray | None = field(default=None, repr=False)
-
-    def __post_init__(self) -> None:
-        if self.arm_withdrawn is None:
-            object.__setattr__(self, "arm_withdrawn", self.arm_start)
+    arm_withdrawn: np.ndarray = field(repr=False)
 
     def arm_trajectories(self, trajectories: np.ndarray) -> np.ndarray:
         """Evolved-joint trajectories (..., n_steps, J) -> whole-arm trajectories (..., n_steps, n_arm_joints)."""
