@@ -1,0 +1,58 @@
+"""The executor's environments: the start pose, the search space, kinematic features against the simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cgda.errors import SettingsError
+from cgda.execution import Environment, waypoints_to_trajectory
+from robots.environments import KinematicEnvironment, SensedEnvironment, reach, task_setup
+
+
+@pytest.fixture(scope="module")
+def blocks():
+    return task_setup("block-moving", seed=0)
+
+
+def test_reach_puts_the_grasp_point_on_the_target_by_pinocchio(blocks):
+    humanoid = blocks.humanoid
+    target = blocks.scene.red_start + [0.0, 0.0, blocks.scene.block_size]
+    q = reach(humanoid, target, blocks.arm_start, blocks.evolved)
+    grasp = humanoid.frame_pose(humanoid.hand_frame, q) @ np.append(humanoid.grasp_offset, 1.0)
+    assert np.linalg.norm(grasp[:3] - target) < 1e-3
+    assert np.all(q >= humanoid.lower) and np.all(q <= humanoid.upper)
+    with pytest.raises(SettingsError, match="cannot reach"):
+        reach(humanoid, np.array([3.0, 0.0, 0.0]), blocks.arm_start, blocks.evolved)
+
+
+@pytest.mark.parametrize("task", ["block-moving", "paint"])
+def test_setup_starts_where_it_says_inside_its_bounds(task):
+    setup = task_setup(task, seed=1)
+    environment = KinematicEnvironment(setup)
+    assert isinstance(environment, Environment)
+    assert np.all(setup.joint_lower <= setup.start) and np.all(setup.start <= setup.joint_upper)
+    assert np.all(setup.humanoid.lower[setup.evolved] <= setup.joint_lower)
+    assert np.all(setup.joint_upper <= setup.humanoid.upper[setup.evolved])
+    start = environment.held_path(setup.start[None, None])[0, 0]
+    np.testing.assert_allclose(start, setup.held_start, atol=1e-3)
+
+
+def test_the_seed_chooses_where_the_green_block_starts():
+    starts = {tuple(np.round(task_setup("block-moving", seed=seed).held_start, 3)) for seed in range(4)}
+    assert len(starts) == 4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["block-moving", "paint"])
+def test_kinematic_features_equal_the_simulators_truth(task):
+    setup = task_setup(task, seed=0)
+    rng = np.random.default_rng(0)
+    waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(3, len(setup.start)))
+    trajectory = waypoints_to_trajectory(setup.start, waypoints, 6)
+    predicted = KinematicEnvironment(setup).rollout(trajectory[None])[0]
+    with SensedEnvironment(setup, width=160, height=120) as sensed:
+        verification = sensed.verify(trajectory)
+    np.testing.assert_allclose(verification.truth, predicted, atol=1e-6)
+    assert verification.perceived.shape == predicted.shape and np.all(np.isfinite(verification.perceived))
+    assert verification.last_look.shape == (120, 160, 3)
