@@ -20,11 +20,9 @@ def json_text(data: dict) -> str:
 
 def figure_bytes(figure) -> bytes:
     """A matplotlib figure as PNG bytes (so it can be written atomically), and the figure closed."""
-    import matplotlib.pyplot as plt
-
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-    plt.close(figure)
+    pyplot().close(figure)
     return buffer.getvalue()
 
 
@@ -37,13 +35,18 @@ def png_image(rgb: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
-def new_figure(width: float = 7.0, height: float = 3.6):
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (files only, no screen needed), imported when first plotting."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return plt.subplots(figsize=(width, height))
+    return plt
+
+
+def new_figure(width: float = 7.0, height: float = 3.6):
+    return pyplot().subplots(figsize=(width, height))
 
 
 def plot_zscores(selection: Selection, title: str | None = None) -> bytes:
@@ -89,10 +92,7 @@ def plot_trajectories(demonstrations: DemonstrationSet, feature_names: Sequence[
 
     Demonstrations named in ``highlight`` (for example the incorrect ones) are drawn thick and labelled.
     """
-    import matplotlib.pyplot as plt
-
-    new_figure()
-    figure, panels = plt.subplots(len(feature_names), 1, figsize=(7.0, 2.0 * len(feature_names)), sharex=True)
+    figure, panels = pyplot().subplots(len(feature_names), 1, figsize=(7.0, 2.0 * len(feature_names)), sharex=True)
     panels = np.atleast_1d(panels)
     columns = [demonstrations.feature_names.index(name) for name in feature_names]
     for demonstration in demonstrations:
@@ -118,13 +118,10 @@ def plot_goal_comparison(feature_names: Sequence[str], goal: np.ndarray, curves:
     goal : array, shape (K, n_features)
     curves : name -> array (n_steps, n_features), for example the kinematic prediction and the perceived replay.
     """
-    import matplotlib.pyplot as plt
-
-    new_figure()
     n = len(feature_names)
     n_columns = 3 if n > 4 else n
     n_rows = -(-n // n_columns)
-    figure, panels = plt.subplots(n_rows, n_columns, figsize=(3.4 * n_columns, 2.4 * n_rows), squeeze=False)
+    figure, panels = pyplot().subplots(n_rows, n_columns, figsize=(3.4 * n_columns, 2.4 * n_rows), squeeze=False)
     for k, name in enumerate(feature_names):
         panel = panels.flat[k]
         panel.plot(np.linspace(0, 1, len(goal)), goal[:, k], "k-o", markersize=3, linewidth=2, label="goal")
