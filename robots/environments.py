@@ -23,7 +23,8 @@ import numpy as np
 
 from cgda.errors import SettingsError, UnknownChoiceError
 from robots.camera import Camera
-from robots.features import BLOCK_FEATURES, PAINT_FEATURES, block_features, painted_percentage, painted_squares
+from robots.features import (BLOCK_FEATURES, PAINT_FEATURES, against_wall, block_features, painted_percentage,
+                             painted_squares)
 from robots.humanoid import Humanoid
 from robots.perception import BlockPerception, WallPerception, hold_last_seen, tracked_block_features
 from robots.scenes import BlockScene, PaintScene
@@ -121,6 +122,19 @@ class TaskSetup:
         arm[..., self.evolved] = trajectories
         return arm
 
+    def held_path(self, arm: np.ndarray) -> np.ndarray:
+        """Held-object centres (..., n_steps, 3) [m] for whole-arm trajectories (..., n_steps, n_arm_joints) [rad].
+
+        The object sits at the grasp point, but the paint brush is stopped by the wall's surface
+        (:func:`robots.features.against_wall`): it slides on the wall rather than pass through it.
+        """
+        path = self.humanoid.hand_positions(arm)
+        if self.task != "paint":
+            return path
+        wall, half = self.scene.wall, 0.5 * self.scene.wall.square
+        return against_wall(path, wall.x, (min(wall.y) - half, max(wall.y) + half),
+                            (min(wall.z) - half, max(wall.z) + half), self.scene.brush_radius)
+
     def features_from_path(self, path: np.ndarray) -> np.ndarray:
         """The task's features along held-object paths (..., n_steps, 3) -> (..., n_steps, F)."""
         if self.task == "paint":
@@ -178,7 +192,7 @@ class KinematicEnvironment:
 
     def held_path(self, trajectories: np.ndarray) -> np.ndarray:
         """Held-object centres, shape (..., n_steps, 3) [m], for joint trajectories (..., n_steps, J) [rad]."""
-        return self.setup.humanoid.hand_positions(self.setup.arm_trajectories(trajectories))
+        return self.setup.held_path(self.setup.arm_trajectories(trajectories))
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
         """Joint trajectories (n, n_steps, J) [rad] -> features (n, n_steps, F)."""
@@ -260,13 +274,15 @@ class SensedEnvironment:
             perception = WallPerception(scene.wall)
         simulation.set_position(held, setup.held_start)
         simulation.hold(held)
-        path = setup.humanoid.hand_positions(arm)
+        path = setup.held_path(arm)
         painted = (painted_squares(path, scene.wall.centres, scene.wall.radius) if setup.task == "paint" else None)
         perceived, true_path = [], []
         for step, angles in enumerate(arm):
             simulation.set_arm(angles)
-            if painted is not None and (step == 0 or np.any(painted[step] != painted[step - 1])):
-                scene.show_painted(simulation, painted[step])
+            if painted is not None:
+                simulation.set_position(held, path[step])  # where the wall stopped it, if it did
+                if step == 0 or np.any(painted[step] != painted[step - 1]):
+                    scene.show_painted(simulation, painted[step])
             frame = camera.capture()
             true_path.append(simulation.position(held))
             if painted is None:

@@ -70,6 +70,29 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.
     return np.logical_or.accumulate(np.concatenate([first, swept], axis=-2), axis=-2)
 
 
+def against_wall(path: np.ndarray, plane_x: float, y: tuple[float, float], z: tuple[float, float],
+                 radius: float) -> np.ndarray:
+    """Where a held ball of ``radius`` is when the hand would push it into a wall: on the wall's surface.
+
+    The wall is the rectangle ``y[0] <= y <= y[1]``, ``z[0] <= z <= z[1]`` of the plane ``x = plane_x``, facing
+    the robot (-x). A ball whose centre would go past ``plane_x - radius`` there is stopped at it, as a brush in
+    a compliant grip slides on the wall instead of passing through it; elsewhere it follows the hand.
+
+    Parameters
+    ----------
+    path : array, shape (..., 3)
+        Where the hand would put the ball's centre [m].
+
+    Returns
+    -------
+    array, shape (..., 3) [m]
+    """
+    path = np.array(path, dtype=float)
+    in_front = ((path[..., 1] >= y[0]) & (path[..., 1] <= y[1]) & (path[..., 2] >= z[0]) & (path[..., 2] <= z[1]))
+    path[..., 0] = np.where(in_front, np.minimum(path[..., 0], plane_x - radius), path[..., 0])
+    return path
+
+
 def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
     """Percentage of the wall painted at each step, shape (..., n_steps) [%] (see :func:`painted_squares`)."""
     return 100.0 * painted_squares(path, centres, radius).mean(axis=-1)

@@ -8,6 +8,7 @@ import pytest
 from cgda.errors import SettingsError
 from cgda.execution import Environment, waypoints_to_trajectory
 from robots.environments import KinematicEnvironment, SensedEnvironment, reach, task_setup
+from robots.features import against_wall
 
 
 @pytest.fixture(scope="module")
@@ -56,3 +57,21 @@ def test_kinematic_features_equal_the_simulators_truth(task):
     np.testing.assert_allclose(verification.truth, predicted, atol=1e-6)
     assert verification.perceived.shape == predicted.shape and np.all(np.isfinite(verification.perceived))
     assert verification.last_look.shape == (120, 160, 3)
+
+
+def test_the_wall_stops_the_brush():
+    points = np.array([[0.40, -0.4, 0.1], [0.60, -0.4, 0.1], [0.60, -0.9, 0.1], [0.60, -0.4, 0.5]])
+    stopped = against_wall(points, 0.55, (-0.6, -0.2), (-0.05, 0.35), 0.02)
+    np.testing.assert_array_equal(stopped[[0, 2, 3]], points[[0, 2, 3]])  # in front, or beside the wall
+    np.testing.assert_allclose(stopped[1], [0.53, -0.4, 0.1])  # pushed into it: stopped on its surface
+
+
+def test_no_paint_motion_takes_the_brush_through_the_wall():
+    setup = task_setup("paint")
+    rng = np.random.default_rng(2)
+    waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(200, 4, len(setup.start)))
+    path = KinematicEnvironment(setup).held_path(waypoints_to_trajectory(setup.start, waypoints, 8))
+    wall, half = setup.scene.wall, 0.5 * setup.scene.wall.square
+    facing = ((path[..., 1] >= min(wall.y) - half) & (path[..., 1] <= max(wall.y) + half)
+              & (path[..., 2] >= min(wall.z) - half) & (path[..., 2] <= max(wall.z) + half))
+    assert facing.any() and np.all(path[..., 0][facing] <= wall.x - setup.scene.brush_radius + 1e-12)
