@@ -9,7 +9,8 @@
   demonstrations) turns it into features.
 
 The robot starts holding the object: the green block, lifted just off the table beside the red one (the side
-follows the seed), or the paint brush touching the wall's centre. The search moves the arm's joints in
+follows the seed), or the paint brush touching the wall's centre (the wall stops it: where the hand would push
+it through, it slides on the surface, in both environments). The search moves the arm's joints in
 :data:`EVOLVED_JOINTS` (for blocks the shoulder and the elbow; for paint the shoulder's roll and yaw and the
 elbow, three joints as the lab evolved on TEO), within ``span`` of the start pose and the URDF's limits; the
 other joints keep their start angles, as the lab fixed one of TEO's joints.
