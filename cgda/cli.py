@@ -7,12 +7,11 @@ The simulator is imported only by the commands that need it, so ``cgda select`` 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from cgda.errors import CGDAError, InputError, SettingsError
+from cgda.errors import CGDAError, SettingsError
 from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS
 
 EXIT_BAD_INPUT = 2
@@ -51,15 +50,9 @@ def _add_select(commands) -> None:
 def _read_limits(path: Path | None) -> dict | None:
     if path is None:
         return None
-    try:
-        limits = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid JSON ({error})") from None
-    if not isinstance(limits, dict):
-        raise InputError(path, 'expected {"feature": [lo, hi], ...}')
-    return limits
+    from cgda.demonstrations import read_json_object
+
+    return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
 
 
 def _check_out(out: Path | None, inputs: Path) -> None:

@@ -212,15 +212,23 @@ def load_demonstrations(
     return DemonstrationSet(tuple(demonstrations), metadata, formats.pop() if len(formats) == 1 else "csv")
 
 
+def read_json_object(path: Path, shape: str = "a JSON object") -> dict:
+    """A JSON object from a file, or an InputError naming the file (``shape`` says what was expected)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as error:
+        raise InputError(path, error.strerror or str(error)) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid JSON ({error})") from None
+    if not isinstance(data, dict):
+        raise InputError(path, f"expected {shape}")
+    return data
+
+
 def _read_metadata(path: Path) -> dict:
     if not path.exists():
         return {}
-    try:
-        metadata = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid JSON ({error})") from None
-    if not isinstance(metadata, dict):
-        raise InputError(path, "expected a JSON object")
+    metadata = read_json_object(path)
     features = metadata.get("features")
     if features is not None and not (isinstance(features, list) and all(isinstance(f, str) for f in features)):
         raise InputError(path, '"features" must be a list of names')

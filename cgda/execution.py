@@ -37,11 +37,10 @@ import math
 import os
 import pickle
 import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, TextIO, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import cma
 import numpy as np
@@ -49,6 +48,7 @@ import numpy as np
 from cgda.demonstrations import atomic_write, read_only
 from cgda.dtw import dtw_cost
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
+from cgda.progress import ProgressLine
 
 _CHECKPOINT_FORMAT = "cgda-execution-checkpoint-1"
 # Settings that may change when a run is resumed: raising the budget continues a finished run.
@@ -344,24 +344,6 @@ def _load_checkpoint(path: Path, settings: dict, digest: str) -> _State:
     return content["state"]
 
 
-class _Progress:
-    """One line on standard error, rewritten at most ten times a second."""
-
-    def __init__(self, enabled: bool, stream: TextIO):
-        self.enabled, self.stream = enabled, stream
-        self.last, self.width = -math.inf, 0
-
-    def show(self, text: str, final: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if final or now - self.last >= 0.1:
-            # Padding rather than a terminal escape, so that a log file gets plain text.
-            self.stream.write(f"\r{text.ljust(self.width)}" + ("\n" if final else ""))
-            self.stream.flush()
-            self.last, self.width = now, len(text)
-
-
 # ------------------------------------------------------------------------------------------- execute
 
 
@@ -514,7 +496,7 @@ def execute(
         state = _load_checkpoint(checkpoint, settings, digest)
     else:
         state = _State()
-    display = _Progress(progress, sys.stderr)
+    display = ProgressLine(progress, sys.stderr)
 
     def rollout(waypoints: np.ndarray) -> np.ndarray:
         """Features (n, n_steps, F) of motions through waypoints (n, w, J), counted against the budget."""

@@ -24,6 +24,7 @@ import numpy as np
 from cgda.demonstrations import (DEMONSTRATION_SUFFIXES, METADATA_FILE, Demonstration, DemonstrationSet,
                                  atomic_write, demonstration_text, save_demonstrations)
 from cgda.errors import SettingsError
+from cgda.progress import ProgressLine
 from robots.camera import Camera
 from robots.features import BLOCK_FEATURES, PAINT_FEATURES, UNITS, painted_percentage, painted_squares
 from robots.humanoid import Humanoid
@@ -104,29 +105,24 @@ class _Paint:
 
 
 class _Progress:
-    """A one-line progress bar on standard error (redrawn at most ten times a second)."""
+    """A progress bar of the frames recorded, on one line of standard error."""
 
     def __init__(self, label: str, total: int, enabled: bool):
-        self.label, self.total, self.enabled = label, total, enabled
-        self.done, self._drawn = 0, 0.0
+        self.label, self.total = label, total
+        self.done = 0
+        self._line = ProgressLine(enabled, sys.stderr)
         self._start = time.monotonic()
 
     def advance(self, demo: int, n_demos: int) -> None:
         self.done += 1
-        now = time.monotonic()
-        if self.enabled and (now - self._drawn > 0.1 or self.done == self.total):
-            self._drawn = now
-            width = 30
-            filled = int(width * self.done / self.total)
-            rate = self.done / max(now - self._start, 1e-9)
-            sys.stderr.write(f"\r{self.label}: demo {demo}/{n_demos} [{'#' * filled}{'.' * (width - filled)}] "
-                             f"{self.done}/{self.total} frames, {rate:.0f} fps")
-            sys.stderr.flush()
+        width = 30
+        filled = int(width * self.done / self.total)
+        rate = self.done / max(time.monotonic() - self._start, 1e-9)
+        self._line.show(f"{self.label}: demo {demo}/{n_demos} [{'#' * filled}{'.' * (width - filled)}] "
+                        f"{self.done}/{self.total} frames, {rate:.0f} fps", final=self.done == self.total)
 
     def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        self._line.end()
 
 
 def _validate(task: str, demos: int, incorrect: int, width: int, height: int, out: Path) -> None:
