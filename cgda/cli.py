@@ -50,7 +50,7 @@ def _add_select(commands) -> None:
 def _read_limits(path: Path | None) -> dict | None:
     if path is None:
         return None
-    from cgda.demonstrations import read_json_object
+    from cgda._io import read_json_object
 
     return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
 
@@ -91,7 +91,7 @@ def _select(args: argparse.Namespace) -> int:
     if args.json_path == "-":
         sys.stdout.write(text)
     elif args.json_path:
-        from cgda.demonstrations import atomic_write
+        from cgda._io import atomic_write
 
         atomic_write(Path(args.json_path), text)
     if args.json_path != "-":

@@ -22,27 +22,18 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from cgda._io import atomic_write, read_json_object, read_only
 from cgda.errors import InputError, SettingsError
 
 DEMONSTRATION_SUFFIXES = (".csv", ".tsv", ".dat", ".npz")
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 METADATA_FILE = "demonstrations.json"
 FORMATS = ("lab", "csv", "npz")
-
-
-def read_only(array: np.ndarray, dtype: type | None = float) -> np.ndarray:
-    """A copy that cannot be written to, for the arrays of frozen results (None keeps the dtype)."""
-    array = np.array(array, dtype=dtype)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass(frozen=True)
@@ -212,19 +203,6 @@ def load_demonstrations(
     return DemonstrationSet(tuple(demonstrations), metadata, formats.pop() if len(formats) == 1 else "csv")
 
 
-def read_json_object(path: Path, shape: str = "a JSON object") -> dict:
-    """A JSON object from a file, or an InputError naming the file (``shape`` says what was expected)."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid JSON ({error})") from None
-    if not isinstance(data, dict):
-        raise InputError(path, f"expected {shape}")
-    return data
-
-
 def _read_metadata(path: Path) -> dict:
     if not path.exists():
         return {}
@@ -374,21 +352,6 @@ def _load_archive(path: Path) -> DemonstrationSet:
 
 
 # ---------------------------------------------------------------------------------------------- writing
-
-
-def atomic_write(path: Path, data: str | bytes) -> None:
-    """Write a file so that it is either whole or absent: a crash never leaves half of it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(descriptor, "wb") as stream:
-            stream.write(data.encode("utf-8") if isinstance(data, str) else data)
-        # mkstemp makes the file private; give it the permissions an ordinary new file would have.
-        os.chmod(temporary, 0o666 & ~_UMASK)
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
 
 
 def _number(value: float) -> str:

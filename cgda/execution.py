@@ -45,7 +45,7 @@ from typing import Protocol, runtime_checkable
 import cma
 import numpy as np
 
-from cgda.demonstrations import atomic_write, read_only
+from cgda._io import atomic_write, read_only
 from cgda.dtw import dtw_cost
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
 from cgda.progress import ProgressLine

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from cgda.config import config_text
-from cgda.demonstrations import (METADATA_FILE, Demonstration, DemonstrationSet, atomic_write, demonstration_text,
+from cgda._io import atomic_write
+from cgda.demonstrations import (METADATA_FILE, Demonstration, DemonstrationSet, demonstration_text,
                                  load_demonstrations, save_demonstrations)
 from cgda.dtw import dtw_cost
 from cgda.execution import execute

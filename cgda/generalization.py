@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
-from cgda.demonstrations import Demonstration, DemonstrationSet, atomic_write, load_demonstrations, read_only
+from cgda._io import atomic_write, read_only
+from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations
 from cgda.dtw import METRICS, distance_matrix, dtw_path
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
 

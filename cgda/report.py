@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cgda.demonstrations import DemonstrationSet, atomic_write, save_demonstrations
+from cgda._io import atomic_write
+from cgda.demonstrations import DemonstrationSet, save_demonstrations
 from cgda.selection import DMFResult, Selection
 
 

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cgda.demonstrations import DemonstrationSet, read_only
+from cgda._io import read_only
+from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from cgda.stages import (DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS, check_limits,
                          choose)

@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from cgda._io import atomic_write
 from cgda.demonstrations import (DEMONSTRATION_SUFFIXES, METADATA_FILE, Demonstration, DemonstrationSet,
-                                 atomic_write, demonstration_text, save_demonstrations)
+                                 demonstration_text, save_demonstrations)
 from cgda.errors import SettingsError
 from cgda.progress import ProgressLine
 from robots.camera import Camera

@@ -8,7 +8,8 @@ import os
 import numpy as np
 import pytest
 
-from cgda.demonstrations import (Demonstration, DemonstrationSet, atomic_write, load_demonstrations, save_archive,
+from cgda._io import atomic_write
+from cgda.demonstrations import (Demonstration, DemonstrationSet, load_demonstrations, save_archive,
                                  save_demonstrations)
 from cgda.errors import InputError
 
