@@ -13,6 +13,7 @@ from pathlib import Path
 
 from cgda.errors import CGDAError, SettingsError
 from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS
+from cgda.tasks import get_task, task_names
 
 EXIT_BAD_INPUT = 2
 
@@ -106,29 +107,26 @@ def _summary(result) -> None:
                   f"{', '.join(selection.discarded) or 'none'}")
 
 
-TASKS = ("block-moving", "paint")
-
-
 def _add_teach(commands) -> None:
     parser = commands.add_parser("teach", help="record demonstrations through the humanoid's head camera",
                                  description="A scripted teacher performs the task in simulation; the head "
                                              "camera records its features every 40 ms.")
-    parser.add_argument("task", choices=TASKS)
+    parser.add_argument("task", choices=task_names())
     parser.add_argument("--demos", type=int, default=10, help="number of demonstrations (10)")
     parser.add_argument("--incorrect", type=int, default=2, help="how many of them are performed wrongly (2)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True, help="folder for demo-01.csv ... and the metadata")
     parser.add_argument("--width", type=int, default=640, help="camera image width [px]")
     parser.add_argument("--height", type=int, default=480, help="camera image height [px]")
+    parser.add_argument("--robot", help="the humanoid whose head camera watches (the task's default: talos)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_teach)
 
 
 def _teach(args: argparse.Namespace) -> int:
-    from robots.teach import teach
-
-    out = teach(args.task, demos=args.demos, incorrect=args.incorrect, seed=args.seed, out=args.out,
-                progress=not args.quiet, width=args.width, height=args.height)
+    out = get_task(args.task).teach(demos=args.demos, incorrect=args.incorrect, seed=args.seed, out=args.out,
+                                    progress=not args.quiet, width=args.width, height=args.height,
+                                    robot=args.robot)
     print(f"wrote {args.demos} demonstrations to {out}")
     return 0
 

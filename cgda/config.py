@@ -16,13 +16,14 @@ from cgda.errors import InputError
 # Every section and key an experiment understands, with its default; None marks "no default: optional".
 DEFAULTS: dict[str, dict] = {
     "experiment": {"name": "experiment", "seed": 0},
-    "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480},
+    "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480, "robot": "talos"},
     "select": {"demonstration_selection": True, "feature_selection": True, "normalization": "none",
                "reduction": "columns", "dissimilarity": "dtw", "mapping": "sum", "filter": "zscore",
                "alpha": 0.5, "band": None},
     "generalize": {"method": "lab", "n_intervals": None, "interval_seconds": 1.0, "n_points": None},
     "execute": {"strategy": "fte", "n_waypoints": 5, "steps_per_segment": 10, "population": 16,
-                "sigma0": 0.3, "max_evaluations": 1000, "target_fitness": None, "goal_points": None},
+                "sigma0": 0.3, "max_evaluations": 1000, "target_fitness": None, "goal_points": None,
+                "robot": "talos"},
     "verify": {"width": 640, "height": 480},
 }
 _TYPES = {bool: (bool,), int: (int,), float: (int, float), str: (str,)}

@@ -1,7 +1,7 @@
 """A whole experiment: teach -> select -> generalize -> execute -> verify, and its report.
 
-This is the one place that knows both packages: ``robots`` is imported here, lazily, so that the rest of
-``cgda`` (and ``cgda select``) works without a simulator.
+The task comes from the registry (:mod:`cgda.tasks`) by the configuration's name; it brings its teacher and
+its environments, so this module knows no robot or simulator.
 
 The output folder holds::
 
@@ -34,6 +34,7 @@ from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores, png_image
 from cgda.selection import dmf
+from cgda.tasks import get_task
 
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
@@ -68,9 +69,7 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     final_painted_percent) and ``timing`` [s] per step. With ``resume``, the execution continues from
     ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
     """
-    from robots.environments import environments
-    from robots.teach import teach
-
+    task = get_task(config["teach"]["task"])
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "config.toml", config_text(config))
@@ -86,8 +85,8 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     else:
         _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
              progress)
-        teach(taught["task"], demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
-              progress=progress, width=taught["width"], height=taught["height"])
+        task.teach(demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder, progress=progress,
+                   width=taught["width"], height=taught["height"], robot=taught["robot"])
     demonstrations = load_demonstrations(folder)
     timing["teach"] = time.perf_counter() - clock
 
@@ -114,8 +113,8 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     checkpoint = out / "checkpoint.pkl"
     if not resume:
         checkpoint.unlink(missing_ok=True)
-    kinematic, sensed = environments(taught["task"], seed=seed, width=config["verify"]["width"],
-                                     height=config["verify"]["height"])
+    kinematic, sensed = task.environments(seed=seed, width=config["verify"]["width"],
+                                          height=config["verify"]["height"], robot=executing["robot"])
     goal_values = goal.values if executing["goal_points"] is None else goal.resample(executing["goal_points"])
     execution = execute(
         kinematic, goal_values, goal.feature_names, strategy=executing["strategy"],

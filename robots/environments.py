@@ -1,19 +1,25 @@
 """The executor's environments (:class:`cgda.execution.Environment`), built twice on the same task geometry.
 
-- :class:`KinematicEnvironment`: the search's inner loop. The held object's path comes from the arm's forward
-  kinematics (the numba product of exponentials extracted from the Pinocchio model), the features from that
-  path by the same pure functions as everywhere (:mod:`robots.features`); no rendering. A whole CMA-ES
-  population is one call.
-- :class:`SensedEnvironment`: verification. The motion is replayed in PyBullet with the object in the hand;
-  every 40 ms the head camera renders a frame and :mod:`robots.perception` (the code that sensed the
-  demonstrations) turns it into features.
+- :class:`KinematicEnvironment`: the search's inner loop. The grasp point's path comes from the arm's forward
+  kinematics (the numba product of exponentials extracted from the Pinocchio model); the task turns it into
+  features, with what the world does to the held object (a wall or a table stops it, a block it meets is
+  pushed: :meth:`robots.tasks.base.SimulatedTask.kinematic_features`); no rendering, no physics. A whole
+  CMA-ES population is one call.
+- :class:`SensedEnvironment`: verification, a physical experiment. PyBullet's motors drive the arm towards the
+  planned joint trajectory within the URDF's limits, the held object hangs from the hand by a fixed constraint,
+  everything collides, and every 40 ms the head camera renders a frame that :mod:`robots.perception` (the code
+  that sensed the demonstrations) turns into features. It runs a motion segment by segment
+  (:meth:`SensedEnvironment.drive`), so an online executor can sense between waypoints and go back
+  (:meth:`SensedEnvironment.save_state`, :meth:`SensedEnvironment.restore_state`); a whole verification
+  (:meth:`SensedEnvironment.verify`) is one such drive, then the robot lets go (the object falls and settles)
+  and withdraws its arm for a last look.
 
-The robot starts holding the object: the green block, lifted just off the table beside the red one (the side
-follows the seed), or the paint brush touching the wall's centre (the wall stops it: where the hand would push
-it through, it slides on the surface, in both environments). The search moves the arm's joints in
-:data:`EVOLVED_JOINTS` (for blocks the shoulder and the elbow; for paint the shoulder's roll and yaw and the
-elbow, three joints as the lab evolved on TEO), within ``span`` of the start pose and the URDF's limits; the
-other joints keep their start angles, as the lab fixed one of TEO's joints.
+Three things are kept apart: the kinematic *prediction*, the simulator's *truth* (read from its state: body
+poses, contacts) and the camera's *perception*.
+
+The search moves the arm's joints the task evolves (:attr:`robots.tasks.base.SimulatedTask.evolved_joints`)
+within ``span`` of the start pose and the URDF's limits; the other joints keep their start angles, as the lab
+fixed one of TEO's joints.
 """
 
 from __future__ import annotations
@@ -22,25 +28,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.errors import SettingsError
+from cgda.tasks import get_task
 from robots.camera import Camera
-from robots.features import (BLOCK_FEATURES, PAINT_FEATURES, against_wall, block_features, painted_percentage,
-                             painted_squares)
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, WallPerception, hold_last_seen, tracked_block_features
-from robots.scenes import BlockScene, PaintScene
-from robots.simulation import Simulation
+from robots.simulation import TIME_STEP, Simulation
 
-TASKS = ("block-moving", "paint")
-#: The arm joints the search moves, by task (indices into the arm's joints, shoulder to wrist). Blocks: the
-#: shoulder (3) and the elbow. Paint: the shoulder's roll and yaw and the elbow (Talos's arm joints 2 to 4):
-#: the roll turns the brush about an axis through the shoulder normal to the wall, so it moves the brush in
-#: the wall's plane, and the elbow and the yaw move it across that; the shoulder's first joint keeps the
-#: angle that brings the brush to the wall's centre.
-EVOLVED_JOINTS = {"block-moving": (0, 1, 2, 3), "paint": (1, 2, 3)}
 SPAN = 1.0  # [rad] how far from its start angle the search may turn each joint
-LIFT = 0.03  # [m] the held green block starts this far above the table
-START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
+FRAME_PERIOD = 0.04  # [s] the camera senses every 40 ms, and a motion's samples are that far apart
+FINISH_SECONDS = 1.0  # [s] at most, after the last sample, for the arm to come to rest on it
+SETTLE_SECONDS = 2.0  # [s] at most, for what the robot let go of to come to rest
+WITHDRAW_SECONDS = 1.0  # [s] the arm's move to its withdrawn pose
 
 
 def reach(humanoid: Humanoid, target: np.ndarray, q0: np.ndarray, joints: np.ndarray, *,
@@ -81,13 +79,14 @@ def reach(humanoid: Humanoid, target: np.ndarray, q0: np.ndarray, joints: np.nda
 
 @dataclass(frozen=True)
 class TaskSetup:
-    """Everything both environments share: the robot, the scene, the start, the search's joints and bounds.
+    """Everything both environments share: the task, the robot, the scene, the start, the search's joints.
 
     Attributes
     ----------
-    task : str
+    task : SimulatedTask
     humanoid : Humanoid
-    scene : BlockScene or PaintScene
+    scene : object
+        The task's scene.
     feature_names : tuple of str
     joint_names : tuple of str, length J
         The evolved joints.
@@ -97,15 +96,15 @@ class TaskSetup:
         The whole arm at the start; the joints not evolved stay there.
     held_start : array, shape (3,) [m]
         Where the held object's centre starts.
+    evolved : array of int, shape (J,)
+        The evolved joints' indices among the arm's.
     arm_withdrawn : array, shape (n_arm_joints,) [rad]
-        Where the arm withdraws to, after letting go, for the camera's last look: the start pose for blocks
-        (the green block starts beside the red one, away from it), the arm of the posture, hanging at the
-        robot's side, for paint (the brush starts on the wall, where the hand would hide squares).
+        Where the arm withdraws to, after the motion, for the camera's last look.
     """
 
-    task: str
+    task: object
     humanoid: Humanoid
-    scene: BlockScene | PaintScene
+    scene: object
     feature_names: tuple[str, ...]
     joint_names: tuple[str, ...]
     joint_lower: np.ndarray
@@ -123,58 +122,30 @@ class TaskSetup:
         arm[..., self.evolved] = trajectories
         return arm
 
-    def held_path(self, arm: np.ndarray) -> np.ndarray:
-        """Held-object centres (..., n_steps, 3) [m] for whole-arm trajectories (..., n_steps, n_arm_joints) [rad].
-
-        The object sits at the grasp point, but the paint brush is stopped by the wall's surface
-        (:func:`robots.features.against_wall`): it slides on the wall rather than pass through it.
-        """
-        path = self.humanoid.hand_positions(arm)
-        if self.task != "paint":
-            return path
-        wall, half = self.scene.wall, 0.5 * self.scene.wall.square
-        return against_wall(path, wall.x, (min(wall.y) - half, max(wall.y) + half),
-                            (min(wall.z) - half, max(wall.z) + half), self.scene.brush_radius)
+    def grasp_path(self, arm: np.ndarray) -> np.ndarray:
+        """Grasp-point positions (..., n_steps, 3) [m] for whole-arm trajectories (..., n_steps, n_arm_joints)."""
+        return self.humanoid.hand_positions(arm)
 
     def features_from_path(self, path: np.ndarray) -> np.ndarray:
-        """The task's features along held-object paths (..., n_steps, 3) -> (..., n_steps, F)."""
-        if self.task == "paint":
-            wall = self.scene.wall
-            return painted_percentage(path, wall.centres, wall.radius)[..., None]
-        return block_features(np.broadcast_to(self.scene.red_start, path.shape), path)
+        """The kinematic prediction along grasp-point paths (..., n_steps, 3) -> features (..., n_steps, F)."""
+        return self.task.kinematic_features(self.scene, path)
 
 
-def task_setup(task: str, *, seed: int = 0, model: str = "talos", span: float = SPAN) -> TaskSetup:
-    """The start and the search space of ``task``; for blocks the green block's start side follows ``seed``."""
-    if task not in TASKS:
-        raise UnknownChoiceError("task", task, TASKS)
-    scene = BlockScene() if task == "block-moving" else PaintScene()
-    humanoid = Humanoid(model, posture=scene.posture)
-    evolved = np.array(EVOLVED_JOINTS[task])
-    if task == "block-moving":
-        # Beside the red block, away from the robot's body (y < red's) or in front of it, chosen by the seed.
-        angle = np.random.default_rng(seed).uniform(-0.75 * np.pi, 0.25 * np.pi) - 0.25 * np.pi
-        held_start = scene.red_start + [START_DISTANCE * np.cos(angle), START_DISTANCE * np.sin(angle), LIFT]
-        low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
-        held_start = np.clip(held_start, low + 0.5 * scene.block_size, high)
-        features = BLOCK_FEATURES
-        seed_pose = humanoid.arm_reference
-    else:
-        centre = scene.wall.centres.mean(axis=0)
-        # The brush starts touching the wall's centre (a corner of four squares, none of them painted yet):
-        # its centre a brush radius in front of the plane, as the teacher's brush paints.
-        held_start = centre - [scene.brush_radius, 0.0, 0.0]
-        features = PAINT_FEATURES
-        # The arm reaches a point in several ways; start in the one in which the shoulder and the elbow reach the
-        # wall's centre (this fixes the joints not evolved), so the whole wall lies within the search's span.
-        seed_pose = reach(humanoid, centre, humanoid.arm_reference, np.arange(4))
-    arm_start = reach(humanoid, held_start, seed_pose, evolved)
+def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = SPAN) -> TaskSetup:
+    """The start and the search space of ``task`` (a task or its registered name) on ``robot`` (the task's
+    default if None); the task may choose its start from ``seed``."""
+    task = get_task(task) if isinstance(task, str) else task
+    scene = task.scene()
+    humanoid = Humanoid(robot or task.default_robot, posture=scene.posture, reach=task.reach)
+    evolved = np.array(task.evolved_joints)
+    seed_pose, held_start, withdrawn = task.start(humanoid, scene, seed)
+    arm_start = reach(humanoid, np.asarray(held_start, dtype=float), seed_pose, evolved)
     lower = np.maximum(humanoid.lower[evolved], arm_start[evolved] - span)
     upper = np.minimum(humanoid.upper[evolved], arm_start[evolved] + span)
-    withdrawn = humanoid.arm_reference if task == "paint" else arm_start
-    return TaskSetup(task, humanoid, scene, features, tuple(humanoid.arm_joint_names[k] for k in evolved),
-                     lower, upper, arm_start[evolved].copy(), arm_start, np.asarray(held_start, float), evolved,
-                     withdrawn)
+    return TaskSetup(task, humanoid, scene, tuple(task.feature_names),
+                     tuple(humanoid.arm_joint_names[k] for k in evolved), lower, upper, arm_start[evolved].copy(),
+                     arm_start, np.asarray(held_start, float), evolved,
+                     arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float))
 
 
 class KinematicEnvironment:
@@ -191,43 +162,72 @@ class KinematicEnvironment:
         self.joint_names = setup.joint_names
         self.joint_lower, self.joint_upper, self.start = setup.joint_lower, setup.joint_upper, setup.start
 
-    def held_path(self, trajectories: np.ndarray) -> np.ndarray:
-        """Held-object centres, shape (..., n_steps, 3) [m], for joint trajectories (..., n_steps, J) [rad]."""
-        return self.setup.held_path(self.setup.arm_trajectories(trajectories))
+    def grasp_path(self, trajectories: np.ndarray) -> np.ndarray:
+        """Grasp-point positions, shape (..., n_steps, 3) [m], for joint trajectories (..., n_steps, J) [rad]."""
+        return self.setup.grasp_path(self.setup.arm_trajectories(trajectories))
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
-        """Joint trajectories (n, n_steps, J) [rad] -> features (n, n_steps, F)."""
-        return self.setup.features_from_path(self.held_path(trajectories))
+        """Joint trajectories (n, n_steps, J) [rad] -> predicted features (n, n_steps, F)."""
+        return self.setup.features_from_path(self.grasp_path(trajectories))
 
 
 @dataclass(frozen=True)
 class Verification:
-    """One motion replayed in the simulator and sensed through the head camera.
+    """One motion run in the physical world and sensed through the head camera.
 
     Attributes
     ----------
     feature_names : tuple of str, length F
+    predicted : array, shape (n_steps, F)
+        The kinematic prediction of the motion's features.
+    truth : array, shape (n_steps, F)
+        The features of the simulator's state at each sample.
     perceived : array, shape (n_steps, F)
         What perception made of each frame.
-    truth : array, shape (n_steps, F)
-        The same features from the simulator's true object positions.
     outcome : dict
-        The task's result as perceived after the robot let go and withdrew its arm (and true): for paint
-        ``final_painted_percent``; for blocks ``green_on_red_error_m``, the distance of the green block's centre
-        from the top of the red one.
+        The task's result (:meth:`robots.tasks.base.SimulatedTask.outcome`) after the robot let go (where the
+        task does) and withdrew its arm: as perceived, true and predicted.
+    physics : dict
+        ``time_step`` [s]; ``tracking_error_rad``, the largest gap between a commanded and the simulated arm
+        joint at a sample; ``contacts``, which bodies touched which and when first [s from the start];
+        ``settled``, whether what the robot let go of came to rest (None if it let go of nothing);
+        ``simulated_s``, the simulated time in all.
     last_look : array of uint8, shape (height, width, 3)
-        The head camera's colour image of that last look.
+        The head camera's colour image of the last look.
     """
 
     feature_names: tuple[str, ...]
-    perceived: np.ndarray
+    predicted: np.ndarray
     truth: np.ndarray
+    perceived: np.ndarray
     outcome: dict
+    physics: dict
     last_look: np.ndarray
 
 
+@dataclass(frozen=True)
+class SimulatorState:
+    """A snapshot of a :class:`SensedEnvironment` (:meth:`SensedEnvironment.save_state`)."""
+
+    bullet: int
+    held: str | None
+    task_state: dict
+    sensed: tuple
+    time: float
+    frames: int
+    contacts: dict
+    tracking_error: float
+
+
 class SensedEnvironment:
-    """Motions replayed in PyBullet with the object in the hand, sensed by the head camera.
+    """Motions run in PyBullet's physics, sensed by the head camera every 40 ms (see the module's description).
+
+    Online use, segment by segment::
+
+        sensed.reset()                          # the start: arm at rest on ``start``, the object in the hand
+        features = sensed.drive(segment)        # (n, J) joint targets, one per 40 ms -> (n, F) perceived
+        where = sensed.joint_positions()        # (J,) the simulated evolved joints now
+        token = sensed.save_state(); ...; sensed.restore_state(token)
 
     The simulator is started on first use and reused; :meth:`close` ends it.
     """
@@ -240,6 +240,12 @@ class SensedEnvironment:
         self.width, self.height, self.renderer = width, height, renderer
         self._simulation: Simulation | None = None
         self._camera: Camera | None = None
+        self._sensor = setup.task.perception(setup.scene)
+        self._task_state: dict = {}
+        self._sensed: list[np.ndarray] = []
+        self._frames = 0
+        self._tracking_error = 0.0
+        self._commanded = setup.arm_start.copy()
 
     def _world(self) -> tuple[Simulation, Camera]:
         if self._simulation is None:
@@ -260,72 +266,151 @@ class SensedEnvironment:
     def __exit__(self, *exc_info: object) -> None:
         self.close()
 
-    def verify(self, trajectory: np.ndarray) -> Verification:
-        """Replay one motion (n_steps, J) [rad] from the start, sensing every sample."""
-        simulation, camera = self._world()
-        setup, scene = self.setup, self.setup.scene
-        arm = setup.arm_trajectories(trajectory)
+    # ------------------------------------------------------------------ segment by segment
+
+    def reset(self) -> None:
+        """The start: the arm at rest on the start pose, the task's objects in place, the held one in the hand."""
+        simulation, _ = self._world()
+        setup, task = self.setup, self.setup.task
         simulation.release()
         simulation.set_arm(setup.arm_start)
-        held = "green" if setup.task == "block-moving" else "brush"
-        if setup.task == "block-moving":
-            simulation.set_position("red", scene.red_start)
-            perception = BlockPerception(scene.block_size, scene.workspace)
-        else:
-            perception = WallPerception(scene.wall)
-        simulation.set_position(held, setup.held_start)
-        simulation.hold(held)
-        path = setup.held_path(arm)
-        painted = (painted_squares(path, scene.wall.centres, scene.wall.radius) if setup.task == "paint" else None)
-        perceived, true_path = [], []
-        for step, angles in enumerate(arm):
-            simulation.set_arm(angles)
-            if painted is not None:
-                simulation.set_position(held, path[step])  # where the wall stopped it, if it did
-                if step == 0 or np.any(painted[step] != painted[step - 1]):
-                    scene.show_painted(simulation, painted[step])
-            frame = camera.capture()
-            true_path.append(simulation.position(held))
-            if painted is None:
-                perceived.append(np.concatenate(perception.locate(frame)))
-            else:
-                perceived.append([perception.percentage(frame)])
-        # Then, as a robot would, it lets go, withdraws the arm (TaskSetup.arm_withdrawn) and takes one more look,
-        # with nothing of it in front of the scene: that look is the outcome.
-        simulation.release()
-        simulation.set_arm(setup.arm_withdrawn)
-        last_look = camera.capture()
-        track = tracked_block_features if painted is None else hold_last_seen
-        perceived = track(np.array(perceived, dtype=float), f"replay of {setup.task}")
-        truth = setup.features_from_path(np.array(true_path))
-        if painted is None:
-            looked = tracked_block_features(np.vstack([perceived[-1:, :6], np.concatenate(perception.locate(last_look))]),
-                                            "the last look")[-1]
-        else:
-            looked = np.array([perception.percentage(last_look)])
-        return Verification(self.feature_names, perceived, truth, self._outcome(looked, truth[-1]), last_look.rgb)
+        task.reset_world(simulation, setup.scene)
+        simulation.set_position(task.held_object, setup.held_start)
+        simulation.hold(task.held_object)
+        simulation.time, simulation.contacts = 0.0, {}
+        self._task_state, self._sensed, self._frames, self._tracking_error = {}, [], 0, 0.0
+        self._commanded = setup.arm_start.copy()
 
-    def _outcome(self, looked: np.ndarray, truth: np.ndarray) -> dict:
-        """The task's result from the last look's features (F,) and the true final features (F,)."""
-        if self.setup.task == "paint":
-            return {"final_painted_percent": float(looked[0]), "true_final_painted_percent": float(truth[0])}
-        on_top = np.array([0.0, 0.0, self.setup.scene.block_size])
+    def joint_positions(self) -> np.ndarray:
+        """The evolved joints' simulated angles now, shape (J,) [rad]."""
+        simulation, _ = self._world()
+        return simulation.arm()[self.setup.evolved]
 
-        def gap(features: np.ndarray) -> float:
-            return float(np.linalg.norm(features[3:6] - (features[0:3] + on_top)))
+    def perceive(self) -> np.ndarray:
+        """One camera frame now, as features (F,) (what it misses is held from the earlier frames of this run)."""
+        _, camera = self._world()
+        self._sensed.append(self._sensor.sense(camera.capture()))
+        return self.setup.task.track(np.array(self._sensed), "the replay")[-1]
 
-        return {"green_on_red_error_m": gap(looked), "true_green_on_red_error_m": gap(truth),
-                "final_red": looked[0:3].tolist(), "final_green": looked[3:6].tolist()}
+    def truth(self) -> np.ndarray:
+        """The features of the simulator's state now, shape (F,)."""
+        simulation, _ = self._world()
+        task = self.setup.task
+        return task.true_features(task.truth(simulation, self.setup.scene, self._task_state))
+
+    def drive(self, segment: np.ndarray, *, sense: bool = True) -> np.ndarray:
+        """Drive the arm through ``segment`` (n, J) [rad], one row every 40 ms, from wherever it is now.
+
+        Each row is the evolved joints' target for the next sample; the motors go for it (with the velocity
+        that leads there from the previous target) while the physics runs for 40 ms, then the camera senses.
+
+        Returns
+        -------
+        array, shape (n, F)
+            The perceived features after each row (empty columns if ``sense`` is False).
+        """
+        simulation, _ = self._world()
+        arm = self.setup.arm_trajectories(np.atleast_2d(segment))
+        perceived = []
+        for target in arm:
+            velocity = (target - self._commanded) / FRAME_PERIOD
+            simulation.command_arm(target, velocity)
+            self._commanded = target
+            self._frames += 1
+            self.setup.task.advance(simulation, self.setup.scene, self._task_state,
+                                    int(round(self._frames * FRAME_PERIOD / TIME_STEP))
+                                    - int(round((self._frames - 1) * FRAME_PERIOD / TIME_STEP)))
+            self._tracking_error = max(self._tracking_error, float(np.abs(simulation.arm() - target).max()))
+            if sense:
+                perceived.append(self.perceive())
+        return np.array(perceived).reshape(len(arm), -1)
+
+    def save_state(self) -> SimulatorState:
+        """A snapshot of the world and of this run's sensing, to go back to with :meth:`restore_state`."""
+        simulation, _ = self._world()
+        return SimulatorState(simulation.save_state(), simulation.held,
+                              {key: np.copy(value) for key, value in self._task_state.items()},
+                              tuple(self._sensed), simulation.time, self._frames, dict(simulation.contacts),
+                              self._tracking_error)
+
+    def restore_state(self, state: SimulatorState) -> None:
+        """Return to a :meth:`save_state` snapshot (holding what was held then)."""
+        simulation, _ = self._world()
+        if simulation.held != state.held:
+            simulation.release()
+            if state.held is not None:
+                simulation.hold(state.held)
+        simulation.restore_state(state.bullet)
+        self._task_state = {key: np.copy(value) for key, value in state.task_state.items()}
+        self.setup.task.show_state(simulation, self.setup.scene, self._task_state)
+        self._sensed, self._frames = list(state.sensed), state.frames
+        simulation.time, simulation.contacts = state.time, dict(state.contacts)
+        self._tracking_error = state.tracking_error
+        self._commanded = simulation.arm()
+
+    # ------------------------------------------------------------------ a whole motion
+
+    def verify(self, trajectory: np.ndarray) -> Verification:
+        """Run one motion (n_steps, J) [rad] from the start, sensing every sample; then let go, withdraw and look."""
+        trajectory = np.asarray(trajectory, dtype=float)
+        setup, task = self.setup, self.setup.task
+        simulation, camera = self._world()
+        self.reset()
+        perceived = [self.perceive()]
+        truth = [self.truth()]
+        for row in trajectory[1:]:
+            perceived.append(self.drive(row[None])[0])
+            truth.append(self.truth())
+        tracking_error = self._tracking_error
+        # The last sample is a target the arm may still be on its way to: let it get there.
+        self._finish(simulation, setup.arm_trajectories(trajectory[-1:])[0])
+        settled = None
+        if task.lets_go:
+            simulation.release()
+            settled = simulation.settle(SETTLE_SECONDS)
+        self._withdraw(simulation)
+        if task.lets_go:
+            settled = simulation.settle(SETTLE_SECONDS) and settled
+        look = camera.capture()
+        self._sensed.append(self._sensor.sense(look))
+        looked = task.track(np.array(self._sensed), "the last look")[-1]
+        predicted = setup.features_from_path(setup.grasp_path(setup.arm_trajectories(trajectory)))
+        physics = {"time_step": TIME_STEP, "tracking_error_rad": tracking_error,
+                   "contacts": [{"bodies": list(pair), "first_s": first}
+                                for pair, first in sorted(simulation.contacts.items(), key=lambda item: item[1])],
+                   "settled": settled, "simulated_s": round(simulation.time, 6)}
+        return Verification(self.feature_names, predicted, np.array(truth), np.array(perceived),
+                            task.outcome(looked, self.truth(), predicted[-1]), physics, look.rgb)
+
+    def _finish(self, simulation: Simulation, target: np.ndarray) -> None:
+        """Hold the whole arm's ``target`` (n_arm_joints,) until the arm is on it, for FINISH_SECONDS at most."""
+        simulation.command_arm(target)
+        for _ in range(int(round(FINISH_SECONDS / TIME_STEP))):
+            self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
+            if np.abs(simulation.arm() - target).max() < 1e-3:
+                break
+
+    def _withdraw(self, simulation: Simulation) -> None:
+        """The arm moves through the task's withdrawal poses along minimum-jerk paths, then rests on the last."""
+        poses = self.setup.task.withdrawal(self.setup, simulation.arm())
+        steps = int(round(WITHDRAW_SECONDS / TIME_STEP / len(poses)))
+        for end in poses:
+            start = simulation.arm()
+            for k in range(1, steps + 1):
+                s = k / steps
+                simulation.command_arm(start + (end - start) * s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
+                self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
+        self._finish(simulation, poses[-1])
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
-        """Joint trajectories (n, n_steps, J) [rad] -> perceived features (n, n_steps, F), one replay each."""
+        """Joint trajectories (n, n_steps, J) [rad] -> perceived features (n, n_steps, F), one run each."""
         return np.stack([self.verify(trajectory).perceived for trajectory in np.asarray(trajectories)])
 
 
-def environments(task: str, *, seed: int = 0, width: int = 640, height: int = 480,
-                 renderer: str = "auto") -> tuple[KinematicEnvironment, SensedEnvironment]:
-    """The kinematic and the sensed environment of ``task``, on one shared setup."""
-    setup = task_setup(task, seed=seed)
+def environments(task, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
+                 robot: str | None = None) -> tuple[KinematicEnvironment, SensedEnvironment]:
+    """The kinematic and the sensed environment of ``task`` (a task or its name), on one shared setup."""
     if width < 16 or height < 16:
         raise SettingsError(f"image size {width} x {height}: both must be >= 16 pixels")
+    setup = task_setup(task, seed=seed, robot=robot)
     return KinematicEnvironment(setup), SensedEnvironment(setup, width=width, height=height, renderer=renderer)

@@ -37,13 +37,15 @@ def block_features(red: np.ndarray, green: np.ndarray) -> np.ndarray:
     return np.concatenate([red, green, difference, np.abs(difference), distance], axis=-1)
 
 
-def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touching: float | None = None) -> np.ndarray:
     """Which squares are painted at each step, as the held object sweeps along a path.
 
     The object moves continuously, in a straight line from each sample to the next: a square is painted at
     the first step whose sweep (the segment from the previous sample, or the first sample itself) comes
     within ``radius`` of its centre, and stays painted. A fast brush thus paints what it passes between two
-    samples, and the result does not depend on how densely a motion is sampled.
+    samples, and the result does not depend on how densely a motion is sampled. With ``touching``, only a brush
+    on the wall paints: the sweep's point nearest the centre must also be at ``x >= touching`` (the plane a
+    touching brush's centre is on, less a tolerance).
 
     Parameters
     ----------
@@ -52,6 +54,8 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.
     centres : array, shape (n_squares, 3)
         Centres of the wall's squares [m].
     radius : float
+        [m]
+    touching : float, optional
         [m]
 
     Returns
@@ -64,9 +68,12 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float) -> np.
     length2 = np.sum(along * along, axis=-1)
     # The segment's point nearest each centre: its parameter in [0, 1] (0 for a segment of zero length).
     t = np.clip(np.sum((centres - start) * along, axis=-1) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
-    nearest = start + t[..., None] * along - centres
-    swept = np.sum(nearest * nearest, axis=-1) <= radius * radius
+    nearest = start + t[..., None] * along
+    swept = np.sum((nearest - centres) ** 2, axis=-1) <= radius * radius
     first = np.sum((path[..., :1, None, :] - centres) ** 2, axis=-1) <= radius * radius
+    if touching is not None:
+        swept &= nearest[..., 0] >= touching
+        first &= path[..., :1, None, 0] >= touching
     return np.logical_or.accumulate(np.concatenate([first, swept], axis=-2), axis=-2)
 
 
@@ -93,6 +100,7 @@ def against_wall(path: np.ndarray, plane_x: float, y: tuple[float, float], z: tu
     return path
 
 
-def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float,
+                       touching: float | None = None) -> np.ndarray:
     """Percentage of the wall painted at each step, shape (..., n_steps) [%] (see :func:`painted_squares`)."""
-    return 100.0 * painted_squares(path, centres, radius).mean(axis=-1)
+    return 100.0 * painted_squares(path, centres, radius, touching).mean(axis=-1)

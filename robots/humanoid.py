@@ -170,6 +170,9 @@ class Humanoid:
     arm : {"right", "left"}
     posture : mapping of joint name to angle [rad], optional
         Overrides of the SRDF reference configuration (for example ``{"head_1_joint": 0.785}``).
+    reach : float
+        How far beyond the arm's grasp point a held tool's centre is [m], along the grasp offset (a brush on a
+        handle, whose head is clear of the fingers); 0 holds objects at the grasp point.
 
     Attributes
     ----------
@@ -191,7 +194,8 @@ class Humanoid:
         The posture, with the arm at its reference angles too.
     """
 
-    def __init__(self, model: str = "talos", *, arm: str = "right", posture: Mapping[str, float] | None = None):
+    def __init__(self, model: str = "talos", *, arm: str = "right", posture: Mapping[str, float] | None = None,
+                 reach: float = 0.0):
         if model not in MODELS:
             raise UnknownChoiceError("robot model", model, MODELS)
         spec = MODELS[model]
@@ -215,7 +219,9 @@ class Humanoid:
         self.lower = np.array(self.model.lowerPositionLimit[self._arm_q], dtype=float)
         self.upper = np.array(self.model.upperPositionLimit[self._arm_q], dtype=float)
         self.hand_frame = arm_spec.hand_frame
-        self.grasp_offset = np.array(arm_spec.grasp_offset, dtype=float)
+        offset = np.array(arm_spec.grasp_offset, dtype=float)
+        length = np.linalg.norm(offset)
+        self.grasp_offset = offset * (1.0 + reach / length) if length > 0 else offset + [0.0, 0.0, -reach]
         self.camera_frame = spec.camera_frame
         self.camera_to_optical = np.array(spec.camera_to_optical, dtype=float).reshape(3, 3)
         self._chain = self._extract_chain()

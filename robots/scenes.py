@@ -25,6 +25,8 @@ GREEN = (0.08, 0.70, 0.15, 1.0)
 WALL_WHITE = (0.92, 0.92, 0.90, 1.0)
 PAINT_BLUE = (0.10, 0.25, 0.85, 1.0)
 BRUSH_GREY = (0.25, 0.25, 0.28, 1.0)
+BLOCK_MASS = 0.1  # [kg] a 5 cm cube of wood
+BRUSH_MASS = 0.05  # [kg]
 
 
 @dataclass(frozen=True)
@@ -129,13 +131,15 @@ class BlockScene:
         return np.array([*self.red_home, self.rest_height])
 
     def build(self, simulation: Simulation) -> None:
-        """Add the floor, the table and the two blocks (named "red" and "green", both at the red home)."""
+        """Add the floor and the table (static), the two blocks (named "red" and "green", dynamic, the green one
+        on the red one at its home)."""
         half = 0.5 * self.block_size
         simulation.add_box("floor", (2.5, 2.5, 0.01), (0.5, 0.0, FLOOR - 0.01), FLOOR_GREY)
         simulation.add_box("table", (0.5 * self.table_size[0], 0.5 * self.table_size[1], 0.5 * self.table_thickness),
                            (*self.table_centre, self.table_top - 0.5 * self.table_thickness), TABLE_GREY)
-        simulation.add_box("red", (half, half, half), self.red_start, RED)
-        simulation.add_box("green", (half, half, half), self.red_start + [0.0, 0.0, self.block_size], GREEN)
+        simulation.add_box("red", (half, half, half), self.red_start, RED, mass=BLOCK_MASS)
+        simulation.add_box("green", (half, half, half), self.red_start + [0.0, 0.0, self.block_size], GREEN,
+                           mass=BLOCK_MASS)
 
 
 @dataclass(frozen=True)
@@ -163,7 +167,8 @@ class PaintScene:
         return f"square-{square:02d}"
 
     def build(self, simulation: Simulation) -> None:
-        """Add the floor, the unpainted squares ("square-00" ...) and the brush (at the wall's centre, 0.15 m off)."""
+        """Add the floor and the unpainted squares ("square-00" ...), static, and the brush (dynamic, at the wall's
+        centre, 0.15 m off)."""
         simulation.add_box("floor", (2.5, 2.5, 0.01), (0.5, 0.0, FLOOR - 0.01), FLOOR_GREY)
         half = 0.5 * self.wall.square
         for square, centre in enumerate(self.wall.centres):
@@ -171,7 +176,7 @@ class PaintScene:
             simulation.add_box(self.square_name(square), (0.5 * self.thickness, half, half),
                                centre + [0.5 * self.thickness, 0.0, 0.0], WALL_WHITE)
         simulation.add_sphere("brush", self.brush_radius, self.wall.centres.mean(axis=0) - [0.15, 0.0, 0.0],
-                              BRUSH_GREY)
+                              BRUSH_GREY, mass=BRUSH_MASS)
 
     def show_painted(self, simulation: Simulation, painted: np.ndarray) -> None:
         """Colour the squares: ``painted`` (n_squares,) bool, True for blue."""

@@ -1,9 +1,20 @@
 """The simulated world: PyBullet in DIRECT mode with the humanoid, the scene's objects and a held object.
 
-Everything is kinematic: joints and objects are placed (reset), never stepped by the physics engine, so a
-replay is exact and deterministic. PyBullet's world frame is the robot's base frame (the robot's base link
-sits at the origin), so positions read here and positions from :class:`robots.humanoid.Humanoid` are in the
-same frame, in metres.
+A physical world: gravity, a fixed time step (:data:`TIME_STEP`, PyBullet's 240 Hz), the humanoid's base
+fixed and every joint driven by PyBullet's position motors within the URDF's effort and velocity limits (the
+arm towards what :meth:`Simulation.command_arm` asks, the others held in the posture). Objects added with a
+mass are dynamic (they fall, slide, are pushed); without one they are static (table, wall, floor). A held object
+is attached to the hand by a fixed constraint at the grasp point (:meth:`Simulation.hold`); released, it falls
+and settles (:meth:`Simulation.settle`). The held object never collides with the hand holding it (the fingers
+would fight the constraint); the arm and the held object collide with everything else. The robot's links other
+than the moving arm's do not collide at all: they stand still, nothing reaches them, and leaving them out of
+the collision pairs makes a step several times cheaper.
+
+Placing things (:meth:`Simulation.set_arm`, :meth:`Simulation.set_position`) still teleports them: that is how
+a world is set up before it runs, and how the kinematic anchors read PyBullet's forward kinematics.
+
+PyBullet's world frame is the robot's base frame (the robot's base link sits at the origin), so positions read
+here and positions from :class:`robots.humanoid.Humanoid` are in the same frame, in metres.
 """
 
 from __future__ import annotations
@@ -22,6 +33,10 @@ from cgda.errors import SettingsError, UnknownChoiceError
 from robots.humanoid import Humanoid
 
 RENDERERS = ("auto", "egl", "tiny")
+TIME_STEP = 1.0 / 240.0  # [s] PyBullet's default: its solver's contact and friction settings are tuned for it
+GRAVITY = 9.81  # [m/s^2]
+#: The fixed constraint of a grasp pulls with at most this force [N] (a firm grip of a light object).
+GRIP_FORCE = 60.0
 _C_LIBRARY = ctypes.CDLL(None)
 
 
@@ -122,8 +137,31 @@ class Simulation:
         self._grasp = np.eye(4)
         self._grasp[:3, 3] = humanoid.grasp_offset
         self.bodies: dict[str, int] = {}
-        self._held: tuple[int, np.ndarray] | None = None
+        self._held: tuple[int, int] | None = None  # (body, constraint)
+        self._carried: dict[int, int] = {}  # body -> constraint: objects a person's hand holds
+        self.time = 0.0
+        self.contacts: dict[tuple[str, str], float] = {}
+        self._start_physics()
         self._set_posture()
+
+    def _start_physics(self) -> None:
+        client = self.client
+        pybullet.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client)
+        pybullet.setTimeStep(TIME_STEP, physicsClientId=client)
+        self._motorized = [index for index in range(len(self.parents))
+                           if pybullet.getJointInfo(self.robot, index, physicsClientId=client)[2]
+                           in (pybullet.JOINT_REVOLUTE, pybullet.JOINT_PRISMATIC)]
+        info = [pybullet.getJointInfo(self.robot, index, physicsClientId=client) for index in self._motorized]
+        # A URDF without an effort or velocity limit (0) gets a generous one rather than a locked joint.
+        self._effort = {index: (joint[10] if joint[10] > 0 else 100.0) for index, joint in zip(self._motorized, info)}
+        self._speed = {index: (joint[11] if joint[11] > 0 else 10.0) for index, joint in zip(self._motorized, info)}
+        moving = self.arm_links()
+        for link in self.links.values():
+            if link not in moving:
+                pybullet.setCollisionFilterGroupMask(self.robot, link, 0, 0, physicsClientId=client)
+        self._link_names = {index: name for name, index in self.links.items()}
+        self.arm_effort = np.array([self._effort[index] for index in self._arm])
+        self.arm_speed = np.array([self._speed[index] for index in self._arm])
 
     def _load_renderer(self, renderer: str) -> str:
         if renderer == "tiny":
@@ -140,11 +178,19 @@ class Simulation:
         return "tiny"
 
     def _set_posture(self) -> None:
+        """Every joint at the posture, at rest, its motor holding it there."""
         model, q = self.humanoid.model, self.humanoid.reference_configuration
         for name, index in self.joints.items():
             if model.existJointName(name) and model.nqs[model.getJointId(name)] == 1:
                 angle = q[model.idx_qs[model.getJointId(name)]]
-                pybullet.resetJointState(self.robot, index, angle, physicsClientId=self.client)
+                pybullet.resetJointState(self.robot, index, angle, 0.0, physicsClientId=self.client)
+        for index in self._motorized:
+            self._drive(index, pybullet.getJointState(self.robot, index, physicsClientId=self.client)[0])
+
+    def _drive(self, index: int, angle: float, velocity: float = 0.0) -> None:
+        pybullet.setJointMotorControl2(self.robot, index, pybullet.POSITION_CONTROL, targetPosition=float(angle),
+                                       targetVelocity=float(velocity), force=self._effort[index],
+                                       maxVelocity=self._speed[index], physicsClientId=self.client)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -164,12 +210,63 @@ class Simulation:
     # ------------------------------------------------------------------ the robot
 
     def set_arm(self, arm_q: np.ndarray) -> None:
-        """Put the arm at ``arm_q`` (n_joints,) [rad]; a held object follows the hand."""
+        """Put the arm at ``arm_q`` (n_joints,) [rad], at rest, its motors holding it there (a teleport)."""
         for index, angle in zip(self._arm, np.asarray(arm_q, dtype=float)):
-            pybullet.resetJointState(self.robot, index, float(angle), physicsClientId=self.client)
-        if self._held is not None:
-            body, in_hand = self._held
-            self.set_pose(body, self.hand_pose() @ in_hand)
+            pybullet.resetJointState(self.robot, index, float(angle), 0.0, physicsClientId=self.client)
+            self._drive(index, angle)
+
+    def command_arm(self, arm_q: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        """Send the arm's motors towards ``arm_q`` (n_joints,) [rad] (and ``velocities`` [rad/s]); :meth:`step`
+        moves it, within each joint's effort and velocity limits."""
+        velocities = np.zeros(len(self._arm)) if velocities is None else np.asarray(velocities, dtype=float)
+        for index, angle, velocity in zip(self._arm, np.asarray(arm_q, dtype=float), velocities):
+            self._drive(index, angle, velocity)
+
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` time steps, noting the first time each pair of bodies touched."""
+        for _ in range(n):
+            pybullet.stepSimulation(physicsClientId=self.client)
+            self.time += TIME_STEP
+            for contact in pybullet.getContactPoints(physicsClientId=self.client):
+                pair = tuple(sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4]))))
+                self.contacts.setdefault(pair, round(self.time, 6))
+
+    def _name(self, body: int, link: int) -> str:
+        if body == self.robot:
+            return self._link_names.get(link, f"link {link}")
+        return next((name for name, index in self.bodies.items() if index == body), f"body {body}")
+
+    def speeds(self) -> dict[str, float]:
+        """The largest of each dynamic object's linear [m/s] and angular [rad/s] speed, by name."""
+        speeds = {}
+        for name, body in self.bodies.items():
+            if pybullet.getDynamicsInfo(body, -1, physicsClientId=self.client)[0] > 0.0:
+                linear, angular = pybullet.getBaseVelocity(body, physicsClientId=self.client)
+                speeds[name] = float(max(np.linalg.norm(linear), np.linalg.norm(angular)))
+        return speeds
+
+    def settle(self, max_seconds: float = 2.0, tolerance: float = 0.005, calm: float = 0.1) -> bool:
+        """Step until every dynamic object has moved slower than ``tolerance`` (m/s and rad/s) for ``calm``
+        seconds, or ``max_seconds`` have passed; True if they came to rest."""
+        still, needed = 0, max(1, int(round(calm / TIME_STEP)))
+        for _ in range(int(round(max_seconds / TIME_STEP))):
+            self.step()
+            still = still + 1 if max(self.speeds().values(), default=0.0) < tolerance else 0
+            if still >= needed:
+                return True
+        return False
+
+    def save_state(self) -> int:
+        """A snapshot of the physics (poses, velocities, contacts) to :meth:`restore_state` later.
+
+        Constraints are not part of it: restore only while the same object is held (or none), as between the
+        waypoints of one motion.
+        """
+        return pybullet.saveState(physicsClientId=self.client)
+
+    def restore_state(self, state: int) -> None:
+        """Return to a snapshot of :meth:`save_state`."""
+        pybullet.restoreState(stateId=state, physicsClientId=self.client)
 
     def arm(self) -> np.ndarray:
         """The arm's joint angles, shape (n_joints,) [rad]."""
@@ -211,29 +308,33 @@ class Simulation:
     # ------------------------------------------------------------------ objects
 
     def add_box(self, name: str, half_extents: Sequence[float], position: Sequence[float],
-                rgba: Sequence[float], *, specular: Sequence[float] = (0.0, 0.0, 0.0)) -> int:
-        """Add a static box (visual and collision shape), axis-aligned, centred at ``position`` [m].
+                rgba: Sequence[float], *, specular: Sequence[float] = (0.0, 0.0, 0.0), mass: float = 0.0,
+                friction: float = 0.6) -> int:
+        """Add a box (visual and collision shape), axis-aligned, centred at ``position`` [m].
 
-        ``specular`` defaults to matte: highlights would wash out the colours the camera segments.
+        ``mass`` [kg] 0 makes it static. ``specular`` defaults to matte: highlights would wash out the colours
+        the camera segments.
         """
-        if name in self.bodies:
-            raise SettingsError(f"an object named {name!r} exists already")
         visual = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba),
                                             specularColor=list(specular), physicsClientId=self.client)
         collision = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=list(half_extents),
                                                   physicsClientId=self.client)
-        body = pybullet.createMultiBody(0.0, collision, visual, list(position), physicsClientId=self.client)
-        self.bodies[name] = body
-        return body
+        return self._add(name, mass, collision, visual, position, friction)
 
-    def add_sphere(self, name: str, radius: float, position: Sequence[float], rgba: Sequence[float]) -> int:
-        """Add a static sphere of ``radius`` [m] centred at ``position`` [m]."""
-        if name in self.bodies:
-            raise SettingsError(f"an object named {name!r} exists already")
+    def add_sphere(self, name: str, radius: float, position: Sequence[float], rgba: Sequence[float], *,
+                   mass: float = 0.0, friction: float = 0.6) -> int:
+        """Add a sphere of ``radius`` [m] centred at ``position`` [m] (static if ``mass`` [kg] is 0)."""
         visual = pybullet.createVisualShape(pybullet.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba),
                                             specularColor=[0.0, 0.0, 0.0], physicsClientId=self.client)
         collision = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius, physicsClientId=self.client)
-        body = pybullet.createMultiBody(0.0, collision, visual, list(position), physicsClientId=self.client)
+        return self._add(name, mass, collision, visual, position, friction)
+
+    def _add(self, name: str, mass: float, collision: int, visual: int, position: Sequence[float],
+             friction: float) -> int:
+        if name in self.bodies:
+            raise SettingsError(f"an object named {name!r} exists already")
+        body = pybullet.createMultiBody(mass, collision, visual, list(position), physicsClientId=self.client)
+        pybullet.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=self.client)
         self.bodies[name] = body
         return body
 
@@ -250,6 +351,7 @@ class Simulation:
         _, quaternion = pybullet.getBasePositionAndOrientation(body, physicsClientId=self.client)
         pybullet.resetBasePositionAndOrientation(body, list(map(float, position)), quaternion,
                                                  physicsClientId=self.client)
+        pybullet.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
 
     def set_pose(self, name: str | int, pose: np.ndarray) -> None:
         """Place an object at a pose of shape (4, 4)."""
@@ -276,27 +378,66 @@ class Simulation:
             rgba = list(shape[7][:3]) + [1.0 if visible else 0.0]
             pybullet.changeVisualShape(self.robot, link, shapeIndex=index, rgbaColor=rgba, physicsClientId=self.client)
 
-    def hold(self, name: str, *, snap: bool = True) -> None:
-        """Attach an object to the hand: from now on it follows the grasp point.
-
-        With ``snap`` the object's centre is moved to the grasp point (its orientation kept); otherwise it keeps
-        its current offset from the hand.
-        """
+    def hold(self, name: str) -> None:
+        """Grasp an object: its centre is put at the grasp point (its orientation kept) and a fixed constraint
+        attaches it there to the hand's link (pulling with at most :data:`GRIP_FORCE`). It no longer collides
+        with the hand (nor after :meth:`release`: the gripper opens around it)."""
+        if self._held is not None:
+            raise SettingsError(f"the hand holds {self.held!r} already")
         body = self._body(name)
         pose = self.pose(body)
-        hand = self.hand_pose()
-        if snap:
-            pose[:3, 3] = hand[:3, 3]
-            self.set_pose(body, pose)
-        self._held = (body, np.linalg.inv(hand) @ pose)
+        pose[:3, 3] = self.hand_pose()[:3, 3]
+        self.set_pose(body, pose)
+        pybullet.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
+        hand = self.links[self.humanoid.hand_frame]
+        for link in self.descendants(self._link_names[self.parents[hand]]):
+            pybullet.setCollisionFilterPair(self.robot, body, link, -1, 0, physicsClientId=self.client)
+        # A constraint's frame on a link is relative to the link's centre of mass, not to its URDF frame.
+        state = pybullet.getLinkState(self.robot, hand, computeForwardKinematics=True, physicsClientId=self.client)
+        in_link = np.linalg.inv(pose_matrix(state[0], state[1])) @ pose
+        position, quaternion = pose_parts(in_link)
+        constraint = pybullet.createConstraint(self.robot, hand, body, -1, pybullet.JOINT_FIXED, [0.0, 0.0, 0.0],
+                                               position, [0.0, 0.0, 0.0], quaternion, [0.0, 0.0, 0.0, 1.0],
+                                               physicsClientId=self.client)
+        pybullet.changeConstraint(constraint, maxForce=GRIP_FORCE, physicsClientId=self.client)
+        self._held = (body, constraint)
 
     def release(self) -> None:
-        """Let go of the held object, which stays where it is."""
-        self._held = None
+        """Let go of the held object (if any): the constraint goes, and the object falls when stepped."""
+        if self._held is not None:
+            pybullet.removeConstraint(self._held[1], physicsClientId=self.client)
+            self._held = None
 
     @property
     def held(self) -> str | None:
-        """Name of the held object, if any."""
+        """Name of the object the hand holds, if any."""
         if self._held is None:
             return None
         return next(name for name, body in self.bodies.items() if body == self._held[0])
+
+    # ------------------------------------------------------------------ a person's hand
+
+    def carry(self, name: str, position: Sequence[float], *, force: float = GRIP_FORCE) -> None:
+        """A person's hand takes the object (the first time) and pulls it towards ``position`` [m], its
+        orientation kept: a fixed constraint to the world whose anchor moves, so that what it carries pushes
+        what it meets."""
+        body = self._body(name)
+        if body not in self._carried:
+            _, quaternion = pybullet.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            self._carried[body] = pybullet.createConstraint(
+                body, -1, -1, -1, pybullet.JOINT_FIXED, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], list(position),
+                childFrameOrientation=quaternion, physicsClientId=self.client)
+        pybullet.changeConstraint(self._carried[body], jointChildPivot=list(map(float, position)), maxForce=force,
+                                  physicsClientId=self.client)
+
+    def put_down(self, name: str) -> None:
+        """The person's hand lets go of the object (if it held it)."""
+        constraint = self._carried.pop(self._body(name), None)
+        if constraint is not None:
+            pybullet.removeConstraint(constraint, physicsClientId=self.client)
+
+    def touches(self, name: str, others: Sequence[str], distance: float = 0.0) -> bool:
+        """Whether the last step found object ``name`` within ``distance`` [m] of touching any of ``others``."""
+        bodies = {self._body(other) for other in others}
+        return any(contact[2] in bodies and contact[8] <= distance
+                   for contact in pybullet.getContactPoints(bodyA=self._body(name), physicsClientId=self.client))

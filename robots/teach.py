@@ -1,13 +1,15 @@
 """Record a taught demonstration set the way the lab did: a person acts, the humanoid's head camera watches.
 
-For each demonstration a scripted teacher (:mod:`robots.teachers`) moves the scene's objects; every 40 ms the
-simulator places them, the head camera renders a frame and perception turns it into features. Output folder:
+For each demonstration a scripted teacher (:mod:`robots.teachers`) moves the scene's objects by hand: the hand
+carries an object along the teacher's path (so what it carries pushes what it meets), and lets go where the
+path stops moving it (the object then falls and settles). The physics runs between the frames; every 40 ms the
+head camera renders a frame and perception turns it into features. Output folder:
 
 - ``demo-01.csv`` ...: the lab's layout (id, time [s], features), one file per demonstration;
 - ``demonstrations.json``: task, feature names (CGDA.md's order), units, rate, each demonstration's name,
   whether it was done incorrectly and its duration, the camera and the seed;
-- ``truth/demo-01.csv`` ...: the simulator's ground truth per frame (CSV with a header: time, the objects'
-  true centres and, for paint, the true percentage painted).
+- ``truth/demo-01.csv`` ...: the simulator's ground truth per frame, read from its state (CSV with a header:
+  time and the task's truth columns, such as the objects' centres and, for paint, the percentage painted).
 
 Everything follows from the seed: the same call writes the same files.
 """
@@ -16,7 +18,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -26,83 +27,15 @@ from cgda.demonstrations import (DEMONSTRATION_SUFFIXES, METADATA_FILE, Demonstr
                                  demonstration_text, save_demonstrations)
 from cgda.errors import SettingsError
 from cgda.progress import ProgressLine
+from cgda.tasks import get_task
 from robots.camera import Camera
-from robots.features import BLOCK_FEATURES, PAINT_FEATURES, UNITS, painted_percentage, painted_squares
+from robots.features import UNITS
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, WallPerception, hold_last_seen, tracked_block_features
-from robots.scenes import BlockScene, PaintScene
-from robots.simulation import Simulation
-from robots.teachers import RATE_HZ, BlockTeacher, Motion, PaintTeacher
+from robots.simulation import TIME_STEP, Simulation
+from robots.tasks.base import SimulatedTask
+from robots.teachers import RATE_HZ, Motion
 
-TASKS = ("block-moving", "paint")
 TRUTH_FOLDER = "truth"
-
-
-class _Blocks:
-    """The block-moving task: a red and a green cube, 13 features."""
-
-    features = BLOCK_FEATURES
-    truth_columns = ("red_x", "red_y", "red_z", "green_x", "green_y", "green_z")
-
-    def __init__(self, simulation: Simulation, scene: BlockScene):
-        self.simulation, self.scene = simulation, scene
-        self.teacher = BlockTeacher(scene)
-        self.perception = BlockPerception(scene.block_size, scene.workspace)
-
-    def motions(self, rngs: list[np.random.Generator], wrong: set[int], rng: np.random.Generator) -> list[Motion]:
-        sides = iter(self.teacher.sides(rng, len(rngs) - len(wrong)))
-        return [self.teacher.demonstrate(r, incorrect=True) if k in wrong else
-                self.teacher.demonstrate(r, side=next(sides)) for k, r in enumerate(rngs)]
-
-    def show(self, motion: Motion, step: int) -> None:
-        for name in ("red", "green"):
-            self.simulation.set_position(name, motion.paths[name][step])
-
-    def sense(self, frame) -> np.ndarray:
-        """Red and green centres, shape (6,) [m], NaN where hidden."""
-        return np.concatenate(self.perception.locate(frame))
-
-    @staticmethod
-    def track(sensed: np.ndarray, name: str) -> np.ndarray:
-        return tracked_block_features(sensed, name)
-
-    def truth(self, motion: Motion) -> np.ndarray:
-        return np.hstack([motion.paths["red"], motion.paths["green"]])
-
-
-class _Paint:
-    """The paint task: a brush paints the wall's squares, 1 feature (the percentage painted)."""
-
-    features = PAINT_FEATURES
-    truth_columns = ("brush_x", "brush_y", "brush_z", "painted")
-
-    def __init__(self, simulation: Simulation, scene: PaintScene):
-        self.simulation, self.scene = simulation, scene
-        self.teacher = PaintTeacher(scene)
-        self.perception = WallPerception(scene.wall)
-        self._painted: np.ndarray | None = None
-
-    def motions(self, rngs: list[np.random.Generator], wrong: set[int], rng: np.random.Generator) -> list[Motion]:
-        return [self.teacher.demonstrate(r, incorrect=k in wrong) for k, r in enumerate(rngs)]
-
-    def show(self, motion: Motion, step: int) -> None:
-        if step == 0:
-            self._painted = painted_squares(motion.paths["brush"], self.scene.wall.centres, self.scene.wall.radius)
-        self.simulation.set_position("brush", motion.paths["brush"][step])
-        if step == 0 or np.any(self._painted[step] != self._painted[step - 1]):
-            self.scene.show_painted(self.simulation, self._painted[step])
-
-    def sense(self, frame) -> np.ndarray:
-        return np.array([self.perception.percentage(frame)])
-
-    @staticmethod
-    def track(sensed: np.ndarray, name: str) -> np.ndarray:
-        return hold_last_seen(sensed, name)
-
-    def truth(self, motion: Motion) -> np.ndarray:
-        wall = self.scene.wall
-        return np.hstack([motion.paths["brush"], painted_percentage(motion.paths["brush"], wall.centres,
-                                                                    wall.radius)[:, None]])
 
 
 class _Progress:
@@ -126,9 +59,7 @@ class _Progress:
         self._line.end()
 
 
-def _validate(task: str, demos: int, incorrect: int, width: int, height: int, out: Path) -> None:
-    if task not in TASKS:
-        raise SettingsError(f"unknown task {task!r}; valid: {', '.join(TASKS)}")
+def _validate(demos: int, incorrect: int, width: int, height: int, out: Path) -> None:
     if not isinstance(demos, (int, np.integer)) or demos < 1:
         raise SettingsError(f"--demos must be an integer >= 1, not {demos!r}")
     if not isinstance(incorrect, (int, np.integer)) or not 0 <= incorrect <= demos:
@@ -146,13 +77,15 @@ def _validate(task: str, demos: int, incorrect: int, width: int, height: int, ou
                                 "use an empty folder")
 
 
-def teach(task: str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out: str | Path,
-          progress: bool = True, width: int = 640, height: int = 480, renderer: str = "auto") -> Path:
+def teach(task: SimulatedTask | str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out: str | Path,
+          progress: bool = True, width: int = 640, height: int = 480, renderer: str = "auto",
+          robot: str = "talos") -> Path:
     """Record ``demos`` demonstrations of ``task`` through the humanoid's head camera.
 
     Parameters
     ----------
-    task : {"block-moving", "paint"}
+    task : SimulatedTask or str
+        The task, or its registered name.
     demos : int
         How many demonstrations (the DMF paper: 10).
     incorrect : int
@@ -165,6 +98,8 @@ def teach(task: str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out:
     width, height : int
         Camera image size [px].
     renderer : {"auto", "egl", "tiny"}
+    robot : str
+        The humanoid whose head camera watches (a key of :data:`robots.humanoid.MODELS`).
 
     Returns
     -------
@@ -173,40 +108,43 @@ def teach(task: str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out:
 
     Raises
     ------
+    UnknownChoiceError
+        For a task name not registered (the message lists the valid ones).
     SettingsError
-        For invalid arguments (the message lists the valid tasks).
+        For invalid arguments.
     """
+    task = get_task(task) if isinstance(task, str) else task
     out = Path(out)
-    _validate(task, demos, incorrect, width, height, out)
+    _validate(demos, incorrect, width, height, out)
     sequence = np.random.SeedSequence(seed)
     choice, *streams = sequence.spawn(demos + 1)
     choice_rng = np.random.default_rng(choice)
     wrong = {int(k) for k in choice_rng.choice(demos, size=incorrect, replace=False)}
-    scene = BlockScene() if task == "block-moving" else PaintScene()
-    humanoid = Humanoid("talos", posture=scene.posture)
+    scene = task.scene()
+    humanoid = Humanoid(robot, posture=scene.posture)
     with Simulation(humanoid, renderer=renderer) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)
-        recorder = _Blocks(simulation, scene) if task == "block-moving" else _Paint(simulation, scene)
-        motions = recorder.motions([np.random.default_rng(s) for s in streams], wrong, choice_rng)
-        bar = _Progress(f"teach {task}", sum(len(m.times) for m in motions), progress)
-        recorded = []
+        sensor = task.perception(scene)
+        motions = task.motions(scene, [np.random.default_rng(s) for s in streams], wrong, choice_rng)
+        bar = _Progress(f"teach {task.name}", sum(len(m.times) for m in motions), progress)
+        recorded, truths = [], []
         try:
             for k, motion in enumerate(motions):
                 name = f"demo-{k + 1:02d}"
-                values = np.array(list(_sense(recorder, camera, motion, bar, k + 1, demos)))
-                recorded.append(Demonstration(name, motion.times, recorder.track(values, name), recorder.features))
+                sensed, truth = _record(task, simulation, scene, sensor, camera, motion, lambda: bar.advance(k + 1, demos))
+                recorded.append(Demonstration(name, motion.times, task.track(sensed, name), task.feature_names))
+                truths.append(Demonstration(name, motion.times, truth, task.truth_columns))
         finally:
             bar.close()
         renderer_used = simulation.renderer
-    for demonstration, motion in zip(recorded, motions):
-        truth = Demonstration(demonstration.name, motion.times, recorder.truth(motion), recorder.truth_columns)
-        atomic_write(out / TRUTH_FOLDER / f"{demonstration.name}.csv", demonstration_text(truth, "csv"))
+    for truth in truths:
+        atomic_write(out / TRUTH_FOLDER / f"{truth.name}.csv", demonstration_text(truth, "csv"))
     k = camera.intrinsics
     metadata = {
-        "task": task,
-        "features": list(recorder.features),
-        "units": {name: UNITS[name] for name in recorder.features},
+        "task": task.name,
+        "features": list(task.feature_names),
+        "units": {name: UNITS[name] for name in task.feature_names},
         "rate_hz": RATE_HZ,
         "demonstrations": [{"name": d.name, "incorrect": m.incorrect, "duration_s": round(m.duration, 3)}
                            for d, m in zip(recorded, motions)],
@@ -214,18 +152,29 @@ def teach(task: str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out:
         "robot": humanoid.name,
         "camera": {"frame": camera.frame, "renderer": renderer_used, "width": k.width, "height": k.height,
                    "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "near_m": k.near, "far_m": k.far},
-        "frame": "robot base (Talos base_link: x forward, y left, z up)",
-        "truth": {"folder": TRUTH_FOLDER, "columns": ["time", *recorder.truth_columns]},
+        "frame": f"robot base ({humanoid.name}'s base link: x forward, y left, z up)",
+        "physics": {"time_step_s": TIME_STEP},
+        "truth": {"folder": TRUTH_FOLDER, "columns": ["time", *task.truth_columns]},
     }
     save_demonstrations(DemonstrationSet(tuple(recorded), metadata, "lab"), out, file_format="lab", metadata=metadata)
     return out
 
 
-def _sense(recorder: _Blocks | _Paint, camera: Camera, motion: Motion, bar: _Progress, demo: int,
-           n_demos: int) -> Iterator[np.ndarray]:
-    """Each frame's features, shape (n_features,), as the objects follow the motion."""
-    for step in range(len(motion.times)):
-        recorder.show(motion, step)
-        yield recorder.sense(camera.capture())
-        bar.advance(demo, n_demos)
-
+def _record(task: SimulatedTask, simulation: Simulation, scene, sensor, camera: Camera, motion: Motion,
+            advance) -> tuple[np.ndarray, np.ndarray]:
+    """One demonstration: the raw measurements (n_steps, R) of each frame and the truth (n_steps, T) at it."""
+    state: dict = {}
+    task.reset_world(simulation, scene)
+    sensed, truth = [], []
+    for step, time_s in enumerate(motion.times):
+        task.show(simulation, scene, motion, step)
+        if step > 0:
+            previous = motion.times[step - 1]
+            task.advance(simulation, scene, state,
+                         int(round(time_s / TIME_STEP)) - int(round(previous / TIME_STEP)))
+        sensed.append(sensor.sense(camera.capture()))
+        truth.append(task.truth(simulation, scene, state))
+        advance()
+    for name in list(motion.paths):
+        simulation.put_down(name)
+    return np.array(sensed), np.array(truth)

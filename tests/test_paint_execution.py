@@ -19,25 +19,26 @@ from cgda.config import load_config
 from cgda.demonstrations import Demonstration
 from cgda.execution import execute
 from cgda.generalization import generalize
-from robots.environments import EVOLVED_JOINTS, KinematicEnvironment, task_setup
-from robots.features import painted_percentage, painted_squares
-from robots.scenes import PaintScene
+from cgda.tasks import get_task
+from robots.environments import KinematicEnvironment, task_setup
+from robots.features import painted_squares
 from robots.teachers import PaintTeacher
 
+PAINT = get_task("paint")
 CONFIG = load_config(Path(__file__).resolve().parents[1] / "experiments" / "paint.toml")
 BUDGET = 1000  # the issue's: fewer evaluations than this
 
 
 def taught_goal(seed: int, demos: int) -> np.ndarray:
     """The generalized goal (17, 1) [%] of ``demos`` correct paint demonstrations taught with ``seed``."""
-    scene = PaintScene()
+    scene = PAINT.scene()
     _, *streams = np.random.SeedSequence(seed).spawn(demos + 1)  # as teach(): the first picks the incorrect ones
     teacher = PaintTeacher(scene)
     demonstrations = []
     for k, stream in enumerate(streams):
         motion = teacher.demonstrate(np.random.default_rng(stream))
-        painted = painted_percentage(motion.paths["brush"], scene.wall.centres, scene.wall.radius)
-        demonstrations.append(Demonstration(f"demo-{k + 1:02d}", motion.times, painted[:, None], ("painted",)))
+        painted = PAINT.kinematic_features(scene, motion.paths["brush"])
+        demonstrations.append(Demonstration(f"demo-{k + 1:02d}", motion.times, painted, ("painted",)))
     return generalize(demonstrations, "lab", n_intervals=CONFIG["generalize"]["n_intervals"]).values
 
 
@@ -60,13 +61,13 @@ def test_a_fast_brush_paints_what_it_passes_between_samples():
 def test_the_paint_search_starts_on_the_wall_with_nothing_painted(paint_env):
     setup = paint_env.setup
     wall = setup.scene.wall
-    assert setup.joint_names == tuple(setup.humanoid.arm_joint_names[k] for k in EVOLVED_JOINTS["paint"])
+    assert setup.joint_names == tuple(setup.humanoid.arm_joint_names[k] for k in PAINT.evolved_joints)
     assert len(setup.joint_names) == 3  # as the lab evolved three of TEO's joints
-    np.testing.assert_allclose(paint_env.held_path(setup.start[None])[0],
+    np.testing.assert_allclose(paint_env.grasp_path(setup.start[None])[0],
                                wall.centres.mean(axis=0) - [setup.scene.brush_radius, 0.0, 0.0], atol=1e-3)
     assert paint_env.rollout(setup.start[None, None])[0, 0, 0] == 0.0
-    assert np.all(setup.joint_lower >= setup.humanoid.lower[list(EVOLVED_JOINTS["paint"])])
-    assert np.all(setup.joint_upper <= setup.humanoid.upper[list(EVOLVED_JOINTS["paint"])])
+    assert np.all(setup.joint_lower >= setup.humanoid.lower[list(PAINT.evolved_joints)])
+    assert np.all(setup.joint_upper <= setup.humanoid.upper[list(PAINT.evolved_joints)])
 
 
 @pytest.mark.parametrize("strategy", ["fte", "iet"])

@@ -35,7 +35,7 @@ def test_setup_starts_where_it_says_inside_its_bounds(task):
     assert np.all(setup.joint_lower <= setup.start) and np.all(setup.start <= setup.joint_upper)
     assert np.all(setup.humanoid.lower[setup.evolved] <= setup.joint_lower)
     assert np.all(setup.joint_upper <= setup.humanoid.upper[setup.evolved])
-    start = environment.held_path(setup.start[None, None])[0, 0]
+    start = environment.grasp_path(setup.start[None, None])[0, 0]
     np.testing.assert_allclose(start, setup.held_start, atol=1e-3)
 
 
@@ -70,8 +70,10 @@ def test_no_paint_motion_takes_the_brush_through_the_wall():
     setup = task_setup("paint")
     rng = np.random.default_rng(2)
     waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(200, 4, len(setup.start)))
-    path = KinematicEnvironment(setup).held_path(waypoints_to_trajectory(setup.start, waypoints, 8))
     wall, half = setup.scene.wall, 0.5 * setup.scene.wall.square
+    path = against_wall(KinematicEnvironment(setup).grasp_path(waypoints_to_trajectory(setup.start, waypoints, 8)),
+                        wall.x, (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half),
+                        setup.scene.brush_radius)
     facing = ((path[..., 1] >= min(wall.y) - half) & (path[..., 1] <= max(wall.y) + half)
               & (path[..., 2] >= min(wall.z) - half) & (path[..., 2] <= max(wall.z) + half))
     assert facing.any() and np.all(path[..., 0][facing] <= wall.x - setup.scene.brush_radius + 1e-12)

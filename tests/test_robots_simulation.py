@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from robots.camera import Camera, Intrinsics, back_project, project
+from robots.environments import reach
 from robots.humanoid import Humanoid
 from robots.perception import BlockPerception, to_hsv
 from robots.scenes import BlockScene, PaintScene
@@ -34,19 +35,22 @@ def test_pybullet_and_pinocchio_agree_on_the_hand(block_world):
     assert worst < 1e-3
 
 
-def test_held_object_follows_the_grasp_point(block_world):
-    _, humanoid, simulation = block_world
-    before = simulation.pose("green")
-    simulation.hold("green")
-    try:
-        q = 0.5 * (humanoid.lower + humanoid.upper)
-        simulation.set_arm(q)
-        np.testing.assert_allclose(simulation.position("green"), humanoid.hand_positions(q), atol=1e-6)
+def test_a_held_object_hangs_at_the_grasp_point_while_the_motors_move_the_arm():
+    scene = BlockScene()
+    humanoid = Humanoid(posture=scene.posture)
+    with Simulation(humanoid, renderer="tiny") as simulation:
+        scene.build(simulation)
+        start = np.array([scene.red_home[0] + 0.05, scene.red_home[1] - 0.12, scene.rest_height + 0.05])
+        simulation.set_arm(reach(humanoid, start, humanoid.arm_reference, np.arange(4)))
+        simulation.hold("green")
+        target = simulation.arm() + [0.15, -0.1, 0.1, -0.1, 0.0, 0.0, 0.0]
+        simulation.command_arm(target)
+        simulation.step(240)
         assert simulation.held == "green"
-    finally:
-        simulation.release()
-        simulation.set_arm(humanoid.arm_reference)
-        simulation.set_pose("green", before)
+        assert np.abs(simulation.arm() - target).max() < 0.01  # the motors got there within a second
+        np.testing.assert_allclose(simulation.position("green"), humanoid.hand_positions(simulation.arm()),
+                                   atol=0.003)
+        assert np.linalg.norm(simulation.position("green") - start) > 0.03
 
 
 def test_projection_and_back_projection_invert_each_other():

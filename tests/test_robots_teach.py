@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cgda.demonstrations import load_demonstrations
-from cgda.errors import SettingsError
+from cgda.errors import CGDAError
 from cgda.selection import dmf
 from robots.features import BLOCK_FEATURES, painted_percentage
 from robots.scenes import BlockScene, PaintScene
@@ -24,7 +24,7 @@ from robots.teachers import BlockTeacher, PaintTeacher, minimum_jerk
     (dict(task="paint", demos=3, incorrect=-1), "--incorrect"),
 ])
 def test_invalid_arguments_are_settings_errors(tmp_path, arguments, message):
-    with pytest.raises(SettingsError, match=message):
+    with pytest.raises(CGDAError, match=message):
         teach(out=tmp_path, **arguments)
     assert not any(tmp_path.iterdir())
 

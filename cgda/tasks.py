@@ -1,0 +1,104 @@
+"""Tasks by name: what the runner knows of a task, and the registry that finds them.
+
+A task (block moving, paint, ...) is one object implementing :class:`Task`. The runner never imports the
+package that implements it by name: tasks are registered under the entry-point group :data:`ENTRY_POINT_GROUP`
+(``cgda.tasks``) of any installed distribution, so a user's package adds a task by declaring, in its
+``pyproject.toml``::
+
+    [project.entry-points."cgda.tasks"]
+    my-task = "my_package.my_module:MyTask"
+
+The entry point names a :class:`Task` subclass (instantiated without arguments) or a ready instance; its
+``name`` must equal the entry point's.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from functools import cache
+from importlib.metadata import entry_points
+from pathlib import Path
+
+from cgda.errors import SettingsError, UnknownChoiceError
+
+ENTRY_POINT_GROUP = "cgda.tasks"
+
+
+class Task(ABC):
+    """One task the robot learns: its features, what counts as success, how to teach it and where it runs.
+
+    Attributes
+    ----------
+    name : str
+        The registry's key (``cgda teach NAME``, ``[teach] task = NAME``).
+    feature_names : tuple of str
+        The features a demonstration holds and the environments produce, in their column order.
+    irrelevant_features : tuple of str
+        The features a correct feature selection discards (a subset of ``feature_names``; may be empty).
+    physical_limits : dict of str to (float, float)
+        ``{feature: (lo, hi)}`` for every feature: the range the world allows (for the ``physical``
+        normalization).
+    success_criterion : str
+        One line saying what :meth:`success` checks.
+    """
+
+    name: str
+    feature_names: tuple[str, ...]
+    irrelevant_features: tuple[str, ...]
+    physical_limits: Mapping[str, tuple[float, float]]
+    success_criterion: str
+
+    @abstractmethod
+    def success(self, outcome: Mapping[str, object]) -> bool:
+        """Whether a verification's ``outcome`` (the dict in the report's ``execution``) achieved the task."""
+
+    @abstractmethod
+    def teach(self, *, demos: int, incorrect: int, seed: int, out: str | Path, progress: bool = True,
+              width: int = 640, height: int = 480, renderer: str = "auto", robot: str | None = None) -> Path:
+        """Record ``demos`` demonstrations (``incorrect`` of them done wrong) into the folder ``out``; return it.
+
+        ``robot`` names the demonstrating scene's robot (the task's default if None).
+        """
+
+    @abstractmethod
+    def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
+                     robot: str | None = None) -> tuple[object, object]:
+        """The kinematic environment (the search's inner loop) and the sensed one (verification).
+
+        Both implement :class:`cgda.execution.Environment` on the same start and search space; the sensed one
+        also has ``verify(trajectory (n_steps, J))`` returning the verification, and ``close()``.
+        """
+
+
+@cache
+def _registered() -> dict[str, object]:
+    return {point.name: point for point in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def task_names() -> tuple[str, ...]:
+    """The names of every registered task, sorted."""
+    return tuple(sorted(_registered()))
+
+
+@cache
+def get_task(name: str) -> Task:
+    """The registered task ``name``.
+
+    Raises
+    ------
+    UnknownChoiceError
+        For a name no installed package registers (the message lists the valid names).
+    SettingsError
+        For an entry point that does not give a :class:`Task` of that name.
+    """
+    registered = _registered()
+    if name not in registered:
+        raise UnknownChoiceError("task", name, task_names())
+    loaded = registered[name].load()
+    task = loaded() if isinstance(loaded, type) else loaded
+    if not isinstance(task, Task):
+        raise SettingsError(f"the entry point {registered[name].value!r} of task {name!r} is not a cgda.tasks.Task")
+    if task.name != name:
+        raise SettingsError(f"the entry point {name!r} gives a task named {task.name!r}")
+    return task

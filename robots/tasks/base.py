@@ -1,0 +1,135 @@
+"""What a simulated task supplies to the robots package, on top of :class:`cgda.tasks.Task`.
+
+:class:`SimulatedTask` implements the runner's :class:`cgda.tasks.Task` (``teach`` and ``environments``) once,
+for every task, with :mod:`robots.teach` and :mod:`robots.environments`; a task file subclasses it and fills in
+the hooks below: its scene, its scripted teacher and how the teacher's hand moves the objects, how the camera's
+frames become features, the features of a held object's path (the kinematic prediction) and of the simulator's
+state (the truth), the robot's start and grasp, and the outcome and its success criterion. Adding a task is one
+such file and one entry point in the ``cgda.tasks`` group.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from pathlib import Path
+
+import numpy as np
+
+from cgda.tasks import Task
+
+
+class SimulatedTask(Task):
+    """A task played in the PyBullet world by the humanoid (see the module's description).
+
+    Class attributes, besides :class:`cgda.tasks.Task`'s
+    ----------------------------------------------------
+    default_robot : str
+        The robot when a configuration names none (a key of :data:`robots.humanoid.MODELS`).
+    held_object : str
+        The scene's body the robot holds while it executes the task.
+    lets_go : bool
+        Whether the robot lets go of it after the motion (and it falls and settles) before withdrawing its arm.
+    evolved_joints : tuple of int
+        The arm joints the search moves (indices into the arm's joints, shoulder to wrist).
+    reach : float
+        How far beyond the robot's grasp point the held object's centre is [m] (:class:`robots.humanoid.Humanoid`).
+    truth_columns : tuple of str
+        The columns of the simulator's ground truth written beside a taught set.
+    """
+
+    default_robot: str = "talos"
+    held_object: str
+    lets_go: bool
+    evolved_joints: tuple[int, ...]
+    reach: float = 0.0
+    truth_columns: tuple[str, ...]
+
+    # ------------------------------------------------------------------ the world
+
+    @abstractmethod
+    def scene(self):
+        """A new scene: ``posture`` (joint overrides for the robot to see it) and ``build(simulation)``."""
+
+    def reset_world(self, simulation, scene) -> None:
+        """Put the scene's objects back where a verification starts them (the held one is placed by the hand)."""
+
+    def after_step(self, simulation, scene, state: dict) -> None:
+        """Called after every physics step of teaching and verification (paint marks the squares it touches).
+
+        ``state`` is the task's own per-run memory, emptied when a run starts.
+        """
+
+    def show_state(self, simulation, scene, state: dict) -> None:
+        """Make the world show the task's ``state`` again (after the physics was restored to a snapshot)."""
+
+    # ------------------------------------------------------------------ teaching
+
+    @abstractmethod
+    def motions(self, scene, rngs: list[np.random.Generator], wrong: set[int], rng: np.random.Generator) -> list:
+        """The scripted teacher's demonstrations (:class:`robots.teachers.Motion`), ``wrong`` the incorrect ones."""
+
+    @abstractmethod
+    def show(self, simulation, scene, motion, step: int) -> None:
+        """Before the physics runs to sample ``step``: the teacher's hand takes, carries or lets go of objects."""
+
+    # ------------------------------------------------------------------ sensing
+
+    @abstractmethod
+    def perception(self, scene):
+        """A perceiver with ``sense(frame) -> (R,)``: one frame's raw measurements (NaN where hidden)."""
+
+    @abstractmethod
+    def track(self, sensed: np.ndarray, name: str) -> np.ndarray:
+        """Raw measurements (n_steps, R) -> features (n_steps, F), filling what a frame missed."""
+
+    @abstractmethod
+    def truth(self, simulation, scene, state: dict) -> np.ndarray:
+        """The simulator's ground truth now, shape (len(truth_columns),)."""
+
+    @abstractmethod
+    def true_features(self, truth: np.ndarray) -> np.ndarray:
+        """Ground-truth rows (..., len(truth_columns)) -> the features they mean (..., F)."""
+
+    # ------------------------------------------------------------------ the robot
+
+    @abstractmethod
+    def start(self, humanoid, scene, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(arm pose to start the reach from (n_arm,), held object's start (3,) [m], arm pose to withdraw to
+        (n_arm,) or None for the start pose)."""
+
+    def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
+        """The whole-arm poses (n_arm,) the arm passes through from ``arm``, where the motion left it, to withdraw:
+        by default straight to ``setup.arm_withdrawn``."""
+        return [setup.arm_withdrawn]
+
+    @abstractmethod
+    def kinematic_features(self, scene, grasp_path: np.ndarray) -> np.ndarray:
+        """The kinematic prediction: grasp-point paths (..., n_steps, 3) [m] -> features (..., n_steps, F),
+        with what the world does to the held object (a wall or a table stops it, a block it meets is pushed)."""
+
+    @abstractmethod
+    def outcome(self, perceived: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> dict:
+        """The task's result from the final features (F,) as the camera perceived them after the robot withdrew,
+        as the simulator has them, and as the kinematics predicted them."""
+
+    # ------------------------------------------------------------------ cgda.tasks.Task
+
+    def teach(self, *, demos: int, incorrect: int, seed: int, out: str | Path, progress: bool = True,
+              width: int = 640, height: int = 480, renderer: str = "auto", robot: str | None = None) -> Path:
+        from robots.teach import teach
+
+        return teach(self, demos=demos, incorrect=incorrect, seed=seed, out=out, progress=progress, width=width,
+                     height=height, renderer=renderer, robot=robot or self.default_robot)
+
+    def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
+                     robot: str | None = None):
+        from robots.environments import environments
+
+        return environments(self, seed=seed, width=width, height=height, renderer=renderer,
+                            robot=robot or self.default_robot)
+
+    def advance(self, simulation, scene, state: dict, steps: int) -> None:
+        """Run the physics ``steps`` time steps, with :meth:`after_step` after each."""
+        for _ in range(steps):
+            simulation.step()
+            self.after_step(simulation, scene, state)

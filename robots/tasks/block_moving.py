@@ -1,0 +1,181 @@
+"""The DMF paper's task: put the green block on top of the red one.
+
+Scene: a table with a red and a green 5 cm cube (:class:`robots.scenes.BlockScene`). Teacher: a person puts the
+green block on the red one from some side (:class:`robots.teachers.BlockTeacher`); the incorrect ones push the
+red block away instead. Features: the paper's 13 (:data:`robots.features.BLOCK_FEATURES`); a correct selection
+discards the four that depend on where the green block starts (x2, y2, x1-x2, y1-y2). The robot starts holding
+the green block beside the red one (the side follows the seed), moves its shoulder and elbow, lets go and
+withdraws; success is the green block resting on the red one.
+
+The kinematic prediction knows what the table and the red block do to the held block (:func:`blocks_meeting`):
+the table stops it, so it slides on it; coming down onto the red block it rests on it; meeting the red block
+from a side it pushes it along.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from robots.features import BLOCK_FEATURES, block_features
+from robots.perception import BlockPerception, tracked_block_features
+from robots.scenes import BlockScene
+from robots.tasks.base import SimulatedTask
+from robots.teachers import BlockTeacher
+
+LIFT = 0.03  # [m] the held green block starts this far above the table
+START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
+GREEN_ON_RED_TOLERANCE = 0.02  # [m]
+
+
+@njit(cache=True, nogil=True)
+def _meet(grasp, red_start, size, rest, red, green):
+    for i in range(grasp.shape[0]):
+        r0, r1, r2 = red_start[0], red_start[1], red_start[2]
+        for k in range(grasp.shape[1]):
+            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2], rest)
+            dx, dy, dz = g0 - r0, g1 - r1, g2 - r2
+            px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
+            if px > 0.0 and py > 0.0 and pz > 0.0:
+                if dz > 0.0 and pz <= px and pz <= py:
+                    g2 = r2 + size  # from above: it rests on the red block
+                elif px <= py:
+                    r0 -= px if dx > 0.0 else -px  # from a side: the red block is pushed away
+                else:
+                    r1 -= py if dy > 0.0 else -py
+            red[i, k, 0], red[i, k, 1], red[i, k, 2] = r0, r1, r2
+            green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
+
+
+def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where the red and the held green cube are as the hand moves the green one along ``grasp``.
+
+    The cubes stay square to the table. The table stops the green cube at ``rest`` (its centre's height on the
+    table); where it would enter the red cube, it is stopped on the red cube's top if it came from above (the
+    smallest overlap is vertical), else it pushes the red cube out of its way along the axis of smallest overlap.
+
+    Parameters
+    ----------
+    grasp : array, shape (..., n_steps, 3)
+        Where the hand would put the green cube's centre [m].
+    red_start : array, shape (3,)
+    size : float
+        The cubes' side [m].
+    rest : float
+        [m]
+
+    Returns
+    -------
+    red, green : arrays, shape (..., n_steps, 3) [m]
+    """
+    grasp = np.asarray(grasp, dtype=float)
+    flat = np.ascontiguousarray(grasp.reshape(-1, grasp.shape[-2], 3))
+    red, green = np.empty_like(flat), np.empty_like(flat)
+    _meet(flat, np.asarray(red_start, dtype=float), float(size), float(rest), red, green)
+    return red.reshape(grasp.shape), green.reshape(grasp.shape)
+
+
+def _limits(scene: BlockScene) -> dict[str, tuple[float, float]]:
+    """Every feature's range over the workspace [m]."""
+    low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
+    span = high - low
+    limits = {}
+    for axis, (lo, hi, extent) in zip("xyz", zip(low, high, span)):
+        limits[f"{axis}1"] = limits[f"{axis}2"] = (float(lo), float(hi))
+        limits[f"{axis}1-{axis}2"] = (float(-extent), float(extent))
+        limits[f"|{axis}1-{axis}2|"] = (0.0, float(extent))
+    limits["distance"] = (0.0, float(np.linalg.norm(span)))
+    return {name: limits[name] for name in BLOCK_FEATURES}
+
+
+class BlockMoving(SimulatedTask):
+    """The block-moving task (see the module's description)."""
+
+    name = "block-moving"
+    feature_names = BLOCK_FEATURES
+    irrelevant_features = ("x2", "y2", "x1-x2", "y1-y2")
+    physical_limits = _limits(BlockScene())
+    success_criterion = (f"after letting go and settling, the green block's centre as perceived is within "
+                         f"{100 * GREEN_ON_RED_TOLERANCE:.0f} cm of the top of the red one")
+    held_object = "green"
+    lets_go = True
+    evolved_joints = (0, 1, 2, 3)  # the shoulder's three and the elbow
+    truth_columns = ("red_x", "red_y", "red_z", "green_x", "green_y", "green_z")
+
+    def success(self, outcome) -> bool:
+        return float(outcome["green_on_red_error_m"]) <= GREEN_ON_RED_TOLERANCE
+
+    def scene(self) -> BlockScene:
+        return BlockScene()
+
+    def reset_world(self, simulation, scene: BlockScene) -> None:
+        simulation.set_position("red", scene.red_start)
+
+    # ------------------------------------------------------------------ teaching
+
+    def motions(self, scene, rngs, wrong, rng):
+        teacher = BlockTeacher(scene)
+        sides = iter(teacher.sides(rng, len(rngs) - len(wrong)))
+        return [teacher.demonstrate(r, incorrect=True) if k in wrong else teacher.demonstrate(r, side=next(sides))
+                for k, r in enumerate(rngs)]
+
+    def show(self, simulation, scene, motion, step: int) -> None:
+        """The person's hand carries a block while the teacher's path moves it, and lets go when it stops."""
+        for name in ("red", "green"):
+            path = motion.paths[name]
+            if step == 0:
+                simulation.put_down(name)
+                simulation.set_position(name, path[0])
+            moving = any(0 <= other < len(path) and np.any(path[other] != path[step]) for other in (step - 1, step + 1))
+            if moving:
+                simulation.carry(name, path[step])
+            else:
+                simulation.put_down(name)
+
+    # ------------------------------------------------------------------ sensing
+
+    def perception(self, scene: BlockScene):
+        return _BlockSensor(BlockPerception(scene.block_size, scene.workspace))
+
+    def track(self, sensed, name):
+        return tracked_block_features(sensed, name)
+
+    def truth(self, simulation, scene, state) -> np.ndarray:
+        return np.concatenate([simulation.position("red"), simulation.position("green")])
+
+    def true_features(self, truth):
+        truth = np.asarray(truth, dtype=float)
+        return block_features(truth[..., :3], truth[..., 3:6])
+
+    # ------------------------------------------------------------------ the robot
+
+    def start(self, humanoid, scene: BlockScene, seed: int):
+        # Beside the red block, away from the robot's body (y < red's) or in front of it, chosen by the seed.
+        angle = np.random.default_rng(seed).uniform(-0.75 * np.pi, 0.25 * np.pi) - 0.25 * np.pi
+        held_start = scene.red_start + [START_DISTANCE * np.cos(angle), START_DISTANCE * np.sin(angle), LIFT]
+        low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
+        return humanoid.arm_reference, np.clip(held_start, low + 0.5 * scene.block_size, high), None
+
+    def kinematic_features(self, scene: BlockScene, grasp_path):
+        red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height)
+        return block_features(red, green)
+
+    def outcome(self, perceived, true, predicted) -> dict:
+        on_top = np.array([0.0, 0.0, BlockScene().block_size])
+
+        def gap(features: np.ndarray) -> float:
+            return float(np.linalg.norm(features[3:6] - (features[0:3] + on_top)))
+
+        return {"green_on_red_error_m": gap(perceived), "true_green_on_red_error_m": gap(true),
+                "predicted_green_on_red_error_m": gap(predicted),
+                "final_red": perceived[0:3].tolist(), "final_green": perceived[3:6].tolist(),
+                "true_final_red": true[0:3].tolist(), "true_final_green": true[3:6].tolist()}
+
+
+class _BlockSensor:
+    def __init__(self, perception: BlockPerception):
+        self.perception = perception
+
+    def sense(self, frame) -> np.ndarray:
+        """Red and green centres, shape (6,) [m], NaN where hidden."""
+        return np.concatenate(self.perception.locate(frame))
