@@ -65,8 +65,10 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
     The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy,
     evaluations, best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of
-    what the camera perceived in the replay to the goal, and the task's own outcome, such as
-    final_painted_percent) and ``timing`` [s] per step. With ``resume``, the execution continues from
+    what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
+    predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
+    tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
+    prediction, simulated truth and perception per feature) and ``timing`` [s] per step. With ``resume``, the execution continues from
     ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
     """
     task = get_task(config["teach"]["task"])
@@ -133,6 +135,7 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
         verification = sensed.verify(execution.best_trajectory)
     columns = [list(verification.feature_names).index(name) for name in goal.feature_names]
     perceived = verification.perceived[:, columns]
+    true = verification.truth[:, columns]
     predicted = execution.best_features
     save_demonstrations(DemonstrationSet((Demonstration("perceived", motion_times, verification.perceived,
                                                         verification.feature_names),)), out / "perceived",
@@ -140,7 +143,8 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     timing["verify"] = time.perf_counter() - clock
 
     atomic_write(out / "goal-vs-executed.png", plot_goal_comparison(
-        goal.feature_names, goal_values, {"predicted (kinematics)": predicted, "perceived (camera)": perceived}))
+        goal.feature_names, goal_values, {"predicted (kinematics)": predicted, "simulated truth": true,
+                                          "perceived (camera)": perceived}))
     atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
     atomic_write(out / "last-look.png", png_image(verification.last_look))
     report = {
@@ -157,10 +161,21 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
             "predicted_vs_perceived": dtw_cost(perceived, predicted),
             **verification.outcome,
         },
+        "verification": {**verification.physics, "success": task.success(verification.outcome),
+                         "success_criterion": task.success_criterion, "gaps": _gaps(verification)},
         "timing": timing,
     }
     atomic_write(out / "report.json", json_text(report))
     return report
+
+
+def _gaps(verification) -> dict:
+    """The largest gap per feature, over the motion's samples, between prediction, simulated truth and perception."""
+    pairs = {"prediction_vs_truth": (verification.predicted, verification.truth),
+             "truth_vs_perception": (verification.truth, verification.perceived),
+             "prediction_vs_perception": (verification.predicted, verification.perceived)}
+    return {pair: dict(zip(verification.feature_names, np.abs(a - b).max(axis=0).tolist()))
+            for pair, (a, b) in pairs.items()}
 
 
 def _summarize_selection(selection, progress: bool) -> None:

@@ -100,6 +100,9 @@ class TaskSetup:
         The evolved joints' indices among the arm's.
     arm_withdrawn : array, shape (n_arm_joints,) [rad]
         Where the arm withdraws to, after the motion, for the camera's last look.
+    hand_points : array, shape (m, 3)
+        The corners of the convex hull of the hand's collision shapes (wrist and gripper) in the grasp frame [m]
+        (:func:`hand_hull`): how low the hand reaches, for the prediction to know when it meets a table.
     """
 
     task: object
@@ -114,6 +117,7 @@ class TaskSetup:
     held_start: np.ndarray
     evolved: np.ndarray = field(repr=False)
     arm_withdrawn: np.ndarray = field(repr=False)
+    hand_points: np.ndarray = field(repr=False)
 
     def arm_trajectories(self, trajectories: np.ndarray) -> np.ndarray:
         """Evolved-joint trajectories (..., n_steps, J) -> whole-arm trajectories (..., n_steps, n_arm_joints)."""
@@ -126,9 +130,31 @@ class TaskSetup:
         """Grasp-point positions (..., n_steps, 3) [m] for whole-arm trajectories (..., n_steps, n_arm_joints)."""
         return self.humanoid.hand_positions(arm)
 
-    def features_from_path(self, path: np.ndarray) -> np.ndarray:
-        """The kinematic prediction along grasp-point paths (..., n_steps, 3) -> features (..., n_steps, F)."""
-        return self.task.kinematic_features(self.scene, path)
+    def predict(self, arm: np.ndarray) -> np.ndarray:
+        """The kinematic prediction of whole-arm trajectories (..., n_steps, n_arm_joints) [rad]: features
+        (..., n_steps, F)."""
+        arm = np.asarray(arm, dtype=float)
+        poses = self.humanoid.hand_poses(arm.reshape(-1, arm.shape[-1]))
+        return self.features_from_poses(poses.reshape(arm.shape[:-1] + (4, 4)))
+
+    def features_from_poses(self, poses: np.ndarray) -> np.ndarray:
+        """The kinematic prediction from grasp-frame poses (..., n_steps, 4, 4): features (..., n_steps, F)."""
+        # The hand's lowest point: each hull corner's height is the pose's third row applied to it.
+        bottom = poses[..., 2, 3] + np.min(poses[..., 2, :3] @ self.hand_points.T, axis=-1)
+        return self.task.kinematic_features(self.scene, poses[..., :3, 3], bottom)
+
+
+_HULLS: dict[tuple, np.ndarray] = {}
+
+
+def hand_hull(humanoid: Humanoid) -> np.ndarray:
+    """The corners of the convex hull of the hand's collision meshes (the links from the wrist down), in the grasp
+    frame, shape (m, 3) [m]; read once per robot, arm and grasp from PyBullet's collision shapes."""
+    key = (humanoid.name, humanoid.arm, tuple(humanoid.grasp_offset))
+    if key not in _HULLS:
+        with Simulation(humanoid, renderer="tiny") as simulation:
+            _HULLS[key] = simulation.hand_points()
+    return _HULLS[key]
 
 
 def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = SPAN) -> TaskSetup:
@@ -145,7 +171,7 @@ def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = S
     return TaskSetup(task, humanoid, scene, tuple(task.feature_names),
                      tuple(humanoid.arm_joint_names[k] for k in evolved), lower, upper, arm_start[evolved].copy(),
                      arm_start, np.asarray(held_start, float), evolved,
-                     arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float))
+                     arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float), hand_hull(humanoid))
 
 
 class KinematicEnvironment:
@@ -168,7 +194,7 @@ class KinematicEnvironment:
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
         """Joint trajectories (n, n_steps, J) [rad] -> predicted features (n, n_steps, F)."""
-        return self.setup.features_from_path(self.grasp_path(trajectories))
+        return self.setup.predict(self.setup.arm_trajectories(trajectories))
 
 
 @dataclass(frozen=True)
@@ -374,7 +400,7 @@ class SensedEnvironment:
         look = camera.capture()
         self._sensed.append(self._sensor.sense(look))
         looked = task.track(np.array(self._sensed), "the last look")[-1]
-        predicted = setup.features_from_path(setup.grasp_path(setup.arm_trajectories(trajectory)))
+        predicted = setup.predict(setup.arm_trajectories(trajectory))
         physics = {"time_step": TIME_STEP, "tracking_error_rad": tracking_error,
                    "contacts": [{"bodies": list(pair), "first_s": first}
                                 for pair, first in sorted(simulation.contacts.items(), key=lambda item: item[1])],

@@ -27,6 +27,7 @@ import sys
 from collections.abc import Iterator, Sequence
 
 import numpy as np
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from cgda.errors import SettingsError, UnknownChoiceError
@@ -289,6 +290,22 @@ class Simulation:
     def hand_pose(self) -> np.ndarray:
         """Pose of the grasp point (the hand frame moved by the humanoid's grasp offset), shape (4, 4)."""
         return self.link_pose(self.humanoid.hand_frame) @ self._grasp
+
+    def hand_points(self) -> np.ndarray:
+        """The corners of the convex hull of the hand's collision shapes (the hand link's parent, the wrist, and
+        everything below it) in the grasp frame, shape (m, 3) [m], at the current pose."""
+        hand = self.links[self.humanoid.hand_frame]
+        to_grasp = np.linalg.inv(self.hand_pose())
+        points = []
+        for link in sorted(self.descendants(self._link_names[self.parents[hand]])):
+            count, vertices = pybullet.getMeshData(self.robot, link, physicsClientId=self.client)
+            if count:
+                # Collision mesh vertices come in the link's centre-of-mass frame.
+                state = pybullet.getLinkState(self.robot, link, computeForwardKinematics=True,
+                                              physicsClientId=self.client)
+                points.append(np.c_[np.array(vertices), np.ones(count)] @ (to_grasp @ pose_matrix(*state[:2])).T)
+        cloud = np.vstack(points)[:, :3]
+        return cloud[ConvexHull(cloud).vertices]
 
     def descendants(self, link: str) -> set[int]:
         """Link indices of ``link`` and every link below it."""

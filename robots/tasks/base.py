@@ -103,9 +103,12 @@ class SimulatedTask(Task):
         return [setup.arm_withdrawn]
 
     @abstractmethod
-    def kinematic_features(self, scene, grasp_path: np.ndarray) -> np.ndarray:
+    def kinematic_features(self, scene, grasp_path: np.ndarray, hand_bottom: np.ndarray | None = None) -> np.ndarray:
         """The kinematic prediction: grasp-point paths (..., n_steps, 3) [m] -> features (..., n_steps, F),
-        with what the world does to the held object (a wall or a table stops it, a block it meets is pushed)."""
+        with what the world does to the held object (a wall or a table stops it, a block it meets is pushed).
+
+        ``hand_bottom`` (..., n_steps) [m] is the height of the holding hand's lowest point (None: no hand, as
+        for a person's)."""
 
     @abstractmethod
     def outcome(self, perceived: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> dict:

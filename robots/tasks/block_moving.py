@@ -8,8 +8,9 @@ the green block beside the red one (the side follows the seed), moves its should
 withdraws; success is the green block resting on the red one.
 
 The kinematic prediction knows what the table and the red block do to the held block (:func:`blocks_meeting`):
-the table stops it, so it slides on it; coming down onto the red block it rests on it; meeting the red block
-from a side it pushes it along.
+the table stops it, and the hand holding it (so they slide on it); coming down onto the red block it rests on
+it; meeting the red block from a side it pushes it along. It does not know the hand's own pushes of the red block
+(the verification's contacts say when they happen).
 """
 
 from __future__ import annotations
@@ -26,14 +27,15 @@ from robots.teachers import BlockTeacher
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
+HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
 
 
 @njit(cache=True, nogil=True)
-def _meet(grasp, red_start, size, rest, red, green):
+def _meet(grasp, lift, red_start, size, rest, red, green):
     for i in range(grasp.shape[0]):
         r0, r1, r2 = red_start[0], red_start[1], red_start[2]
         for k in range(grasp.shape[1]):
-            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2], rest)
+            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2] + lift[i, k], rest)
             dx, dy, dz = g0 - r0, g1 - r1, g2 - r2
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
             if px > 0.0 and py > 0.0 and pz > 0.0:
@@ -47,12 +49,15 @@ def _meet(grasp, red_start, size, rest, red, green):
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
 
-def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float) -> tuple[np.ndarray, np.ndarray]:
+def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float,
+                   lift: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where the red and the held green cube are as the hand moves the green one along ``grasp``.
 
-    The cubes stay square to the table. The table stops the green cube at ``rest`` (its centre's height on the
-    table); where it would enter the red cube, it is stopped on the red cube's top if it came from above (the
-    smallest overlap is vertical), else it pushes the red cube out of its way along the axis of smallest overlap.
+    The cubes stay square to the table. Where the hand would enter the table, the table stops it and it slides
+    on it, carrying the green cube ``lift`` higher than planned. The table stops the green cube at ``rest`` (its
+    centre's height on the table); where it would enter the red cube, it is stopped on the red cube's top if it
+    came from above (the smallest overlap is vertical), else it pushes the red cube out of its way along the axis
+    of smallest overlap.
 
     Parameters
     ----------
@@ -63,6 +68,8 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
         The cubes' side [m].
     rest : float
         [m]
+    lift : array, shape (..., n_steps), optional
+        [m], >= 0; zeros if None.
 
     Returns
     -------
@@ -71,7 +78,8 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     grasp = np.asarray(grasp, dtype=float)
     flat = np.ascontiguousarray(grasp.reshape(-1, grasp.shape[-2], 3))
     red, green = np.empty_like(flat), np.empty_like(flat)
-    _meet(flat, np.asarray(red_start, dtype=float), float(size), float(rest), red, green)
+    lift = np.zeros(flat.shape[:2]) if lift is None else np.ascontiguousarray(np.reshape(lift, flat.shape[:2]), float)
+    _meet(flat, lift, np.asarray(red_start, dtype=float), float(size), float(rest), red, green)
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
 
 
@@ -100,6 +108,9 @@ class BlockMoving(SimulatedTask):
     held_object = "green"
     lets_go = True
     evolved_joints = (0, 1, 2, 3)  # the shoulder's three and the elbow
+    # Held by its back face, 7 cm beyond the gripper's grasp point: Talos's open fingers reach 4.2 cm past that
+    # point, and would otherwise hang below the green block into the red one it is put on.
+    reach = 0.07
     truth_columns = ("red_x", "red_y", "red_z", "green_x", "green_y", "green_z")
 
     def success(self, outcome) -> bool:
@@ -156,8 +167,9 @@ class BlockMoving(SimulatedTask):
         low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
         return humanoid.arm_reference, np.clip(held_start, low + 0.5 * scene.block_size, high), None
 
-    def kinematic_features(self, scene: BlockScene, grasp_path):
-        red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height)
+    def kinematic_features(self, scene: BlockScene, grasp_path, hand_bottom=None):
+        lift = None if hand_bottom is None else np.maximum(scene.table_top + HAND_CLEARANCE - hand_bottom, 0.0)
+        red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height, lift)
         return block_features(red, green)
 
     def outcome(self, perceived, true, predicted) -> dict:

@@ -118,7 +118,7 @@ class Paint(SimulatedTask):
             return [setup.arm_withdrawn]
         return [off, setup.arm_withdrawn]
 
-    def kinematic_features(self, scene: PaintScene, grasp_path):
+    def kinematic_features(self, scene: PaintScene, grasp_path, hand_bottom=None):
         wall, half = scene.wall, 0.5 * scene.wall.square
         path = against_wall(grasp_path, wall.x, (min(wall.y) - half, max(wall.y) + half),
                             (min(wall.z) - half, max(wall.z) + half), scene.brush_radius)

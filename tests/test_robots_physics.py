@@ -1,0 +1,89 @@
+"""The world can disagree with the plan: things fall, are pushed, and a brush off the wall paints nothing.
+
+Each of these would fail in a world that only renders the kinematic plan (bodies teleported, nothing stepped).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robots.environments import SensedEnvironment, reach, task_setup
+from robots.humanoid import Humanoid
+from robots.scenes import BlockScene
+from robots.simulation import TIME_STEP, Simulation
+
+pytestmark = pytest.mark.slow
+
+
+def straight_line(setup, points: np.ndarray, samples: int) -> np.ndarray:
+    """Evolved-joint trajectory (samples, J) [rad] whose grasp point follows the polyline ``points`` (k, 3)."""
+    s = np.linspace(0.0, 1.0, samples)
+    knots = np.linspace(0.0, 1.0, len(points))
+    targets = np.stack([np.interp(s, knots, points[:, axis]) for axis in range(3)], axis=1)
+    arm, rows = setup.arm_start, []
+    for target in targets:
+        arm = reach(setup.humanoid, target, arm, setup.evolved)
+        rows.append(arm[setup.evolved])
+    return np.array(rows)
+
+
+def test_a_released_block_falls_to_the_table_and_settles():
+    scene = BlockScene()
+    with Simulation(Humanoid(posture=scene.posture), renderer="tiny") as simulation:
+        scene.build(simulation)
+        above = np.array([scene.red_home[0] + 0.05, scene.red_home[1] - 0.12, scene.rest_height + 0.08])
+        simulation.set_arm(reach(simulation.humanoid, above, simulation.humanoid.arm_reference, np.arange(4)))
+        simulation.hold("green")
+        simulation.step(24)
+        np.testing.assert_allclose(simulation.position("green"), above, atol=0.003)  # held: it does not fall
+        simulation.release()
+        assert simulation.settle(2.0)
+        landed = simulation.position("green")
+        assert abs(landed[2] - scene.rest_height) < 0.002
+        np.testing.assert_allclose(landed[:2], above[:2], atol=0.01)
+        assert simulation.time < 2.0 and min(t for pair, t in simulation.contacts.items() if "green" in pair
+                                             and "table" in pair) > 0.1
+
+
+def test_a_motion_through_the_red_block_pushes_it():
+    setup = task_setup("block-moving", seed=0)
+    red, size = setup.scene.red_start, setup.scene.block_size
+    low = setup.scene.rest_height + 0.01
+    # From the start, down beside the red block, then straight through where it stands and 8 cm past it.
+    beside = red + [0.0, -0.09, 0.0]
+    beside[2] = low
+    points = np.array([setup.held_start, beside, red + [0.0, 0.08, low - red[2]]])
+    trajectory = straight_line(setup, points, 40)
+    with SensedEnvironment(setup, width=160, height=120) as sensed:
+        verification = sensed.verify(trajectory)
+    moved_true = verification.truth[-1, :3] - red
+    moved_seen = verification.perceived[-1, :3] - red
+    assert np.linalg.norm(moved_true[:2]) > 0.03
+    np.testing.assert_allclose(moved_seen, moved_true, atol=0.01)  # the camera sees where it went
+    print(verification.physics["contacts"], verification.truth[-1], verification.predicted[-1], verification.physics["tracking_error_rad"])
+    assert any("red" in contact["bodies"] and "green" in contact["bodies"] for contact in
+               verification.physics["contacts"])
+    # The kinematic prediction knows the push too (robots.tasks.block_moving.blocks_meeting), roughly.
+    assert np.linalg.norm(verification.predicted[-1, :3] - red) > 0.03
+    assert np.linalg.norm(verification.predicted[-1, :3] - verification.truth[-1, :3]) < 0.03 + size
+
+
+def test_a_brush_held_off_the_wall_paints_nothing():
+    setup = task_setup("paint")
+    wall = setup.scene.wall
+    # 3 cm in front of the wall, along the second row of squares' centres.
+    off = np.array([setup.held_start[0] - 0.03, setup.held_start[1], wall.z[1]])
+    points = np.array([setup.held_start - [0.03, 0.0, 0.0], off, off + [0.0, 0.12, 0.0], off - [0.0, 0.12, 0.0]])
+    trajectory = straight_line(setup, points, 50)
+    with SensedEnvironment(setup, width=160, height=120) as sensed:
+        verification = sensed.verify(trajectory)
+    # Within the paint radius of squares' centres, but never touching the wall.
+    path = setup.grasp_path(setup.arm_trajectories(trajectory))
+    near = np.linalg.norm(path[:, None] - wall.centres[None], axis=2).min(axis=0) < wall.radius
+    assert near.sum() >= 3
+    assert verification.truth.max() == 0.0 and verification.perceived.max() == 0.0
+    assert verification.outcome["true_final_painted_percent"] == 0.0
+    assert verification.outcome["final_painted_percent"] == 0.0
+    assert not any("brush" in contact["bodies"] and contact["first_s"] > 10 * TIME_STEP
+                   for contact in verification.physics["contacts"])
