@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from cgda.errors import SettingsError
 from cgda.tasks import get_task
@@ -131,17 +132,41 @@ class TaskSetup:
         return self.humanoid.hand_positions(arm)
 
     def predict(self, arm: np.ndarray) -> np.ndarray:
-        """The kinematic prediction of whole-arm trajectories (..., n_steps, n_arm_joints) [rad]: features
-        (..., n_steps, F)."""
-        arm = np.asarray(arm, dtype=float)
+        """The kinematic prediction of whole-arm trajectories (..., n_steps, n_arm_joints) [rad], one sample every
+        40 ms: features (..., n_steps, F). The arm follows them as its motors would, no faster than the URDF's
+        velocity limits (:func:`speed_limited`)."""
+        arm = speed_limited(np.asarray(arm, dtype=float), self.humanoid.speed * FRAME_PERIOD)
         poses = self.humanoid.hand_poses(arm.reshape(-1, arm.shape[-1]))
         return self.features_from_poses(poses.reshape(arm.shape[:-1] + (4, 4)))
 
     def features_from_poses(self, poses: np.ndarray) -> np.ndarray:
         """The kinematic prediction from grasp-frame poses (..., n_steps, 4, 4): features (..., n_steps, F)."""
-        # The hand's lowest point: each hull corner's height is the pose's third row applied to it.
+        # The hand's lowest point and its farthest forward: each hull corner's z (x) is the pose's third (first)
+        # row applied to it.
         bottom = poses[..., 2, 3] + np.min(poses[..., 2, :3] @ self.hand_points.T, axis=-1)
-        return self.task.kinematic_features(self.scene, poses[..., :3, 3], bottom)
+        front = poses[..., 0, 3] + np.max(poses[..., 0, :3] @ self.hand_points.T, axis=-1)
+        return self.task.kinematic_features(self.scene, poses[..., :3, 3], np.stack([bottom, front], axis=-1))
+
+
+def speed_limited(arm: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Joint trajectories (..., n_steps, J) [rad] as followed by motors that turn each joint at most ``step`` (J,)
+    [rad] per sample: from the first sample, each next one is the planned one or as far towards it as the
+    joint's speed allows."""
+    flat = np.ascontiguousarray(arm.reshape(-1, arm.shape[-2], arm.shape[-1]))
+    out = np.empty_like(flat)
+    _follow(flat, np.asarray(step, dtype=float), out)
+    return out.reshape(arm.shape)
+
+
+@njit(cache=True, nogil=True)
+def _follow(plan, step, out):
+    for i in range(plan.shape[0]):
+        for j in range(plan.shape[2]):
+            q = plan[i, 0, j]
+            out[i, 0, j] = q
+            for k in range(1, plan.shape[1]):
+                q += min(max(plan[i, k, j] - q, -step[j]), step[j])
+                out[i, k, j] = q
 
 
 _HULLS: dict[tuple, np.ndarray] = {}
@@ -302,7 +327,7 @@ class SensedEnvironment:
         simulation.set_arm(setup.arm_start)
         task.reset_world(simulation, setup.scene)
         simulation.set_position(task.held_object, setup.held_start)
-        simulation.hold(task.held_object)
+        simulation.hold(task.held_object, force=task.grip_force)
         simulation.time, simulation.contacts = 0.0, {}
         self._task_state, self._sensed, self._frames, self._tracking_error = {}, [], 0, 0.0
         self._commanded = setup.arm_start.copy()
@@ -365,7 +390,7 @@ class SensedEnvironment:
         if simulation.held != state.held:
             simulation.release()
             if state.held is not None:
-                simulation.hold(state.held)
+                simulation.hold(state.held, force=self.setup.task.grip_force)
         simulation.restore_state(state.bullet)
         self._task_state = {key: np.copy(value) for key, value in state.task_state.items()}
         self.setup.task.show_state(simulation, self.setup.scene, self._task_state)

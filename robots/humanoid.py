@@ -183,6 +183,8 @@ class Humanoid:
     arm_joint_names : tuple of str, length n_joints
     lower, upper : array, shape (n_joints,)
         The arm's joint limits from the URDF [rad].
+    speed : array, shape (n_joints,)
+        The arm's velocity limits from the URDF [rad/s].
     hand_frame : str
         The URDF frame that holds objects; the grasp point is ``grasp_offset`` in it.
     grasp_offset : array, shape (3,)
@@ -218,6 +220,8 @@ class Humanoid:
         self._arm_q = np.array([self._q_index(joint) for joint in arm_spec.joints])
         self.lower = np.array(self.model.lowerPositionLimit[self._arm_q], dtype=float)
         self.upper = np.array(self.model.upperPositionLimit[self._arm_q], dtype=float)
+        arm_v = [int(self.model.idx_vs[self.model.getJointId(joint)]) for joint in arm_spec.joints]
+        self.speed = np.array(self.model.velocityLimit[arm_v], dtype=float)
         self.hand_frame = arm_spec.hand_frame
         offset = np.array(arm_spec.grasp_offset, dtype=float)
         length = np.linalg.norm(offset)

@@ -27,6 +27,7 @@ PAINT_BLUE = (0.10, 0.25, 0.85, 1.0)
 BRUSH_GREY = (0.25, 0.25, 0.28, 1.0)
 BLOCK_MASS = 0.1  # [kg] a 5 cm cube of wood
 BRUSH_MASS = 0.05  # [kg]
+BRUSH_FRICTION = 0.1  # a wet brush slides on the wall
 
 
 @dataclass(frozen=True)
@@ -176,7 +177,7 @@ class PaintScene:
             simulation.add_box(self.square_name(square), (0.5 * self.thickness, half, half),
                                centre + [0.5 * self.thickness, 0.0, 0.0], WALL_WHITE)
         simulation.add_sphere("brush", self.brush_radius, self.wall.centres.mean(axis=0) - [0.15, 0.0, 0.0],
-                              BRUSH_GREY, mass=BRUSH_MASS)
+                              BRUSH_GREY, mass=BRUSH_MASS, friction=BRUSH_FRICTION)
 
     def show_painted(self, simulation: Simulation, painted: np.ndarray) -> None:
         """Colour the squares: ``painted`` (n_squares,) bool, True for blue."""

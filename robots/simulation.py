@@ -395,9 +395,9 @@ class Simulation:
             rgba = list(shape[7][:3]) + [1.0 if visible else 0.0]
             pybullet.changeVisualShape(self.robot, link, shapeIndex=index, rgbaColor=rgba, physicsClientId=self.client)
 
-    def hold(self, name: str) -> None:
+    def hold(self, name: str, *, force: float = GRIP_FORCE) -> None:
         """Grasp an object: its centre is put at the grasp point (its orientation kept) and a fixed constraint
-        attaches it there to the hand's link (pulling with at most :data:`GRIP_FORCE`). It no longer collides
+        attaches it there to the hand's link (pulling with at most ``force`` [N]). It no longer collides
         with the hand (nor after :meth:`release`: the gripper opens around it)."""
         if self._held is not None:
             raise SettingsError(f"the hand holds {self.held!r} already")
@@ -416,7 +416,7 @@ class Simulation:
         constraint = pybullet.createConstraint(self.robot, hand, body, -1, pybullet.JOINT_FIXED, [0.0, 0.0, 0.0],
                                                position, [0.0, 0.0, 0.0], quaternion, [0.0, 0.0, 0.0, 1.0],
                                                physicsClientId=self.client)
-        pybullet.changeConstraint(constraint, maxForce=GRIP_FORCE, physicsClientId=self.client)
+        pybullet.changeConstraint(constraint, maxForce=force, physicsClientId=self.client)
         self._held = (body, constraint)
 
     def release(self) -> None:

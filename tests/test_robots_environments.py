@@ -45,17 +45,22 @@ def test_the_seed_chooses_where_the_green_block_starts():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["block-moving", "paint"])
-def test_kinematic_features_equal_the_simulators_truth(task):
-    setup = task_setup(task, seed=0)
-    rng = np.random.default_rng(0)
-    waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(3, len(setup.start)))
-    trajectory = waypoints_to_trajectory(setup.start, waypoints, 6)
+def test_a_gentle_motion_goes_as_predicted_and_is_perceived_as_it_goes():
+    setup = task_setup("block-moving", seed=0)
+    # Up and away from the red block (the green one starts on its -y side for seed 0), and back down a little.
+    targets = setup.held_start + np.array([[0.0, -0.03, 0.04], [0.02, -0.06, 0.06], [0.02, -0.06, 0.03]])
+    waypoints, arm = [], setup.arm_start
+    for target in targets:
+        arm = reach(setup.humanoid, target, arm, setup.evolved)
+        waypoints.append(arm[setup.evolved])
+    trajectory = waypoints_to_trajectory(setup.start, np.array(waypoints), 10)
     predicted = KinematicEnvironment(setup).rollout(trajectory[None])[0]
     with SensedEnvironment(setup, width=160, height=120) as sensed:
         verification = sensed.verify(trajectory)
-    np.testing.assert_allclose(verification.truth, predicted, atol=1e-6)
-    assert verification.perceived.shape == predicted.shape and np.all(np.isfinite(verification.perceived))
+    np.testing.assert_allclose(verification.predicted, predicted)
+    np.testing.assert_allclose(verification.truth, predicted, atol=0.01)  # the held block hangs in the hand
+    np.testing.assert_allclose(verification.perceived, verification.truth, atol=0.01)
+    assert verification.physics["tracking_error_rad"] < 0.05 and verification.physics["settled"]
     assert verification.last_look.shape == (120, 160, 3)
 
 

@@ -61,7 +61,6 @@ def test_a_motion_through_the_red_block_pushes_it():
     moved_seen = verification.perceived[-1, :3] - red
     assert np.linalg.norm(moved_true[:2]) > 0.03
     np.testing.assert_allclose(moved_seen, moved_true, atol=0.01)  # the camera sees where it went
-    print(verification.physics["contacts"], verification.truth[-1], verification.predicted[-1], verification.physics["tracking_error_rad"])
     assert any("red" in contact["bodies"] and "green" in contact["bodies"] for contact in
                verification.physics["contacts"])
     # The kinematic prediction knows the push too (robots.tasks.block_moving.blocks_meeting), roughly.

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cgda.tasks import Task
+from robots.simulation import GRIP_FORCE
 
 
 class SimulatedTask(Task):
@@ -33,6 +34,8 @@ class SimulatedTask(Task):
         The arm joints the search moves (indices into the arm's joints, shoulder to wrist).
     reach : float
         How far beyond the robot's grasp point the held object's centre is [m] (:class:`robots.humanoid.Humanoid`).
+    grip_force : float
+        The most the grasp's fixed constraint pulls with [N] (:meth:`robots.simulation.Simulation.hold`).
     truth_columns : tuple of str
         The columns of the simulator's ground truth written beside a taught set.
     """
@@ -42,6 +45,7 @@ class SimulatedTask(Task):
     lets_go: bool
     evolved_joints: tuple[int, ...]
     reach: float = 0.0
+    grip_force: float = GRIP_FORCE
     truth_columns: tuple[str, ...]
 
     # ------------------------------------------------------------------ the world
@@ -103,12 +107,12 @@ class SimulatedTask(Task):
         return [setup.arm_withdrawn]
 
     @abstractmethod
-    def kinematic_features(self, scene, grasp_path: np.ndarray, hand_bottom: np.ndarray | None = None) -> np.ndarray:
+    def kinematic_features(self, scene, grasp_path: np.ndarray, hand: np.ndarray | None = None) -> np.ndarray:
         """The kinematic prediction: grasp-point paths (..., n_steps, 3) [m] -> features (..., n_steps, F),
         with what the world does to the held object (a wall or a table stops it, a block it meets is pushed).
 
-        ``hand_bottom`` (..., n_steps) [m] is the height of the holding hand's lowest point (None: no hand, as
-        for a person's)."""
+        ``hand`` (..., n_steps, 2) [m] is where the holding hand reaches: the z of its lowest point and the x of
+        its farthest forward (None: no robot hand, as for a person's)."""
 
     @abstractmethod
     def outcome(self, perceived: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> dict:

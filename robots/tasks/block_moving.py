@@ -167,8 +167,8 @@ class BlockMoving(SimulatedTask):
         low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
         return humanoid.arm_reference, np.clip(held_start, low + 0.5 * scene.block_size, high), None
 
-    def kinematic_features(self, scene: BlockScene, grasp_path, hand_bottom=None):
-        lift = None if hand_bottom is None else np.maximum(scene.table_top + HAND_CLEARANCE - hand_bottom, 0.0)
+    def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
+        lift = None if hand is None else np.maximum(scene.table_top + HAND_CLEARANCE - hand[..., 0], 0.0)
         red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height, lift)
         return block_features(red, green)
 

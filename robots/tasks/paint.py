@@ -9,7 +9,8 @@ and withdraws its arm, brush in hand; success is the whole wall painted as the c
 What paints: a square is painted once the brush *touches the wall* (a contact of the brush with a square, in
 the simulator) with its centre within the wall's paint radius of the square's centre. The kinematic prediction
 has the brush stopped by the wall (it slides on the surface where the hand would push it through,
-:func:`robots.features.against_wall`) and paints, touching the wall, within the radius
+:func:`robots.features.against_wall`), the hand stopped where it would push it more than :data:`COMPLIANCE` into
+the wall (:func:`stuck_against`), and paints, touching the wall, within the radius
 (:func:`robots.features.painted_squares`): what it plans is what the world does.
 """
 
@@ -25,6 +26,7 @@ from robots.scenes import TALOS_WALL, PaintScene
 from robots.tasks.base import SimulatedTask
 from robots.teachers import PaintTeacher
 
+COMPLIANCE = 0.02  # [m] how far behind the wall's surface the hand may push the brush before it is stopped
 BACK_OFF = 0.10  # [m] off the wall, before the arm withdraws
 CONTACT = 0.005  # [m] a brush nearer a square than this touches it (its bristles)
 
@@ -43,6 +45,8 @@ class Paint(SimulatedTask):
     # The brush's head is on a handle, 10 cm beyond the grasp point, so that the fingers stay off the wall; the
     # wall is as much nearer than the lab's (TALOS_WALL), which leaves the hand where it was.
     reach = 0.10
+    # A light grip: the wall's push on the brush, 17 cm from the wrist, must not overpower the wrist's 3 N m.
+    grip_force = 10.0
     truth_columns = ("brush_x", "brush_y", "brush_z", "painted")
 
     def success(self, outcome) -> bool:
@@ -118,16 +122,40 @@ class Paint(SimulatedTask):
             return [setup.arm_withdrawn]
         return [off, setup.arm_withdrawn]
 
-    def kinematic_features(self, scene: PaintScene, grasp_path, hand_bottom=None):
+    def kinematic_features(self, scene: PaintScene, grasp_path, hand=None):
         wall, half = scene.wall, 0.5 * scene.wall.square
-        path = against_wall(grasp_path, wall.x, (min(wall.y) - half, max(wall.y) + half),
-                            (min(wall.z) - half, max(wall.z) + half), scene.brush_radius)
+        y, z = (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half)
+        front = None if hand is None else hand[..., 1]
+        path = against_wall(stuck_against(grasp_path, wall.x - scene.brush_radius + COMPLIANCE, y, z, front, wall.x),
+                            wall.x, y, z, scene.brush_radius)
         touching = wall.x - scene.brush_radius - CONTACT
         return painted_percentage(path, wall.centres, wall.radius, touching)[..., None]
 
     def outcome(self, perceived, true, predicted) -> dict:
         return {"final_painted_percent": float(perceived[0]), "true_final_painted_percent": float(true[0]),
                 "predicted_final_painted_percent": float(predicted[0])}
+
+
+def stuck_against(path: np.ndarray, limit: float, y: tuple[float, float], z: tuple[float, float],
+                  hand_front: np.ndarray | None = None, plane: float = np.inf) -> np.ndarray:
+    """Where the brush gets, if the hand cannot push it deeper than ``limit`` (an x [m]) into the wall, nor go
+    through the wall itself.
+
+    The grip gives a little (the brush slides on the wall while the grasp point is within ``COMPLIANCE`` behind
+    its surface), but a hand that would push farther, or whose own front (``hand_front`` (..., n_steps), an x [m])
+    would pass the wall's ``plane``, is stopped: the arm stays where it was last free until the planned path
+    comes back. ``path`` (..., n_steps, 3) [m]; the wall spans ``y`` and ``z`` [m].
+    """
+    path = np.asarray(path, dtype=float)
+    facing = (path[..., 1] >= y[0]) & (path[..., 1] <= y[1]) & (path[..., 2] >= z[0]) & (path[..., 2] <= z[1])
+    blocked = path[..., 0] > limit
+    if hand_front is not None:
+        blocked |= hand_front > plane
+    free = ~(facing & blocked)
+    free[..., 0] = True  # where the motion starts is where the arm is
+    steps = np.arange(path.shape[-2])
+    last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
+    return np.take_along_axis(path, last_free[..., None], axis=-2)
 
 
 class _WallSensor:
