@@ -32,7 +32,7 @@ from numba import njit
 from cgda.errors import SettingsError
 from cgda.tasks import get_task
 from robots.camera import Camera
-from robots.humanoid import Humanoid
+from robots.humanoid import Humanoid, check_urdf
 from robots.simulation import TIME_STEP, Simulation
 
 SPAN = 1.0  # [rad] how far from its start angle the search may turn each joint
@@ -187,7 +187,9 @@ def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = S
     default if None); the task may choose its start from ``seed``."""
     task = get_task(task) if isinstance(task, str) else task
     scene = task.scene()
-    humanoid = Humanoid(robot or task.default_robot, posture=scene.posture, reach=task.reach)
+    robot = robot or task.default_robot
+    check_urdf(robot)
+    humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
     evolved = np.array(task.evolved_joints)
     seed_pose, held_start, withdrawn = task.start(humanoid, scene, seed)
     arm_start = reach(humanoid, np.asarray(held_start, dtype=float), seed_pose, evolved)

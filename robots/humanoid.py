@@ -147,6 +147,54 @@ def robots_directory() -> Path:
     return share_directory() / "example-robot-data" / "robots"
 
 
+_CHECKED: set[str] = set()
+
+
+def check_urdf(model: str) -> None:
+    """Check, with yourdfpy, that a model's URDF is one a task can run: it has the head camera's frame, every arm
+    joint has position, effort and velocity limits, and every mesh it names exists (once per model).
+
+    Raises
+    ------
+    UnknownChoiceError
+        For a model not in :data:`MODELS`.
+    SettingsError
+        Naming the URDF and what is missing.
+    """
+    if model in _CHECKED:
+        return
+    if model not in MODELS:
+        raise UnknownChoiceError("robot model", model, MODELS)
+    import yourdfpy
+
+    spec = MODELS[model]
+    path = robots_directory() / spec.urdf
+    try:
+        urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
+    except Exception as error:  # yourdfpy raises whatever its XML parser does
+        raise SettingsError(f"{path}: not a readable URDF ({error})") from None
+    problems = []
+    if spec.camera_frame not in urdf.link_map:
+        problems.append(f"no head camera frame {spec.camera_frame!r}")
+    for arm in spec.arms.values():
+        for name in arm.joints:
+            joint = urdf.joint_map.get(name)
+            limit = None if joint is None else joint.limit
+            if limit is None or limit.lower is None or limit.upper is None or not limit.lower < limit.upper:
+                problems.append(f"arm joint {name!r} without position limits")
+            elif not (limit.effort or 0.0) > 0.0 or not (limit.velocity or 0.0) > 0.0:
+                problems.append(f"arm joint {name!r} without effort or velocity limits")
+    share = share_directory()
+    for link in urdf.robot.links:
+        for shape in [*link.visuals, *link.collisions]:
+            mesh = shape.geometry.mesh
+            if mesh is not None and not (share / mesh.filename.removeprefix("package://")).is_file():
+                problems.append(f"missing mesh {mesh.filename}")
+    if problems:
+        raise SettingsError(f"{path}: robot {model!r} cannot run a task: {'; '.join(problems[:5])}")
+    _CHECKED.add(model)
+
+
 # Axis of each Pinocchio revolute joint type, in the joint's own frame.
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 

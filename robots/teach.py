@@ -30,7 +30,7 @@ from cgda.progress import ProgressLine
 from cgda.tasks import get_task
 from robots.camera import Camera
 from robots.features import UNITS
-from robots.humanoid import Humanoid
+from robots.humanoid import Humanoid, check_urdf
 from robots.simulation import TIME_STEP, Simulation
 from robots.tasks.base import SimulatedTask
 from robots.teachers import RATE_HZ, Motion
@@ -121,6 +121,7 @@ def teach(task: SimulatedTask | str, *, demos: int = 10, incorrect: int = 2, see
     choice_rng = np.random.default_rng(choice)
     wrong = {int(k) for k in choice_rng.choice(demos, size=incorrect, replace=False)}
     scene = task.scene()
+    check_urdf(robot)
     humanoid = Humanoid(robot, posture=scene.posture)
     with Simulation(humanoid, renderer=renderer) as simulation:
         scene.build(simulation)

@@ -52,3 +52,17 @@ def test_unknown_names_list_the_valid_ones():
         Humanoid("teo")
     with pytest.raises(CGDAError, match="head_1_joint"):
         Humanoid(posture={"neck_joint": 0.1})
+
+
+def test_a_robot_is_checked_when_chosen(monkeypatch):
+    from dataclasses import replace
+
+    from cgda.errors import SettingsError, UnknownChoiceError
+    from robots.humanoid import check_urdf
+
+    check_urdf("talos")
+    monkeypatch.setitem(MODELS, "headless", replace(MODELS["talos"], camera_frame="no_camera_frame"))
+    with pytest.raises(SettingsError, match="talos_reduced.urdf: robot 'headless' cannot run a task: no head camera"):
+        check_urdf("headless")
+    with pytest.raises(UnknownChoiceError, match="unknown robot model .asimo.; valid: headless, icub"):
+        check_urdf("asimo")

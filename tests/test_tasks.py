@@ -1,0 +1,77 @@
+"""The task registry, and the contract every registered task keeps (a new task is checked once registered)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cgda.demonstrations import load_demonstrations
+from cgda.errors import UnknownChoiceError
+from cgda.execution import Environment
+from cgda.tasks import Task, get_task, task_names
+
+TASKS = task_names()
+
+
+def test_the_registry_lists_the_tasks_and_names_the_valid_ones():
+    assert {"block-moving", "paint"} <= set(TASKS)
+    with pytest.raises(UnknownChoiceError, match="valid: block-moving, paint"):
+        get_task("ironing")
+
+
+def test_cgda_does_not_import_robots_by_name():
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parents[1] / "cgda"
+    for source in package.glob("*.py"):
+        text = source.read_text(encoding="utf-8")
+        assert "import robots" not in text and "from robots" not in text, source.name
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_a_task_describes_its_features_limits_and_success(name):
+    task = get_task(name)
+    assert isinstance(task, Task) and task.name == name
+    features = task.feature_names
+    assert features and len(set(features)) == len(features)
+    assert set(task.irrelevant_features) < set(features)
+    assert set(task.physical_limits) == set(features)
+    assert all(lo < hi for lo, hi in task.physical_limits.values())
+    assert task.success_criterion and "\n" not in task.success_criterion
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", TASKS)
+def test_a_task_teaches_within_its_limits(tmp_path, name):
+    task = get_task(name)
+    out = task.teach(demos=2, incorrect=1, seed=0, out=tmp_path, progress=False, width=160, height=120)
+    taught = load_demonstrations(out)
+    assert taught.feature_names == task.feature_names and len(taught) == 2
+    lo, hi = np.array([task.physical_limits[f] for f in task.feature_names]).T
+    for demonstration in taught:
+        values = demonstration.values
+        assert np.all(np.isfinite(values))
+        # Perception may err by a few millimetres (or percent) past where the world allows.
+        slack = 0.01 * (hi - lo)
+        assert np.all(values >= lo - slack) and np.all(values <= hi + slack), demonstration.name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", TASKS)
+def test_a_task_verifies_a_motion_physically(name):
+    task = get_task(name)
+    kinematic, sensed = task.environments(seed=0, width=160, height=120)
+    assert isinstance(kinematic, Environment) and isinstance(sensed, Environment)
+    still = np.repeat(kinematic.start[None], 6, axis=0)  # keep the start pose for 0.2 s
+    predicted = kinematic.rollout(still[None])[0]
+    with sensed:
+        verification = sensed.verify(still)
+    assert verification.perceived.shape == verification.truth.shape == predicted.shape
+    # At rest on the start pose the world is where the prediction has it (held objects hang in the hand).
+    scale = np.array([hi - lo for lo, hi in (task.physical_limits[f] for f in task.feature_names)])
+    assert np.all(np.abs(verification.truth[0] - predicted[0]) <= 0.02 * scale)
+    assert isinstance(task.success(verification.outcome), bool)
+    physics = verification.physics
+    assert physics["time_step"] > 0 and physics["tracking_error_rad"] < 0.05
+    assert all(set(contact) == {"bodies", "first_s"} for contact in physics["contacts"])
+    assert physics["settled"] in (True, None)
