@@ -106,30 +106,32 @@ def _summary(result) -> None:
                   f"{', '.join(selection.discarded) or 'none'}")
 
 
-TASKS = ("block-moving", "paint")
-
-
 def _add_teach(commands) -> None:
     parser = commands.add_parser("teach", help="record demonstrations through the humanoid's head camera",
                                  description="A scripted teacher performs the task in simulation; the head "
                                              "camera records its features every 40 ms.")
-    parser.add_argument("task", choices=TASKS)
-    parser.add_argument("--demos", type=int, default=10, help="number of demonstrations (10)")
-    parser.add_argument("--incorrect", type=int, default=2, help="how many of them are performed wrongly (2)")
-    parser.add_argument("--seed", type=int, default=0)
+    # Defaults (None here) come from the experiment schema's [teach] section, the one source of them.
+    parser.add_argument("task", help="a registered task, for example block-moving or paint")
+    parser.add_argument("--demos", type=int, help="number of demonstrations (10)")
+    parser.add_argument("--incorrect", type=int, help="how many of them are performed wrongly (2)")
+    parser.add_argument("--seed", type=int, help="(0)")
     parser.add_argument("--out", type=Path, required=True, help="folder for demo-01.csv ... and the metadata")
-    parser.add_argument("--width", type=int, default=640, help="camera image width [px]")
-    parser.add_argument("--height", type=int, default=480, help="camera image height [px]")
+    parser.add_argument("--width", type=int, help="camera image width [px] (640)")
+    parser.add_argument("--height", type=int, help="camera image height [px] (480)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_teach)
 
 
 def _teach(args: argparse.Namespace) -> int:
+    from cgda.config import check_options
+
+    settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
+                                       "width": args.width, "height": args.height})
+    seed = check_options("experiment", {"seed": args.seed})["seed"]
     from robots.teach import teach
 
-    out = teach(args.task, demos=args.demos, incorrect=args.incorrect, seed=args.seed, out=args.out,
-                progress=not args.quiet, width=args.width, height=args.height)
-    print(f"wrote {args.demos} demonstrations to {out}")
+    out = teach(settings.pop("task"), **settings, seed=seed, out=args.out, progress=not args.quiet)
+    print(f"wrote {settings['demos']} demonstrations to {out}")
     return 0
 
 
@@ -139,7 +141,7 @@ def _add_run(commands) -> None:
                                              "override the file.")
     parser.add_argument("config", type=Path, help="experiment configuration, e.g. experiments/block_moving.toml")
     parser.add_argument("--seed", type=int)
-    parser.add_argument("--strategy", choices=("fte", "iet"))
+    parser.add_argument("--strategy", help="an execution strategy, for example fte or iet")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
@@ -148,11 +150,10 @@ def _add_run(commands) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cgda.config import load_config, override
+    from cgda.config import load_config
     from cgda.experiment import run_experiment
 
-    config = override(load_config(args.config), "experiment", "seed", args.seed)
-    config = override(config, "execute", "strategy", args.strategy)
+    config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
     report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)

@@ -1,4 +1,13 @@
-"""Experiment configurations: TOML files read, checked against the known sections and keys, and saved back.
+"""Experiment configurations: TOML files read and checked against one schema, and saved back.
+
+The schema below is the one source of every section, key, default, type, range and choice of an experiment;
+a file is checked whole when it is read, before any work, and an error names the file, the section and key,
+and what is valid: ``FILE: [section] key: problem (valid: ...)``.
+
+To add a key, add a field to its section's class (:func:`integer`, :func:`number`, :func:`choice`, ...);
+to add a section, add a class and a field of :class:`Experiment`; cross-field rules are ``model_validator``
+methods that raise :func:`problem`. Names that a registry lists (tasks, stages, methods, strategies) are
+looked up in :data:`CHOICES` when checked, so a plug-in's names are valid too.
 
 A run saves the configuration it used (after command-line overrides) beside its results, so that it can
 be repeated exactly with ``cgda run OUT/config.toml``.
@@ -7,62 +16,351 @@ be repeated exactly with ``cgda run OUT/config.toml``.
 from __future__ import annotations
 
 import copy
+import math
+import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
+from typing import Annotated, Any
 
-from cgda.errors import InputError
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator,
+                      model_validator)
+from pydantic_core import PydanticCustomError
 
-# Every section and key an experiment understands, with its default; None marks "no default: optional".
-DEFAULTS: dict[str, dict] = {
-    "experiment": {"name": "experiment", "seed": 0},
-    "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480},
-    "select": {"demonstration_selection": True, "feature_selection": True, "normalization": "none",
-               "reduction": "columns", "dissimilarity": "dtw", "mapping": "sum", "filter": "zscore",
-               "alpha": 0.5, "band": None},
-    "generalize": {"method": "lab", "n_intervals": None, "interval_seconds": 1.0, "n_points": None},
-    "execute": {"strategy": "fte", "n_waypoints": 5, "steps_per_segment": 10, "population": 16,
-                "sigma0": 0.3, "max_evaluations": 1000, "target_fitness": None, "goal_points": None},
-    "verify": {"width": 640, "height": 480},
+from cgda.errors import InputError, SettingsError
+
+# Camera images the renderers can allocate: PyBullet's tiny renderer and EGL both handle 4096 x 4096.
+MAX_PIXELS = 4096
+# Seeds feed numpy's SeedSequence and cma; both take any integer below 2**32 the same way everywhere.
+MAX_SEED = 2**32 - 1
+
+
+def _task_names() -> Iterable[str]:
+    # The one place that knows where tasks are registered (issue 7's cgda.tasks replaces it).
+    from robots.teach import TASKS
+
+    return TASKS
+
+
+def _registry(module: str, name: str) -> Callable[[], Iterable[str]]:
+    def names() -> Iterable[str]:
+        import importlib
+
+        return getattr(importlib.import_module(module), name)
+
+    return names
+
+
+# Every kind of name a config can hold, and where its valid names come from (imported only when checked).
+CHOICES: dict[str, Callable[[], Iterable[str]]] = {
+    "task": _task_names,
+    "normalization": _registry("cgda.stages", "NORMALIZATIONS"),
+    "reduction": _registry("cgda.stages", "REDUCTIONS"),
+    "dissimilarity": _registry("cgda.stages", "DISSIMILARITIES"),
+    "mapping": _registry("cgda.stages", "MAPPINGS"),
+    "filter": _registry("cgda.stages", "FILTERS"),
+    "method": _registry("cgda.generalization", "GENERALIZERS"),
+    "strategy": _registry("cgda.execution", "STRATEGIES"),
 }
-_TYPES = {bool: (bool,), int: (int,), float: (int, float), str: (str,)}
 
 
-def _merge(path: Path, loaded: Mapping) -> dict:
-    config = copy.deepcopy(DEFAULTS)
-    for section, values in loaded.items():
-        if section not in DEFAULTS:
-            raise InputError(path, f"unknown section [{section}]; valid: {', '.join(DEFAULTS)}")
-        if not isinstance(values, Mapping):
-            raise InputError(path, f"[{section}] must be a table")
-        for key, value in values.items():
-            if key not in DEFAULTS[section]:
-                raise InputError(path, f"unknown key {key!r} in [{section}]; valid: "
-                                       f"{', '.join(DEFAULTS[section])}")
-            default = DEFAULTS[section][key]
-            if default is not None and not (isinstance(value, _TYPES[type(default)])
-                                            and not (type(default) is not bool and isinstance(value, bool))):
-                raise InputError(path, f"[{section}] {key} = {value!r}: expected {type(default).__name__}")
-            config[section][key] = value
-    return config
+def problem(message: str) -> PydanticCustomError:
+    """A value that cannot work, said in a sentence (the schema adds the file, section and key)."""
+    return PydanticCustomError("cgda", message.replace("{", "{{").replace("}", "}}"))
 
 
-def load_config(path: str | Path) -> dict:
-    """Read an experiment TOML file; missing keys take their defaults.
+# ------------------------------------------------------------------------------------------ field makers
+
+
+def integer(default: int | None, minimum: int, maximum: int | None = None) -> Any:
+    """An integer field from ``minimum`` (to ``maximum``); a None default makes it optional."""
+    valid = f"an integer >= {minimum}" if maximum is None else f"an integer from {minimum} to {maximum}"
+    return Field(default, ge=minimum, le=maximum, description=_optional(valid, default))
+
+
+def number(default: float | None, *, above: float | None = None, at_least: float | None = None) -> Any:
+    """A finite number field, > ``above`` or >= ``at_least``; a None default makes it optional."""
+    valid = ("a finite number" + (f" > {above:g}" if above is not None else "")
+             + (f" >= {at_least:g}" if at_least is not None else ""))
+    return Field(default, gt=above, ge=at_least, description=_optional(valid, default))
+
+
+def existing_path(default: str | None) -> Any:
+    """A path to a file or folder that must exist, relative to the config file's folder; checked as absolute."""
+    return Field(default, description=_optional("the path of an existing file or folder", default),
+                 json_schema_extra={"path": True})
+
+
+def flag(default: bool) -> Any:
+    return Field(default, description="true or false")
+
+
+def choice(default: str, kind: str) -> Any:
+    """A name from the registry ``CHOICES[kind]``."""
+    return Field(default, json_schema_extra={"choices": kind})
+
+
+def _optional(valid: str, default: object) -> str:
+    return valid + ("; leave the key out for none" if default is None else "")
+
+
+_FOLDER_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def _folder_name(name: str) -> str:
+    # The run folder is runs/<name>-<strategy>-seed<S>: a separator or ".." would put it elsewhere.
+    if not _FOLDER_NAME.fullmatch(name):
+        raise problem(f"{name!r} cannot name a folder inside runs/")
+    return name
+
+
+# ---------------------------------------------------------------------------------------------- sections
+
+
+class Section(BaseModel):
+    """A table of the file: unknown keys are refused, types are strict (no "10" for 10, no true for 1)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+    @field_validator("*")
+    @classmethod
+    def _registered(cls, value: object, info: ValidationInfo) -> object:
+        extra = cls.model_fields[info.field_name].json_schema_extra or {}
+        kind = extra.get("choices")
+        if kind is not None and value not in list(CHOICES[kind]()):
+            raise problem(f"unknown {kind} {value!r}")
+        if extra.get("path") and isinstance(value, str):
+            path = Path((info.context or {}).get("folder", ".")) / Path(value).expanduser()
+            if not path.exists():
+                raise problem(f"{value!r}: no such file or folder (from {path.parent})")
+            return str(path.resolve())
+        return value
+
+
+class ExperimentSection(Section):
+    name: Annotated[str, AfterValidator(_folder_name)] = Field(
+        "experiment", description="letters, digits, '.', '_', '-', not starting with '.', '_' or '-'")
+    seed: int = integer(0, 0, MAX_SEED)
+
+
+class TeachSection(Section):
+    task: str = choice("block-moving", "task")
+    demos: int = integer(10, 1)
+    incorrect: int = integer(2, 0)
+    width: int = integer(640, 16, MAX_PIXELS)
+    height: int = integer(480, 16, MAX_PIXELS)
+
+    @model_validator(mode="after")
+    def _incorrect_among_demos(self) -> TeachSection:
+        if self.incorrect > self.demos:
+            raise problem(f"incorrect: {self.incorrect} is more than demos = {self.demos} "
+                          f"(valid: 0 to {self.demos})")
+        return self
+
+
+class SelectSection(Section):
+    demonstration_selection: bool = flag(True)
+    feature_selection: bool = flag(True)
+    normalization: str = choice("none", "normalization")
+    reduction: str = choice("columns", "reduction")
+    dissimilarity: str = choice("dtw", "dissimilarity")
+    mapping: str = choice("sum", "mapping")
+    filter: str = choice("zscore", "filter")
+    alpha: float = number(0.5, above=0)
+    band: int | None = integer(None, 0)
+
+    @model_validator(mode="after")
+    def _something_to_do(self) -> SelectSection:
+        if not (self.demonstration_selection or self.feature_selection):
+            raise problem("demonstration_selection and feature_selection are both false: nothing to select "
+                          "(valid: at least one true)")
+        if self.normalization == "physical":
+            raise problem("normalization: 'physical' needs per-feature limits, which a config cannot give "
+                          "(valid: any other normalization; cgda select --limits for physical)")
+        if self.feature_selection and self.mapping != "sum":
+            raise problem(f"mapping: {self.mapping!r} applies to demonstration selection only, and "
+                          "feature_selection is true (valid: sum, or feature_selection = false)")
+        return self
+
+
+class GeneralizeSection(Section):
+    method: str = choice("lab", "method")
+    n_intervals: int | None = integer(None, 2)
+    # The lab's T for its paint task; the same default as cgda.generalization.generalize_lab's.
+    interval_seconds: float = number(10.0, above=0)
+    n_points: int | None = integer(None, 2)
+
+
+class ExecuteSection(Section):
+    strategy: str = choice("fte", "strategy")
+    n_waypoints: int = integer(5, 1)
+    steps_per_segment: int = integer(10, 1)
+    population: int = integer(16, 2)
+    sigma0: float = number(0.3, above=0)
+    max_evaluations: int = integer(1000, 1)
+    target_fitness: float | None = number(None, at_least=0)
+    goal_points: int | None = integer(None, 2)
+
+    @model_validator(mode="after")
+    def _budget_for_every_stage(self) -> ExecuteSection:
+        from cgda.execution import STRATEGIES
+
+        stages = len(STRATEGIES[self.strategy](self.n_waypoints, 2))
+        # A multi-stage run splits its budget evenly; each stage needs one generation (and IET one
+        # more rollout, of the completed motion).
+        need = self.population if stages == 1 else stages * self.population + 1
+        if self.max_evaluations < need:
+            per = "" if stages == 1 else f" ({stages} stages of one generation of {self.population}, and one rollout)"
+            raise problem(f"max_evaluations: {self.max_evaluations} is less than {need}{per} "
+                          f"(valid: >= {need}, or a smaller population or fewer waypoints)")
+        return self
+
+
+class VerifySection(Section):
+    width: int = integer(640, 16, MAX_PIXELS)
+    height: int = integer(480, 16, MAX_PIXELS)
+
+
+class Experiment(BaseModel):
+    """A whole experiment file: one field per section, each with all its defaults."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    experiment: ExperimentSection = Field(default_factory=ExperimentSection)
+    teach: TeachSection = Field(default_factory=TeachSection)
+    select: SelectSection = Field(default_factory=SelectSection)
+    generalize: GeneralizeSection = Field(default_factory=GeneralizeSection)
+    execute: ExecuteSection = Field(default_factory=ExecuteSection)
+    verify: VerifySection = Field(default_factory=VerifySection)
+
+    @model_validator(mode="after")
+    def _enough_demonstrations(self) -> Experiment:
+        if self.select.demonstration_selection and self.teach.demos < 2:
+            raise problem(f"[teach] demos: {self.teach.demos}, but demonstration selection compares at least 2 "
+                          "(valid: demos >= 2, or [select] demonstration_selection = false)")
+        return self
+
+
+# Every section and key an experiment understands, with its default (None: optional, no value).
+# Read from the schema without checking it, so that importing this module imports no registry.
+DEFAULTS: dict[str, dict] = {section: {key: field.default for key, field in field.annotation.model_fields.items()}
+                             for section, field in Experiment.model_fields.items()}
+
+
+def defaults(section: str) -> dict:
+    """The default of every key of a section (a copy)."""
+    return copy.deepcopy(DEFAULTS[section])
+
+
+# ---------------------------------------------------------------------------------------------- errors
+
+
+def _section_model(section: str) -> type[BaseModel] | None:
+    field = Experiment.model_fields.get(section)
+    return None if field is None else field.annotation
+
+
+def _valid(section: str, key: str) -> str:
+    model = _section_model(section)
+    if model is None or key not in model.model_fields:
+        return ""
+    field = model.model_fields[key]
+    extra = field.json_schema_extra or {}
+    if "choices" in extra:
+        return ", ".join(sorted(CHOICES[extra["choices"]]()))
+    return field.description or ""
+
+
+_SAID = {
+    "int_type": "not an integer", "float_type": "not a number", "bool_type": "not true or false",
+    "string_type": "not a string", "finite_number": "not a finite number", "model_type": "not a table",
+    "greater_than_equal": "too small", "greater_than": "too small", "less_than_equal": "too large",
+}
+
+
+def _message(error: Mapping, options: bool = False) -> str:
+    """One pydantic error as ``[section] key: problem (valid: ...)`` (or ``--key: ...`` for ``options``)."""
+    location = [str(part) for part in error["loc"]]
+    kind, value = error["type"], error.get("input")
+    if not location:  # a rule across sections: the message names them
+        return error["msg"]
+    section = location[0]
+    if len(location) == 1:
+        if kind == "extra_forbidden":
+            return f"unknown section [{section}] (valid: {', '.join(DEFAULTS)})"
+        if kind == "cgda":
+            return f"[{section}] {error['msg']}"
+        return f"[{section}]: {_SAID.get(kind, error['msg'])} (valid: a table of keys)"
+    key = location[1]
+    if kind == "extra_forbidden":
+        return f"[{section}] unknown key {key!r} (valid: {', '.join(DEFAULTS[section])})"
+    problem = error["msg"] if kind == "cgda" else f"{value!r} is {_SAID.get(kind, error['msg'])}"
+    valid = _valid(section, key)
+    where = "--" + key.replace("_", "-") if options else f"[{section}] {key}"
+    return f"{where}: {problem}" + (f" (valid: {valid})" if valid else "")
+
+
+def check(config: Mapping[str, Mapping], source: object, folder: str | Path = ".",
+          given: Iterable[tuple[str, str]] = ()) -> dict:
+    """The configuration with every default filled in, or an InputError naming ``source`` and the key.
+
+    ``folder`` is where relative paths start (the config file's folder); ``given`` are the (section, key)
+    pairs that came from the command line, so that an error about one of them says so.
 
     Raises
     ------
     InputError
-        For a missing or unparsable file, an unknown section or key, or a value of the wrong type.
+        For an unknown section or key, a value of the wrong type or out of its range, an unknown name,
+        or values that cannot work together.
+    """
+    try:
+        return Experiment.model_validate(config, context={"folder": folder}).model_dump()
+    except ValidationError as error:
+        first = error.errors(include_url=False)[0]
+        from_options = tuple(str(part) for part in first["loc"][:2]) in set(given)
+        raise InputError(source, _message(first) + ("; given on the command line" if from_options else "")) from None
+
+
+def check_options(section: str, values: Mapping[str, object]) -> dict:
+    """A command's options checked as the keys of one section are, with that section's defaults filled in.
+
+    Raises
+    ------
+    SettingsError
+        Naming the option (``--key``) and what is valid.
+    """
+    given = {key: value for key, value in values.items() if value is not None}
+    try:
+        return _section_model(section).model_validate(given).model_dump()
+    except ValidationError as error:
+        first = error.errors(include_url=False)[0]
+        raise SettingsError(_message({**first, "loc": (section, *first["loc"])}, options=True)) from None
+
+
+def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] | None = None) -> dict:
+    """Read and check an experiment TOML file; missing keys take their defaults.
+
+    ``overrides`` (``{section: {key: value}}``, None values ignored) replace the file's values before the
+    check, so that a bad command-line value is refused as the file's would be.
+
+    Raises
+    ------
+    InputError
+        For a missing or unparsable file, or any problem :func:`check` finds.
     """
     path = Path(path)
     try:
-        loaded = tomllib.loads(path.read_text(encoding="utf-8"))
+        loaded = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise InputError(path, f"not valid TOML ({error})") from None
-    return _merge(path, loaded)
+    given = [(section, key) for section, values in (overrides or {}).items()
+             for key, value in values.items() if value is not None]
+    for section, key in given:
+        if isinstance(loaded.get(section, {}), dict):
+            loaded.setdefault(section, {})[key] = overrides[section][key]
+    return check(loaded, path, path.parent, given)
 
 
 def override(config: dict, section: str, key: str, value: object) -> dict:
@@ -79,6 +377,8 @@ def _toml_value(value: object) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{value!r} has no place in a checked configuration")
     return repr(value)
 
 
