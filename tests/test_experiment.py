@@ -26,7 +26,7 @@ def test_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
     path.write_text("[execute]\nstrategy = \"fte\"\nbudget = 3\n")
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "unknown key 'budget' in [execute]" in error
+    assert error.count("\n") == 1 and "[execute] unknown key 'budget'" in error
     assert not (tmp_path / "out").exists()
 
 
