@@ -7,14 +7,17 @@ The simulator is imported only by the commands that need it, so ``cgda select`` 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
 from cgda.errors import CGDAError, SettingsError
 from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS
 
-EXIT_BAD_INPUT = 2
+EXIT_BUG, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 1, 2, 130, 143
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,20 +58,8 @@ def _read_limits(path: Path | None) -> dict | None:
     return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
 
 
-def _check_out(out: Path | None, inputs: Path) -> None:
-    """The input is never modified: refuse an output folder that is, or holds, the input."""
-    if out is None:
-        return
-    source = inputs.resolve()
-    folder = source if source.is_dir() else source.parent
-    target = out.resolve()
-    if target == folder or target in folder.parents:
-        raise SettingsError(f"--out {out} would write over the input {inputs}; choose another folder")
-    if target.exists() and not target.is_dir():
-        raise SettingsError(f"--out {out} exists and is not a folder")
-
-
 def _select(args: argparse.Namespace) -> int:
+    from cgda._io import assembled_folder, atomic_write, check_output_folder, refuse_overlap
     from cgda.demonstrations import load_demonstrations
     from cgda.report import json_text, write_selection
     from cgda.selection import dmf
@@ -77,7 +68,12 @@ def _select(args: argparse.Namespace) -> int:
         raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
     if args.normalization == "physical" and args.limits is None:
         raise SettingsError("--normalization physical needs --limits FILE")
-    _check_out(args.out, args.path)
+    # The input region is the folder: a file's neighbours (demonstrations.json) are read too.
+    folder = args.path if args.path.is_dir() else args.path.parent
+    refuse_overlap({"--out": args.out, "--json": args.json_path},
+                   {"the input folder": folder, "the limits file": args.limits})
+    if args.out is not None:
+        check_output_folder(args.out)
     demonstrations = load_demonstrations(args.path, time_column=args.time_column,
                                          first_feature_column=args.first_feature_column)
     result = dmf(demonstrations, demonstration_selection=not args.no_demonstration_selection,
@@ -87,12 +83,11 @@ def _select(args: argparse.Namespace) -> int:
                  n_jobs=args.n_jobs)
     text = json_text(result.to_dict())
     if args.out is not None:
-        write_selection(result, args.out)
+        with assembled_folder(args.out) as folder:
+            write_selection(result, folder)
     if args.json_path == "-":
         sys.stdout.write(text)
     elif args.json_path:
-        from cgda._io import atomic_write
-
         atomic_write(Path(args.json_path), text)
     if args.json_path != "-":
         _summary(result)
@@ -128,10 +123,13 @@ def _teach(args: argparse.Namespace) -> int:
     settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
                                        "width": args.width, "height": args.height})
     seed = check_options("experiment", {"seed": args.seed})["seed"]
+    from cgda._io import assembled_folder, check_output_folder
     from robots.teach import teach
 
-    out = teach(settings.pop("task"), **settings, seed=seed, out=args.out, progress=not args.quiet)
-    print(f"wrote {settings['demos']} demonstrations to {out}")
+    check_output_folder(args.out)
+    with assembled_folder(args.out) as folder:
+        teach(settings.pop("task"), **settings, seed=seed, out=folder, progress=not args.quiet)
+    print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 
 
@@ -153,9 +151,13 @@ def _run(args: argparse.Namespace) -> int:
     from cgda.config import load_config
     from cgda.experiment import run_experiment
 
+    from cgda._io import refuse_overlap
+
     config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
+    if not args.resume:  # a resumed run continues its own folder, config.toml included
+        refuse_overlap({"the run folder": out}, {"the config": args.config})
     report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
@@ -176,16 +178,52 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is, so that every clean-up on the way out runs as for Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; every way it can end is one line on standard error and an exit status.
+
+    2: bad input, settings or files (CGDAError, OSError); 130: Ctrl-C; 143: SIGTERM; 1: a bug in cgda (set
+    CGDA_DEBUG=1 for its traceback). Every subcommand runs through here, so one added later is covered too.
+    """
     args = build_parser().parse_args(argv)
+    prefix = f"cgda {args.command}"
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
     try:
         return args.run(args)
     except CGDAError as error:
-        print(f"cgda {args.command}: error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _fail(f"{prefix}: error: {error}", EXIT_BAD_INPUT)
+    except BrokenPipeError:
+        # The reader of standard output went away (`cgda select --json - | head`): nothing left to say.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename is not None else ""
+        return _fail(f"{prefix}: error: {where}{error.strerror or error}", EXIT_BAD_INPUT)
     except KeyboardInterrupt:
-        print(f"cgda {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _fail(f"{prefix}: interrupted", EXIT_INTERRUPTED)
+    except _Terminated:
+        return _fail(f"{prefix}: terminated", EXIT_TERMINATED)
+    except Exception as error:
+        if os.environ.get("CGDA_DEBUG"):
+            raise
+        return _fail(f"{prefix}: internal error (a bug in cgda; CGDA_DEBUG=1 shows where): "
+                     f"{type(error).__name__}: {error}".splitlines()[0], EXIT_BUG)
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _fail(line: str, status: int) -> int:
+    print(line, file=sys.stderr, flush=True)
+    return status
 
 
 if __name__ == "__main__":

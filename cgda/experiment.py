@@ -26,10 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from cgda.config import config_text
-from cgda._io import atomic_write
+from cgda._io import assembled_folder, atomic_write, check_output_folder, read_json_object, resumed_folder
 from cgda.demonstrations import (METADATA_FILE, Demonstration, DemonstrationSet, demonstration_text,
                                  load_demonstrations, save_demonstrations)
 from cgda.dtw import dtw_cost
+from cgda.errors import SettingsError
 from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores, png_image
@@ -62,17 +63,44 @@ def _write_block_figures(out: Path, demonstrations: DemonstrationSet, incorrect:
 def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resume: bool = False) -> dict:
     """Run one experiment into ``out`` and return its report (also written to ``out/report.json``).
 
+    The folder is assembled aside and moved into place when the run completes (:func:`assembled_folder`):
+    an interrupted run leaves ``out`` as it was, its own files aside for ``resume``.
+
     The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy,
     evaluations, best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of
     what the camera perceived in the replay to the goal, and the task's own outcome, such as
     final_painted_percent) and ``timing`` [s] per step. With ``resume``, the execution continues from
     ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
     """
+    check_output_folder(out, "the run folder")
+    if resume:
+        _check_taught(config, resumed_folder(out) / "demonstrations")
+    with assembled_folder(out, resume=resume, keep_partial=True, option="the run folder") as folder:
+        return _run_into(config, folder, progress, resume)
+
+
+def _check_taught(config: dict, folder: Path) -> None:
+    """A resumed run reuses its taught demonstrations: refuse them if [teach] now asks for others."""
+    if not (folder / METADATA_FILE).exists():
+        return
+    taught = read_json_object(folder / METADATA_FILE)
+    described = taught.get("demonstrations") if isinstance(taught.get("demonstrations"), list) else []
+    camera = taught.get("camera") if isinstance(taught.get("camera"), dict) else {}
+    found = {"task": taught.get("task"), "demos": len(described),
+             "incorrect": sum(bool(d.get("incorrect")) for d in described if isinstance(d, dict)),
+             "width": camera.get("width"), "height": camera.get("height")}
+    wanted = {key: config["teach"][key] for key in found}
+    found["seed"], wanted["seed"] = taught.get("seed"), config["experiment"]["seed"]
+    changed = [f"{key} {wanted[key]!r} (taught: {found[key]!r})" for key in wanted if wanted[key] != found[key]]
+    if changed:
+        raise SettingsError(f"--resume: [teach] differs from the demonstrations taught in {folder}: "
+                            f"{', '.join(changed)}; run without --resume, or into another folder")
+
+
+def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
     from robots.environments import environments
     from robots.teach import teach
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "config.toml", config_text(config))
     seed = config["experiment"]["seed"]
     timing: dict[str, float] = {}

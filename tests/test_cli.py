@@ -118,7 +118,7 @@ def test_physical_limits_file(demos, tmp_path, capsys):
 def test_out_over_the_input_is_refused(demos, capsys):
     before = digest(demos)
     status, error = bad(["select", str(demos), "--out", str(demos)], capsys)
-    assert status == 2 and "would write over the input" in error and digest(demos) == before
+    assert status == 2 and "is the input folder" in error and digest(demos) == before
 
 
 def test_constant_feature_is_kept_without_nan(demos, tmp_path, capsys):
