@@ -68,6 +68,9 @@ def _select(args: argparse.Namespace) -> int:
         raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
     if args.normalization == "physical" and args.limits is None:
         raise SettingsError("--normalization physical needs --limits FILE")
+    from cgda.config import check_options
+
+    check_options("select", {"alpha": args.alpha, "band": args.band})
     # The input region is the folder: a file's neighbours (demonstrations.json) are read too.
     folder = args.path if args.path.is_dir() else args.path.parent
     refuse_overlap({"--out": args.out, "--json": args.json_path},

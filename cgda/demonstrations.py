@@ -62,6 +62,8 @@ class Demonstration:
             raise ValueError(f"{self.name}: times {times.shape} and values {values.shape} do not match")
         if len(self.feature_names) != values.shape[1]:
             raise ValueError(f"{self.name}: {len(self.feature_names)} names for {values.shape[1]} features")
+        if len(set(self.feature_names)) != len(self.feature_names):
+            raise ValueError(f"{self.name}: feature names repeat: {', '.join(self.feature_names)}")
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "feature_names", tuple(self.feature_names))
@@ -109,6 +111,8 @@ class DemonstrationSet:
         demonstrations = tuple(self.demonstrations)
         if not demonstrations:
             raise ValueError("a demonstration set needs at least one demonstration")
+        if len({d.name for d in demonstrations}) != len(demonstrations):
+            raise ValueError(f"demonstration names repeat: {', '.join(d.name for d in demonstrations)}")
         names = demonstrations[0].feature_names
         for demonstration in demonstrations[1:]:
             if demonstration.feature_names != names:
@@ -170,22 +174,15 @@ def load_demonstrations(
         With the file and line of the first problem found.
     """
     path = Path(path)
-    if not path.exists():
-        raise InputError(path, "no such file or folder")
     if time_column < 0 or first_feature_column < 0:
         raise SettingsError("--time-column and --first-feature-column must be >= 0")
-    if path.is_file():
-        if path.suffix == ".npz" and _is_archive(path):
+    if path.is_dir():
+        folder, files = path, _demonstration_files(path)
+    else:
+        _check_regular(path)
+        if path.suffix.lower() == ".npz" and _is_archive(path):
             return _load_archive(path)
         files, folder = [path], path.parent
-    else:
-        folder = path
-        files = sorted(
-            (p for p in path.iterdir() if p.is_file() and p.suffix.lower() in DEMONSTRATION_SUFFIXES),
-            key=lambda p: natural_key(p.name),
-        )
-        if not files:
-            raise InputError(path, f"no demonstration files ({', '.join(DEMONSTRATION_SUFFIXES)}) in this folder")
     metadata = _read_metadata(folder / METADATA_FILE)
     demonstrations, formats = [], set()
     for file in files:
@@ -203,14 +200,53 @@ def load_demonstrations(
     return DemonstrationSet(tuple(demonstrations), metadata, formats.pop() if len(formats) == 1 else "csv")
 
 
-def _read_metadata(path: Path) -> dict:
+def _check_regular(path: Path) -> None:
+    """A file to read must be a regular file (a FIFO would block, a dangling or looping link is nothing)."""
+    if path.is_symlink() and not path.exists():
+        raise InputError(path, "a link that leads nowhere (dangling or looping)")
     if not path.exists():
+        raise InputError(path, "no such file or folder")
+    if not path.is_file():
+        raise InputError(path, "not a regular file or folder")
+
+
+def _demonstration_files(folder: Path) -> list[Path]:
+    """The folder's demonstration files, sorted naturally; every one must be readable and named once."""
+    try:
+        entries = list(folder.iterdir())
+    except OSError as error:
+        raise InputError(folder, error.strerror or str(error)) from None
+    files = sorted((p for p in entries if p.suffix.lower() in DEMONSTRATION_SUFFIXES), key=lambda p: natural_key(p.name))
+    if not files:
+        raise InputError(folder, f"no demonstration files ({', '.join(DEMONSTRATION_SUFFIXES)}) in this folder")
+    seen: dict[str, Path] = {}
+    for file in files:
+        _check_regular(file)
+        if file.stem in seen:
+            raise InputError(file, f"a second demonstration named {file.stem!r} (also {seen[file.stem].name})")
+        seen[file.stem] = file
+    return files
+
+
+def _read_metadata(path: Path) -> dict:
+    if not path.exists() and not path.is_symlink():
         return {}
+    _check_regular(path)
     metadata = read_json_object(path)
     features = metadata.get("features")
-    if features is not None and not (isinstance(features, list) and all(isinstance(f, str) for f in features)):
-        raise InputError(path, '"features" must be a list of names')
+    if features is not None:
+        if not (isinstance(features, list) and all(isinstance(f, str) for f in features)):
+            raise InputError(path, '"features" must be a list of names')
+        _check_unique(path, features, "feature name")
     return metadata
+
+
+def _check_unique(path: object, names: Sequence[str], kind: str) -> None:
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise InputError(path, f"{kind} {name!r} appears twice")
+        seen.add(name)
 
 
 def _load_file(
@@ -233,6 +269,10 @@ def _load_file(
         lowered = [name.strip().lower() for name in header]
         if "time" not in lowered:
             raise InputError(path, "the header has no 'time' column", 1)
+        for special in ("time", "id"):
+            if lowered.count(special) > 1:
+                raise InputError(path, f"the header has {lowered.count(special)} {special!r} columns", 1)
+        _check_unique(f"{path}:1", [name.strip() for name in header], "column")
         time_index = lowered.index("time")
         feature_columns = [c for c, name in enumerate(lowered) if name not in ("time", "id")]
         names = [header[c].strip() for c in feature_columns]
@@ -246,9 +286,12 @@ def _load_file(
 def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
     """Parse a text table: its header (or None), rows ``(n_rows, n_columns)`` and each row's line number."""
     try:
-        text = path.read_text(encoding="utf-8")
+        # utf-8-sig: a byte order mark (as Excel writes) is not part of the first column's name.
+        text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise InputError(path, "not a text file (not UTF-8)") from None
+    except OSError as error:
+        raise InputError(path, error.strerror or str(error)) from None
     numbered = [(number, line.strip()) for number, line in enumerate(text.splitlines(), 1)]
     numbered = [(number, line) for number, line in numbered if line and not line.startswith("#")]
     if not numbered:
@@ -301,6 +344,8 @@ def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:
         raise InputError(path, f"times {times.shape} and values {values.shape} do not match")
     if values.shape[0] < 2:
         raise InputError(path, f"{values.shape[0]} row(s); a demonstration needs at least 2")
+    if values.shape[1] == 0:
+        raise InputError(path, "no feature columns")
     bad = np.flatnonzero(~np.isfinite(values).all(axis=1) | ~np.isfinite(times))
     if bad.size:
         raise InputError(path, f"row {bad[0]}: not a finite number")
@@ -311,8 +356,31 @@ def _open_npz(path: Path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as archive:
             return {key: archive[key] for key in archive.files}
-    except (OSError, ValueError) as error:
-        raise InputError(path, f"not a readable .npz archive ({error})") from None
+    except Exception as error:  # noqa: BLE001 - any failure to parse these bytes means a bad file
+        if isinstance(error, OSError) and error.errno is not None:
+            raise InputError(path, error.strerror or str(error)) from None
+        detail = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise InputError(path, f"not a readable .npz archive ({detail})") from None
+
+
+def _real(path: object, content: dict, key: str, ndim: int | None = None) -> np.ndarray:
+    """``content[key]`` as floats, refused unless it holds real numbers (booleans, complex, text are not)."""
+    array = content[key]
+    if array.dtype.kind not in "iuf":
+        raise InputError(path, f"{key!r} holds {array.dtype} values, not real numbers")
+    if ndim is not None and array.ndim != ndim:
+        raise InputError(path, f"{key!r} has {array.ndim} dimensions, expected {ndim}")
+    return np.asarray(array, float)
+
+
+def _names(path: object, content: dict, key: str, kind: str) -> tuple[str, ...]:
+    """``content[key]``, a 1-D array of distinct names."""
+    array = content[key]
+    if array.ndim != 1 or array.dtype.kind not in "US":
+        raise InputError(path, f"{key!r} must be a list of names, not {array.ndim}-D {array.dtype} values")
+    names = tuple(str(n) for n in array)
+    _check_unique(path, names, kind)
+    return names
 
 
 def _load_npz(path: Path) -> Demonstration:
@@ -320,9 +388,9 @@ def _load_npz(path: Path) -> Demonstration:
     missing = {"times", "values", "feature_names"} - content.keys()
     if missing:
         raise InputError(path, f"missing arrays: {', '.join(sorted(missing))}")
-    times, values = np.asarray(content["times"], float), np.asarray(content["values"], float)
+    times, values = _real(path, content, "times", 1), _real(path, content, "values", 2)
     _check_values(path, times, values)
-    names = tuple(str(n) for n in content["feature_names"])
+    names = _names(path, content, "feature_names", "feature name")
     if len(names) != values.shape[1]:
         raise InputError(path, f"{values.shape[1]} features but {len(names)} feature names")
     return Demonstration(path.stem, times, values, names)
@@ -334,21 +402,32 @@ def _is_archive(path: Path) -> bool:
 
 def _load_archive(path: Path) -> DemonstrationSet:
     content = _open_npz(path)
-    names = [str(n) for n in content["names"]]
-    features = tuple(str(n) for n in content.get("feature_names", []))
+    names = _names(path, content, "names", "demonstration name")
+    features = _names(path, content, "feature_names", "feature name") if "feature_names" in content else ()
     demonstrations = []
     for k, name in enumerate(names):
         if f"times_{k}" not in content or f"values_{k}" not in content:
             raise InputError(path, f"demonstration {name!r}: missing times_{k} or values_{k}")
-        times, values = np.asarray(content[f"times_{k}"], float), np.asarray(content[f"values_{k}"], float)
-        _check_values(Path(f"{path}[{name}]"), times, values)
+        where = Path(f"{path}[{name}]")
+        times, values = _real(where, content, f"times_{k}", 1), _real(where, content, f"values_{k}", 2)
+        _check_values(where, times, values)
         if values.shape[1] != len(features):
             raise InputError(path, f"demonstration {name!r}: {values.shape[1]} features, expected {len(features)}")
         demonstrations.append(Demonstration(name, times, values, features))
     if not demonstrations:
         raise InputError(path, "the archive holds no demonstrations")
-    metadata = json.loads(str(content["metadata"])) if "metadata" in content else {}
+    metadata = _archive_metadata(path, content["metadata"]) if "metadata" in content else {}
     return DemonstrationSet(tuple(demonstrations), metadata, "npz")
+
+
+def _archive_metadata(path: Path, array: np.ndarray) -> dict:
+    try:
+        metadata = json.loads(str(array.item()) if array.ndim == 0 else "")
+    except (ValueError, RecursionError):
+        raise InputError(path, "'metadata' is not a JSON text") from None
+    if not isinstance(metadata, dict):
+        raise InputError(path, "'metadata' must be a JSON object")
+    return metadata
 
 
 # ---------------------------------------------------------------------------------------------- writing

@@ -16,7 +16,8 @@ from cgda.selection import DMFResult, Selection
 
 
 def json_text(data: dict) -> str:
-    return json.dumps(data, indent=2) + "\n"
+    """Strict JSON: a NaN or infinity (which JSON has no words for) is a bug upstream, never written."""
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"
 
 
 def figure_bytes(figure) -> bytes:

@@ -177,12 +177,27 @@ def dmf(
     choose(REDUCTIONS, "reduction", reduction)
     chosen_demonstrations = None
     kept = demonstrations
-    if demonstration_selection:
-        chosen_demonstrations = select_demonstrations(demonstrations, reduction=reduction, mapping=mapping,
-                                                      **common)
-        kept = demonstrations.subset(chosen_demonstrations.kept_indices)
-    chosen_features = None
-    if feature_selection:
-        chosen_features = select_features(kept, **common)
-        kept = kept.select_features(chosen_features.kept)
+    # Overflow in huge values is not silent: _usable refuses a result that is not finite.
+    with np.errstate(all="ignore"):
+        if demonstration_selection:
+            chosen_demonstrations = _usable(select_demonstrations(demonstrations, reduction=reduction,
+                                                                  mapping=mapping, **common))
+            kept = demonstrations.subset(chosen_demonstrations.kept_indices)
+        chosen_features = None
+        if feature_selection:
+            chosen_features = _usable(select_features(kept, **common))
+            kept = kept.select_features(chosen_features.kept)
     return DMFResult(chosen_demonstrations, chosen_features, kept, settings)
+
+
+def _usable(selection: Selection) -> Selection:
+    """The selection, unless its numbers overflowed or it discarded everything (nothing would be left)."""
+    numbers = (selection.distance_matrices, selection.scores, selection.zscores)
+    if not all(np.all(np.isfinite(array)) for array in numbers):
+        raise SettingsError(f"the {selection.kind} selection overflowed: the values are too large for its sums "
+                            "of distances; rescale them (smaller units) and select again")
+    if not selection.kept:
+        settings = selection.settings
+        raise SettingsError(f"the {selection.kind} selection ({settings['filter']}, alpha {settings['alpha']:g}) "
+                            f"discarded every one of the {len(selection.names)} {selection.kind}; nothing is left")
+    return selection

@@ -82,7 +82,8 @@ def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[
     array = np.empty((2, len(feature_names)))
     for k, name in enumerate(feature_names):
         pair = limits[name]
-        if len(pair) != 2 or not all(np.isfinite(pair)):
+        numbers = isinstance(pair, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)
+        if not numbers or len(pair) != 2 or not all(np.isfinite(pair)):
             raise SettingsError(f"limits of {name!r} must be two finite numbers [lo, hi], not {pair!r}")
         if pair[1] <= pair[0]:
             raise SettingsError(f"limits of {name!r}: hi {pair[1]} <= lo {pair[0]}")
@@ -170,7 +171,12 @@ def zscores(scores: np.ndarray) -> np.ndarray:
     # Equal values can still give a std of 1e-17 through rounding; compare them exactly instead.
     if np.all(scores == scores[0]):
         return np.zeros_like(scores)
-    return (scores - scores.mean()) / scores.std()
+    spread = scores.std()
+    if not (np.isfinite(spread) and spread > 0):
+        # The squares overflowed (or underflowed); z-scores do not depend on the scale, so drop it.
+        scores = scores / np.max(np.abs(scores))
+        spread = scores.std()
+    return (scores - scores.mean()) / spread
 
 
 def robust_zscores(scores: np.ndarray) -> np.ndarray:
