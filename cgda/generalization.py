@@ -219,11 +219,15 @@ def lab_interval_count(durations: Sequence[float], interval_seconds: float) -> i
     return max(2, int(whole_seconds // interval_seconds))
 
 
-def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int) -> np.ndarray:
+def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int, *,
+                   lab_compatible: bool = False) -> np.ndarray:
     """Mean of the samples in each of K equal intervals of normalized time.
 
-    Interval k is ``[k/K, (k+1)/K)``, except the last, ``[(K-1)/K, 1]``, which also holds t = 1 (the lab's
-    script dropped the final sample of every demonstration).
+    Interval k is ``[k/K, (k+1)/K)``, except the last, ``[(K-1)/K, 1]``, which also holds t = 1: every sample
+    counts. With ``lab_compatible``, the intervals are exactly those of xgnitive's ``cgda-generalization.py``:
+    ``[d*k, d*(k+1))`` with ``d = 1.0/K`` computed first (so an edge may differ from k/K in its last bit), the
+    last interval half-open too, so that the final sample of every demonstration (t = 1) is left out of the
+    goal whenever ``d*K`` does not exceed 1.
 
     Parameters
     ----------
@@ -232,6 +236,8 @@ def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int) -> n
     values : array, shape (n_samples, n_features)
     n_intervals : int
         K.
+    lab_compatible : bool
+        The lab's edges and its half-open last interval.
 
     Returns
     -------
@@ -243,9 +249,15 @@ def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int) -> n
         If an interval holds no sample: its mean does not exist, and making one up (interpolating from its
         neighbours) would put a point in the goal that no demonstration showed. Fewer intervals fix it.
     """
-    # Edges as k / K exactly, so that a sample on an edge goes where the comparison k/K <= t says.
-    edges = np.arange(n_intervals + 1) / n_intervals
-    index = np.minimum(np.searchsorted(edges, times, side="right") - 1, n_intervals - 1)
+    if lab_compatible:
+        edges = (1.0 / n_intervals) * np.arange(n_intervals + 1)
+        index = np.searchsorted(edges, times, side="right") - 1
+        inside = index < n_intervals
+        times, values, index = times[inside], values[inside], index[inside]
+    else:
+        # Edges as k / K exactly, so that a sample on an edge goes where the comparison k/K <= t says.
+        edges = np.arange(n_intervals + 1) / n_intervals
+        index = np.minimum(np.searchsorted(edges, times, side="right") - 1, n_intervals - 1)
     counts = np.bincount(index, minlength=n_intervals)
     empty = np.flatnonzero(counts == 0)
     if empty.size:
@@ -253,6 +265,7 @@ def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int) -> n
         raise SettingsError(f"interval {k} of {n_intervals} (normalized time {edges[k]:.4g} to {edges[k + 1]:.4g}) "
                             f"holds no sample of any demonstration; use fewer intervals")
     sums = np.zeros((n_intervals, values.shape[1]))
+    # Summed in sample order, demonstration after demonstration, as the lab's loops summed.
     np.add.at(sums, index, values)
     return sums / counts[:, None]
 
@@ -265,7 +278,7 @@ def normalized_times(demonstration: Demonstration) -> np.ndarray:
 
 
 def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *, n_intervals: int | None = None,
-                   interval_seconds: float = 10.0) -> GoalTrajectory:
+                   interval_seconds: float = 10.0, lab_compatible: bool = False) -> GoalTrajectory:
     """The lab's generalization: interval means of the pooled, time-normalized samples.
 
     Every sample counts once, so a longer (more densely sampled) demonstration weighs more in a centre,
@@ -279,6 +292,9 @@ def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *
         K, the number of goal points (>= 2). Default: :func:`lab_interval_count` of the durations.
     interval_seconds : float
         T [s] of that default rule.
+    lab_compatible : bool
+        :func:`interval_means`' lab-compatible intervals, which leave out each demonstration's last sample:
+        the centres then equal the lab's saved outputs to the last printed decimal.
 
     Returns
     -------
@@ -294,7 +310,9 @@ def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *
         raise SettingsError(f"n_intervals must be >= 2 (a goal needs its start and its end), not {n_intervals}")
     times = np.concatenate([normalized_times(d) for d in demonstrations])
     values = np.concatenate([d.values for d in demonstrations])
-    centres = interval_means(times, values, n_intervals)
+    centres = interval_means(times, values, n_intervals, lab_compatible=lab_compatible)
+    if lab_compatible:
+        details["lab_compatible"] = True
     return GoalTrajectory(demonstrations[0].feature_names, np.linspace(0.0, 1.0, n_intervals), centres, "lab",
                           tuple(d.name for d in demonstrations), {"n_intervals": n_intervals, **details})
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -322,3 +323,69 @@ def test_missing_goal_file_and_unknown_suffix(tmp_path) -> None:
     with pytest.raises(SettingsError, match="valid suffixes: .json, .csv"):
         goal.save(tmp_path / "goal.npz")
     assert not list(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------------------------------------- the lab's script
+
+LAB_OUTPUTS = Path(__file__).parent / "data" / "xgnitive-generalization"
+
+
+def slow_lab_script_centres(demonstrations: list[Demonstration], n_intervals: int) -> np.ndarray:
+    """xgnitive's cgda-generalization.py, from its rules: d = 1.0 / K, samples with d*k <= t < d*(k+1)."""
+    step = 1.0 / n_intervals
+    n_features = len(demonstrations[0].feature_names)
+    centres = []
+    for k in range(n_intervals):
+        total, count = [0.0] * n_features, 0
+        for demonstration in demonstrations:
+            first, last = float(demonstration.times[0]), float(demonstration.times[-1])
+            for t, row in zip(demonstration.times.tolist(), demonstration.values.tolist()):
+                if step * k <= (t - first) / (last - first) < step * (k + 1):
+                    total = [s + v for s, v in zip(total, row)]
+                    count += 1
+        centres.append([s / count for s in total])
+    return np.array(centres)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lab_compatible_matches_the_scripts_rules(seed: int) -> None:
+    demonstrations = random_demonstrations(seed)
+    n_intervals = int(np.random.default_rng(seed).integers(2, 9))
+    goal = generalize_lab(demonstrations, n_intervals=n_intervals, lab_compatible=True)
+    np.testing.assert_allclose(goal.values, slow_lab_script_centres(demonstrations, n_intervals), rtol=1e-12)
+    assert goal.details["lab_compatible"] is True
+
+
+def test_lab_compatible_leaves_out_the_last_samples() -> None:
+    # Normalized times 0, 1/4, 1/2, 3/4, 1 with K = 2: the last sample (t = 1) is in no interval.
+    demonstration = Demonstration("d", np.arange(5.0), np.array([[1.0], [2.0], [4.0], [8.0], [16.0]]), ("a",))
+    np.testing.assert_array_equal(generalize_lab([demonstration], n_intervals=2, lab_compatible=True).values,
+                                  [[1.5], [6.0]])
+    # K = 10 on normalized times k/20: the lab's edge (1.0 / 10) * 3 = 0.30000000000000004 lies above 0.3, so
+    # the sample at t = 0.3 stays in the interval below, where the default's edge 3 / 10 moves it up.
+    edged = Demonstration("e", np.arange(21.0), np.arange(21.0)[:, None], ("a",))
+    assert 6 / 20 == 3 / 10 < (1.0 / 10) * 3
+    lab = generalize_lab([edged], n_intervals=10, lab_compatible=True).values
+    np.testing.assert_array_equal(lab[2:4, 0], [5.0, 7.0])
+    np.testing.assert_array_equal(generalize_lab([edged], n_intervals=10).values[2:4, 0], [4.5, 6.5])
+    np.testing.assert_array_equal(lab, slow_lab_script_centres([edged], 10))
+
+
+@pytest.mark.parametrize(("outputs", "recordings", "features", "interval_seconds"), [
+    ("percentage-painted-centers.txt", "paint/paintSquaresOnScreen", None, 10.0),
+    ("jr3-centers.txt", "iron/jr3", ("f1", "f2", "f3"), 3.0),
+    ("rightArm-centers.txt", "iron/teo/rightArm", None, 3.0),
+])
+def test_lab_compatible_reproduces_the_labs_saved_outputs(icra2018, outputs, recordings, features,
+                                                          interval_seconds) -> None:
+    demonstrations = load_demonstrations(icra2018 / recordings)
+    if features is not None:
+        demonstrations = demonstrations.select_features(features)
+    expected = np.loadtxt(LAB_OUTPUTS / outputs, ndmin=2)
+    goal = generalize_lab(demonstrations, interval_seconds=interval_seconds, lab_compatible=True)
+    # Printed as the lab printed them ("%f"), every decimal equal.
+    assert [[f"{v:f}" for v in row] for row in goal.values] == [[f"{v:f}" for v in row] for row in expected]
+    # The default rule keeps each demonstration's last sample, so its last centre differs.
+    default = generalize_lab(demonstrations, interval_seconds=interval_seconds)
+    np.testing.assert_allclose(default.values[:-1], goal.values[:-1], rtol=1e-12)
+    assert np.abs(default.values[-1] - expected[-1]).max() > 1e-3
