@@ -1,4 +1,4 @@
-"""The ``cgda`` command: select, teach, run.
+"""The ``cgda`` command: select, generalize, recognize, teach, run.
 
 Bad input ends with one line on standard error naming the file (and line) and exit status 2.
 The simulator is imported only by the commands that need it, so ``cgda select`` starts fast without it.
@@ -38,9 +38,7 @@ def _add_select(commands) -> None:
     parser.add_argument("--band", type=int, help="Sakoe-Chiba half-width of the DTW (default: no window)")
     parser.add_argument("--no-demonstration-selection", action="store_true")
     parser.add_argument("--no-feature-selection", action="store_true")
-    parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
-    parser.add_argument("--first-feature-column", type=int, default=2,
-                        help="headerless files: the first feature column (2)")
+    _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
     parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
@@ -104,6 +102,116 @@ def _summary(result) -> None:
         if selection is not None:
             print(f"{selection.kind}: kept {len(selection.kept)} of {len(selection.names)}; discarded: "
                   f"{', '.join(selection.discarded) or 'none'}")
+
+
+def _add_columns(parser) -> None:
+    parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
+    parser.add_argument("--first-feature-column", type=int, default=2,
+                        help="headerless files: the first feature column (2)")
+
+
+def _add_generalize(commands) -> None:
+    parser = commands.add_parser("generalize", help="average a folder of demonstrations into a goal",
+                                 description="Generalize demonstrations into a goal trajectory (normalized time, "
+                                             "then the features).")
+    parser.add_argument("path", type=Path, help="folder of demonstration files, or one .npz archive")
+    parser.add_argument("--method", choices=("lab", "dba"), default="lab")
+    points = parser.add_mutually_exclusive_group()
+    points.add_argument("--intervals", type=int, help="K goal points (dba: resampled to K)")
+    points.add_argument("--interval-seconds", type=float,
+                        help="lab: K from the durations, one point per T seconds (10, the lab's paint)")
+    parser.add_argument("--lab-compatible", action="store_true",
+                        help="lab: exactly xgnitive's cgda-generalization.py (leaves out each last sample)")
+    parser.add_argument("--features", help="comma-separated features to keep, in this order")
+    _add_columns(parser)
+    parser.add_argument("--out", type=Path, required=True, help="GOAL.csv or GOAL.json")
+    parser.set_defaults(run=_generalize)
+
+
+def _generalize(args: argparse.Namespace) -> int:
+    from cgda.demonstrations import load_demonstrations
+    from cgda.generalization import GOAL_SUFFIXES, generalize
+
+    if args.out.suffix.lower() not in GOAL_SUFFIXES:
+        raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
+    if args.method == "dba" and (args.lab_compatible or args.interval_seconds is not None):
+        raise SettingsError("--lab-compatible and --interval-seconds are for --method lab")
+    demonstrations = load_demonstrations(args.path, time_column=args.time_column,
+                                         first_feature_column=args.first_feature_column)
+    if args.features:
+        demonstrations = demonstrations.select_features([name.strip() for name in args.features.split(",")])
+    if args.method == "lab":
+        options: dict = {"n_intervals": args.intervals, "lab_compatible": args.lab_compatible}
+        if args.interval_seconds is not None:
+            options["interval_seconds"] = args.interval_seconds
+    else:
+        options = {"n_points": args.intervals}
+    goal = generalize(demonstrations, args.method, **options)
+    goal.save(args.out)
+    print(f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
+          f"demonstrations written to {args.out}")
+    return 0
+
+
+def _add_recognize(commands) -> None:
+    parser = commands.add_parser("recognize", help="which known action a demonstration shows",
+                                 description="Recognize the action of a demonstration (or of each one in a "
+                                             "folder) by DTW to each action's goal.")
+    parser.add_argument("query", type=Path, help="a demonstration file, or a folder of them")
+    parser.add_argument("--action", action="append", required=True, metavar="NAME=PATH",
+                        help="an action: a folder of its demonstrations (its goal over the features DMF keeps "
+                             "for it) or a goal file (.csv, .json); repeat for each action")
+    parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
+    _add_columns(parser)
+    parser.add_argument("--json", dest="json_path", help="write the recognitions as JSON to FILE ('-': stdout)")
+    parser.set_defaults(run=_recognize)
+
+
+def _action_library(args: argparse.Namespace) -> dict:
+    from cgda.demonstrations import load_demonstrations
+    from cgda.generalization import GoalTrajectory
+    from cgda.recognition import action_goal
+
+    library = {}
+    for given in args.action:
+        name, equals, path = given.partition("=")
+        if not (equals and name and path):
+            raise SettingsError(f"--action {given!r}: expected NAME=PATH")
+        if name in library:
+            raise SettingsError(f"--action {name!r} is given twice")
+        path = Path(path)
+        if path.is_file() and path.suffix.lower() in (".csv", ".json"):
+            library[name] = GoalTrajectory.load(path)
+        else:
+            demonstrations = load_demonstrations(path, time_column=args.time_column,
+                                                 first_feature_column=args.first_feature_column)
+            library[name] = action_goal(demonstrations, n_intervals=args.intervals)
+    return library
+
+
+def _recognize(args: argparse.Namespace) -> int:
+    from cgda.demonstrations import load_demonstrations
+    from cgda.recognition import recognize
+    from cgda.report import json_text
+
+    library = _action_library(args)
+    queries = load_demonstrations(args.query, time_column=args.time_column,
+                                  first_feature_column=args.first_feature_column)
+    recognitions = [(query.name, recognize(query, library, per_feature=True)) for query in queries]
+    document = {"actions": {name: {"features": list(goal.feature_names), "points": goal.n_points}
+                            for name, goal in library.items()},
+                "cost": "DTW (Euclidean local cost, not normalized) per feature of the action",
+                "queries": [{"name": name, "action": r.action, "costs": r.costs} for name, r in recognitions]}
+    if args.json_path == "-":
+        sys.stdout.write(json_text(document))
+        return 0
+    if args.json_path:
+        from cgda._io import atomic_write
+
+        atomic_write(Path(args.json_path), json_text(document))
+    for name, r in recognitions:
+        print(f"{name}: {r.action} ({', '.join(f'{action} {cost:.4g}' for action, cost in r.costs.items())})")
+    return 0
 
 
 TASKS = ("block-moving", "paint")
@@ -170,6 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
                                               "execute and verify a robot action.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_select(commands)
+    _add_generalize(commands)
+    _add_recognize(commands)
     _add_teach(commands)
     _add_run(commands)
     return parser

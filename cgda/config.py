@@ -16,11 +16,16 @@ from cgda.errors import InputError
 # Every section and key an experiment understands, with its default; None marks "no default: optional".
 DEFAULTS: dict[str, dict] = {
     "experiment": {"name": "experiment", "seed": 0},
+    # from: a folder (or .npz archive) of recorded demonstrations, relative to the configuration file, used
+    # instead of teaching; the columns as `cgda select` reads them; feature_names renames the recorded features
+    # to the executing task's (the lab's files carry none).
+    "demonstrations": {"from": None, "time_column": 1, "first_feature_column": 2, "feature_names": None},
     "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480},
     "select": {"demonstration_selection": True, "feature_selection": True, "normalization": "none",
                "reduction": "columns", "dissimilarity": "dtw", "mapping": "sum", "filter": "zscore",
                "alpha": 0.5, "band": None},
-    "generalize": {"method": "lab", "n_intervals": None, "interval_seconds": 1.0, "n_points": None},
+    "generalize": {"method": "lab", "n_intervals": None, "interval_seconds": 1.0, "n_points": None,
+                   "lab_compatible": False},
     "execute": {"strategy": "fte", "n_waypoints": 5, "steps_per_segment": 10, "population": 16,
                 "sigma0": 0.3, "max_evaluations": 1000, "target_fitness": None, "goal_points": None},
     "verify": {"width": 640, "height": 480},
@@ -62,7 +67,17 @@ def load_config(path: str | Path) -> dict:
         raise InputError(path, error.strerror or str(error)) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise InputError(path, f"not valid TOML ({error})") from None
-    return _merge(path, loaded)
+    config = _merge(path, loaded)
+    recorded = config["demonstrations"]
+    if recorded["from"] is not None:
+        if not isinstance(recorded["from"], str):
+            raise InputError(path, f"[demonstrations] from = {recorded['from']!r}: expected a path")
+        # Made absolute here, so that the copy a run saves beside its results still points at the recordings.
+        recorded["from"] = str((path.parent / recorded["from"]).resolve())
+    names = recorded["feature_names"]
+    if names is not None and not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        raise InputError(path, f"[demonstrations] feature_names = {names!r}: expected a list of names")
+    return config
 
 
 def override(config: dict, section: str, key: str, value: object) -> dict:
@@ -79,6 +94,8 @@ def _toml_value(value: object) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(map(_toml_value, value)) + "]"
     return repr(value)
 
 

@@ -6,7 +6,8 @@ This is the one place that knows both packages: ``robots`` is imported here, laz
 The output folder holds::
 
     config.toml            the configuration used, command-line overrides applied
-    demonstrations/        the taught demonstrations (and the simulator's ground truth)
+    demonstrations/        the taught demonstrations (and the simulator's ground truth); none when
+                           [demonstrations] from names recorded ones
     selection.json         the cgda select JSON;  zscores-*.png  its plots
     goal.json, goal.csv    the generalized goal (kept features)
     motion.csv             the best motion: time [s] and joint angles [rad]
@@ -30,6 +31,7 @@ from cgda._io import atomic_write
 from cgda.demonstrations import (METADATA_FILE, Demonstration, DemonstrationSet, demonstration_text,
                                  load_demonstrations, save_demonstrations)
 from cgda.dtw import dtw_cost
+from cgda.errors import SettingsError
 from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores, png_image
@@ -44,11 +46,27 @@ def _say(message: str, progress: bool) -> None:
         print(message, file=sys.stderr, flush=True)
 
 
+def _recorded(recorded: dict, progress: bool) -> DemonstrationSet:
+    """The recorded demonstrations ``[demonstrations] from`` names, their features renamed if asked."""
+    demonstrations = load_demonstrations(recorded["from"], time_column=recorded["time_column"],
+                                         first_feature_column=recorded["first_feature_column"])
+    names = recorded["feature_names"]
+    if names is not None:
+        if len(names) != len(demonstrations.feature_names):
+            raise SettingsError(f"[demonstrations] feature_names names {len(names)} features, but "
+                                f"{recorded['from']} has {len(demonstrations.feature_names)}")
+        demonstrations = DemonstrationSet(tuple(Demonstration(d.name, d.times, d.values, tuple(names))
+                                                for d in demonstrations), demonstrations.metadata,
+                                          demonstrations.file_format)
+    _say(f"demonstrations: {len(demonstrations)} recorded in {recorded['from']}", progress)
+    return demonstrations
+
+
 def _goal(kept: DemonstrationSet, settings: dict) -> GoalTrajectory:
     method = settings["method"]
     if method == "lab":
         return generalize(kept, "lab", n_intervals=settings["n_intervals"],
-                          interval_seconds=settings["interval_seconds"])
+                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"])
     return generalize(kept, method, n_points=settings["n_points"])
 
 
@@ -79,16 +97,20 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
     clock = time.perf_counter()
     taught = config["teach"]
+    recorded = config["demonstrations"]
     folder = out / "demonstrations"
-    # A resumed run reuses what it taught: the same configuration teaches the same set.
-    if resume and (folder / METADATA_FILE).exists():
-        _say(f"teach: reusing the demonstrations in {folder}", progress)
+    if recorded["from"] is not None:
+        demonstrations = _recorded(recorded, progress)
     else:
-        _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
-             progress)
-        teach(taught["task"], demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
-              progress=progress, width=taught["width"], height=taught["height"])
-    demonstrations = load_demonstrations(folder)
+        # A resumed run reuses what it taught: the same configuration teaches the same set.
+        if resume and (folder / METADATA_FILE).exists():
+            _say(f"teach: reusing the demonstrations in {folder}", progress)
+        else:
+            _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
+                 progress)
+            teach(taught["task"], demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
+                  progress=progress, width=taught["width"], height=taught["height"])
+        demonstrations = load_demonstrations(folder)
     timing["teach"] = time.perf_counter() - clock
 
     clock = time.perf_counter()

@@ -5,6 +5,12 @@ each action's generalized goal, with the Euclidean local cost over feature vecto
 normalization; the action of the smallest cost wins. A library of actions is a plain mapping from action
 names to :class:`~cgda.generalization.GoalTrajectory`.
 
+An action taught by several demonstrations is best compared only over the features that matter to it:
+:func:`action_goal` keeps the features DMF's feature selector keeps for the action (those that vary little
+from one of its demonstrations to another), so that a feature that only records where the blocks started does
+not decide; ``recognize(..., per_feature=True)`` then divides each action's cost by its number of features, so
+that an action compared over fewer features does not win for having fewer terms.
+
 DTW uses only the order of the samples, never their time stamps, so neither the query's times nor the goal's
 normalized times enter the cost; comparing a query of any duration to a goal on normalized time needs no
 rescaling.
@@ -17,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cgda.demonstrations import Demonstration
+from cgda.demonstrations import Demonstration, DemonstrationSet
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
-from cgda.generalization import GoalTrajectory
+from cgda.generalization import GoalTrajectory, generalize
 
 
 @dataclass(frozen=True)
@@ -35,11 +41,34 @@ class Recognition:
         Every action's DTW cost, from the smallest up (ties keep the library's order).
     n_points : int or None
         The number of points each goal was resampled to, or None when compared as generalized.
+    per_feature : bool
+        Whether each cost was divided by its action's number of features.
     """
 
     action: str
     costs: dict[str, float]
     n_points: int | None = None
+    per_feature: bool = False
+
+
+def action_goal(demonstrations: DemonstrationSet, **generalization: object) -> GoalTrajectory:
+    """An action's goal over the features DMF keeps for it.
+
+    DMF's feature selector (its defaults, as ``cgda select --no-demonstration-selection``) runs over the
+    action's demonstrations; the lab's generalization (:func:`cgda.generalization.generalize` with
+    ``generalization``'s options) of the kept features is the goal.
+
+    Parameters
+    ----------
+    demonstrations : DemonstrationSet
+        At least 2 demonstrations of the action.
+    """
+    from cgda.selection import select_features
+
+    if len(demonstrations) < 2:
+        raise SettingsError(f"choosing an action's features needs at least 2 demonstrations, not {len(demonstrations)}")
+    kept = select_features(demonstrations).kept
+    return generalize(demonstrations.select_features(kept), "lab", **generalization)
 
 
 def recognition_cost(query: np.ndarray, goal: np.ndarray) -> float:
@@ -69,7 +98,7 @@ def _query_values(query: Demonstration | np.ndarray, action: str, goal: GoalTraj
 
 
 def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTrajectory], *,
-              n_points: int | None = None) -> Recognition:
+              n_points: int | None = None, per_feature: bool = False) -> Recognition:
     """The action of ``library`` whose goal is nearest to ``query`` by :func:`recognition_cost`.
 
     Parameters
@@ -84,6 +113,9 @@ def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTraje
         about once whatever K is, so goals of different K compete fairly, and no interpolation overshoot
         enters the cost. Give ``n_points`` to compare every goal resampled densely
         (:meth:`GoalTrajectory.resample`) to that many points instead, for example the query's length.
+    per_feature : bool
+        Divide each action's cost by the number of features its goal uses (for goals of different features,
+        such as :func:`action_goal`'s).
 
     Returns
     -------
@@ -98,6 +130,7 @@ def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTraje
     costs = {}
     for action, goal in library.items():
         points = goal.values if n_points is None else goal.resample(n_points)
-        costs[action] = recognition_cost(_query_values(query, action, goal), points)
+        cost = recognition_cost(_query_values(query, action, goal), points)
+        costs[action] = cost / len(goal.feature_names) if per_feature else cost
     ranked = dict(sorted(costs.items(), key=lambda item: item[1]))
-    return Recognition(next(iter(ranked)), ranked, n_points)
+    return Recognition(next(iter(ranked)), ranked, n_points, per_feature)

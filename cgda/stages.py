@@ -15,7 +15,6 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from cgda.dtw import distance_matrix
 from cgda.errors import SettingsError, UnknownChoiceError
 
 Values = Sequence[np.ndarray]
@@ -107,6 +106,9 @@ REDUCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 
 
 def _dtw(series: Values, band: int | None = None, n_jobs: int = -1) -> np.ndarray:
+    # Imported here: numba's start-up would otherwise slow every command that only lists the stages' names.
+    from cgda.dtw import distance_matrix
+
     return distance_matrix(series, band=band, n_jobs=n_jobs)
 
 
