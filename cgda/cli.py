@@ -159,8 +159,8 @@ def _add_recognize(commands) -> None:
                                              "folder) by DTW to each action's goal.")
     parser.add_argument("query", type=Path, help="a demonstration file, or a folder of them")
     parser.add_argument("--action", action="append", required=True, metavar="NAME=PATH",
-                        help="an action: a folder of its demonstrations (its goal over the features DMF keeps "
-                             "for it) or a goal file (.csv, .json); repeat for each action")
+                        help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
+                             "each action. All are compared over the features DMF keeps for every taught one")
     parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
     _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the recognitions as JSON to FILE ('-': stdout)")
@@ -170,23 +170,24 @@ def _add_recognize(commands) -> None:
 def _action_library(args: argparse.Namespace) -> dict:
     from cgda.demonstrations import load_demonstrations
     from cgda.generalization import GoalTrajectory
-    from cgda.recognition import action_goal
+    from cgda.recognition import dmf_library
 
-    library = {}
+    taught, goals = {}, {}
     for given in args.action:
         name, equals, path = given.partition("=")
         if not (equals and name and path):
             raise SettingsError(f"--action {given!r}: expected NAME=PATH")
-        if name in library:
+        if name in taught or name in goals:
             raise SettingsError(f"--action {name!r} is given twice")
         path = Path(path)
         if path.is_file() and path.suffix.lower() in (".csv", ".json"):
-            library[name] = GoalTrajectory.load(path)
+            goals[name] = GoalTrajectory.load(path)
         else:
-            demonstrations = load_demonstrations(path, time_column=args.time_column,
-                                                 first_feature_column=args.first_feature_column)
-            library[name] = action_goal(demonstrations, n_intervals=args.intervals)
-    return library
+            taught[name] = load_demonstrations(path, time_column=args.time_column,
+                                               first_feature_column=args.first_feature_column)
+    library = dmf_library(taught, goals, n_intervals=args.intervals)
+    # In the order given.
+    return {given.partition("=")[0]: library[given.partition("=")[0]] for given in args.action}
 
 
 def _recognize(args: argparse.Namespace) -> int:
@@ -197,10 +198,10 @@ def _recognize(args: argparse.Namespace) -> int:
     library = _action_library(args)
     queries = load_demonstrations(args.query, time_column=args.time_column,
                                   first_feature_column=args.first_feature_column)
-    recognitions = [(query.name, recognize(query, library, per_feature=True)) for query in queries]
+    recognitions = [(query.name, recognize(query, library)) for query in queries]
     document = {"actions": {name: {"features": list(goal.feature_names), "points": goal.n_points}
                             for name, goal in library.items()},
-                "cost": "DTW (Euclidean local cost, not normalized) per feature of the action",
+                "cost": "DTW, Euclidean local cost, not normalized, over the features DMF keeps for every action",
                 "queries": [{"name": name, "action": r.action, "costs": r.costs} for name, r in recognitions]}
     if args.json_path == "-":
         sys.stdout.write(json_text(document))

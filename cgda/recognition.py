@@ -5,11 +5,10 @@ each action's generalized goal, with the Euclidean local cost over feature vecto
 normalization; the action of the smallest cost wins. A library of actions is a plain mapping from action
 names to :class:`~cgda.generalization.GoalTrajectory`.
 
-An action taught by several demonstrations is best compared only over the features that matter to it:
-:func:`action_goal` keeps the features DMF's feature selector keeps for the action (those that vary little
+Actions taught by several demonstrations are best compared only over the features that matter to them:
+:func:`dmf_library` keeps the features DMF's feature selector keeps for every action (those that vary little
 from one of its demonstrations to another), so that a feature that only records where the blocks started does
-not decide; ``recognize(..., per_feature=True)`` then divides each action's cost by its number of features, so
-that an action compared over fewer features does not win for having fewer terms.
+not decide.
 
 DTW uses only the order of the samples, never their time stamps, so neither the query's times nor the goal's
 normalized times enter the cost; comparing a query of any duration to a goal on normalized time needs no
@@ -41,34 +40,54 @@ class Recognition:
         Every action's DTW cost, from the smallest up (ties keep the library's order).
     n_points : int or None
         The number of points each goal was resampled to, or None when compared as generalized.
-    per_feature : bool
-        Whether each cost was divided by its action's number of features.
     """
 
     action: str
     costs: dict[str, float]
     n_points: int | None = None
-    per_feature: bool = False
 
 
-def action_goal(demonstrations: DemonstrationSet, **generalization: object) -> GoalTrajectory:
-    """An action's goal over the features DMF keeps for it.
+def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, GoalTrajectory] | None = None,
+                **generalization: object) -> dict[str, GoalTrajectory]:
+    """A library compared over the features DMF keeps for every action.
 
-    DMF's feature selector (its defaults, as ``cgda select --no-demonstration-selection``) runs over the
-    action's demonstrations; the lab's generalization (:func:`cgda.generalization.generalize` with
-    ``generalization``'s options) of the kept features is the goal.
+    DMF's feature selector (its defaults, as ``cgda select --no-demonstration-selection``) runs over each
+    action's demonstrations; a feature that varies between the demonstrations of any one action (such as one
+    that records where a block started, when starts vary) is dropped for all, so that every action is compared
+    over the same features and their costs stay comparable. Each action's goal is the lab's generalization
+    (:func:`cgda.generalization.generalize` with ``generalization``'s options) of those features.
 
     Parameters
     ----------
-    demonstrations : DemonstrationSet
-        At least 2 demonstrations of the action.
+    actions : mapping of action name to DemonstrationSet
+        At least 2 demonstrations per action.
+    goals : mapping of action name to GoalTrajectory, optional
+        Actions known only by their goals: all their features count as kept, and they are narrowed to the
+        common ones.
+
+    Returns
+    -------
+    dict of action name to GoalTrajectory
+        In the order of ``actions``, then ``goals``.
     """
     from cgda.selection import select_features
 
-    if len(demonstrations) < 2:
-        raise SettingsError(f"choosing an action's features needs at least 2 demonstrations, not {len(demonstrations)}")
-    kept = select_features(demonstrations).kept
-    return generalize(demonstrations.select_features(kept), "lab", **generalization)
+    goals = dict(goals or {})
+    kept = {}
+    for action, demonstrations in actions.items():
+        if len(demonstrations) < 2:
+            raise SettingsError(f"action {action!r}: choosing features needs at least 2 demonstrations, "
+                                f"not {len(demonstrations)}")
+        kept[action] = set(select_features(demonstrations).kept)
+    kept.update({action: set(goal.feature_names) for action, goal in goals.items()})
+    first = next(iter(actions.values())).feature_names if actions else next(iter(goals.values())).feature_names
+    common = [name for name in first if all(name in names for names in kept.values())]
+    if not common:
+        raise SettingsError("the actions keep no feature in common; recognize with their goals instead")
+    library = {action: generalize(demonstrations.select_features(common), "lab", **generalization)
+               for action, demonstrations in actions.items()}
+    library.update({action: goal.select_features(common) for action, goal in goals.items()})
+    return library
 
 
 def recognition_cost(query: np.ndarray, goal: np.ndarray) -> float:
@@ -98,7 +117,7 @@ def _query_values(query: Demonstration | np.ndarray, action: str, goal: GoalTraj
 
 
 def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTrajectory], *,
-              n_points: int | None = None, per_feature: bool = False) -> Recognition:
+              n_points: int | None = None) -> Recognition:
     """The action of ``library`` whose goal is nearest to ``query`` by :func:`recognition_cost`.
 
     Parameters
@@ -113,9 +132,6 @@ def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTraje
         about once whatever K is, so goals of different K compete fairly, and no interpolation overshoot
         enters the cost. Give ``n_points`` to compare every goal resampled densely
         (:meth:`GoalTrajectory.resample`) to that many points instead, for example the query's length.
-    per_feature : bool
-        Divide each action's cost by the number of features its goal uses (for goals of different features,
-        such as :func:`action_goal`'s).
 
     Returns
     -------
@@ -130,7 +146,6 @@ def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTraje
     costs = {}
     for action, goal in library.items():
         points = goal.values if n_points is None else goal.resample(n_points)
-        cost = recognition_cost(_query_values(query, action, goal), points)
-        costs[action] = cost / len(goal.feature_names) if per_feature else cost
+        costs[action] = recognition_cost(_query_values(query, action, goal), points)
     ranked = dict(sorted(costs.items(), key=lambda item: item[1]))
-    return Recognition(next(iter(ranked)), ranked, n_points, per_feature)
+    return Recognition(next(iter(ranked)), ranked, n_points)
