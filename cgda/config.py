@@ -16,10 +16,6 @@ from cgda.errors import InputError
 # Every section and key an experiment understands, with its default; None marks "no default: optional".
 DEFAULTS: dict[str, dict] = {
     "experiment": {"name": "experiment", "seed": 0},
-    # from: a folder (or .npz archive) of recorded demonstrations, relative to the configuration file, used
-    # instead of teaching; the columns as `cgda select` reads them; feature_names renames the recorded features
-    # to the executing task's (the lab's files carry none).
-    "demonstrations": {"from": None, "time_column": 1, "first_feature_column": 2, "feature_names": None},
     "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480},
     "select": {"demonstration_selection": True, "feature_selection": True, "normalization": "none",
                "reduction": "columns", "dissimilarity": "dtw", "mapping": "sum", "filter": "zscore",
@@ -29,6 +25,10 @@ DEFAULTS: dict[str, dict] = {
     "execute": {"strategy": "fte", "n_waypoints": 5, "steps_per_segment": 10, "population": 16,
                 "sigma0": 0.3, "max_evaluations": 1000, "target_fitness": None, "goal_points": None},
     "verify": {"width": 640, "height": 480},
+    # from: a folder (or .npz archive) of recorded demonstrations, relative to the configuration file, used
+    # instead of teaching; the columns as `cgda select` reads them; feature_names renames the recorded features
+    # to the executing task's (the lab's files carry none).
+    "demonstrations": {"from": None, "time_column": 1, "first_feature_column": 2, "feature_names": None},
 }
 _TYPES = {bool: (bool,), int: (int,), float: (int, float), str: (str,)}
 
