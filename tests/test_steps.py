@@ -148,6 +148,7 @@ def test_recognize_bad_action_is_one_line(tmp_path, capsys):
 
 def test_demonstrations_from_is_relative_to_the_config(tmp_path):
     (tmp_path / "configs").mkdir()
+    (tmp_path / "recorded").mkdir()
     path = tmp_path / "configs" / "c.toml"
     path.write_text('[demonstrations]\nfrom = "../recorded"\nfeature_names = ["painted"]\n')
     config = load_config(path)
@@ -156,7 +157,7 @@ def test_demonstrations_from_is_relative_to_the_config(tmp_path):
     saved.write_text(config_text(config))
     assert load_config(saved)["demonstrations"] == config["demonstrations"]
     path.write_text('[demonstrations]\nfeature_names = "painted"\n')
-    with pytest.raises(InputError, match="expected a list of names"):
+    with pytest.raises(InputError, match=r"\[demonstrations\] feature_names"):
         load_config(path)
 
 
