@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -94,7 +95,8 @@ def test_lab_samples_on_interval_edges_go_up_and_t_1_goes_last() -> None:
 def test_lab_of_identical_demonstrations_is_that_of_one() -> None:
     one = random_demonstrations(7, count=1)[0]
     single = generalize_lab([one], n_intervals=5)
-    tripled = generalize_lab(DemonstrationSet((one, one, one)), n_intervals=5)
+    copies = tuple(dataclasses.replace(one, name=f"copy-{i}") for i in range(3))
+    tripled = generalize_lab(DemonstrationSet(copies), n_intervals=5)
     np.testing.assert_allclose(tripled.values, single.values, rtol=1e-12)
     np.testing.assert_allclose(single.values, slow_lab_centres([one], 5), rtol=1e-12)
 
