@@ -140,6 +140,12 @@ def classical_mds(matrix: np.ndarray, n_components: int = 2) -> np.ndarray:
     Deterministic up to each axis's sign, which is fixed so that the largest coordinate is positive.
     """
     R = matrix.shape[0]
+    if not np.all(np.isfinite(matrix)):
+        return np.full((R, n_components), np.nan)  # no embedding; the selection refuses it as overflowed
+    largest = float(matrix.max())
+    if largest > 1e150:
+        # The squares below would overflow; MDS coordinates scale with the distances, so scale them out.
+        return classical_mds(matrix / largest, n_components) * largest
     centring = np.eye(R) - np.full((R, R), 1.0 / R)
     gram = -0.5 * centring @ (matrix**2) @ centring
     eigenvalues, eigenvectors = np.linalg.eigh(gram)

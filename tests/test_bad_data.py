@@ -194,3 +194,13 @@ def test_the_data_classes_refuse_repeated_names():
 def test_errors_name_the_file(tmp_path):
     with pytest.raises(InputError, match="no such file or folder"):
         load_demonstrations(tmp_path / "absent")
+
+
+def test_huge_distances_embed_without_overflow(tmp_path, capsys):
+    """Found by tests/test_malformed_input.py: MDS squared distances of 1e300 into infinity."""
+    (tmp_path / "demo-0.csv").write_text("0 0.0 0.0 0.0\n1 0.1 0.0 1e+300\n")
+    for k in (1, 2):
+        (tmp_path / f"demo-{k}.csv").write_text("0 0.0 1.0 2.0\n1 0.5 1.5 2.5\n2 1.0 1.25 2.0\n")
+    status, out, error = select([tmp_path, "--mapping", "mds", "--no-feature-selection", "--json", "-"], capsys)
+    assert status == 0, error
+    assert json.loads(out)["demonstrations"]["discarded"] == ["demo-0"]
