@@ -134,6 +134,18 @@ DISSIMILARITIES: dict[str, Callable] = {"dtw": _dtw, "euclidean": _euclidean}
 # ---------------------------------------------------------------------------------------------- mapping
 
 
+# Magnitudes above this overflow when squared; the computations that square rescale them first.
+_SQUARE_SAFE = 1e150
+
+
+def _row_norms(points: np.ndarray) -> np.ndarray:
+    """Euclidean norms of the rows of (R, k), without overflow where the entries are huge."""
+    largest = float(np.abs(points).max(initial=0.0))
+    if _SQUARE_SAFE < largest < np.inf:
+        return np.linalg.norm(points / largest, axis=1) * largest
+    return np.linalg.norm(points, axis=1)
+
+
 def classical_mds(matrix: np.ndarray, n_components: int = 2) -> np.ndarray:
     """Classical (Torgerson) metric MDS of a distance matrix (R, R) -> coordinates (R, n_components).
 
@@ -143,7 +155,7 @@ def classical_mds(matrix: np.ndarray, n_components: int = 2) -> np.ndarray:
     if not np.all(np.isfinite(matrix)):
         return np.full((R, n_components), np.nan)  # no embedding; the selection refuses it as overflowed
     largest = float(matrix.max())
-    if largest > 1e150:
+    if largest > _SQUARE_SAFE:
         # The squares below would overflow; MDS coordinates scale with the distances, so scale them out.
         return classical_mds(matrix / largest, n_components) * largest
     centring = np.eye(R) - np.full((R, R), 1.0 / R)
@@ -163,7 +175,7 @@ def _sum_mapping(matrix: np.ndarray) -> tuple[np.ndarray, None]:
 def _mds_mapping(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """MDS to 2-D; V_i = distance of demonstration i from the embedding's centroid."""
     embedding = classical_mds(matrix, n_components=min(2, matrix.shape[0]))
-    return np.linalg.norm(embedding - embedding.mean(axis=0), axis=1), embedding
+    return _row_norms(embedding - embedding.mean(axis=0)), embedding
 
 
 MAPPINGS: dict[str, Callable] = {"sum": _sum_mapping, "mds": _mds_mapping}
