@@ -262,19 +262,26 @@ def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
     if len(split) < 2:
         raise InputError(path, f"{len(split)} data row(s); a demonstration needs at least 2")
     n_columns = len(header) if header is not None else len(split[0][1])
-    rows = np.empty((len(split), n_columns))
-    for r, (number, cells) in enumerate(split):
+    for number, cells in split:
         if len(cells) != n_columns:
             raise InputError(path, f"ragged row: {len(cells)} columns, expected {n_columns}", number)
-        for c, cell in enumerate(cells):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise InputError(path, f"column {c}: not a number: {cell!r}", number) from None
-            if not math.isfinite(value):
-                raise InputError(path, f"column {c}: not a finite number: {cell!r}", number)
-            rows[r, c] = value
+    try:
+        # All cells at once (numpy parses as float() does); the cell-by-cell pass below only names a bad one.
+        rows = np.array([cells for _, cells in split], dtype=float)
+    except ValueError:
+        _raise_first_bad_cell(path, split)
+    finite = np.isfinite(rows)
+    if not finite.all():
+        r, c = np.argwhere(~finite)[0]
+        raise InputError(path, f"column {c}: not a finite number: {split[r][1][c]!r}", split[r][0])
     return header, rows, [number for number, _ in split]
+
+
+def _raise_first_bad_cell(path: Path, split: Sequence[tuple[int, list[str]]]) -> None:
+    for number, cells in split:
+        for c, cell in enumerate(cells):
+            if not _is_number(cell):
+                raise InputError(path, f"column {c}: not a number: {cell!r}", number)
 
 
 def _is_number(cell: str) -> bool:

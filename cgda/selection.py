@@ -145,23 +145,46 @@ def select_features(
     demonstrations: DemonstrationSet, *, normalization: str = "none", dissimilarity: str = "dtw",
     mapping: str = "sum", filter: str = "zscore", alpha: float = 0.5,
     limits: Mapping[str, Sequence[float]] | None = None, band: int | None = None, n_jobs: int = -1,
+    matrices: np.ndarray | None = None,
 ) -> Selection:
     """DMF as a feature selector: discard the features that vary most between demonstrations.
 
     normalize -> one R x R DTW matrix per feature -> V_total = sum of all its entries (eq. 10) -> filter
-    across features.
+    across features. ``matrices`` (shape (n_features, R, R)), when given, are those matrices already computed
+    with these settings (:func:`dmf` passes what demonstration selection computed).
     """
     settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band)
     if mapping != "sum":
         raise SettingsError(f"feature selection maps each feature's matrix by its sum; mapping {mapping!r} "
                             "applies to demonstration selection only")
-    normalized = _normalized(demonstrations, normalization, limits)
-    dissimilar = DISSIMILARITIES[dissimilarity]
-    matrices = np.stack([dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
-                         for f in range(len(demonstrations.feature_names))])
+    if matrices is None:
+        normalized = _normalized(demonstrations, normalization, limits)
+        dissimilar = DISSIMILARITIES[dissimilarity]
+        matrices = np.stack([dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
+                             for f in range(len(demonstrations.feature_names))])
     scores = matrices.sum(axis=(1, 2))
     z, discard = FILTERS[filter](scores, None, alpha)
     return Selection("features", demonstrations.feature_names, matrices, scores, z, discard, settings)
+
+
+# Normalizations of each demonstration on its own: a demonstration's normalized values do not depend on which
+# others are in the set (whole-experiment's do).
+_PER_DEMONSTRATION = ("none", "minmax", "standardize", "physical")
+
+
+def _shared_matrix(chosen: Selection | None, demonstrations: DemonstrationSet, normalization: str,
+                   reduction: str) -> np.ndarray | None:
+    """The feature selector's one matrix, shape (1, R_kept, R_kept), when demonstration selection computed it.
+
+    With a single feature, a per-demonstration normalization and a reduction that leaves one column as it is,
+    demonstration selection compared exactly the series feature selection compares: the kept rows and columns
+    of its matrix are that matrix, and computing it again would double the command's DTW work.
+    """
+    if (chosen is None or len(demonstrations.feature_names) != 1 or normalization not in _PER_DEMONSTRATION
+            or reduction not in ("columns", "none")):
+        return None
+    kept = np.array(chosen.kept_indices)
+    return chosen.distance_matrices[np.ix_(kept, kept)][None]
 
 
 def dmf(
@@ -183,6 +206,7 @@ def dmf(
         kept = demonstrations.subset(chosen_demonstrations.kept_indices)
     chosen_features = None
     if feature_selection:
-        chosen_features = select_features(kept, **common)
+        chosen_features = select_features(kept, **common, matrices=_shared_matrix(
+            chosen_demonstrations, demonstrations, normalization, reduction))
         kept = kept.select_features(chosen_features.kept)
     return DMFResult(chosen_demonstrations, chosen_features, kept, settings)

@@ -125,3 +125,17 @@ def test_conformance_with_the_labs_saved_outputs(icra2018, folder, normalization
     np.testing.assert_array_equal(np.round(result.scores, 6), saved[0])
     np.testing.assert_array_equal(result.discard, saved[1].astype(bool))
     np.testing.assert_array_equal(np.round(result.zscores, 6), saved[2])
+
+
+@pytest.mark.parametrize(("normalization", "reduction"), [("none", "columns"), ("minmax", "none"),
+                                                          ("whole-experiment", "columns"), ("none", "rows")])
+def test_one_feature_reuses_the_demonstration_matrix_exactly(normalization, reduction):
+    rng = np.random.default_rng(3)
+    demonstrations = DemonstrationSet(tuple(
+        Demonstration(f"d{k}", np.arange(n) * 0.1, rng.normal(size=(n, 1)).cumsum(axis=0) + 5 * (k == 2), ("a",))
+        for k, n in enumerate((40, 55, 47, 60, 38))))
+    result = dmf(demonstrations, normalization=normalization, reduction=reduction)
+    alone = select_features(demonstrations.subset(result.demonstrations.kept_indices),
+                            normalization=normalization)
+    np.testing.assert_array_equal(result.features.distance_matrices, alone.distance_matrices)
+    np.testing.assert_array_equal(result.features.scores, alone.scores)
