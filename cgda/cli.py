@@ -157,6 +157,8 @@ def _add_recognize(commands) -> None:
                         help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
                              "each action. All are compared over the features DMF keeps for every taught one")
     parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
+    parser.add_argument("--normalization", choices=list(NORMALIZATIONS), default="standardize",
+                        help="DMF's normalization when it chooses the features (standardize)")
     _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the recognitions as JSON to FILE ('-': stdout)")
     parser.set_defaults(run=_recognize)
@@ -180,7 +182,7 @@ def _action_library(args: argparse.Namespace) -> dict:
         else:
             taught[name] = load_demonstrations(path, time_column=args.time_column,
                                                first_feature_column=args.first_feature_column)
-    library = dmf_library(taught, goals, n_intervals=args.intervals)
+    library = dmf_library(taught, goals, normalization=args.normalization, n_intervals=args.intervals)
     # In the order given.
     return {given.partition("=")[0]: library[given.partition("=")[0]] for given in args.action}
 

@@ -19,7 +19,6 @@ A whole set can also live in one ``.npz`` archive (:func:`save_archive`).
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 from collections.abc import Iterable, Iterator, Sequence

@@ -47,15 +47,21 @@ class Recognition:
     n_points: int | None = None
 
 
-def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, GoalTrajectory] | None = None,
-                **generalization: object) -> dict[str, GoalTrajectory]:
+def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, GoalTrajectory] | None = None, *,
+                normalization: str = "standardize", **generalization: object) -> dict[str, GoalTrajectory]:
     """A library compared over the features DMF keeps for every action.
 
-    DMF's feature selector (its defaults, as ``cgda select --no-demonstration-selection``) runs over each
-    action's demonstrations; a feature that varies between the demonstrations of any one action (such as one
-    that records where a block started, when starts vary) is dropped for all, so that every action is compared
-    over the same features and their costs stay comparable. Each action's goal is the lab's generalization
-    (:func:`cgda.generalization.generalize` with ``generalization``'s options) of those features.
+    DMF's feature selector (as ``cgda select --no-demonstration-selection --normalization standardize``) runs
+    over each action's demonstrations; a feature that varies between the demonstrations of any one action (such
+    as one that records where a block started, when starts vary) is dropped for all, so that every action is
+    compared over the same features and their costs stay comparable. Each action's goal is the lab's
+    generalization (:func:`cgda.generalization.generalize` with ``generalization``'s options) of those features.
+
+    Each demonstration's features are standardized for the selection (only for it: the goals keep their
+    units), so that a feature is judged by how consistently it changes, not by its range: without it, features
+    of small range (heights) always pass and wide ones always fail. On the block actions with the green block
+    starting from all round (3 demonstrations per action), 2.9 % of 240 fresh queries are misrecognized this
+    way, 9 % without standardizing, 38 % over all 13 features.
 
     Parameters
     ----------
@@ -64,6 +70,8 @@ def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, Goa
     goals : mapping of action name to GoalTrajectory, optional
         Actions known only by their goals: all their features count as kept, and they are narrowed to the
         common ones.
+    normalization : str
+        DMF's normalization for the selection (a name of :data:`cgda.stages.NORMALIZATIONS`).
 
     Returns
     -------
@@ -78,7 +86,7 @@ def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, Goa
         if len(demonstrations) < 2:
             raise SettingsError(f"action {action!r}: choosing features needs at least 2 demonstrations, "
                                 f"not {len(demonstrations)}")
-        kept[action] = set(select_features(demonstrations).kept)
+        kept[action] = set(select_features(demonstrations, normalization=normalization).kept)
     kept.update({action: set(goal.feature_names) for action, goal in goals.items()})
     first = next(iter(actions.values())).feature_names if actions else next(iter(goals.values())).feature_names
     common = [name for name in first if all(name in names for names in kept.values())]

@@ -105,7 +105,7 @@ def test_dmf_features_cut_misrecognition_with_starts_from_all_round():
     before, after, total = _misrecognized(teacher, libraries=3, queries=20)
     print(f"misrecognized over {total} queries: all 13 features {before:.1%}, DMF's features per action {after:.1%}")
     assert total >= 60
-    assert before > 0.3 and after < 0.1
+    assert before > 0.3 and after < 0.05
 
 
 def test_recognize_command_with_folders_and_goal_files(tmp_path, capsys):
