@@ -48,6 +48,11 @@ def _add_select(commands) -> None:
     parser.set_defaults(run=_select)
 
 
+def _input_folder(path: Path) -> Path:
+    """What an input of demonstrations covers: its folder, since a file's neighbours (demonstrations.json) are read too."""
+    return path if path.is_dir() else path.parent
+
+
 def _read_limits(path: Path | None) -> dict | None:
     if path is None:
         return None
@@ -69,10 +74,8 @@ def _select(args: argparse.Namespace) -> int:
     from cgda.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
-    # The input region is the folder: a file's neighbours (demonstrations.json) are read too.
-    folder = args.path if args.path.is_dir() else args.path.parent
     refuse_overlap({"--out": args.out, "--json": args.json_path},
-                   {"the input folder": folder, "the limits file": args.limits})
+                   {"the input folder": _input_folder(args.path), "the limits file": args.limits})
     if args.out is not None:
         check_output_folder(args.out)
     demonstrations = load_demonstrations(args.path, time_column=args.time_column,
@@ -134,6 +137,9 @@ def _generalize(args: argparse.Namespace) -> int:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
     if args.method == "dba" and (args.lab_compatible or args.interval_seconds is not None):
         raise SettingsError("--lab-compatible and --interval-seconds are for --method lab")
+    from cgda._io import refuse_overlap
+
+    refuse_overlap({"--out": args.out}, {"the input folder": _input_folder(args.path)})
     demonstrations = load_demonstrations(args.path, time_column=args.time_column,
                                          first_feature_column=args.first_feature_column)
     if args.features:
@@ -191,10 +197,14 @@ def _action_library(args: argparse.Namespace) -> dict:
 
 
 def _recognize(args: argparse.Namespace) -> int:
+    from cgda._io import refuse_overlap
     from cgda.demonstrations import load_demonstrations
     from cgda.recognition import recognize
     from cgda.report import json_text
 
+    actions = {f"the action {name!r}": _input_folder(Path(path))
+               for name, _, path in (given.partition("=") for given in args.action) if path}
+    refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
     library = _action_library(args)
     queries = load_demonstrations(args.query, time_column=args.time_column,
                                   first_feature_column=args.first_feature_column)
@@ -271,6 +281,9 @@ def _run(args: argparse.Namespace) -> int:
     config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
+    recorded = config["demonstrations"]["from"]
+    refuse_overlap({"the run folder": out},
+                   {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
     report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)

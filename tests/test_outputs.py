@@ -135,6 +135,24 @@ def test_a_single_file_input_protects_its_folder(demos, tmp_path, capsys):
     assert status == 2 and "is inside the input folder" in error and tree(demos) == before
 
 
+def test_generalize_and_recognize_never_write_into_their_inputs(demos, tmp_path, capsys):
+    before = tree(demos)
+    status, _, error = run(["generalize", demos, "--out", demos / "goal.csv"], capsys)
+    assert status == 2 and "--out" in error and "is inside the input folder" in error
+    status, _, error = run(["recognize", demos / "demo-01.csv", "--action", f"a={demos}", "--json",
+                            demos / "r.json"], capsys)
+    assert status == 2 and "--json" in error and "is inside the query folder" in error and tree(demos) == before
+    assert run(["generalize", demos, "--out", tmp_path / "goal.csv"], capsys)[0] == 0
+
+
+def test_a_run_folder_inside_its_recorded_demonstrations_is_refused(demos, tmp_path, capsys):
+    config = tmp_path / "from.toml"
+    config.write_text(f'[demonstrations]\nfrom = "{demos}"\n')
+    before = tree(tmp_path)
+    status, _, error = run(["run", config, "--out", demos / "run", "--quiet"], capsys)
+    assert status == 2 and "is inside the recorded demonstrations" in error and tree(tmp_path) == before
+
+
 def test_a_run_folder_holding_its_config_is_refused_unless_resumed(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
