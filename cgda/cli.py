@@ -273,10 +273,8 @@ def _add_run(commands) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cgda.config import load_config
-    from cgda.experiment import run_experiment
-
     from cgda._io import refuse_overlap
+    from cgda.config import load_config
 
     config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
@@ -286,6 +284,8 @@ def _run(args: argparse.Namespace) -> int:
                    {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
+    from cgda.experiment import run_experiment  # after the checks: they need none of what it imports
+
     report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
