@@ -202,8 +202,9 @@ def _recognize(args: argparse.Namespace) -> int:
     from cgda.recognition import recognize
     from cgda.report import json_text
 
-    actions = {f"the action {name!r}": _input_folder(Path(path))
-               for name, _, path in (given.partition("=") for given in args.action) if path}
+    # An action is a folder of demonstrations or a goal file, which is read alone.
+    actions = {f"the action {name!r}": path for name, _, path in (given.partition("=") for given in args.action)
+               if path}
     refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
     library = _action_library(args)
     queries = load_demonstrations(args.query, time_column=args.time_column,
