@@ -1,4 +1,4 @@
-"""The ``cgda`` command: select, teach, run.
+"""The ``cgda`` command: select, generalize, recognize, teach, run.
 
 Bad input ends with one line on standard error naming the file (and line) and exit status 2.
 The simulator is imported only by the commands that need it, so ``cgda select`` starts fast without it.
@@ -7,15 +7,18 @@ The simulator is imported only by the commands that need it, so ``cgda select`` 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
 from cgda.errors import CGDAError, SettingsError
 from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS
-from cgda.tasks import get_task, task_names
+from cgda.tasks import get_task
 
-EXIT_BAD_INPUT = 2
+EXIT_BUG, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 1, 2, 130, 143
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,13 +42,16 @@ def _add_select(commands) -> None:
     parser.add_argument("--band", type=int, help="Sakoe-Chiba half-width of the DTW (default: no window)")
     parser.add_argument("--no-demonstration-selection", action="store_true")
     parser.add_argument("--no-feature-selection", action="store_true")
-    parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
-    parser.add_argument("--first-feature-column", type=int, default=2,
-                        help="headerless files: the first feature column (2)")
+    _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
     parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
     parser.set_defaults(run=_select)
+
+
+def _input_folder(path: Path) -> Path:
+    """What an input of demonstrations covers: its folder, since a file's neighbours (demonstrations.json) are read too."""
+    return path if path.is_dir() else path.parent
 
 
 def _read_limits(path: Path | None) -> dict | None:
@@ -56,20 +62,8 @@ def _read_limits(path: Path | None) -> dict | None:
     return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
 
 
-def _check_out(out: Path | None, inputs: Path) -> None:
-    """The input is never modified: refuse an output folder that is, or holds, the input."""
-    if out is None:
-        return
-    source = inputs.resolve()
-    folder = source if source.is_dir() else source.parent
-    target = out.resolve()
-    if target == folder or target in folder.parents:
-        raise SettingsError(f"--out {out} would write over the input {inputs}; choose another folder")
-    if target.exists() and not target.is_dir():
-        raise SettingsError(f"--out {out} exists and is not a folder")
-
-
 def _select(args: argparse.Namespace) -> int:
+    from cgda._io import assembled_folder, atomic_write, check_output_folder, refuse_overlap
     from cgda.demonstrations import load_demonstrations
     from cgda.report import json_text, write_selection
     from cgda.selection import dmf
@@ -78,7 +72,13 @@ def _select(args: argparse.Namespace) -> int:
         raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
     if args.normalization == "physical" and args.limits is None:
         raise SettingsError("--normalization physical needs --limits FILE")
-    _check_out(args.out, args.path)
+    from cgda.config import check_options
+
+    check_options("select", {"alpha": args.alpha, "band": args.band})
+    refuse_overlap({"--out": args.out, "--json": args.json_path},
+                   {"the input folder": _input_folder(args.path), "the limits file": args.limits})
+    if args.out is not None:
+        check_output_folder(args.out)
     demonstrations = load_demonstrations(args.path, time_column=args.time_column,
                                          first_feature_column=args.first_feature_column)
     result = dmf(demonstrations, demonstration_selection=not args.no_demonstration_selection,
@@ -88,12 +88,11 @@ def _select(args: argparse.Namespace) -> int:
                  n_jobs=args.n_jobs)
     text = json_text(result.to_dict())
     if args.out is not None:
-        write_selection(result, args.out)
+        with assembled_folder(args.out) as folder:
+            write_selection(result, folder)
     if args.json_path == "-":
         sys.stdout.write(text)
     elif args.json_path:
-        from cgda._io import atomic_write
-
         atomic_write(Path(args.json_path), text)
     if args.json_path != "-":
         _summary(result)
@@ -107,27 +106,157 @@ def _summary(result) -> None:
                   f"{', '.join(selection.discarded) or 'none'}")
 
 
+def _add_columns(parser) -> None:
+    parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
+    parser.add_argument("--first-feature-column", type=int, default=2,
+                        help="headerless files: the first feature column (2)")
+
+
+def _add_generalize(commands) -> None:
+    parser = commands.add_parser("generalize", help="average a folder of demonstrations into a goal",
+                                 description="Generalize demonstrations into a goal trajectory (normalized time, "
+                                             "then the features).")
+    parser.add_argument("path", type=Path, help="folder of demonstration files, or one .npz archive")
+    parser.add_argument("--method", choices=("lab", "dba"), default="lab")
+    points = parser.add_mutually_exclusive_group()
+    points.add_argument("--intervals", type=int, help="K goal points (dba: resampled to K)")
+    points.add_argument("--interval-seconds", type=float,
+                        help="lab: K from the durations, one point per T seconds (10, the lab's paint)")
+    parser.add_argument("--lab-compatible", action="store_true",
+                        help="lab: exactly xgnitive's cgda-generalization.py (leaves out each last sample)")
+    parser.add_argument("--features", help="comma-separated features to keep, in this order")
+    _add_columns(parser)
+    parser.add_argument("--out", type=Path, required=True, help="GOAL.csv or GOAL.json")
+    parser.set_defaults(run=_generalize)
+
+
+def _generalize(args: argparse.Namespace) -> int:
+    from cgda.demonstrations import load_demonstrations
+    from cgda.generalization import GOAL_SUFFIXES, generalize
+
+    if args.out.suffix.lower() not in GOAL_SUFFIXES:
+        raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
+    if args.method == "dba" and (args.lab_compatible or args.interval_seconds is not None):
+        raise SettingsError("--lab-compatible and --interval-seconds are for --method lab")
+    from cgda._io import refuse_overlap
+
+    refuse_overlap({"--out": args.out}, {"the input folder": _input_folder(args.path)})
+    demonstrations = load_demonstrations(args.path, time_column=args.time_column,
+                                         first_feature_column=args.first_feature_column)
+    if args.features:
+        demonstrations = demonstrations.select_features([name.strip() for name in args.features.split(",")])
+    if args.method == "lab":
+        options: dict = {"n_intervals": args.intervals, "lab_compatible": args.lab_compatible}
+        if args.interval_seconds is not None:
+            options["interval_seconds"] = args.interval_seconds
+    else:
+        options = {"n_points": args.intervals}
+    goal = generalize(demonstrations, args.method, **options)
+    goal.save(args.out)
+    print(f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
+          f"demonstrations written to {args.out}")
+    return 0
+
+
+def _add_recognize(commands) -> None:
+    parser = commands.add_parser("recognize", help="which known action a demonstration shows",
+                                 description="Recognize the action of a demonstration (or of each one in a "
+                                             "folder) by DTW to each action's goal.")
+    parser.add_argument("query", type=Path, help="a demonstration file, or a folder of them")
+    parser.add_argument("--action", action="append", required=True, metavar="NAME=PATH",
+                        help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
+                             "each action. All are compared over the features DMF keeps for every taught one")
+    parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
+    parser.add_argument("--normalization", choices=list(NORMALIZATIONS), default="standardize",
+                        help="DMF's normalization when it chooses the features (standardize)")
+    _add_columns(parser)
+    parser.add_argument("--json", dest="json_path", help="write the recognitions as JSON to FILE ('-': stdout)")
+    parser.set_defaults(run=_recognize)
+
+
+def _action_library(args: argparse.Namespace) -> dict:
+    from cgda.demonstrations import load_demonstrations
+    from cgda.generalization import GoalTrajectory
+    from cgda.recognition import dmf_library
+
+    taught, goals = {}, {}
+    for given in args.action:
+        name, equals, path = given.partition("=")
+        if not (equals and name and path):
+            raise SettingsError(f"--action {given!r}: expected NAME=PATH")
+        if name in taught or name in goals:
+            raise SettingsError(f"--action {name!r} is given twice")
+        path = Path(path)
+        if path.is_file() and path.suffix.lower() in (".csv", ".json"):
+            goals[name] = GoalTrajectory.load(path)
+        else:
+            taught[name] = load_demonstrations(path, time_column=args.time_column,
+                                               first_feature_column=args.first_feature_column)
+    library = dmf_library(taught, goals, normalization=args.normalization, n_intervals=args.intervals)
+    # In the order given.
+    return {given.partition("=")[0]: library[given.partition("=")[0]] for given in args.action}
+
+
+def _recognize(args: argparse.Namespace) -> int:
+    from cgda._io import refuse_overlap
+    from cgda.demonstrations import load_demonstrations
+    from cgda.recognition import recognize
+    from cgda.report import json_text
+
+    # An action is a folder of demonstrations or a goal file, which is read alone.
+    actions = {f"the action {name!r}": path for name, _, path in (given.partition("=") for given in args.action)
+               if path}
+    refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
+    library = _action_library(args)
+    queries = load_demonstrations(args.query, time_column=args.time_column,
+                                  first_feature_column=args.first_feature_column)
+    recognitions = [(query.name, recognize(query, library)) for query in queries]
+    document = {"actions": {name: {"features": list(goal.feature_names), "points": goal.n_points}
+                            for name, goal in library.items()},
+                "cost": "DTW, Euclidean local cost, not normalized, over the features DMF keeps for every action",
+                "queries": [{"name": name, "action": r.action, "costs": r.costs} for name, r in recognitions]}
+    if args.json_path == "-":
+        sys.stdout.write(json_text(document))
+        return 0
+    if args.json_path:
+        from cgda._io import atomic_write
+
+        atomic_write(Path(args.json_path), json_text(document))
+    for name, r in recognitions:
+        print(f"{name}: {r.action} ({', '.join(f'{action} {cost:.4g}' for action, cost in r.costs.items())})")
+    return 0
+
+
+
 def _add_teach(commands) -> None:
     parser = commands.add_parser("teach", help="record demonstrations through the humanoid's head camera",
                                  description="A scripted teacher performs the task in simulation; the head "
                                              "camera records its features every 40 ms.")
-    parser.add_argument("task", choices=task_names())
-    parser.add_argument("--demos", type=int, default=10, help="number of demonstrations (10)")
-    parser.add_argument("--incorrect", type=int, default=2, help="how many of them are performed wrongly (2)")
-    parser.add_argument("--seed", type=int, default=0)
+    # Defaults (None here) come from the experiment schema's [teach] section, the one source of them.
+    parser.add_argument("task", help="a registered task, for example block-moving or paint")
+    parser.add_argument("--demos", type=int, help="number of demonstrations (10)")
+    parser.add_argument("--incorrect", type=int, help="how many of them are performed wrongly (2)")
+    parser.add_argument("--seed", type=int, help="(0)")
     parser.add_argument("--out", type=Path, required=True, help="folder for demo-01.csv ... and the metadata")
-    parser.add_argument("--width", type=int, default=640, help="camera image width [px]")
-    parser.add_argument("--height", type=int, default=480, help="camera image height [px]")
-    parser.add_argument("--robot", help="the humanoid whose head camera watches (the task's default: talos)")
+    parser.add_argument("--width", type=int, help="camera image width [px] (640)")
+    parser.add_argument("--height", type=int, help="camera image height [px] (480)")
+    parser.add_argument("--robot", help="the humanoid whose head camera watches (talos)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_teach)
 
 
 def _teach(args: argparse.Namespace) -> int:
-    out = get_task(args.task).teach(demos=args.demos, incorrect=args.incorrect, seed=args.seed, out=args.out,
-                                    progress=not args.quiet, width=args.width, height=args.height,
-                                    robot=args.robot)
-    print(f"wrote {args.demos} demonstrations to {out}")
+    from cgda.config import check_options
+
+    settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
+                                       "width": args.width, "height": args.height, "robot": args.robot})
+    seed = check_options("experiment", {"seed": args.seed})["seed"]
+    from cgda._io import assembled_folder, check_output_folder
+
+    check_output_folder(args.out)
+    with assembled_folder(args.out) as folder:
+        get_task(settings.pop("task")).teach(**settings, seed=seed, out=folder, progress=not args.quiet)
+    print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 
 
@@ -137,7 +266,7 @@ def _add_run(commands) -> None:
                                              "override the file.")
     parser.add_argument("config", type=Path, help="experiment configuration, e.g. experiments/block_moving.toml")
     parser.add_argument("--seed", type=int)
-    parser.add_argument("--strategy", choices=("fte", "iet"))
+    parser.add_argument("--strategy", help="an execution strategy, for example fte or iet")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
@@ -146,13 +275,19 @@ def _add_run(commands) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cgda.config import load_config, override
-    from cgda.experiment import run_experiment
+    from cgda._io import refuse_overlap
+    from cgda.config import load_config
 
-    config = override(load_config(args.config), "experiment", "seed", args.seed)
-    config = override(config, "execute", "strategy", args.strategy)
+    config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
+    recorded = config["demonstrations"]["from"]
+    refuse_overlap({"the run folder": out},
+                   {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
+    if not args.resume:  # a resumed run continues its own folder, config.toml included
+        refuse_overlap({"the run folder": out}, {"the config": args.config})
+    from cgda.experiment import run_experiment  # after the checks: they need none of what it imports
+
     report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
@@ -168,21 +303,59 @@ def build_parser() -> argparse.ArgumentParser:
                                               "execute and verify a robot action.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_select(commands)
+    _add_generalize(commands)
+    _add_recognize(commands)
     _add_teach(commands)
     _add_run(commands)
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is, so that every clean-up on the way out runs as for Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; every way it can end is one line on standard error and an exit status.
+
+    2: bad input, settings or files (CGDAError, OSError); 130: Ctrl-C; 143: SIGTERM; 1: a bug in cgda (set
+    CGDA_DEBUG=1 for its traceback). Every subcommand runs through here, so one added later is covered too.
+    """
     args = build_parser().parse_args(argv)
+    prefix = f"cgda {args.command}"
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
     try:
         return args.run(args)
     except CGDAError as error:
-        print(f"cgda {args.command}: error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _fail(f"{prefix}: error: {error}", EXIT_BAD_INPUT)
+    except BrokenPipeError:
+        # The reader of standard output went away (`cgda select --json - | head`): nothing left to say.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename is not None else ""
+        return _fail(f"{prefix}: error: {where}{error.strerror or error}", EXIT_BAD_INPUT)
     except KeyboardInterrupt:
-        print(f"cgda {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _fail(f"{prefix}: interrupted", EXIT_INTERRUPTED)
+    except _Terminated:
+        return _fail(f"{prefix}: terminated", EXIT_TERMINATED)
+    except Exception as error:
+        if os.environ.get("CGDA_DEBUG"):
+            raise
+        return _fail(f"{prefix}: internal error (a bug in cgda; CGDA_DEBUG=1 shows where): "
+                     f"{type(error).__name__}: {error}".splitlines()[0], EXIT_BUG)
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _fail(line: str, status: int) -> int:
+    print(line, file=sys.stderr, flush=True)
+    return status
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ its environments, so this module knows no robot or simulator.
 The output folder holds::
 
     config.toml            the configuration used, command-line overrides applied
-    demonstrations/        the taught demonstrations (and the simulator's ground truth)
+    demonstrations/        the taught demonstrations (and the simulator's ground truth); none when
+                           [demonstrations] from names recorded ones
     selection.json         the cgda select JSON;  zscores-*.png  its plots
     goal.json, goal.csv    the generalized goal (kept features)
     motion.csv             the best motion: time [s] and joint angles [rad]
@@ -26,10 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from cgda.config import config_text
-from cgda._io import atomic_write
+from cgda._io import assembled_folder, atomic_write, check_output_folder, read_json_object, resumed_folder
 from cgda.demonstrations import (METADATA_FILE, Demonstration, DemonstrationSet, demonstration_text,
                                  load_demonstrations, save_demonstrations)
 from cgda.dtw import dtw_cost
+from cgda.errors import SettingsError
 from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores, png_image
@@ -45,11 +47,27 @@ def _say(message: str, progress: bool) -> None:
         print(message, file=sys.stderr, flush=True)
 
 
+def _recorded(recorded: dict, progress: bool) -> DemonstrationSet:
+    """The recorded demonstrations ``[demonstrations] from`` names, their features renamed if asked."""
+    demonstrations = load_demonstrations(recorded["from"], time_column=recorded["time_column"],
+                                         first_feature_column=recorded["first_feature_column"])
+    names = recorded["feature_names"]
+    if names is not None:
+        if len(names) != len(demonstrations.feature_names):
+            raise SettingsError(f"[demonstrations] feature_names names {len(names)} features, but "
+                                f"{recorded['from']} has {len(demonstrations.feature_names)}")
+        demonstrations = DemonstrationSet(tuple(Demonstration(d.name, d.times, d.values, tuple(names))
+                                                for d in demonstrations), demonstrations.metadata,
+                                          demonstrations.file_format)
+    _say(f"demonstrations: {len(demonstrations)} recorded in {recorded['from']}", progress)
+    return demonstrations
+
+
 def _goal(kept: DemonstrationSet, settings: dict) -> GoalTrajectory:
     method = settings["method"]
     if method == "lab":
         return generalize(kept, "lab", n_intervals=settings["n_intervals"],
-                          interval_seconds=settings["interval_seconds"])
+                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"])
     return generalize(kept, method, n_points=settings["n_points"])
 
 
@@ -63,33 +81,64 @@ def _write_block_figures(out: Path, demonstrations: DemonstrationSet, incorrect:
 def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resume: bool = False) -> dict:
     """Run one experiment into ``out`` and return its report (also written to ``out/report.json``).
 
+    The folder is assembled aside and moved into place when the run completes (:func:`assembled_folder`):
+    an interrupted run leaves ``out`` as it was, its own files aside for ``resume``.
+
     The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy,
     evaluations, best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of
     what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
     predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
     tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
-    prediction, simulated truth and perception per feature) and ``timing`` [s] per step. With ``resume``, the execution continues from
-    ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
+    prediction, simulated truth and perception per feature) and ``timing`` [s] per step. With ``resume``, the
+    execution continues from ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
     """
+    check_output_folder(out, "the run folder")
+    if resume:
+        _check_taught(config, resumed_folder(out) / "demonstrations")
+    with assembled_folder(out, resume=resume, keep_partial=True, option="the run folder") as folder:
+        return _run_into(config, folder, progress, resume)
+
+
+def _check_taught(config: dict, folder: Path) -> None:
+    """A resumed run reuses its taught demonstrations: refuse them if [teach] now asks for others."""
+    if not (folder / METADATA_FILE).exists():
+        return
+    taught = read_json_object(folder / METADATA_FILE)
+    described = taught.get("demonstrations") if isinstance(taught.get("demonstrations"), list) else []
+    camera = taught.get("camera") if isinstance(taught.get("camera"), dict) else {}
+    found = {"task": taught.get("task"), "demos": len(described),
+             "incorrect": sum(bool(d.get("incorrect")) for d in described if isinstance(d, dict)),
+             "width": camera.get("width"), "height": camera.get("height")}
+    wanted = {key: config["teach"][key] for key in found}
+    found["seed"], wanted["seed"] = taught.get("seed"), config["experiment"]["seed"]
+    changed = [f"{key} {wanted[key]!r} (taught: {found[key]!r})" for key in wanted if wanted[key] != found[key]]
+    if changed:
+        raise SettingsError(f"--resume: [teach] differs from the demonstrations taught in {folder}: "
+                            f"{', '.join(changed)}; run without --resume, or into another folder")
+
+
+def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
     task = get_task(config["teach"]["task"])
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "config.toml", config_text(config))
     seed = config["experiment"]["seed"]
     timing: dict[str, float] = {}
 
     clock = time.perf_counter()
     taught = config["teach"]
+    recorded = config["demonstrations"]
     folder = out / "demonstrations"
-    # A resumed run reuses what it taught: the same configuration teaches the same set.
-    if resume and (folder / METADATA_FILE).exists():
-        _say(f"teach: reusing the demonstrations in {folder}", progress)
+    if recorded["from"] is not None:
+        demonstrations = _recorded(recorded, progress)
     else:
-        _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
-             progress)
-        task.teach(demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder, progress=progress,
-                   width=taught["width"], height=taught["height"], robot=taught["robot"])
-    demonstrations = load_demonstrations(folder)
+        # A resumed run reuses what it taught: the same configuration teaches the same set.
+        if resume and (folder / METADATA_FILE).exists():
+            _say(f"teach: reusing the demonstrations in {folder}", progress)
+        else:
+            _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
+                 progress)
+            task.teach(demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
+                       progress=progress, width=taught["width"], height=taught["height"], robot=taught["robot"])
+        demonstrations = load_demonstrations(folder)
     timing["teach"] = time.perf_counter() - clock
 
     clock = time.perf_counter()

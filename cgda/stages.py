@@ -15,7 +15,6 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from cgda.dtw import distance_matrix
 from cgda.errors import SettingsError, UnknownChoiceError
 
 Values = Sequence[np.ndarray]
@@ -82,7 +81,8 @@ def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[
     array = np.empty((2, len(feature_names)))
     for k, name in enumerate(feature_names):
         pair = limits[name]
-        if len(pair) != 2 or not all(np.isfinite(pair)):
+        numbers = isinstance(pair, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)
+        if not numbers or len(pair) != 2 or not all(np.isfinite(pair)):
             raise SettingsError(f"limits of {name!r} must be two finite numbers [lo, hi], not {pair!r}")
         if pair[1] <= pair[0]:
             raise SettingsError(f"limits of {name!r}: hi {pair[1]} <= lo {pair[0]}")
@@ -107,6 +107,9 @@ REDUCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 
 
 def _dtw(series: Values, band: int | None = None, n_jobs: int = -1) -> np.ndarray:
+    # Imported here: numba's start-up would otherwise slow every command that only lists the stages' names.
+    from cgda.dtw import distance_matrix
+
     return distance_matrix(series, band=band, n_jobs=n_jobs)
 
 
@@ -133,12 +136,30 @@ DISSIMILARITIES: dict[str, Callable] = {"dtw": _dtw, "euclidean": _euclidean}
 # ---------------------------------------------------------------------------------------------- mapping
 
 
+# Magnitudes above this overflow when squared; the computations that square rescale them first.
+_SQUARE_SAFE = 1e150
+
+
+def _row_norms(points: np.ndarray) -> np.ndarray:
+    """Euclidean norms of the rows of (R, k), without overflow where the entries are huge."""
+    largest = float(np.abs(points).max(initial=0.0))
+    if _SQUARE_SAFE < largest < np.inf:
+        return np.linalg.norm(points / largest, axis=1) * largest
+    return np.linalg.norm(points, axis=1)
+
+
 def classical_mds(matrix: np.ndarray, n_components: int = 2) -> np.ndarray:
     """Classical (Torgerson) metric MDS of a distance matrix (R, R) -> coordinates (R, n_components).
 
     Deterministic up to each axis's sign, which is fixed so that the largest coordinate is positive.
     """
     R = matrix.shape[0]
+    if not np.all(np.isfinite(matrix)):
+        return np.full((R, n_components), np.nan)  # no embedding; the selection refuses it as overflowed
+    largest = float(matrix.max())
+    if largest > _SQUARE_SAFE:
+        # The squares below would overflow; MDS coordinates scale with the distances, so scale them out.
+        return classical_mds(matrix / largest, n_components) * largest
     centring = np.eye(R) - np.full((R, R), 1.0 / R)
     gram = -0.5 * centring @ (matrix**2) @ centring
     eigenvalues, eigenvectors = np.linalg.eigh(gram)
@@ -156,7 +177,7 @@ def _sum_mapping(matrix: np.ndarray) -> tuple[np.ndarray, None]:
 def _mds_mapping(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """MDS to 2-D; V_i = distance of demonstration i from the embedding's centroid."""
     embedding = classical_mds(matrix, n_components=min(2, matrix.shape[0]))
-    return np.linalg.norm(embedding - embedding.mean(axis=0), axis=1), embedding
+    return _row_norms(embedding - embedding.mean(axis=0)), embedding
 
 
 MAPPINGS: dict[str, Callable] = {"sum": _sum_mapping, "mds": _mds_mapping}
@@ -170,7 +191,12 @@ def zscores(scores: np.ndarray) -> np.ndarray:
     # Equal values can still give a std of 1e-17 through rounding; compare them exactly instead.
     if np.all(scores == scores[0]):
         return np.zeros_like(scores)
-    return (scores - scores.mean()) / scores.std()
+    spread = scores.std()
+    if not (np.isfinite(spread) and spread > 0):
+        # The squares overflowed (or underflowed); z-scores do not depend on the scale, so drop it.
+        scores = scores / np.max(np.abs(scores))
+        spread = scores.std()
+    return (scores - scores.mean()) / spread
 
 
 def robust_zscores(scores: np.ndarray) -> np.ndarray:
