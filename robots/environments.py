@@ -141,11 +141,7 @@ class TaskSetup:
 
     def features_from_poses(self, poses: np.ndarray) -> np.ndarray:
         """The kinematic prediction from grasp-frame poses (..., n_steps, 4, 4): features (..., n_steps, F)."""
-        # The hand's lowest point and its farthest forward: each hull corner's z (x) is the pose's third (first)
-        # row applied to it.
-        bottom = poses[..., 2, 3] + np.min(poses[..., 2, :3] @ self.hand_points.T, axis=-1)
-        front = poses[..., 0, 3] + np.max(poses[..., 0, :3] @ self.hand_points.T, axis=-1)
-        return self.task.kinematic_features(self.scene, poses[..., :3, 3], np.stack([bottom, front], axis=-1))
+        return self.task.kinematic_features(self.scene, poses[..., :3, 3], (poses, self.hand_points))
 
 
 def speed_limited(arm: np.ndarray, step: np.ndarray) -> np.ndarray:

@@ -107,12 +107,12 @@ class SimulatedTask(Task):
         return [setup.arm_withdrawn]
 
     @abstractmethod
-    def kinematic_features(self, scene, grasp_path: np.ndarray, hand: np.ndarray | None = None) -> np.ndarray:
+    def kinematic_features(self, scene, grasp_path: np.ndarray, hand: tuple | None = None) -> np.ndarray:
         """The kinematic prediction: grasp-point paths (..., n_steps, 3) [m] -> features (..., n_steps, F),
         with what the world does to the held object (a wall or a table stops it, a block it meets is pushed).
 
-        ``hand`` (..., n_steps, 2) [m] is where the holding hand reaches: the z of its lowest point and the x of
-        its farthest forward (None: no robot hand, as for a person's)."""
+        ``hand`` is the holding hand: (grasp-frame poses (..., n_steps, 4, 4), the corners of its collision hull
+        in the grasp frame (m, 3) [m]); None for no robot hand (a person's)."""
 
     @abstractmethod
     def outcome(self, perceived: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> dict:

@@ -9,8 +9,7 @@ withdraws; success is the green block resting on the red one.
 
 The kinematic prediction knows what the table and the red block do to the held block (:func:`blocks_meeting`):
 the table stops it, and the hand holding it (so they slide on it); coming down onto the red block it rests on
-it; meeting the red block from a side it pushes it along. It does not know the hand's own pushes of the red block
-(the verification's contacts say when they happen).
+it; meeting the red block from a side it pushes it along; the hand's own collision hull pushes the red block too.
 """
 
 from __future__ import annotations
@@ -31,33 +30,61 @@ HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collis
 
 
 @njit(cache=True, nogil=True)
-def _meet(grasp, lift, red_start, size, rest, red, green):
+def _push(r, p, half):
+    """Red centre ``r`` (3,) moved horizontally out of the way of point ``p`` (3,), if ``p`` is inside the cube."""
+    dx, dy, dz = p[0] - r[0], p[1] - r[1], p[2] - r[2]
+    px, py = half - abs(dx), half - abs(dy)
+    if px > 0.0 and py > 0.0 and half - abs(dz) > 0.0:
+        if px <= py:
+            r[0] -= px if dx > 0.0 else -px
+        else:
+            r[1] -= py if dy > 0.0 else -py
+
+
+@njit(cache=True, nogil=True)
+def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
+    point = np.empty(3)
+    r = np.empty(3)
     for i in range(grasp.shape[0]):
-        r0, r1, r2 = red_start[0], red_start[1], red_start[2]
+        r[:] = red_start
         for k in range(grasp.shape[1]):
-            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2] + lift[i, k], rest)
-            dx, dy, dz = g0 - r0, g1 - r1, g2 - r2
+            # The hand rides on the table: its lowest hull corner no lower than the table's top.
+            lift = 0.0
+            for c in range(hull.shape[0]):
+                z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
+                    poses[i, k, 2, 2] * hull[c, 2]
+                lift = max(lift, table_top + HAND_CLEARANCE - z)
+            # The hand's corners push the red block out of their way.
+            for c in range(hull.shape[0]):
+                for axis in range(3):
+                    point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * hull[c, 0]
+                                   + poses[i, k, axis, 1] * hull[c, 1] + poses[i, k, axis, 2] * hull[c, 2])
+                point[2] += lift
+                _push(r, point, 0.5 * size)
+            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2] + lift, rest)
+            dx, dy, dz = g0 - r[0], g1 - r[1], g2 - r[2]
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
             if px > 0.0 and py > 0.0 and pz > 0.0:
                 if dz > 0.0 and pz <= px and pz <= py:
-                    g2 = r2 + size  # from above: it rests on the red block
+                    g2 = r[2] + size  # from above: it rests on the red block
                 elif px <= py:
-                    r0 -= px if dx > 0.0 else -px  # from a side: the red block is pushed away
+                    r[0] -= px if dx > 0.0 else -px  # from a side: the red block is pushed away
                 else:
-                    r1 -= py if dy > 0.0 else -py
-            red[i, k, 0], red[i, k, 1], red[i, k, 2] = r0, r1, r2
+                    r[1] -= py if dy > 0.0 else -py
+            red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
 
-def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float,
-                   lift: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float, table_top: float,
+                   hand: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where the red and the held green cube are as the hand moves the green one along ``grasp``.
 
-    The cubes stay square to the table. Where the hand would enter the table, the table stops it and it slides
-    on it, carrying the green cube ``lift`` higher than planned. The table stops the green cube at ``rest`` (its
-    centre's height on the table); where it would enter the red cube, it is stopped on the red cube's top if it
-    came from above (the smallest overlap is vertical), else it pushes the red cube out of its way along the axis
-    of smallest overlap.
+    The cubes stay square to the table. The hand rides on the table where it would enter it (its lowest hull
+    corner stays on the top), carrying the green cube that much higher than planned, and its hull's corners push
+    the red cube out of their way (horizontally, along the axis of least overlap). The table stops the green cube
+    at ``rest`` (its centre's height on the table); where it would enter the red cube, it is stopped on the red
+    cube's top if it came from above (the smallest overlap is vertical), else it pushes the red cube out of its
+    way along the axis of smallest overlap.
 
     Parameters
     ----------
@@ -66,10 +93,10 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     red_start : array, shape (3,)
     size : float
         The cubes' side [m].
-    rest : float
+    rest, table_top : float
         [m]
-    lift : array, shape (..., n_steps), optional
-        [m], >= 0; zeros if None.
+    hand : (poses (..., n_steps, 4, 4), hull (m, 3)), optional
+        The hand's grasp-frame poses and its hull's corners in that frame [m]; None for no hand.
 
     Returns
     -------
@@ -77,9 +104,14 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     """
     grasp = np.asarray(grasp, dtype=float)
     flat = np.ascontiguousarray(grasp.reshape(-1, grasp.shape[-2], 3))
+    if hand is None:
+        poses, hull = np.zeros(flat.shape[:2] + (4, 4)), np.zeros((0, 3))
+    else:
+        poses = np.ascontiguousarray(np.reshape(hand[0], flat.shape[:2] + (4, 4)), dtype=float)
+        hull = np.ascontiguousarray(hand[1], dtype=float)
     red, green = np.empty_like(flat), np.empty_like(flat)
-    lift = np.zeros(flat.shape[:2]) if lift is None else np.ascontiguousarray(np.reshape(lift, flat.shape[:2]), float)
-    _meet(flat, lift, np.asarray(red_start, dtype=float), float(size), float(rest), red, green)
+    _meet(flat, poses, hull, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top), red,
+          green)
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
 
 
@@ -168,8 +200,8 @@ class BlockMoving(SimulatedTask):
         return humanoid.arm_reference, np.clip(held_start, low + 0.5 * scene.block_size, high), None
 
     def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
-        lift = None if hand is None else np.maximum(scene.table_top + HAND_CLEARANCE - hand[..., 0], 0.0)
-        red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height, lift)
+        red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height,
+                                    scene.table_top, hand)
         return block_features(red, green)
 
     def outcome(self, perceived, true, predicted) -> dict:

@@ -125,7 +125,8 @@ class Paint(SimulatedTask):
     def kinematic_features(self, scene: PaintScene, grasp_path, hand=None):
         wall, half = scene.wall, 0.5 * scene.wall.square
         y, z = (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half)
-        front = None if hand is None else hand[..., 1]
+        # The hand's farthest point forward: each hull corner's x is the pose's first row applied to it.
+        front = None if hand is None else hand[0][..., 0, 3] + np.max(hand[0][..., 0, :3] @ hand[1].T, axis=-1)
         path = against_wall(stuck_against(grasp_path, wall.x - scene.brush_radius + COMPLIANCE, y, z, front, wall.x),
                             wall.x, y, z, scene.brush_radius)
         touching = wall.x - scene.brush_radius - CONTACT
