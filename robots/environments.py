@@ -266,6 +266,7 @@ class SimulatorState:
     frames: int
     contacts: dict
     tracking_error: float
+    commanded: np.ndarray
 
 
 class SensedEnvironment:
@@ -276,7 +277,7 @@ class SensedEnvironment:
         sensed.reset()                          # the start: arm at rest on ``start``, the object in the hand
         features = sensed.drive(segment)        # (n, J) joint targets, one per 40 ms -> (n, F) perceived
         where = sensed.joint_positions()        # (J,) the simulated evolved joints now
-        token = sensed.save_state(); ...; sensed.restore_state(token)
+        token = sensed.save_state(); ...; sensed.restore_state(token); sensed.forget_state(token)
 
     The simulator is started on first use and reused; :meth:`close` ends it.
     """
@@ -380,7 +381,7 @@ class SensedEnvironment:
         return SimulatorState(simulation.save_state(), simulation.held,
                               {key: np.copy(value) for key, value in self._task_state.items()},
                               tuple(self._sensed), simulation.time, self._frames, dict(simulation.contacts),
-                              self._tracking_error)
+                              self._tracking_error, self._commanded.copy())
 
     def restore_state(self, state: SimulatorState) -> None:
         """Return to a :meth:`save_state` snapshot (holding what was held then)."""
@@ -395,7 +396,13 @@ class SensedEnvironment:
         self._sensed, self._frames = list(state.sensed), state.frames
         simulation.time, simulation.contacts = state.time, dict(state.contacts)
         self._tracking_error = state.tracking_error
-        self._commanded = simulation.arm()
+        self._commanded = state.commanded.copy()
+        simulation.command_arm(self._commanded)
+
+    def forget_state(self, state: SimulatorState) -> None:
+        """Free a :meth:`save_state` snapshot that will not be restored again."""
+        simulation, _ = self._world()
+        simulation.forget_state(state.bullet)
 
     # ------------------------------------------------------------------ a whole motion
 

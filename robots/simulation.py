@@ -269,6 +269,10 @@ class Simulation:
         """Return to a snapshot of :meth:`save_state`."""
         pybullet.restoreState(stateId=state, physicsClientId=self.client)
 
+    def forget_state(self, state: int) -> None:
+        """Free a snapshot of :meth:`save_state` (PyBullet keeps every one in memory until then)."""
+        pybullet.removeState(state, physicsClientId=self.client)
+
     def arm(self) -> np.ndarray:
         """The arm's joint angles, shape (n_joints,) [rad]."""
         return np.array([pybullet.getJointState(self.robot, index, physicsClientId=self.client)[0]

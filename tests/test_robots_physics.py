@@ -86,3 +86,22 @@ def test_a_brush_held_off_the_wall_paints_nothing():
     assert verification.outcome["final_painted_percent"] == 0.0
     assert not any("brush" in contact["bodies"] and contact["first_s"] > 10 * TIME_STEP
                    for contact in verification.physics["contacts"])
+
+
+def test_a_segment_driven_again_from_a_restored_state_senses_the_same():
+    setup = task_setup("block-moving", seed=0)
+    up = setup.held_start + [0.0, -0.02, 0.04]
+    segment = straight_line(setup, np.array([setup.held_start, up]), 8)
+    with SensedEnvironment(setup, width=160, height=120) as sensed:
+        sensed.reset()
+        first = sensed.drive(segment[:4])
+        state = sensed.save_state()
+        rest = sensed.drive(segment[4:])
+        where = sensed.joint_positions()
+        sensed.restore_state(state)
+        again = sensed.drive(segment[4:])
+        np.testing.assert_allclose(again, rest, atol=1e-6)
+        np.testing.assert_allclose(sensed.joint_positions(), where, atol=1e-6)
+        sensed.forget_state(state)
+    assert first.shape == (4, len(setup.feature_names))
+    assert np.abs(where - segment[-1]).max() < 0.05
