@@ -24,6 +24,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                        help="import MODULE first, for the stages it registers (repeatable)")
+
+
+def _plugins_named(argv: Sequence[str]) -> list[str]:
+    """The ``--plugin`` modules, read before the parser is built: their stages become valid choices."""
+    early = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    _add_plugin_option(early)
+    return early.parse_known_args(argv)[0].plugin
+
+
 def _add_select(commands) -> None:
     parser = commands.add_parser("select", help="DMF: keep the consistent demonstrations and relevant features",
                                  description="Dissimilarity Mapping Filtering on a folder of demonstrations.")
@@ -44,6 +56,7 @@ def _add_select(commands) -> None:
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
     parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
+    _add_plugin_option(parser)
     parser.set_defaults(run=_select)
 
 
@@ -85,6 +98,8 @@ def _select(args: argparse.Namespace) -> int:
                  reduction=args.reduction, dissimilarity=args.dissimilarity, mapping=args.mapping,
                  filter=args.filter, alpha=args.alpha, limits=_read_limits(args.limits), band=args.band,
                  n_jobs=args.n_jobs)
+    for warning in result.warnings:
+        print(f"cgda select: warning: {warning}", file=sys.stderr)
     text = json_text(result.to_dict())
     if args.out is not None:
         write_selection(result, args.out)
@@ -144,6 +159,7 @@ def _add_run(commands) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_plugin_option(parser)
     parser.set_defaults(run=_run)
 
 
@@ -176,6 +192,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from cgda.plugins import load_plugins
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        # The working folder is searched as `python -m` would, so that `--plugin my_stages` finds my_stages.py.
+        load_plugins(_plugins_named(argv), search=[Path.cwd()])
+    except CGDAError as error:
+        print(f"cgda: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)

@@ -165,6 +165,8 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
 
 def _summarize_selection(selection, progress: bool) -> None:
+    for warning in selection.warnings:
+        print(f"select: warning: {warning}", file=sys.stderr, flush=True)
     for result in (selection.demonstrations, selection.features):
         if result is not None:
             _say(f"select: {result.kind}: kept {len(result.kept)} of {len(result.names)}, discarded "

@@ -35,6 +35,9 @@ class Selection:
     settings : dict
     embedding : array, shape (n, k), optional
         The MDS coordinates, where the mapping made them.
+    degenerate : bool
+        The scores carry no information (all equal to within rounding), so nothing was discarded and the
+        z-scores are all 0.
     """
 
     kind: str
@@ -45,6 +48,7 @@ class Selection:
     discard: np.ndarray
     settings: dict
     embedding: np.ndarray | None = None
+    degenerate: bool = False
 
     def __post_init__(self) -> None:
         for name in ("distance_matrices", "scores", "zscores", "discard", "embedding"):
@@ -68,10 +72,18 @@ class Selection:
     def discarded(self) -> tuple[str, ...]:
         return tuple(self.names[k] for k in self.discarded_indices)
 
+    @property
+    def warning(self) -> str | None:
+        """One line for a degenerate selection, None otherwise."""
+        if not self.degenerate:
+            return None
+        return (f"{self.kind}: the scores carry no information (all equal to within rounding, "
+                f"{self.settings['normalization']} normalization); nothing discarded")
+
     def to_dict(self) -> dict:
         """The block of the ``cgda select`` JSON contract."""
         return {"names": list(self.names), "scores": self.scores.tolist(), "zscores": self.zscores.tolist(),
-                "kept": list(self.kept), "discarded": list(self.discarded)}
+                "kept": list(self.kept), "discarded": list(self.discarded), "degenerate": self.degenerate}
 
 
 @dataclass(frozen=True)
@@ -92,6 +104,11 @@ class DMFResult:
     features: Selection | None
     kept: DemonstrationSet
     settings: dict = field(default_factory=dict)
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """One line per degenerate selection."""
+        return tuple(s.warning for s in (self.demonstrations, self.features) if s is not None and s.degenerate)
 
     def to_dict(self) -> dict:
         """The ``cgda select`` JSON contract (ARCHITECTURE.md)."""
@@ -115,6 +132,29 @@ def _settings(normalization: str, dissimilarity: str, mapping: str, filter: str,
             "dissimilarity": dissimilarity, "mapping": mapping, "band": band}
 
 
+# Scores that differ by less than this fraction of the largest score the data could give differ by rounding
+# alone: a sum of n float64 terms is off by about n * 1e-16 of their magnitude, far below it.
+ROUNDING = 1e-9
+
+
+def uninformative(scores: np.ndarray, bound: float) -> bool:
+    """Whether ``scores`` (n,) are all equal to within rounding, ``bound`` being the largest they could be.
+
+    Standardizing each demonstration and then summing its rows gives every demonstration the same rows
+    (all about 1e-13): their scores then rank rounding errors, and a z-score filter would discard on noise.
+    """
+    return bool(np.ptp(scores) <= ROUNDING * bound)
+
+
+def _filtered(filter: str, scores: np.ndarray, embedding: np.ndarray | None, alpha: float,
+              bound: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """z-scores (n,), discard (n,) and whether the scores were degenerate (then nothing is discarded)."""
+    if uninformative(scores, bound):
+        return np.zeros(len(scores)), np.zeros(len(scores), bool), True
+    z, discard = FILTERS[filter](scores, embedding, alpha)
+    return z, discard, False
+
+
 def _normalized(demonstrations: DemonstrationSet, normalization: str,
                 limits: Mapping[str, Sequence[float]] | None) -> list[np.ndarray]:
     limit_array = None if limits is None else check_limits(limits, demonstrations.feature_names)
@@ -134,11 +174,16 @@ def select_demonstrations(
     reduce = choose(REDUCTIONS, "reduction", reduction)
     if len(demonstrations) < 2:
         raise SettingsError(f"demonstration selection needs at least 2 demonstrations, not {len(demonstrations)}")
-    series = [reduce(v) for v in _normalized(demonstrations, normalization, limits)]
+    normalized = _normalized(demonstrations, normalization, limits)
+    series = [reduce(v) for v in normalized]
     matrix = DISSIMILARITIES[dissimilarity](series, band=band, n_jobs=n_jobs)
     scores, embedding = MAPPINGS[mapping](matrix)
-    z, discard = FILTERS[filter](scores, embedding, alpha)
-    return Selection("demonstrations", demonstrations.names, matrix, scores, z, discard, settings, embedding)
+    # A dissimilarity is at most about the largest |entry| of the series, which the reduction of |values|
+    # bounds: a sum over n terms of magnitude m can be off by rounding of n * m, even where it cancels to 0.
+    magnitude = max(float(np.abs(reduce(np.abs(v))).max()) for v in normalized)
+    z, discard, degenerate = _filtered(filter, scores, embedding, alpha, len(demonstrations) * magnitude)
+    return Selection("demonstrations", demonstrations.names, matrix, scores, z, discard, settings, embedding,
+                     degenerate)
 
 
 def select_features(
@@ -160,8 +205,10 @@ def select_features(
     matrices = np.stack([dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
                          for f in range(len(demonstrations.feature_names))])
     scores = matrices.sum(axis=(1, 2))
-    z, discard = FILTERS[filter](scores, None, alpha)
-    return Selection("features", demonstrations.feature_names, matrices, scores, z, discard, settings)
+    magnitude = max(float(np.abs(v).max()) for v in normalized)
+    z, discard, degenerate = _filtered(filter, scores, None, alpha, len(demonstrations) ** 2 * magnitude)
+    return Selection("features", demonstrations.feature_names, matrices, scores, z, discard, settings,
+                     degenerate=degenerate)
 
 
 def dmf(

@@ -7,11 +7,23 @@ Every registry below is where an unknown name's error message gets its list of v
 - dissimilarity: ``list of (n_points_r, n_dims) -> (R, R)``
 - mapping: ``(R, R) -> (scores (R,), embedding (R, k) or None)``
 - filter: ``(scores (R,), embedding, alpha) -> (zscores (R,), discard (R,) bool)``
+
+A stage of one's own joins a registry with :func:`register`; once its module is imported (``--plugin MODULE``
+on the command line, ``plugins = [...]`` in a TOML file: :func:`cgda.plugins.load_plugins`) it is chosen by
+name like the built-in ones::
+
+    import cgda.stages
+
+    @cgda.stages.register("filter", "top-two")
+    def top_two(scores, embedding, alpha):
+        z = cgda.stages.zscores(scores)
+        return z, z >= np.sort(z)[-2]
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TypeVar
 
 import numpy as np
 
@@ -19,6 +31,7 @@ from cgda.dtw import distance_matrix
 from cgda.errors import SettingsError, UnknownChoiceError
 
 Values = Sequence[np.ndarray]
+Stage = TypeVar("Stage", bound=Callable)
 
 
 def choose(registry: Mapping[str, Callable], kind: str, name: str) -> Callable:
@@ -228,3 +241,46 @@ FILTERS: dict[str, Callable] = {
     "robust-zscore": _robust_zscore_filter,
     "dbscan": _dbscan_filter,
 }
+
+
+# ------------------------------------------------------------------------------------------ registration
+
+STAGES: dict[str, dict[str, Callable]] = {
+    "normalization": NORMALIZATIONS,
+    "reduction": REDUCTIONS,
+    "dissimilarity": DISSIMILARITIES,
+    "mapping": MAPPINGS,
+    "filter": FILTERS,
+}
+
+
+def register(kind: str, name: str) -> Callable[[Stage], Stage]:
+    """A decorator that registers a stage of one's own under ``name`` in the registry of ``kind``.
+
+    The stage takes and returns what the built-in stages of its kind do (the module's description).
+    Registering the same function again (its module imported twice) is harmless; taking a name that
+    another stage holds is an error.
+
+    Raises
+    ------
+    UnknownChoiceError
+        For a ``kind`` that is not one of :data:`STAGES`.
+    SettingsError
+        For a name that another stage of that kind holds already.
+    """
+    registry = choose(STAGES, "stage kind", kind)
+    if not isinstance(name, str) or not name:
+        raise SettingsError(f"a {kind} stage needs a non-empty name, not {name!r}")
+
+    def decorator(stage: Stage) -> Stage:
+        held = registry.get(name)
+        if held is not None and _identity(held) != _identity(stage):
+            raise SettingsError(f"{kind} {name!r} is registered already (by {held.__module__}); choose another name")
+        registry[name] = stage
+        return stage
+
+    return decorator
+
+
+def _identity(stage: Callable) -> tuple[str, str]:
+    return getattr(stage, "__module__", ""), getattr(stage, "__qualname__", repr(stage))

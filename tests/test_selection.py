@@ -125,3 +125,24 @@ def test_conformance_with_the_labs_saved_outputs(icra2018, folder, normalization
     np.testing.assert_array_equal(np.round(result.scores, 6), saved[0])
     np.testing.assert_array_equal(result.discard, saved[1].astype(bool))
     np.testing.assert_array_equal(np.round(result.zscores, 6), saved[2])
+
+
+def test_degenerate_scores_discard_nothing():
+    # Standardizing each demonstration and summing its rows leaves every demonstration's series ~1e-13.
+    rng = np.random.default_rng(5)
+    arrays = [rng.normal(size=(int(rng.integers(30, 60)), 3)) + 4 * (r == 2) for r in range(6)]
+    degenerate = select_demonstrations(make_set(arrays), normalization="standardize", reduction="rows")
+    assert degenerate.degenerate and degenerate.discarded == () and degenerate.zscores.tolist() == [0.0] * 6
+    assert np.ptp(degenerate.scores) > 0  # they differ, by rounding only
+    assert "nothing discarded" in degenerate.warning and degenerate.to_dict()["degenerate"] is True
+    informative = select_demonstrations(make_set(arrays), normalization="standardize", reduction="columns")
+    assert not informative.degenerate and informative.warning is None
+    assert informative.to_dict()["degenerate"] is False
+    assert dmf(make_set(arrays), normalization="standardize", reduction="rows").warnings == (degenerate.warning,)
+
+
+def test_degenerate_on_the_labs_left_arm(icra2018):
+    # Without the check DMF discards reduced-data-2 here, on scores of about 1e-13 that rank rounding errors.
+    result = select_demonstrations(load_demonstrations(icra2018 / "paint" / "teo" / "leftArm"),
+                                   normalization="standardize", reduction="rows")
+    assert result.scores.max() < 1e-12 and result.degenerate and result.discarded == ()
