@@ -181,6 +181,42 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_sweep(commands) -> None:
+    from cgda.runner.engines import ENGINES
+
+    parser = commands.add_parser("sweep", help="many selection settings x many seeds, each run end to end and "
+                                               "scored against the task's ground truth",
+                                 description="Run every cell of a sweep file's grid, cached so that no work is "
+                                             "done twice, on a local process pool or a Ray cluster.")
+    parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help="local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
+    parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
+    parser.add_argument("--cache", type=Path, help="the step cache, to share between sweeps (default: OUT/cache)")
+    parser.add_argument("--resume", action="store_true", help="compute only the cells missing from OUT/results.jsonl")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    _add_plugin_option(parser)
+    parser.set_defaults(run=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from cgda.runner.sweep import load_sweep, run_sweep
+    from cgda.runner.sweep_report import write_reports
+
+    sweep = load_sweep(args.sweep)
+    out = args.out or Path("sweeps") / args.sweep.stem
+    counts = run_sweep(sweep, out, engine=args.engine, workers=args.workers, address=args.address,
+                       resume=args.resume, cache=args.cache, progress=not args.quiet)
+    write_reports(out, counts)
+    computed = ", ".join(f"{step} {n}" for step, n in counts["computed"].items())
+    print(f"{counts['cells']} cells ({counts['resumed']} from an earlier run, {counts['failed']} failed); "
+          f"computed: {computed}")
+    print(f"results in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cgda", description="Continuous Goal-Directed Actions: teach, select, generalize, "
                                               "execute and verify a robot action.")
@@ -188,6 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_select(commands)
     _add_teach(commands)
     _add_run(commands)
+    _add_sweep(commands)
     return parser
 
 

@@ -19,7 +19,7 @@ DEFAULTS: dict[str, dict] = {
     "teach": {"task": "block-moving", "demos": 10, "incorrect": 2, "width": 640, "height": 480},
     "select": {"demonstration_selection": True, "feature_selection": True, "normalization": "none",
                "reduction": "columns", "dissimilarity": "dtw", "mapping": "sum", "filter": "zscore",
-               "alpha": 0.5, "band": None},
+               "alpha": 0.5, "band": None, "limits": None},
     "generalize": {"method": "lab", "n_intervals": None, "interval_seconds": 1.0, "n_points": None},
     "execute": {"strategy": "fte", "n_waypoints": 5, "steps_per_segment": 10, "population": 16,
                 "sigma0": 0.3, "max_evaluations": 1000, "target_fitness": None, "goal_points": None},

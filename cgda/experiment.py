@@ -92,7 +92,7 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     timing["teach"] = time.perf_counter() - clock
 
     clock = time.perf_counter()
-    chosen = config["select"]
+    chosen = {key: value for key, value in config["select"].items() if key != "limits"}
     selection = dmf(demonstrations, **chosen)
     atomic_write(out / "selection.json", json_text(selection.to_dict()))
     for result in (selection.demonstrations, selection.features):

@@ -1,0 +1,9 @@
+"""The experiment runner: an experiment as steps over a content-addressed cache, run by an engine.
+
+- :mod:`cgda.runner.cache`: step results stored under keys made from their inputs, so no work is done twice;
+- :mod:`cgda.runner.engines`: where steps run (a local process pool by default, Ray for a cluster);
+- :mod:`cgda.runner.steps`: teach, select, generalize, execute, verify, each a function of its inputs;
+- :mod:`cgda.runner.scores`: a cell's results against the task's ground truth;
+- :mod:`cgda.runner.sweep`: ``cgda sweep``: many settings x many seeds, each cell end to end;
+- :mod:`cgda.runner.sweep_report`: the sweep's tables and figures, made from its ``results.jsonl``.
+"""

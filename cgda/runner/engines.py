@@ -1,0 +1,149 @@
+"""Engines: where the steps run. They only move work: a step's result is the same whichever engine ran it.
+
+- ``local`` (the default): a pool of worker processes on this machine, nothing to start;
+- ``ray``: Ray tasks on the cluster at ``address`` (or ``RAY_ADDRESS``; with neither, a local Ray started
+  for the run and stopped after it). Ray is an optional extra: ``pip install -e ".[ray]"``.
+
+Each engine's :meth:`~Engine.submit` gives a :class:`concurrent.futures.Future`, so the scheduler waits on
+either kind alike. A job never raises across the process boundary: it returns ``(True, value, seconds)`` or
+``(False, one-line error, seconds)``, because not every exception survives pickling (and a user's stage
+may raise anything).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from cgda.errors import CGDAError, SettingsError, UnknownChoiceError
+from cgda.plugins import load_plugins
+
+ENGINES = ("local", "ray")
+RAY_MISSING = 'Ray is not installed; install the extra: pip install -e ".[ray]"'
+
+Outcome = tuple[bool, object, float]
+
+
+def run_job(plugins: Sequence[str], search: Sequence[str], function: Callable, args: tuple) -> Outcome:
+    """Run ``function(*args)`` in a worker, its plugins imported first.
+
+    Returns whether it succeeded, its value or its error as one line, and the seconds it took.
+    """
+    start = time.perf_counter()
+    try:
+        load_plugins(plugins, search)
+        value = function(*args)
+    except CGDAError as error:
+        return False, str(error), time.perf_counter() - start
+    except Exception as error:  # a crash in one job is that job's result, not the whole run's end
+        return False, f"{type(error).__name__}: {error}", time.perf_counter() - start
+    return True, value, time.perf_counter() - start
+
+
+class Engine(ABC):
+    """A pool of workers that runs jobs; every worker imports ``plugins`` (found also in ``search``)."""
+
+    name: str
+
+    def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = ()):
+        if workers < 1:
+            raise SettingsError(f"--workers must be at least 1, not {workers}")
+        self.workers = workers
+        self.plugins, self.search = tuple(plugins), tuple(str(s) for s in search)
+
+    @abstractmethod
+    def submit(self, function: Callable, *args: object) -> Future:
+        """Start ``function(*args)`` on a worker; the future's result is an :data:`Outcome`."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Stop the workers (jobs still running are abandoned)."""
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+class LocalEngine(Engine):
+    """A process pool on this machine. Workers are spawned, not forked: a fork of a process that holds
+    PyBullet, EGL or numba's threads is not safe."""
+
+    name = "local"
+
+    def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = ()):
+        super().__init__(workers, plugins, search)
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def submit(self, function: Callable, *args: object) -> Future:
+        try:
+            return self._pool.submit(run_job, self.plugins, self.search, function, args)
+        except BrokenProcessPool:
+            # A worker died (a crash in C code, killed): its jobs failed; the work goes on in a new pool.
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+            return self._pool.submit(run_job, self.plugins, self.search, function, args)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayEngine(Engine):
+    """Ray tasks of one CPU each, on the cluster at ``address`` or on a local Ray started here (with
+    ``workers`` CPUs). A Ray already initialized in this process is used as it is, and left running.
+
+    The nodes of a cluster need cgda, and the plugin modules, installed as on this machine.
+    """
+
+    name = "ray"
+
+    def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (),
+                 address: str | None = None):
+        super().__init__(workers, plugins, search)
+        ray = import_ray()
+        address = address or os.environ.get("RAY_ADDRESS")
+        self._started = not ray.is_initialized()
+        if self._started:
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        self._ray = ray
+        self._job = ray.remote(num_cpus=1, max_retries=0)(run_job)
+
+    def submit(self, function: Callable, *args: object) -> Future:
+        return self._job.remote(self.plugins, self.search, function, args).future()
+
+    def close(self) -> None:
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+
+
+def import_ray():
+    """The ``ray`` module, or a one-line error saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise SettingsError(RAY_MISSING) from None
+    return ray
+
+
+def make_engine(name: str, workers: int, *, plugins: Sequence[str] = (), search: Sequence[str] = (),
+                address: str | None = None) -> Engine:
+    """The engine called ``name`` (one of :data:`ENGINES`)."""
+    if name == "local":
+        if address is not None:
+            raise SettingsError("--address is for --engine ray")
+        return LocalEngine(workers, plugins, search)
+    if name == "ray":
+        return RayEngine(workers, plugins, search, address)
+    raise UnknownChoiceError("engine", name, ENGINES)

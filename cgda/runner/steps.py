@@ -1,0 +1,358 @@
+"""An experiment as steps: teach -> select -> generalize -> execute -> verify.
+
+Each step is a function of its inputs that returns its result as files ({relative path: bytes}); the
+:class:`Pipeline` stores each result in the :class:`~cgda.runner.cache.Cache` under a key made from those
+inputs (the settings that matter to the step and the keys of the results it reads), and runs a step only
+where its key is not stored yet. So cells that teach the same (task, seed, teach settings) share one taught
+set, and cells whose selections keep the same demonstrations and features share one goal, one execution and
+one verification. The step functions run in the engine's workers; the pipeline, in the caller's process,
+only hashes, stores and loads.
+
+The key of a step:
+
+- teach: the task, the seed, the ``[teach]`` settings;
+- select: the taught set's key, the ``[select]`` settings, the physical limits (where they are used);
+- generalize: the taught set's key, the names of the kept demonstrations and features, ``[generalize]``;
+- execute: the goal's key, the task, the seed, ``[execute]``;
+- verify: the execution's key, the mode (``kinematic``: the search's own prediction, or ``camera``: a replay
+  in PyBullet sensed by the head camera) and, for ``camera``, ``[verify]``.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Callable, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from cgda.demonstrations import Demonstration, DemonstrationSet, demonstration_text, load_demonstrations
+from cgda.dtw import dtw_cost
+from cgda.errors import SettingsError
+from cgda.execution import ExecutionResult, execute
+from cgda.generalization import GoalTrajectory, generalize
+from cgda.report import json_text, png_image
+from cgda.runner.cache import Cache, Files, folder_files, step_key
+from cgda.runner.engines import Engine
+from cgda.selection import dmf
+
+STEPS = ("teach", "select", "generalize", "execute", "verify")
+# Raised when a step's code changes what it computes, so that older results are not taken for new ones.
+VERSIONS = {"teach": 1, "select": 1, "generalize": 1, "execute": 1, "verify": 1}
+VERIFY_MODES = ("kinematic", "camera")
+# Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
+SAMPLE_PERIOD = 0.04
+SELECT_KEYS = ("demonstration_selection", "feature_selection", "normalization", "reduction", "dissimilarity",
+               "mapping", "filter", "alpha", "band")
+
+
+# ----------------------------------------------------------------------------------- the step functions
+
+
+def teach_step(task: str, seed: int, settings: Mapping, progress: bool = False) -> Files:
+    """Record the taught set; its files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``."""
+    from robots.teach import teach
+
+    with tempfile.TemporaryDirectory() as folder:
+        teach(task, demos=settings["demos"], incorrect=settings["incorrect"], seed=seed, out=folder,
+              progress=progress, width=settings["width"], height=settings["height"])
+        return folder_files(folder)
+
+
+def select_step(demonstrations: DemonstrationSet, settings: Mapping, limits: Mapping | None,
+                n_jobs: int = 1) -> Files:
+    """DMF on the taught set; its file: ``selection.json`` (the ``cgda select`` JSON)."""
+    chosen = {key: settings[key] for key in SELECT_KEYS}
+    return {"selection.json": json_text(dmf(demonstrations, **chosen, limits=limits, n_jobs=n_jobs).to_dict())
+            .encode()}
+
+
+def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
+    """The goal from the kept demonstrations' kept features; its file: ``goal.json``."""
+    if len(kept) == 0 or not kept.feature_names:
+        raise SettingsError("the selection kept no demonstrations" if len(kept) == 0 else
+                            "the selection kept no features")
+    if settings["method"] == "lab":
+        goal = generalize(kept, "lab", n_intervals=settings["n_intervals"],
+                          interval_seconds=settings["interval_seconds"])
+    else:
+        goal = generalize(kept, settings["method"], n_points=settings["n_points"])
+    return {"goal.json": _saved(goal.save, "goal.json")}
+
+
+def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, progress: bool = False,
+                 checkpoint: Path | None = None, resume: bool = False) -> Files:
+    """CMA-ES on the task's kinematic environment towards the goal; its file: ``execution.json``."""
+    kinematic, _ = _environments(task, seed)
+    goal_values = goal.values if settings["goal_points"] is None else goal.resample(settings["goal_points"])
+    execution = execute(
+        kinematic, goal_values, goal.feature_names, strategy=settings["strategy"],
+        n_waypoints=settings["n_waypoints"], steps_per_segment=settings["steps_per_segment"],
+        population=settings["population"], sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"],
+        target_fitness=settings["target_fitness"], seed=seed, progress=progress, checkpoint=checkpoint,
+        resume=resume)
+    return {"execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode()}
+
+
+def verify_step(task: str, seed: int, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
+                settings: Mapping) -> Files:
+    """The task's outcome: as the kinematics predict it and, with ``camera``, as the head camera perceives
+    it after a replay in PyBullet. Files: ``verification.json``; with ``camera`` also ``perceived.csv`` and
+    ``last-look.png``."""
+    kinematic, sensed = _environments(task, seed, settings["width"], settings["height"])
+    predicted = kinematic.rollout(execution.best_trajectory[None])[0]
+    columns = [list(kinematic.feature_names).index(name) for name in execution.feature_names]
+    report = {"mode": mode, "predicted": _final_outcome(sensed, predicted[-1]), "perceived": None}
+    files: dict[str, bytes] = {}
+    if mode == "camera":
+        with sensed:
+            verification = sensed.verify(execution.best_trajectory)
+        perceived = verification.perceived[:, columns]
+        report["perceived"] = {**verification.outcome, "perceived_error": dtw_cost(perceived, goal_values),
+                               "predicted_vs_perceived": dtw_cost(perceived, execution.best_features)}
+        times = np.arange(len(verification.perceived)) * SAMPLE_PERIOD
+        files["perceived.csv"] = demonstration_text(Demonstration(
+            "perceived", times, verification.perceived, verification.feature_names), "csv").encode()
+        files["last-look.png"] = png_image(verification.last_look)
+    files["verification.json"] = json_text(report).encode()
+    return files
+
+
+@lru_cache(maxsize=8)
+def _environments(task: str, seed: int, width: int = 640, height: int = 480) -> tuple:
+    """The task's kinematic and sensed environments, made once per worker process: loading the robot's
+    model costs seconds, a search on it a fraction of one."""
+    from robots.environments import environments
+
+    return environments(task, seed=seed, width=width, height=height)
+
+
+def _final_outcome(sensed, final: np.ndarray) -> dict:
+    """The task's outcome from the final features (F,) the kinematics predict, as the replay reports it."""
+    return {key: value for key, value in sensed._outcome(final, final).items() if not key.startswith("true_")}
+
+
+def _saved(save: Callable[[Path], object], name: str) -> bytes:
+    with tempfile.TemporaryDirectory() as folder:
+        save(Path(folder) / name)
+        return (Path(folder) / name).read_bytes()
+
+
+# ------------------------------------------------------------------------------------------ the pipeline
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One experiment to run end to end: a configuration (every section) and the verification mode."""
+
+    config: Mapping[str, Mapping]
+    verify: str = "kinematic"
+    limits: Mapping | None = None  # physical limits {feature: [lo, hi]}, where the normalization needs them
+
+    @property
+    def task(self) -> str:
+        return self.config["teach"]["task"]
+
+    @property
+    def seed(self) -> int:
+        return self.config["experiment"]["seed"]
+
+
+@dataclass
+class Done:
+    """A cell's outcome: the keys of its steps' results (those it reached), or its error.
+
+    ``computed`` names the steps this cell ran itself: the others were stored already, or another cell
+    asked for the same result first.
+    """
+
+    cell: Cell
+    keys: dict[str, str] = field(default_factory=dict)
+    computed: set[str] = field(default_factory=set)
+    error: str | None = None
+
+
+class Pipeline:
+    """Runs cells' steps on an engine, each distinct step once, its result kept in the cache.
+
+    Counts, per step: ``requested`` (by cells), ``computed`` (run here), ``cached`` (found stored).
+    """
+
+    def __init__(self, cache: Cache, engine: Engine, *, n_jobs: int = 1):
+        self.cache, self.engine, self.n_jobs = cache, engine, n_jobs
+        self.requested = dict.fromkeys(STEPS, 0)
+        self.computed = dict.fromkeys(STEPS, 0)
+        self.cached = dict.fromkeys(STEPS, 0)
+        self._running: dict[Future, tuple[str, str]] = {}
+        self._jobs: dict[tuple[str, str], tuple] = {}  # (step, key) -> (function, *args), while it runs
+        self._retried: set[tuple[str, str]] = set()
+        self._waiting: dict[tuple[str, str], list[Callable[[str | None], None]]] = {}
+        self._loaded: dict[tuple[str, str], object] = {}
+
+    # The driver loop ------------------------------------------------------------------------------
+
+    def run(self, cells: list[Cell], finished: Callable[[Done], None]) -> None:
+        """Run every cell to its end; ``finished`` is called once per cell, as each finishes."""
+        for cell in cells:
+            self._teach(Done(cell), finished)
+        while self._running:
+            completed, _ = wait(list(self._running), return_when=FIRST_COMPLETED)
+            for future in completed:
+                step, key = self._running.pop(future)
+                try:
+                    ok, value, seconds = future.result()
+                except Exception as error:  # the worker died (a crash in C, killed) and took its jobs along
+                    if (step, key) not in self._retried:  # an innocent bystander, maybe: once more
+                        self._retried.add((step, key))
+                        self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
+                        continue
+                    ok, value, seconds = False, f"the worker stopped: {type(error).__name__}: {error}", 0.0
+                del self._jobs[(step, key)]
+                if ok:
+                    self.cache.put(step, key, {**value, "step.json": json_text({"seconds": seconds}).encode()})
+                    self.computed[step] += 1
+                for then in self._waiting.pop((step, key)):
+                    then(None if ok else value)
+
+    def _need(self, done: Done, step: str, key: str, job: Callable[[], tuple],
+              then: Callable[[str | None], None]) -> None:
+        """Call ``then(None)`` once (step, key) is stored (running ``job()``'s function if no one has), or
+        ``then(error)`` if it failed."""
+        self.requested[step] += 1
+        if (step, key) in self._waiting:
+            self._waiting[(step, key)].append(then)
+        elif self.cache.has(step, key):
+            self.cached[step] += 1
+            then(None)
+        else:
+            done.computed.add(step)
+            self._waiting[(step, key)] = [then]
+            try:
+                self._jobs[(step, key)] = job()
+            except Exception as error:  # an input that does not load: this step fails, the others go on
+                self._waiting.pop((step, key))
+                then(f"{type(error).__name__}: {error}")
+                return
+            self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
+
+    def _then(self, done: Done, finished: Callable[[Done], None], step: str, key: str,
+              next_step: Callable[[], None]) -> Callable[[str | None], None]:
+        def after(error: str | None) -> None:
+            if error is not None:
+                done.error = f"{step}: {error}"
+                finished(done)
+                return
+            done.keys[step] = key
+            try:
+                next_step()
+            except Exception as error:  # a stored result the next step cannot read: the cell fails
+                done.error = f"{step}: {type(error).__name__}: {error}"
+                finished(done)
+        return after
+
+    # The steps, in order ---------------------------------------------------------------------------
+
+    def _teach(self, done: Done, finished: Callable[[Done], None]) -> None:
+        cell = done.cell
+        key = teach_key(cell)
+        self._need(done, "teach", key, lambda: (teach_step, cell.task, cell.seed, dict(cell.config["teach"])),
+                   self._then(done, finished, "teach", key, lambda: self._select(done, finished)))
+
+    def _select(self, done: Done, finished: Callable[[Done], None]) -> None:
+        cell = done.cell
+        key = select_key(cell, done.keys["teach"])
+        self._need(done, "select", key, lambda: (select_step, self.taught(done.keys["teach"]),
+                                           dict(cell.config["select"]), _limits_used(cell), self.n_jobs),
+                   self._then(done, finished, "select", key, lambda: self._generalize(done, finished)))
+
+    def _generalize(self, done: Done, finished: Callable[[Done], None]) -> None:
+        cell = done.cell
+        demonstrations, features = self.kept_names(done.keys["teach"], done.keys["select"])
+        key = step_key("generalize", VERSIONS["generalize"], teach=done.keys["teach"], demonstrations=demonstrations,
+                       features=features, settings=dict(cell.config["generalize"]))
+        self._need(done, "generalize", key, lambda: (generalize_step, self.kept(done.keys["teach"], done.keys["select"]),
+                                               dict(cell.config["generalize"])),
+                   self._then(done, finished, "generalize", key, lambda: self._execute(done, finished)))
+
+    def _execute(self, done: Done, finished: Callable[[Done], None]) -> None:
+        cell = done.cell
+        key = step_key("execute", VERSIONS["execute"], goal=done.keys["generalize"], task=cell.task,
+                       seed=cell.seed, settings=dict(cell.config["execute"]))
+        self._need(done, "execute", key, lambda: (execute_step, cell.task, cell.seed, self.goal(done.keys["generalize"]),
+                                            dict(cell.config["execute"])),
+                   self._then(done, finished, "execute", key, lambda: self._verify(done, finished)))
+
+    def _verify(self, done: Done, finished: Callable[[Done], None]) -> None:
+        cell = done.cell
+        settings = dict(cell.config["verify"])
+        key = step_key("verify", VERSIONS["verify"], execution=done.keys["execute"], mode=cell.verify,
+                       settings=settings if cell.verify == "camera" else None)
+
+        def job() -> tuple:
+            execution, goal_values = self.execution(done.keys["execute"])
+            return verify_step, cell.task, cell.seed, execution, goal_values, cell.verify, settings
+
+        self._need(done, "verify", key, job, self._then(done, finished, "verify", key, lambda: finished(done)))
+
+    # Loading stored results (each once) -----------------------------------------------------------
+
+    def _memo(self, step: str, key: str, load: Callable[[Path], object]) -> object:
+        if (step, key) not in self._loaded:
+            if len(self._loaded) > 256:
+                self._loaded.clear()
+            self._loaded[(step, key)] = load(self.cache.path(step, key))
+        return self._loaded[(step, key)]
+
+    def taught(self, key: str) -> DemonstrationSet:
+        return self._memo("teach", key, load_demonstrations)
+
+    def selection(self, key: str) -> dict:
+        return self._memo("select", key, lambda folder: json.loads((folder / "selection.json").read_text()))
+
+    def kept_names(self, teach: str, select: str) -> tuple[list[str], list[str]]:
+        """The names of the demonstrations and features the selection kept."""
+        selection, taught = self.selection(select), self.taught(teach)
+        demonstrations = selection["demonstrations"]["kept"] if "demonstrations" in selection else list(taught.names)
+        features = selection["features"]["kept"] if "features" in selection else list(taught.feature_names)
+        return demonstrations, features
+
+    def kept(self, teach: str, select: str) -> DemonstrationSet:
+        demonstrations, features = self.kept_names(teach, select)
+        taught = self.taught(teach)
+        return taught.subset([taught.names.index(name) for name in demonstrations]).select_features(features)
+
+    def goal(self, key: str) -> GoalTrajectory:
+        return self._memo("generalize", key, lambda folder: GoalTrajectory.load(folder / "goal.json"))
+
+    def execution(self, key: str) -> tuple[ExecutionResult, np.ndarray]:
+        """The execution result and the goal values (K, F) it was searched against."""
+        def load(folder: Path) -> tuple[ExecutionResult, np.ndarray]:
+            stored = json.loads((folder / "execution.json").read_text())
+            goal_values = np.array(stored.pop("goal_values"))
+            return ExecutionResult(**stored), goal_values
+        return self._memo("execute", key, load)
+
+    def verification(self, key: str) -> dict:
+        return self._memo("verify", key, lambda folder: json.loads((folder / "verification.json").read_text()))
+
+    def seconds(self, step: str, key: str) -> float:
+        """How long the stored result took to compute [s]."""
+        return json.loads(self.cache.read(step, key, "step.json"))["seconds"]
+
+
+def teach_key(cell: Cell) -> str:
+    return step_key("teach", VERSIONS["teach"], task=cell.task, seed=cell.seed, settings=dict(cell.config["teach"]))
+
+
+def select_key(cell: Cell, teach: str) -> str:
+    settings = {key: cell.config["select"][key] for key in SELECT_KEYS}
+    return step_key("select", VERSIONS["select"], teach=teach, settings=settings, limits=_limits_used(cell))
+
+
+def _limits_used(cell: Cell) -> Mapping | None:
+    """The physical limits, where the normalization uses them (so they are in the key only then)."""
+    return cell.limits if cell.config["select"]["normalization"] == "physical" else None

@@ -1,0 +1,390 @@
+"""``cgda sweep``: selection settings x seeds, each cell an experiment run end to end and scored.
+
+A sweep file names a base experiment and a grid::
+
+    base = "block_moving.toml"       # relative to the sweep file; its sections may be overridden below
+    [teach]
+    width = 320
+    [sweep]
+    seeds = [0, 1, 2]
+    verify = "kinematic"             # or "camera"
+    plugins = ["my_stages"]          # imported first, in every worker (found beside the sweep file too)
+    [sweep.grid]                     # the cross product of these lists: any [select], [generalize], [execute] key
+    "select.normalization" = ["none", "minmax"]
+    "select.alpha" = [0.5, 1.0]
+
+Everything is checked before any work starts: a bad file ends with one line naming it and the key.
+The output folder holds ``sweep.json`` (the sweep as resolved), ``results.jsonl`` (one line per finished
+cell, appended and flushed as each finishes: ``--resume`` computes only the cells missing from it), the
+step cache (``cache/``, unless another is named), and the reports of :mod:`cgda.runner.sweep_report`.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import os
+import sys
+import time
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from cgda._io import atomic_write, read_json_object
+from cgda.config import DEFAULTS, _merge, load_config
+from cgda.errors import CGDAError, InputError, SettingsError, UnknownChoiceError
+from cgda.plugins import load_plugins
+from cgda.progress import ProgressLine
+from cgda.runner.cache import Cache, canonical
+from cgda.runner.engines import ENGINES, import_ray, make_engine
+from cgda.runner.scores import discard_scores
+from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline
+from cgda.stages import STAGES
+
+GRID_SECTIONS = ("select", "generalize", "execute")
+SWEEP_KEYS = ("seeds", "verify", "plugins", "grid")
+RESULTS = "results.jsonl"
+RESOLVED = "sweep.json"
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A sweep file, read and checked.
+
+    Attributes
+    ----------
+    path : Path
+    base : dict
+        The experiment configuration every cell starts from (the base file, the sweep's inline sections).
+    grid : dict of str to list
+        Dotted keys (``"select.alpha"``) to the values tried, in the file's order.
+    seeds : tuple of int
+    verify : {"kinematic", "camera"}
+    plugins : tuple of str
+    limits : dict or None
+        Physical limits ``{feature: [lo, hi]}`` for the ``physical`` normalization.
+    """
+
+    path: Path
+    base: dict
+    grid: dict
+    seeds: tuple[int, ...]
+    verify: str
+    plugins: tuple[str, ...]
+    limits: dict | None
+
+    @property
+    def search(self) -> tuple[str, ...]:
+        """Folders where plugin modules are looked for: the sweep file's."""
+        return (str(self.path.parent.resolve()),)
+
+    def settings(self) -> list[dict]:
+        """Every combination of the grid's values, as {dotted key: value}, the last key varying fastest."""
+        keys = list(self.grid)
+        return [dict(zip(keys, values)) for values in itertools.product(*self.grid.values())]
+
+    def cells(self) -> list[tuple[dict, int, Cell]]:
+        """(settings, seed, cell) for every combination and seed, seeds varying fastest."""
+        out = []
+        for settings in self.settings():
+            for seed in self.seeds:
+                config = copy.deepcopy(self.base)
+                config["experiment"]["seed"] = seed
+                for dotted, value in settings.items():
+                    section, key = dotted.split(".", 1)
+                    config[section][key] = value
+                out.append((settings, seed, Cell(config, self.verify, self.limits)))
+        return out
+
+    def resolved(self) -> dict:
+        """What decides the sweep's results, as JSON: a resumed sweep must match it."""
+        return {"base": self.base, "grid": self.grid, "seeds": list(self.seeds), "verify": self.verify,
+                "plugins": list(self.plugins), "limits": self.limits}
+
+
+def cell_id(settings: Mapping, seed: int) -> str:
+    return canonical({"settings": settings, "seed": seed})
+
+
+# --------------------------------------------------------------------------------------- reading the file
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read and check a sweep file, importing its plugins (their stages are then valid names).
+
+    Raises
+    ------
+    InputError
+        Naming the file and the key: a missing or bad base, an unknown section or key, a grid key that is
+        not ``section.key`` of [select], [generalize] or [execute], an empty list, a value of the wrong type
+        or an unknown stage name, a plugin that does not import.
+    """
+    path = Path(path)
+    try:
+        loaded = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise InputError(path, error.strerror or str(error)) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid TOML ({error})") from None
+    unknown = sorted(set(loaded) - {"base", "sweep", *DEFAULTS})
+    if unknown:
+        raise InputError(path, f"unknown section or key {unknown[0]!r}; valid: base, sweep, {', '.join(DEFAULTS)}")
+    if not isinstance(loaded.get("base"), str):
+        raise InputError(path, 'base: the base experiment is missing; for example base = "block_moving.toml"')
+    base_path = path.parent / loaded["base"]
+    base = load_config(base_path)
+    limits_file = _limits_file(base_path, base)
+    inline = {section: values for section, values in loaded.items() if section in DEFAULTS}
+    for section, values in inline.items():
+        if not isinstance(values, Mapping):
+            raise InputError(path, f"[{section}] must be a table")
+        for key, value in values.items():
+            base[section][key] = _checked(path, section, key, value, f"[{section}] {key}")
+    limits_file = _limits_file(path, {"select": inline.get("select", {})}) or limits_file
+    base["select"]["limits"] = None if limits_file is None else str(limits_file)
+
+    table = loaded.get("sweep", {})
+    if not isinstance(table, Mapping):
+        raise InputError(path, "[sweep] must be a table")
+    unknown = sorted(set(table) - set(SWEEP_KEYS))
+    if unknown:
+        raise InputError(path, f"unknown key {unknown[0]!r} in [sweep]; valid: {', '.join(SWEEP_KEYS)}")
+    seeds = _list(path, "seeds", table.get("seeds", [base["experiment"]["seed"]]))
+    if not all(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0 for seed in seeds):
+        raise InputError(path, f"[sweep] seeds: integers >= 0 expected, not {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise InputError(path, f"[sweep] seeds: a seed is listed twice in {seeds!r}")
+    verify = table.get("verify", "kinematic")
+    if verify not in VERIFY_MODES:
+        raise InputError(path, f"[sweep] verify: unknown mode {verify!r}; valid: {', '.join(VERIFY_MODES)}")
+    plugins = _list(path, "plugins", table.get("plugins", []), empty=True)
+    if not all(isinstance(name, str) for name in plugins):
+        raise InputError(path, f"[sweep] plugins: module names expected, not {plugins!r}")
+    try:
+        load_plugins(plugins, [path.parent])
+    except CGDAError as error:
+        raise InputError(path, f"[sweep] plugins: {error}") from None
+
+    grid = table.get("grid", {})
+    if not isinstance(grid, Mapping):
+        raise InputError(path, "[sweep.grid] must be a table")
+    checked_grid = {dotted: _grid_values(path, dotted, values) for dotted, values in grid.items()}
+    sweep = Sweep(path, base, checked_grid, tuple(seeds), verify, tuple(plugins),
+                  _read_limits(limits_file) if limits_file else None)
+    _check_cells(sweep)
+    return sweep
+
+
+def _list(path: Path, key: str, values: object, empty: bool = False) -> list:
+    if not isinstance(values, list):
+        raise InputError(path, f"[sweep] {key}: a list expected, not {values!r}")
+    if not values and not empty:
+        raise InputError(path, f"[sweep] {key}: the list is empty")
+    return values
+
+
+def _checked(path: Path, section: str, key: str, value: object, where: str) -> object:
+    """``value`` if [section] key may take it (its type, a registered stage name), else an InputError."""
+    if key == "limits" and section == "select":
+        if not isinstance(value, str):
+            raise InputError(path, f"{where}: a file name expected, not {value!r}")
+        return value
+    try:
+        _merge(path, {section: {key: value}})
+    except InputError as error:
+        problem = str(error).split(": ", 1)[1]
+        raise InputError(path, f"{where}: {problem}") from None
+    if section == "select" and key in STAGES and value not in STAGES[key]:
+        raise InputError(path, f"{where}: unknown {key} {value!r}; valid: {', '.join(sorted(STAGES[key]))}")
+    return value
+
+
+def _grid_values(path: Path, dotted: str, values: object) -> list:
+    where = f'[sweep.grid] "{dotted}"'
+    section, _, key = dotted.partition(".")
+    if section not in GRID_SECTIONS or not key:
+        raise InputError(path, f"{where}: a grid key is section.key with a section of "
+                               f"{', '.join(GRID_SECTIONS)}")
+    if key not in DEFAULTS[section] or key == "limits":
+        valid = [k for k in DEFAULTS[section] if k != "limits"]
+        raise InputError(path, f"{where}: unknown key {key!r} in [{section}]; valid: {', '.join(valid)}")
+    if not isinstance(values, list):
+        raise InputError(path, f"{where}: a list of values expected, not {values!r}")
+    if not values:
+        raise InputError(path, f"{where}: the list is empty")
+    for value in values:
+        _checked(path, section, key, value, where)
+    if len({canonical(v) for v in values}) != len(values):
+        raise InputError(path, f"{where}: a value is listed twice in {values!r}")
+    return values
+
+
+def _limits_file(path: Path, config: Mapping) -> Path | None:
+    named = config["select"].get("limits")
+    return None if named is None else (path.parent / named).resolve()
+
+
+def _read_limits(path: Path) -> dict:
+    return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
+
+
+def _check_cells(sweep: Sweep) -> None:
+    """What can be known wrong before any work: physical normalization without limits."""
+    normalizations = sweep.grid.get("select.normalization", [sweep.base["select"]["normalization"]])
+    if "physical" in normalizations and sweep.limits is None:
+        raise InputError(sweep.path, '"select.normalization" = "physical" needs limits: [select] limits = '
+                                     '"FILE.json", a JSON {"feature": [lo, hi], ...}')
+
+
+# ------------------------------------------------------------------------------------------- results
+
+
+def read_results(path: Path) -> list[dict]:
+    """The finished cells in ``results.jsonl``; a last line cut short by a kill is dropped (and the file
+    rewritten without it, so that appending goes on from whole lines)."""
+    if not path.exists():
+        return []
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines(keepends=True)
+    records = []
+    for number, line in enumerate(lines, 1):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            if number < len(lines):
+                raise InputError(path, "not a line of JSON", number) from None
+            atomic_write(path, "".join(lines[:-1]))
+    return records
+
+
+class _Results:
+    """``results.jsonl``, opened for appending: each record is written, flushed and synced as it comes."""
+
+    def __init__(self, path: Path):
+        self.stream = open(path, "a", encoding="utf-8")
+
+    def append(self, record: dict) -> None:
+        self.stream.write(json.dumps(record, allow_nan=True) + "\n")
+        self.stream.flush()
+        os.fsync(self.stream.fileno())
+
+    def close(self) -> None:
+        self.stream.close()
+
+
+def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, truth) -> dict:
+    """One line of ``results.jsonl``: the cell's settings, seed, scores against ground truth, outcome,
+    ``success``, ``error`` (None, or one line) and ``timing`` [s] of each of its steps."""
+    record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
+    keys = done.keys
+    if "select" in keys:
+        selection = pipeline.selection(keys["select"])
+        taught = pipeline.taught(keys["teach"])
+        incorrect = [d["name"] for d in taught.metadata.get("demonstrations", []) if d.get("incorrect")]
+        for kind, expected in (("demonstrations", incorrect), ("features", truth.irrelevant_features)):
+            if kind in selection:
+                block = selection[kind]
+                record[kind] = {**discard_scores(block["discarded"], expected), "degenerate": block["degenerate"],
+                                "names": block["names"], "zscores": block["zscores"]}
+    if "execute" in keys:
+        execution, _ = pipeline.execution(keys["execute"])
+        record["execution"] = {"strategy": execution.strategy, "best_fitness": execution.best_fitness,
+                               "evaluations": execution.evaluations, "stop_reason": execution.stop_reason}
+    if "verify" in keys:
+        verification = pipeline.verification(keys["verify"])
+        record["outcome"] = {"predicted": verification["predicted"], "perceived": verification["perceived"]}
+        judged = verification["perceived"] if verification["perceived"] is not None else verification["predicted"]
+        record["success"] = bool(truth.success(judged))
+    record["timing"] = {step: pipeline.seconds(step, key) for step, key in keys.items()}
+    return record
+
+
+# ------------------------------------------------------------------------------------------ the sweep
+
+
+def prepare_output(sweep: Sweep, out: Path, resume: bool) -> list[dict]:
+    """Check the output folder against the sweep before anything is written; the records to keep."""
+    if out.exists() and not out.is_dir():
+        raise SettingsError(f"--out {out} exists and is not a folder")
+    results = out / RESULTS
+    if not resume:
+        if results.exists():
+            raise SettingsError(f"{out} holds a sweep's results already: --resume continues it, or choose "
+                                "another --out")
+        return []
+    resolved = out / RESOLVED
+    if resolved.exists() and json.loads(resolved.read_text(encoding="utf-8")) != json.loads(
+            json.dumps(sweep.resolved())):
+        raise SettingsError(f"{out} holds the results of another sweep ({RESOLVED} differs); choose another --out")
+    return read_results(results)
+
+
+def run_sweep(sweep: Sweep, out: str | os.PathLike, *, engine: str = "local", workers: int | None = None,
+              address: str | None = None, resume: bool = False, cache: str | os.PathLike | None = None,
+              progress: bool = True, truth: Callable[[str], object] | None = None) -> dict:
+    """Run every cell not yet in ``out/results.jsonl``; return the counts of what was requested and done.
+
+    The counts: ``cells`` (all), ``resumed`` (already in results.jsonl), ``run``, ``failed``, and per
+    step ``requested`` (by the cells run), ``computed``, ``cached`` (found stored).
+    """
+    if engine not in ENGINES:
+        raise UnknownChoiceError("engine", engine, ENGINES)
+    if engine == "ray":
+        import_ray()
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if workers < 1:
+        raise SettingsError(f"--workers must be at least 1, not {workers}")
+    out = Path(out)
+    previous = prepare_output(sweep, out, resume)
+    finished = {cell_id(r["settings"], r["seed"]) for r in previous}
+    todo = [(s, seed, cell) for s, seed, cell in sweep.cells() if cell_id(s, seed) not in finished]
+    truth = truth or _task_truth
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / RESOLVED, json.dumps(sweep.resolved(), indent=1) + "\n")
+    counts = {"cells": len(sweep.cells()), "resumed": len(sweep.cells()) - len(todo), "run": 0, "failed": 0,
+              "cached": 0}
+    line = ProgressLine(progress, sys.stderr)
+    results = _Results(out / RESULTS)
+    start = time.monotonic()
+    by_cell = {id(cell): (settings, seed) for settings, seed, cell in todo}
+
+    def finished_cell(done: Done) -> None:
+        settings, seed = by_cell[id(done.cell)]
+        record = cell_record(settings, seed, done, pipeline, truth(done.cell.task))
+        results.append(record)
+        counts["run"] += 1
+        counts["failed"] += record["error"] is not None
+        counts["cached"] += record["error"] is None and not done.computed
+        line.show(_progress_text(counts, len(todo), time.monotonic() - start), final=counts["run"] == len(todo))
+
+    try:
+        with make_engine(engine, workers, plugins=sweep.plugins, search=sweep.search, address=address) as pool:
+            pipeline = Pipeline(Cache(cache or out / "cache"), pool)
+            pipeline.run([cell for _, _, cell in todo], finished_cell)
+    finally:
+        line.end()
+        results.close()
+    return {**counts, "requested": pipeline.requested, "computed": pipeline.computed, "cached": pipeline.cached}
+
+
+def _progress_text(counts: dict, total: int, elapsed: float) -> str:
+    """Cells done (those that computed nothing of their own: cached), failed, and the time left."""
+    done = counts["run"]
+    left = elapsed / done * (total - done) if done else float("nan")
+    return (f"sweep: {done}/{total} cells done ({counts['cached']} cached, {counts['failed']} failed), "
+            f"{_duration(left)} left")
+
+
+def _duration(seconds: float) -> str:
+    if seconds != seconds:
+        return "?"
+    minutes, seconds = divmod(int(round(seconds)), 60)
+    return f"{minutes} min {seconds:02d} s" if minutes else f"{seconds} s"
+
+
+def _task_truth(task: str):
+    from cgda.tasks import get_task
+
+    return get_task(task)
