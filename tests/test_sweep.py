@@ -62,18 +62,26 @@ def without_timing(records: list[dict]) -> list[dict]:
      '[sweep.grid] "select.normalisation": unknown key \'normalisation\' in [select]'),
     (SMALL + '[sweep.grid]\n"teach.demos" = [4, 5]\n', '[sweep.grid] "teach.demos": a grid key is section.key'),
     (SMALL + '[sweep.grid]\n"select.alpha" = []\n', '[sweep.grid] "select.alpha": the list is empty'),
-    (SMALL + '[sweep.grid]\n"select.alpha" = ["high"]\n', '[sweep.grid] "select.alpha": [select] alpha'),
-    (SMALL + '[sweep.grid]\n"select.filter" = ["zscore", "my-filter"]\n',
-     "[sweep.grid] \"select.filter\": unknown filter 'my-filter'; valid: dbscan, robust-zscore, zscore"),
+    (SMALL + '[sweep.grid]\n"select.alpha" = [0.5, "high"]\n',
+     '[sweep.grid] "select.alpha": \'high\': [select] alpha: \'high\' is not a number'),
+    (SMALL + '[sweep.grid]\n"select.filter" = ["zscore", "my-filter"]\n"select.alpha" = [0.5, 1.0]\n',
+     "[sweep.grid] \"select.filter\": 'my-filter': [select] filter: unknown filter 'my-filter' (valid: dbscan, "
+     "robust-zscore, zscore)"),
+    (SMALL + '[sweep.grid]\n"select.mapping" = ["sum", "mds"]\n',
+     "[sweep.grid] \"select.mapping\": 'mds': [select] mapping: 'mds' applies to demonstration selection only"),
+    (SMALL + '[sweep.grid]\n"execute.population" = [8, 400]\n', "[execute] max_evaluations: 160 is less than 400"),
     (SMALL.replace("seeds = [0, 1]", "seeds = []"), "[sweep] seeds: the list is empty"),
     (SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nplugins = ["no_such_stages"]'),
      "[sweep] plugins: plugin 'no_such_stages' does not import: ModuleNotFoundError"),
     (SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nverify = "eyes"'),
-     "[sweep] verify: unknown mode 'eyes'; valid: kinematic, camera"),
-    (SMALL.replace("[sweep]", "[sweep]\nworkers = 2"), "unknown key 'workers' in [sweep]"),
+     "[sweep] verify: unknown mode 'eyes' (valid: kinematic, camera)"),
+    (SMALL.replace("[sweep]", "[sweep]\nworkers = 2"), "[sweep] unknown key 'workers' (valid: seeds"),
+    (SMALL.replace("[teach]", "[teach]\nwidth = 8\n[select]\nnormalization = \"physical\"\nlimits = \"x.json\"\n"
+                   "[teach]"), "not valid TOML"),
+    ("[select]\nalpha = 1.0\n", "base: the base experiment is missing"),
+    (SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\n[select]\nlimits = "missing.json"'),
+     "[select] limits: 'missing.json': no such file or folder"),
     (SMALL.replace("[teach]", "[teaching]"), "unknown section or key 'teaching'"),
-    (SMALL + '[sweep.grid]\n"select.normalization" = ["physical"]\n',
-     '"select.normalization" = "physical" needs limits'),
 ])
 def test_a_bad_sweep_file_is_one_line_and_exit_2(tmp_path, capsys, text, expected):
     path = sweep_file(tmp_path, text)
@@ -97,6 +105,14 @@ def test_bad_engine_options_are_one_line_and_exit_2(tmp_path, capsys, monkeypatc
     assert main(["sweep", str(path), "--workers", "0", "--out", str(out)]) == 2
     assert "--workers must be at least 1" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_combination_that_cannot_work_is_that_cells_error(tmp_path):
+    grid = '[sweep.grid]\n"select.mapping" = ["sum", "mds"]\n"select.feature_selection" = [true, false]\n'
+    sweep = load_sweep(sweep_file(tmp_path, SMALL + grid))
+    errors = {(s["select.mapping"], s["select.feature_selection"]): c for s, _, c in sweep.cells()}
+    assert isinstance(errors[("mds", True)], str) and "applies to demonstration selection only" in errors[("mds", True)]
+    assert not any(isinstance(errors[k], str) for k in [("sum", True), ("sum", False), ("mds", False)])
 
 
 def test_the_grid_is_a_cross_product_with_seeds_fastest(tmp_path):

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cgda._io import read_json_object
 from cgda.demonstrations import Demonstration, DemonstrationSet, demonstration_text, load_demonstrations
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
@@ -147,11 +148,10 @@ def _saved(save: Callable[[Path], object], name: str) -> bytes:
 
 @dataclass(frozen=True)
 class Cell:
-    """One experiment to run end to end: a configuration (every section) and the verification mode."""
+    """One experiment to run end to end: a configuration (every section, checked) and the verification mode."""
 
     config: Mapping[str, Mapping]
     verify: str = "kinematic"
-    limits: Mapping | None = None  # physical limits {feature: [lo, hi]}, where the normalization needs them
 
     @property
     def task(self) -> str:
@@ -353,6 +353,14 @@ def select_key(cell: Cell, teach: str) -> str:
     return step_key("select", VERSIONS["select"], teach=teach, settings=settings, limits=_limits_used(cell))
 
 
-def _limits_used(cell: Cell) -> Mapping | None:
-    """The physical limits, where the normalization uses them (so they are in the key only then)."""
-    return cell.limits if cell.config["select"]["normalization"] == "physical" else None
+def _limits_used(cell: Cell) -> dict | None:
+    """The physical limits {feature: [lo, hi]} where the normalization uses them (so they are in the key only
+    then): from the file ``[select] limits`` names, else the task's own."""
+    select = cell.config["select"]
+    if select["normalization"] != "physical":
+        return None
+    if select["limits"] is not None:
+        return read_json_object(Path(select["limits"]), 'a JSON object {"feature": [lo, hi], ...}')
+    from cgda.tasks import get_task
+
+    return {name: [float(lo), float(hi)] for name, (lo, hi) in get_task(cell.task).physical_limits.items()}

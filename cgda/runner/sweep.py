@@ -28,12 +28,12 @@ import os
 import sys
 import time
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cgda._io import atomic_write, read_json_object
-from cgda.config import DEFAULTS, _merge, load_config
+from cgda._io import atomic_write
+from cgda.config import DEFAULTS, MAX_SEED, check, load_config
 from cgda.errors import CGDAError, InputError, SettingsError, UnknownChoiceError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
@@ -41,7 +41,6 @@ from cgda.runner.cache import Cache, canonical
 from cgda.runner.engines import ENGINES, import_ray, make_engine
 from cgda.runner.scores import discard_scores
 from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline
-from cgda.stages import STAGES
 
 GRID_SECTIONS = ("select", "generalize", "execute")
 SWEEP_KEYS = ("seeds", "verify", "plugins", "grid")
@@ -63,8 +62,8 @@ class Sweep:
     seeds : tuple of int
     verify : {"kinematic", "camera"}
     plugins : tuple of str
-    limits : dict or None
-        Physical limits ``{feature: [lo, hi]}`` for the ``physical`` normalization.
+    checked : tuple of (dict, int, dict or str)
+        Per cell: its settings, its seed, and its whole configuration checked (or why it cannot work).
     """
 
     path: Path
@@ -73,35 +72,23 @@ class Sweep:
     seeds: tuple[int, ...]
     verify: str
     plugins: tuple[str, ...]
-    limits: dict | None
+    checked: tuple = ()  # (settings, seed, config or error) per cell, from load_sweep
 
     @property
     def search(self) -> tuple[str, ...]:
         """Folders where plugin modules are looked for: the sweep file's."""
         return (str(self.path.parent.resolve()),)
 
-    def settings(self) -> list[dict]:
-        """Every combination of the grid's values, as {dotted key: value}, the last key varying fastest."""
-        keys = list(self.grid)
-        return [dict(zip(keys, values)) for values in itertools.product(*self.grid.values())]
-
-    def cells(self) -> list[tuple[dict, int, Cell]]:
-        """(settings, seed, cell) for every combination and seed, seeds varying fastest."""
-        out = []
-        for settings in self.settings():
-            for seed in self.seeds:
-                config = copy.deepcopy(self.base)
-                config["experiment"]["seed"] = seed
-                for dotted, value in settings.items():
-                    section, key = dotted.split(".", 1)
-                    config[section][key] = value
-                out.append((settings, seed, Cell(config, self.verify, self.limits)))
-        return out
+    def cells(self) -> list[tuple[dict, int, Cell | str]]:
+        """(settings, seed, cell) for every combination of the grid's values (the last key varying fastest) and
+        seed (faster still); in place of the cell, the one-line error of a combination that cannot work."""
+        return [(settings, seed, config if isinstance(config, str) else Cell(config, self.verify))
+                for settings, seed, config in self.checked]
 
     def resolved(self) -> dict:
         """What decides the sweep's results, as JSON: a resumed sweep must match it."""
         return {"base": self.base, "grid": self.grid, "seeds": list(self.seeds), "verify": self.verify,
-                "plugins": list(self.plugins), "limits": self.limits}
+                "plugins": list(self.plugins)}
 
 
 def cell_id(settings: Mapping, seed: int) -> str:
@@ -114,51 +101,34 @@ def cell_id(settings: Mapping, seed: int) -> str:
 def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read and check a sweep file, importing its plugins (their stages are then valid names).
 
+    Each grid value is checked in the base experiment (its type, range and registered name, and the rules
+    it must meet with the base's other keys); a combination of values that cannot work together is not
+    refused here but recorded as that cell's error.
+
     Raises
     ------
     InputError
         Naming the file and the key: a missing or bad base, an unknown section or key, a grid key that is
-        not ``section.key`` of [select], [generalize] or [execute], an empty list, a value of the wrong type
-        or an unknown stage name, a plugin that does not import.
+        not ``section.key`` of [select], [generalize] or [execute], an empty list, a value that cannot work,
+        a plugin that does not import.
     """
     path = Path(path)
     try:
-        loaded = tomllib.loads(path.read_text(encoding="utf-8"))
+        loaded = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise InputError(path, f"not valid TOML ({error})") from None
     unknown = sorted(set(loaded) - {"base", "sweep", *DEFAULTS})
     if unknown:
-        raise InputError(path, f"unknown section or key {unknown[0]!r}; valid: base, sweep, {', '.join(DEFAULTS)}")
-    if not isinstance(loaded.get("base"), str):
-        raise InputError(path, 'base: the base experiment is missing; for example base = "block_moving.toml"')
-    base_path = path.parent / loaded["base"]
-    base = load_config(base_path)
-    limits_file = _limits_file(base_path, base)
-    inline = {section: values for section, values in loaded.items() if section in DEFAULTS}
-    for section, values in inline.items():
-        if not isinstance(values, Mapping):
-            raise InputError(path, f"[{section}] must be a table")
-        for key, value in values.items():
-            base[section][key] = _checked(path, section, key, value, f"[{section}] {key}")
-    limits_file = _limits_file(path, {"select": inline.get("select", {})}) or limits_file
-    base["select"]["limits"] = None if limits_file is None else str(limits_file)
-
+        raise InputError(path, f"unknown section or key {unknown[0]!r} (valid: base, sweep, {', '.join(DEFAULTS)})")
     table = loaded.get("sweep", {})
     if not isinstance(table, Mapping):
         raise InputError(path, "[sweep] must be a table")
     unknown = sorted(set(table) - set(SWEEP_KEYS))
     if unknown:
-        raise InputError(path, f"unknown key {unknown[0]!r} in [sweep]; valid: {', '.join(SWEEP_KEYS)}")
-    seeds = _list(path, "seeds", table.get("seeds", [base["experiment"]["seed"]]))
-    if not all(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0 for seed in seeds):
-        raise InputError(path, f"[sweep] seeds: integers >= 0 expected, not {seeds!r}")
-    if len(set(seeds)) != len(seeds):
-        raise InputError(path, f"[sweep] seeds: a seed is listed twice in {seeds!r}")
-    verify = table.get("verify", "kinematic")
-    if verify not in VERIFY_MODES:
-        raise InputError(path, f"[sweep] verify: unknown mode {verify!r}; valid: {', '.join(VERIFY_MODES)}")
+        raise InputError(path, f"[sweep] unknown key {unknown[0]!r} (valid: {', '.join(SWEEP_KEYS)})")
+    # Plugins first: their stages are names the base and the grid may use.
     plugins = _list(path, "plugins", table.get("plugins", []), empty=True)
     if not all(isinstance(name, str) for name in plugins):
         raise InputError(path, f"[sweep] plugins: module names expected, not {plugins!r}")
@@ -166,15 +136,36 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         load_plugins(plugins, [path.parent])
     except CGDAError as error:
         raise InputError(path, f"[sweep] plugins: {error}") from None
+    base = _base(path, loaded)
 
+    seeds = _list(path, "seeds", table.get("seeds", [base["experiment"]["seed"]]))
+    if not all(isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed <= MAX_SEED for seed in seeds):
+        raise InputError(path, f"[sweep] seeds: integers from 0 to {MAX_SEED} expected, not {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise InputError(path, f"[sweep] seeds: a seed is listed twice in {seeds!r}")
+    verify = table.get("verify", "kinematic")
+    if verify not in VERIFY_MODES:
+        raise InputError(path, f"[sweep] verify: unknown mode {verify!r} (valid: {', '.join(VERIFY_MODES)})")
     grid = table.get("grid", {})
     if not isinstance(grid, Mapping):
         raise InputError(path, "[sweep.grid] must be a table")
-    checked_grid = {dotted: _grid_values(path, dotted, values) for dotted, values in grid.items()}
-    sweep = Sweep(path, base, checked_grid, tuple(seeds), verify, tuple(plugins),
-                  _read_limits(limits_file) if limits_file else None)
-    _check_cells(sweep)
-    return sweep
+    grid = {dotted: _grid_values(path, dotted, values) for dotted, values in grid.items()}
+    return Sweep(path, base, grid, tuple(seeds), verify, tuple(plugins), _checked_cells(path, base, grid, seeds))
+
+
+def _base(path: Path, loaded: Mapping) -> dict:
+    """The base experiment (relative to the sweep file), the sweep's own sections over it, checked."""
+    if not isinstance(loaded.get("base"), str):
+        raise InputError(path, 'base: the base experiment is missing (valid: a file name, for example '
+                               'base = "block_moving.toml")')
+    base = load_config(path.parent / loaded["base"])
+    for section in DEFAULTS:
+        if section in loaded:
+            if not isinstance(loaded[section], Mapping):
+                raise InputError(path, f"[{section}] must be a table")
+            base[section].update(loaded[section])
+    # The base's paths are absolute already; the sweep's own are relative to the sweep file.
+    return check(base, path, path.parent)
 
 
 def _list(path: Path, key: str, values: object, empty: bool = False) -> list:
@@ -185,57 +176,53 @@ def _list(path: Path, key: str, values: object, empty: bool = False) -> list:
     return values
 
 
-def _checked(path: Path, section: str, key: str, value: object, where: str) -> object:
-    """``value`` if [section] key may take it (its type, a registered stage name), else an InputError."""
-    if key == "limits" and section == "select":
-        if not isinstance(value, str):
-            raise InputError(path, f"{where}: a file name expected, not {value!r}")
-        return value
-    try:
-        _merge(path, {section: {key: value}})
-    except InputError as error:
-        problem = str(error).split(": ", 1)[1]
-        raise InputError(path, f"{where}: {problem}") from None
-    if section == "select" and key in STAGES and value not in STAGES[key]:
-        raise InputError(path, f"{where}: unknown {key} {value!r}; valid: {', '.join(sorted(STAGES[key]))}")
-    return value
-
-
 def _grid_values(path: Path, dotted: str, values: object) -> list:
+    """The grid's values for ``dotted``: a list, not empty, no value twice."""
     where = f'[sweep.grid] "{dotted}"'
     section, _, key = dotted.partition(".")
     if section not in GRID_SECTIONS or not key:
-        raise InputError(path, f"{where}: a grid key is section.key with a section of "
-                               f"{', '.join(GRID_SECTIONS)}")
-    if key not in DEFAULTS[section] or key == "limits":
-        valid = [k for k in DEFAULTS[section] if k != "limits"]
-        raise InputError(path, f"{where}: unknown key {key!r} in [{section}]; valid: {', '.join(valid)}")
+        raise InputError(path, f"{where}: a grid key is section.key (valid sections: {', '.join(GRID_SECTIONS)})")
+    if key not in DEFAULTS[section]:
+        raise InputError(path, f"{where}: unknown key {key!r} in [{section}] (valid: {', '.join(DEFAULTS[section])})")
     if not isinstance(values, list):
         raise InputError(path, f"{where}: a list of values expected, not {values!r}")
     if not values:
         raise InputError(path, f"{where}: the list is empty")
-    for value in values:
-        _checked(path, section, key, value, where)
     if len({canonical(v) for v in values}) != len(values):
         raise InputError(path, f"{where}: a value is listed twice in {values!r}")
     return values
 
 
-def _limits_file(path: Path, config: Mapping) -> Path | None:
-    named = config["select"].get("limits")
-    return None if named is None else (path.parent / named).resolve()
+def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: Sequence[int]) -> tuple:
+    """(settings, seed, config or one-line error) per cell; an InputError for a grid value that no cell can
+    use (every cell with it fails the check: a wrong type, an unknown name, a rule it breaks with the base).
 
-
-def _read_limits(path: Path) -> dict:
-    return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
-
-
-def _check_cells(sweep: Sweep) -> None:
-    """What can be known wrong before any work: physical normalization without limits."""
-    normalizations = sweep.grid.get("select.normalization", [sweep.base["select"]["normalization"]])
-    if "physical" in normalizations and sweep.limits is None:
-        raise InputError(sweep.path, '"select.normalization" = "physical" needs limits: [select] limits = '
-                                     '"FILE.json", a JSON {"feature": [lo, hi], ...}')
+    The blame goes to a value whose error names its own key, where there is one.
+    """
+    cells = []
+    for values in itertools.product(*grid.values()):
+        settings = dict(zip(grid, values))
+        for seed in seeds:
+            config = copy.deepcopy(base)
+            config["experiment"]["seed"] = seed
+            for dotted, value in settings.items():
+                section, key = dotted.split(".", 1)
+                config[section][key] = value
+            try:
+                cells.append((settings, seed, check(config, path, path.parent)))
+            except InputError as error:
+                cells.append((settings, seed, str(error).split(": ", 1)[1]))
+    unusable = []
+    for dotted, values in grid.items():
+        for value in values:
+            errors = [c for s, _, c in cells if canonical(s[dotted]) == canonical(value)]
+            if all(isinstance(c, str) for c in errors):
+                section, key = dotted.split(".", 1)
+                unusable.append((f"[{section}] {key}" not in errors[0], dotted, value, errors[0]))
+    if unusable:
+        _, dotted, value, error = min(unusable, key=lambda u: u[0])
+        raise InputError(path, f'[sweep.grid] "{dotted}": {value!r}: {error}')
+    return tuple(cells)
 
 
 # ------------------------------------------------------------------------------------------- results
@@ -339,30 +326,36 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, engine: str = "local", wo
     out = Path(out)
     previous = prepare_output(sweep, out, resume)
     finished = {cell_id(r["settings"], r["seed"]) for r in previous}
-    todo = [(s, seed, cell) for s, seed, cell in sweep.cells() if cell_id(s, seed) not in finished]
+    cells = sweep.cells()
+    todo = [(s, seed, cell) for s, seed, cell in cells if cell_id(s, seed) not in finished]
     truth = truth or _task_truth
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / RESOLVED, json.dumps(sweep.resolved(), indent=1) + "\n")
-    counts = {"cells": len(sweep.cells()), "resumed": len(sweep.cells()) - len(todo), "run": 0, "failed": 0,
-              "cached": 0}
+    counts = {"cells": len(cells), "resumed": len(cells) - len(todo), "run": 0, "failed": 0, "cached": 0}
     line = ProgressLine(progress, sys.stderr)
     results = _Results(out / RESULTS)
     start = time.monotonic()
     by_cell = {id(cell): (settings, seed) for settings, seed, cell in todo}
 
+    def record(entry: dict, computed: bool) -> None:
+        results.append(entry)
+        counts["run"] += 1
+        counts["failed"] += entry["error"] is not None
+        counts["cached"] += entry["error"] is None and not computed
+        line.show(_progress_text(counts, len(todo), time.monotonic() - start), final=counts["run"] == len(todo))
+
     def finished_cell(done: Done) -> None:
         settings, seed = by_cell[id(done.cell)]
-        record = cell_record(settings, seed, done, pipeline, truth(done.cell.task))
-        results.append(record)
-        counts["run"] += 1
-        counts["failed"] += record["error"] is not None
-        counts["cached"] += record["error"] is None and not done.computed
-        line.show(_progress_text(counts, len(todo), time.monotonic() - start), final=counts["run"] == len(todo))
+        record(cell_record(settings, seed, done, pipeline, truth(done.cell.task)), bool(done.computed))
 
     try:
         with make_engine(engine, workers, plugins=sweep.plugins, search=sweep.search, address=address) as pool:
             pipeline = Pipeline(Cache(cache or out / "cache"), pool)
-            pipeline.run([cell for _, _, cell in todo], finished_cell)
+            for settings, seed, cell in todo:
+                if isinstance(cell, str):  # settings that cannot work together: recorded, nothing run
+                    record({"settings": dict(settings), "seed": seed, "error": f"settings: {cell}", "success": None,
+                            "timing": {}}, False)
+            pipeline.run([cell for _, _, cell in todo if not isinstance(cell, str)], finished_cell)
     finally:
         line.end()
         results.close()
