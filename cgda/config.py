@@ -23,8 +23,8 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator,
-                      model_validator)
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, create_model,
+                      field_validator, model_validator)
 from pydantic_core import PydanticCustomError
 
 from cgda.errors import InputError, SettingsError
@@ -188,6 +188,18 @@ class GeneralizeSection(Section):
     # The lab's T for its paint task; the same default as cgda.generalization.generalize_lab's.
     interval_seconds: float = number(10.0, above=0)
     n_points: int | None = integer(None, 2)
+    # xgnitive's cgda-generalization.py exactly (cgda.generalization.interval_means).
+    lab_compatible: bool = flag(False)
+
+
+# Recorded demonstrations instead of teaching: "from" a folder (or .npz archive), relative to the config file;
+# the columns as cgda select reads them; feature_names names the recorded columns as the executing task's
+# features (the lab's files carry none). A class made by create_model, because "from" is a Python keyword.
+DemonstrationsSection = create_model(
+    "DemonstrationsSection", __base__=Section,
+    **{"from": (str | None, existing_path(None)), "time_column": (int, integer(1, 0)),
+       "first_feature_column": (int, integer(2, 0)),
+       "feature_names": (list[str] | None, Field(None, min_length=1, description="a list of feature names"))})
 
 
 class ExecuteSection(Section):
@@ -231,6 +243,7 @@ class Experiment(BaseModel):
     generalize: GeneralizeSection = Field(default_factory=GeneralizeSection)
     execute: ExecuteSection = Field(default_factory=ExecuteSection)
     verify: VerifySection = Field(default_factory=VerifySection)
+    demonstrations: DemonstrationsSection = Field(default_factory=DemonstrationsSection)
 
     @model_validator(mode="after")
     def _enough_demonstrations(self) -> Experiment:
@@ -376,6 +389,8 @@ def _toml_value(value: object) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(map(_toml_value, value)) + "]"
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(f"{value!r} has no place in a checked configuration")
     return repr(value)

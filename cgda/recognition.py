@@ -5,6 +5,11 @@ each action's generalized goal, with the Euclidean local cost over feature vecto
 normalization; the action of the smallest cost wins. A library of actions is a plain mapping from action
 names to :class:`~cgda.generalization.GoalTrajectory`.
 
+Actions taught by several demonstrations are best compared only over the features that matter to them:
+:func:`dmf_library` keeps the features DMF's feature selector keeps for every action (those that vary little
+from one of its demonstrations to another), so that a feature that only records where the blocks started does
+not decide.
+
 DTW uses only the order of the samples, never their time stamps, so neither the query's times nor the goal's
 normalized times enter the cost; comparing a query of any duration to a goal on normalized time needs no
 rescaling.
@@ -17,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cgda.demonstrations import Demonstration
+from cgda.demonstrations import Demonstration, DemonstrationSet
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
-from cgda.generalization import GoalTrajectory
+from cgda.generalization import GoalTrajectory, generalize
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,49 @@ class Recognition:
     action: str
     costs: dict[str, float]
     n_points: int | None = None
+
+
+def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, GoalTrajectory] | None = None,
+                **generalization: object) -> dict[str, GoalTrajectory]:
+    """A library compared over the features DMF keeps for every action.
+
+    DMF's feature selector (its defaults, as ``cgda select --no-demonstration-selection``) runs over each
+    action's demonstrations; a feature that varies between the demonstrations of any one action (such as one
+    that records where a block started, when starts vary) is dropped for all, so that every action is compared
+    over the same features and their costs stay comparable. Each action's goal is the lab's generalization
+    (:func:`cgda.generalization.generalize` with ``generalization``'s options) of those features.
+
+    Parameters
+    ----------
+    actions : mapping of action name to DemonstrationSet
+        At least 2 demonstrations per action.
+    goals : mapping of action name to GoalTrajectory, optional
+        Actions known only by their goals: all their features count as kept, and they are narrowed to the
+        common ones.
+
+    Returns
+    -------
+    dict of action name to GoalTrajectory
+        In the order of ``actions``, then ``goals``.
+    """
+    from cgda.selection import select_features
+
+    goals = dict(goals or {})
+    kept = {}
+    for action, demonstrations in actions.items():
+        if len(demonstrations) < 2:
+            raise SettingsError(f"action {action!r}: choosing features needs at least 2 demonstrations, "
+                                f"not {len(demonstrations)}")
+        kept[action] = set(select_features(demonstrations).kept)
+    kept.update({action: set(goal.feature_names) for action, goal in goals.items()})
+    first = next(iter(actions.values())).feature_names if actions else next(iter(goals.values())).feature_names
+    common = [name for name in first if all(name in names for names in kept.values())]
+    if not common:
+        raise SettingsError("the actions keep no feature in common; recognize with their goals instead")
+    library = {action: generalize(demonstrations.select_features(common), "lab", **generalization)
+               for action, demonstrations in actions.items()}
+    library.update({action: goal.select_features(common) for action, goal in goals.items()})
+    return library
 
 
 def recognition_cost(query: np.ndarray, goal: np.ndarray) -> float:

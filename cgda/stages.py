@@ -27,7 +27,6 @@ from typing import TypeVar
 
 import numpy as np
 
-from cgda.dtw import distance_matrix
 from cgda.errors import SettingsError, UnknownChoiceError
 
 Values = Sequence[np.ndarray]
@@ -95,7 +94,8 @@ def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[
     array = np.empty((2, len(feature_names)))
     for k, name in enumerate(feature_names):
         pair = limits[name]
-        if len(pair) != 2 or not all(np.isfinite(pair)):
+        numbers = isinstance(pair, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)
+        if not numbers or len(pair) != 2 or not all(np.isfinite(pair)):
             raise SettingsError(f"limits of {name!r} must be two finite numbers [lo, hi], not {pair!r}")
         if pair[1] <= pair[0]:
             raise SettingsError(f"limits of {name!r}: hi {pair[1]} <= lo {pair[0]}")
@@ -120,6 +120,9 @@ REDUCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 
 
 def _dtw(series: Values, band: int | None = None, n_jobs: int = -1) -> np.ndarray:
+    # Imported here: numba's start-up would otherwise slow every command that only lists the stages' names.
+    from cgda.dtw import distance_matrix
+
     return distance_matrix(series, band=band, n_jobs=n_jobs)
 
 
@@ -183,7 +186,12 @@ def zscores(scores: np.ndarray) -> np.ndarray:
     # Equal values can still give a std of 1e-17 through rounding; compare them exactly instead.
     if np.all(scores == scores[0]):
         return np.zeros_like(scores)
-    return (scores - scores.mean()) / scores.std()
+    spread = scores.std()
+    if not (np.isfinite(spread) and spread > 0):
+        # The squares overflowed (or underflowed); z-scores do not depend on the scale, so drop it.
+        scores = scores / np.max(np.abs(scores))
+        spread = scores.std()
+    return (scores - scores.mean()) / spread
 
 
 def robust_zscores(scores: np.ndarray) -> np.ndarray:
