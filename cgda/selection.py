@@ -149,7 +149,8 @@ def uninformative(scores: np.ndarray, bound: float) -> bool:
 def _filtered(filter: str, scores: np.ndarray, embedding: np.ndarray | None, alpha: float,
               bound: float) -> tuple[np.ndarray, np.ndarray, bool]:
     """z-scores (n,), discard (n,) and whether the scores were degenerate (then nothing is discarded)."""
-    if uninformative(scores, bound):
+    # An embedding (MDS) can tell points apart whose scores (distances from its centre) are equal.
+    if uninformative(scores, bound) and (embedding is None or uninformative(embedding.ravel(), bound)):
         return np.zeros(len(scores)), np.zeros(len(scores), bool), True
     z, discard = FILTERS[filter](scores, embedding, alpha)
     return z, discard, False
