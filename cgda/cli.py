@@ -270,7 +270,9 @@ def _add_run(commands) -> None:
     parser.add_argument("--strategy", help="an execution strategy, for example fte or iet")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
+                        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl")
+    parser.add_argument("--cache", type=Path,
+                        help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     _add_plugin_option(parser)
     parser.set_defaults(run=_run)
@@ -287,7 +289,7 @@ def _run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
-    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
+    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
                         if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))

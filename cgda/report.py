@@ -53,20 +53,33 @@ def new_figure(width: float = 7.0, height: float = 3.6):
 
 def plot_zscores(selection: Selection, title: str | None = None) -> bytes:
     """Bar chart of the z-scores with the alpha line, discarded bars in red (the paper's Figs. 7 to 9)."""
-    figure, axes = new_figure(max(5.0, 0.55 * len(selection.names) + 2.0))
-    colours = np.where(selection.discard, "tab:red", "tab:blue")
-    axes.bar(range(len(selection.names)), selection.zscores, color=colours)
-    axes.set_xticks(range(len(selection.names)), selection.names, rotation=45, ha="right")
-    settings = selection.settings
+    return _zscore_chart(selection.kind, selection.names, selection.zscores, selection.discard, selection.settings,
+                         title)
+
+
+def plot_selection_block(kind: str, block: Mapping, settings: Mapping) -> bytes:
+    """:func:`plot_zscores` of one block of the ``cgda select`` JSON (``kind``: its key) and its settings."""
+    discarded = set(block["discarded"])
+    return _zscore_chart(kind, block["names"], np.array(block["zscores"]),
+                         np.array([name in discarded for name in block["names"]]), settings)
+
+
+def _zscore_chart(kind: str, names: Sequence[str], zscores: np.ndarray, discard: np.ndarray, settings: Mapping,
+                  title: str | None = None) -> bytes:
+    figure, axes = new_figure(max(5.0, 0.55 * len(names) + 2.0))
+    colours = np.where(discard, "tab:red", "tab:blue")
+    axes.bar(range(len(names)), zscores, color=colours)
+    axes.set_xticks(range(len(names)), names, rotation=45, ha="right")
     if settings["filter"] != "dbscan":
         axes.axhline(settings["alpha"], color="black", linestyle="--", linewidth=1,
                      label=f"alpha = {settings['alpha']:g}")
         axes.legend(loc="upper left")
     axes.axhline(0.0, color="grey", linewidth=0.5)
     axes.set_ylabel("z-score")
-    heading = {"demonstrations": "Demonstration", "features": "Feature"}[selection.kind]
+    heading = {"demonstrations": "Demonstration", "features": "Feature"}[kind]
     axes.set_title(title or f"{heading} selection ({settings['normalization']}"
-                   + (f", {settings['reduction']}" if "reduction" in settings else "") + ")")
+                   + (f", {settings['reduction']}" if kind == "demonstrations" and "reduction" in settings else "")
+                   + ")")
     return figure_bytes(figure)
 
 

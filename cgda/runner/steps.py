@@ -22,16 +22,19 @@ from __future__ import annotations
 
 import json
 import tempfile
+import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, field
 from functools import lru_cache
+from hashlib import sha256
 from pathlib import Path
 
 import numpy as np
 
 from cgda._io import read_json_object
-from cgda.demonstrations import Demonstration, DemonstrationSet, demonstration_text, load_demonstrations
+from cgda.demonstrations import (Demonstration, DemonstrationSet, demonstration_text, load_demonstrations,
+                                 save_demonstrations)
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
 from cgda.execution import ExecutionResult, execute
@@ -58,9 +61,27 @@ def teach_step(task: str, seed: int, settings: Mapping, progress: bool = False) 
     """Record the taught set; its files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``."""
     from robots.teach import teach
 
-    with tempfile.TemporaryDirectory() as folder:
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch) / "taught"
         teach(task, demos=settings["demos"], incorrect=settings["incorrect"], seed=seed, out=folder,
               progress=progress, width=settings["width"], height=settings["height"])
+        return folder_files(folder)
+
+
+def recorded_step(settings: Mapping) -> Files:
+    """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
+    demonstrations = load_demonstrations(settings["from"], time_column=settings["time_column"],
+                                         first_feature_column=settings["first_feature_column"])
+    names = settings["feature_names"]
+    if names is not None:
+        if len(names) != len(demonstrations.feature_names):
+            raise SettingsError(f"[demonstrations] feature_names names {len(names)} features, but "
+                                f"{settings['from']} has {len(demonstrations.feature_names)}")
+        demonstrations = DemonstrationSet(tuple(Demonstration(d.name, d.times, d.values, tuple(names))
+                                                for d in demonstrations), demonstrations.metadata,
+                                          demonstrations.file_format)
+    with tempfile.TemporaryDirectory() as folder:
+        save_demonstrations(demonstrations, folder, file_format="csv")
         return folder_files(folder)
 
 
@@ -87,7 +108,8 @@ def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
 
 def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, progress: bool = False,
                  checkpoint: Path | None = None, resume: bool = False) -> Files:
-    """CMA-ES on the task's kinematic environment towards the goal; its file: ``execution.json``."""
+    """CMA-ES on the task's kinematic environment towards the goal; its files: ``execution.json`` (the
+    result and the goal values searched against) and ``motion.csv`` (time [s], joint angles [rad])."""
     kinematic, _ = _environments(task, seed)
     goal_values = goal.values if settings["goal_points"] is None else goal.resample(settings["goal_points"])
     execution = execute(
@@ -96,7 +118,10 @@ def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, 
         population=settings["population"], sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"],
         target_fitness=settings["target_fitness"], seed=seed, progress=progress, checkpoint=checkpoint,
         resume=resume)
-    return {"execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode()}
+    times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
+    motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
+    return {"execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode(),
+            "motion.csv": demonstration_text(motion, "csv").encode()}
 
 
 def verify_step(task: str, seed: int, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
@@ -176,129 +201,12 @@ class Done:
     error: str | None = None
 
 
-class Pipeline:
-    """Runs cells' steps on an engine, each distinct step once, its result kept in the cache.
+class Stored:
+    """The results in a cache, read as the objects the steps take (each read once, the last 256 kept)."""
 
-    Counts, per step: ``requested`` (by cells), ``computed`` (run here), ``cached`` (found stored).
-    """
-
-    def __init__(self, cache: Cache, engine: Engine, *, n_jobs: int = 1):
-        self.cache, self.engine, self.n_jobs = cache, engine, n_jobs
-        self.requested = dict.fromkeys(STEPS, 0)
-        self.computed = dict.fromkeys(STEPS, 0)
-        self.cached = dict.fromkeys(STEPS, 0)
-        self._running: dict[Future, tuple[str, str]] = {}
-        self._jobs: dict[tuple[str, str], tuple] = {}  # (step, key) -> (function, *args), while it runs
-        self._retried: set[tuple[str, str]] = set()
-        self._waiting: dict[tuple[str, str], list[Callable[[str | None], None]]] = {}
+    def __init__(self, cache: Cache):
+        self.cache = cache
         self._loaded: dict[tuple[str, str], object] = {}
-
-    # The driver loop ------------------------------------------------------------------------------
-
-    def run(self, cells: list[Cell], finished: Callable[[Done], None]) -> None:
-        """Run every cell to its end; ``finished`` is called once per cell, as each finishes."""
-        for cell in cells:
-            self._teach(Done(cell), finished)
-        while self._running:
-            completed, _ = wait(list(self._running), return_when=FIRST_COMPLETED)
-            for future in completed:
-                step, key = self._running.pop(future)
-                try:
-                    ok, value, seconds = future.result()
-                except Exception as error:  # the worker died (a crash in C, killed) and took its jobs along
-                    if (step, key) not in self._retried:  # an innocent bystander, maybe: once more
-                        self._retried.add((step, key))
-                        self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
-                        continue
-                    ok, value, seconds = False, f"the worker stopped: {type(error).__name__}: {error}", 0.0
-                del self._jobs[(step, key)]
-                if ok:
-                    self.cache.put(step, key, {**value, "step.json": json_text({"seconds": seconds}).encode()})
-                    self.computed[step] += 1
-                for then in self._waiting.pop((step, key)):
-                    then(None if ok else value)
-
-    def _need(self, done: Done, step: str, key: str, job: Callable[[], tuple],
-              then: Callable[[str | None], None]) -> None:
-        """Call ``then(None)`` once (step, key) is stored (running ``job()``'s function if no one has), or
-        ``then(error)`` if it failed."""
-        self.requested[step] += 1
-        if (step, key) in self._waiting:
-            self._waiting[(step, key)].append(then)
-        elif self.cache.has(step, key):
-            self.cached[step] += 1
-            then(None)
-        else:
-            done.computed.add(step)
-            self._waiting[(step, key)] = [then]
-            try:
-                self._jobs[(step, key)] = job()
-            except Exception as error:  # an input that does not load: this step fails, the others go on
-                self._waiting.pop((step, key))
-                then(f"{type(error).__name__}: {error}")
-                return
-            self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
-
-    def _then(self, done: Done, finished: Callable[[Done], None], step: str, key: str,
-              next_step: Callable[[], None]) -> Callable[[str | None], None]:
-        def after(error: str | None) -> None:
-            if error is not None:
-                done.error = f"{step}: {error}"
-                finished(done)
-                return
-            done.keys[step] = key
-            try:
-                next_step()
-            except Exception as error:  # a stored result the next step cannot read: the cell fails
-                done.error = f"{step}: {type(error).__name__}: {error}"
-                finished(done)
-        return after
-
-    # The steps, in order ---------------------------------------------------------------------------
-
-    def _teach(self, done: Done, finished: Callable[[Done], None]) -> None:
-        cell = done.cell
-        key = teach_key(cell)
-        self._need(done, "teach", key, lambda: (teach_step, cell.task, cell.seed, dict(cell.config["teach"])),
-                   self._then(done, finished, "teach", key, lambda: self._select(done, finished)))
-
-    def _select(self, done: Done, finished: Callable[[Done], None]) -> None:
-        cell = done.cell
-        key = select_key(cell, done.keys["teach"])
-        self._need(done, "select", key, lambda: (select_step, self.taught(done.keys["teach"]),
-                                           dict(cell.config["select"]), _limits_used(cell), self.n_jobs),
-                   self._then(done, finished, "select", key, lambda: self._generalize(done, finished)))
-
-    def _generalize(self, done: Done, finished: Callable[[Done], None]) -> None:
-        cell = done.cell
-        demonstrations, features = self.kept_names(done.keys["teach"], done.keys["select"])
-        key = step_key("generalize", VERSIONS["generalize"], teach=done.keys["teach"], demonstrations=demonstrations,
-                       features=features, settings=dict(cell.config["generalize"]))
-        self._need(done, "generalize", key, lambda: (generalize_step, self.kept(done.keys["teach"], done.keys["select"]),
-                                               dict(cell.config["generalize"])),
-                   self._then(done, finished, "generalize", key, lambda: self._execute(done, finished)))
-
-    def _execute(self, done: Done, finished: Callable[[Done], None]) -> None:
-        cell = done.cell
-        key = step_key("execute", VERSIONS["execute"], goal=done.keys["generalize"], task=cell.task,
-                       seed=cell.seed, settings=dict(cell.config["execute"]))
-        self._need(done, "execute", key, lambda: (execute_step, cell.task, cell.seed, self.goal(done.keys["generalize"]),
-                                            dict(cell.config["execute"])),
-                   self._then(done, finished, "execute", key, lambda: self._verify(done, finished)))
-
-    def _verify(self, done: Done, finished: Callable[[Done], None]) -> None:
-        cell = done.cell
-        settings = dict(cell.config["verify"])
-        key = step_key("verify", VERSIONS["verify"], execution=done.keys["execute"], mode=cell.verify,
-                       settings=settings if cell.verify == "camera" else None)
-
-        def job() -> tuple:
-            execution, goal_values = self.execution(done.keys["execute"])
-            return verify_step, cell.task, cell.seed, execution, goal_values, cell.verify, settings
-
-        self._need(done, "verify", key, job, self._then(done, finished, "verify", key, lambda: finished(done)))
-
-    # Loading stored results (each once) -----------------------------------------------------------
 
     def _memo(self, step: str, key: str, load: Callable[[Path], object]) -> object:
         if (step, key) not in self._loaded:
@@ -344,8 +252,174 @@ class Pipeline:
         return json.loads(self.cache.read(step, key, "step.json"))["seconds"]
 
 
+# What each step of a cell needs: its key from the cell and the keys before it, and its job (the function and
+# its arguments, read from the stored results only when the job is to run).
+Job = Callable[[], tuple]
+
+
+def plan(step: str, cell: Cell, keys: Mapping[str, str], stored: Stored, n_jobs: int = 1) -> tuple[str, Job]:
+    """(key, job) of ``step`` for ``cell``, given the keys of its earlier steps."""
+    config = cell.config
+    if step == "teach":
+        if config["demonstrations"]["from"] is not None:
+            recorded = dict(config["demonstrations"])
+            return recorded_key(recorded), lambda: (recorded_step, recorded)
+        return teach_key(cell), lambda: (teach_step, cell.task, cell.seed, dict(config["teach"]))
+    if step == "select":
+        return select_key(cell, keys["teach"]), lambda: (
+            select_step, stored.taught(keys["teach"]), dict(config["select"]), _limits_used(cell), n_jobs)
+    if step == "generalize":
+        demonstrations, features = stored.kept_names(keys["teach"], keys["select"])
+        key = step_key("generalize", VERSIONS["generalize"], teach=keys["teach"], demonstrations=demonstrations,
+                       features=features, settings=dict(config["generalize"]))
+        return key, lambda: (generalize_step, stored.kept(keys["teach"], keys["select"]), dict(config["generalize"]))
+    if step == "execute":
+        key = step_key("execute", VERSIONS["execute"], goal=keys["generalize"], task=cell.task, seed=cell.seed,
+                       settings=dict(config["execute"]))
+        return key, lambda: (execute_step, cell.task, cell.seed, stored.goal(keys["generalize"]),
+                             dict(config["execute"]))
+    settings = dict(config["verify"])
+    key = step_key("verify", VERSIONS["verify"], execution=keys["execute"], mode=cell.verify,
+                   settings=settings if cell.verify == "camera" else None)
+    return key, lambda: (verify_step, cell.task, cell.seed, *stored.execution(keys["execute"]), cell.verify,
+                         settings)
+
+
+def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Path | None = None,
+             resume: bool = False, done: Callable[[str, str, bool], None] = lambda step, key, cached: None
+             ) -> tuple[dict, dict, list]:
+    """Run one cell's steps here, in order, each only where its key is not stored yet (``cgda run``).
+
+    The steps' own progress is shown (teaching's frames, the search's generations); the execution keeps
+    ``checkpoint``, from which ``resume`` continues an interrupted one. ``done(step, key, cached)`` is
+    called after each step.
+
+    Returns
+    -------
+    keys : dict of str to str
+        Each step's key.
+    timing : dict of str to float
+        The seconds each step took here (near 0 where it was stored already).
+    cached : list of str
+        The steps found stored.
+    """
+    stored = Stored(cache)
+    keys: dict[str, str] = {}
+    timing: dict[str, float] = {}
+    cached: list[str] = []
+    extra = {"teach": {"progress": progress}, "execute": {"progress": progress, "checkpoint": checkpoint,
+                                                          "resume": resume}}
+    for step in STEPS:
+        start = time.perf_counter()
+        key, job = plan(step, cell, keys, stored, n_jobs=-1)
+        if cache.has(step, key):
+            cached.append(step)
+        else:
+            function, *args = job()
+            files = function(*args, **(extra.get(step, {}) if function is not recorded_step else {}))
+            cache.put(step, key, {**files, "step.json": json_text({"seconds": time.perf_counter() - start}).encode()})
+        keys[step] = key
+        timing[step] = time.perf_counter() - start
+        done(step, key, step in cached)
+    return keys, timing, cached
+
+
+class Pipeline:
+    """Runs cells' steps on an engine, each distinct step once, its result kept in the cache.
+
+    Counts, per step: ``requested`` (by cells), ``computed`` (run here), ``cached`` (found stored).
+    """
+
+    def __init__(self, cache: Cache, engine: Engine, *, n_jobs: int = 1):
+        self.cache, self.engine, self.n_jobs = cache, engine, n_jobs
+        self.stored = Stored(cache)
+        self.requested = dict.fromkeys(STEPS, 0)
+        self.computed = dict.fromkeys(STEPS, 0)
+        self.cached = dict.fromkeys(STEPS, 0)
+        self._running: dict[Future, tuple[str, str]] = {}
+        self._jobs: dict[tuple[str, str], tuple] = {}  # (step, key) -> (function, *args), while it runs
+        self._retried: set[tuple[str, str]] = set()
+        self._waiting: dict[tuple[str, str], list[Callable[[str | None], None]]] = {}
+
+    def run(self, cells: list[Cell], finished: Callable[[Done], None]) -> None:
+        """Run every cell to its end; ``finished`` is called once per cell, as each finishes."""
+        for cell in cells:
+            self._step(Done(cell), 0, finished)
+        while self._running:
+            completed, _ = wait(list(self._running), return_when=FIRST_COMPLETED)
+            for future in completed:
+                step, key = self._running.pop(future)
+                try:
+                    ok, value, seconds = future.result()
+                except Exception as error:  # the worker died (a crash in C, killed) and took its jobs along
+                    if (step, key) not in self._retried:  # an innocent bystander, maybe: once more
+                        self._retried.add((step, key))
+                        self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
+                        continue
+                    ok, value, seconds = False, f"the worker stopped: {type(error).__name__}: {error}", 0.0
+                del self._jobs[(step, key)]
+                if ok:
+                    self.cache.put(step, key, {**value, "step.json": json_text({"seconds": seconds}).encode()})
+                    self.computed[step] += 1
+                for then in self._waiting.pop((step, key)):
+                    then(None if ok else value)
+
+    def _step(self, done: Done, index: int, finished: Callable[[Done], None]) -> None:
+        """Start step ``STEPS[index]`` of a cell; when it is stored, the next one (or ``finished``)."""
+        step = STEPS[index]
+        try:
+            key, job = plan(step, done.cell, done.keys, self.stored, self.n_jobs)
+        except Exception as error:  # a stored result this step cannot read: the cell fails, the others go on
+            done.error = f"{step}: {type(error).__name__}: {error}"
+            finished(done)
+            return
+
+        def then(error: str | None) -> None:
+            if error is not None:
+                done.error = f"{step}: {error}"
+                finished(done)
+                return
+            done.keys[step] = key
+            if index + 1 < len(STEPS):
+                self._step(done, index + 1, finished)
+            else:
+                finished(done)
+
+        self._need(done, step, key, job, then)
+
+    def _need(self, done: Done, step: str, key: str, job: Job, then: Callable[[str | None], None]) -> None:
+        """Call ``then(None)`` once (step, key) is stored (running ``job()``'s function if no one has), or
+        ``then(error)`` if it failed."""
+        self.requested[step] += 1
+        if (step, key) in self._waiting:
+            self._waiting[(step, key)].append(then)
+        elif self.cache.has(step, key):
+            self.cached[step] += 1
+            then(None)
+        else:
+            done.computed.add(step)
+            try:
+                self._jobs[(step, key)] = job()
+            except Exception as error:  # an input that does not load: this step fails, the others go on
+                then(f"{type(error).__name__}: {error}")
+                return
+            self._waiting[(step, key)] = [then]
+            self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
+
+
 def teach_key(cell: Cell) -> str:
     return step_key("teach", VERSIONS["teach"], task=cell.task, seed=cell.seed, settings=dict(cell.config["teach"]))
+
+
+def recorded_key(settings: Mapping) -> str:
+    """The key of recorded demonstrations: how they are read, and the content of every file they are read from."""
+    source = Path(settings["from"])
+    files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+    digest = sha256()
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return step_key("teach", VERSIONS["teach"], recorded={k: v for k, v in settings.items() if k != "from"},
+                    content=digest.hexdigest())
 
 
 def select_key(cell: Cell, teach: str) -> str:

@@ -267,8 +267,8 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
     record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
     keys = done.keys
     if "select" in keys:
-        selection = pipeline.selection(keys["select"])
-        taught = pipeline.taught(keys["teach"])
+        selection = pipeline.stored.selection(keys["select"])
+        taught = pipeline.stored.taught(keys["teach"])
         incorrect = [d["name"] for d in taught.metadata.get("demonstrations", []) if d.get("incorrect")]
         for kind, expected in (("demonstrations", incorrect), ("features", truth.irrelevant_features)):
             if kind in selection:
@@ -276,15 +276,15 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
                 record[kind] = {**discard_scores(block["discarded"], expected), "degenerate": block["degenerate"],
                                 "names": block["names"], "zscores": block["zscores"]}
     if "execute" in keys:
-        execution, _ = pipeline.execution(keys["execute"])
+        execution, _ = pipeline.stored.execution(keys["execute"])
         record["execution"] = {"strategy": execution.strategy, "best_fitness": execution.best_fitness,
                                "evaluations": execution.evaluations, "stop_reason": execution.stop_reason}
     if "verify" in keys:
-        verification = pipeline.verification(keys["verify"])
+        verification = pipeline.stored.verification(keys["verify"])
         record["outcome"] = {"predicted": verification["predicted"], "perceived": verification["perceived"]}
         judged = verification["perceived"] if verification["perceived"] is not None else verification["predicted"]
         record["success"] = bool(truth.success(judged))
-    record["timing"] = {step: pipeline.seconds(step, key) for step, key in keys.items()}
+    record["timing"] = {step: pipeline.stored.seconds(step, key) for step, key in keys.items()}
     return record
 
 
