@@ -27,6 +27,10 @@ ENGINES = ("local", "ray")
 RAY_MISSING = 'Ray is not installed; install the extra: pip install -e ".[ray]"'
 
 Outcome = tuple[bool, object, float]
+# A worker is one CPU's worth of work: one thread for BLAS, OpenMP and numba, on either engine (Ray gives its
+# tasks OMP_NUM_THREADS=1 anyway). So workers do not fight over the cores, and every engine computes with the
+# same threads, which keeps their results the same bit for bit.
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 
 
 def run_job(plugins: Sequence[str], search: Sequence[str], function: Callable, args: tuple) -> Outcome:
@@ -79,6 +83,10 @@ class LocalEngine(Engine):
 
     def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = ()):
         super().__init__(workers, plugins, search)
+        # The pool starts its workers as jobs come, each with this process's environment then: it holds
+        # ONE_THREAD while the engine is open (a worker reads it before it loads numpy).
+        self._environment = {name: os.environ.get(name) for name in ONE_THREAD}
+        os.environ.update(ONE_THREAD)
         self._pool = self._new_pool()
 
     def _new_pool(self) -> ProcessPoolExecutor:
@@ -95,6 +103,11 @@ class LocalEngine(Engine):
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+        for name, value in self._environment.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 class RayEngine(Engine):
@@ -118,7 +131,7 @@ class RayEngine(Engine):
             else:
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         self._ray = ray
-        self._job = ray.remote(num_cpus=1, max_retries=0)(run_job)
+        self._job = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": ONE_THREAD})(run_job)
 
     def submit(self, function: Callable, *args: object) -> Future:
         return self._job.remote(self.plugins, self.search, function, args).future()
