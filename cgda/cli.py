@@ -243,6 +243,7 @@ def _add_teach(commands) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for demo-01.csv ... and the metadata")
     parser.add_argument("--width", type=int, help="camera image width [px] (640)")
     parser.add_argument("--height", type=int, help="camera image height [px] (480)")
+    parser.add_argument("--robot", help="the humanoid whose head camera watches (talos)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_teach)
 
@@ -251,14 +252,14 @@ def _teach(args: argparse.Namespace) -> int:
     from cgda.config import check_options
 
     settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
-                                       "width": args.width, "height": args.height})
+                                       "width": args.width, "height": args.height, "robot": args.robot})
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
-    from robots.teach import teach
+    from cgda.tasks import get_task
 
     check_output_folder(args.out)
     with assembled_folder(args.out) as folder:
-        teach(settings.pop("task"), **settings, seed=seed, out=folder, progress=not args.quiet)
+        get_task(settings.pop("task")).teach(**settings, seed=seed, out=folder, progress=not args.quiet)
     print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 

@@ -32,6 +32,7 @@ from cgda.errors import SettingsError
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_selection_block, plot_trajectories
 from cgda.runner.cache import Cache
 from cgda.runner.steps import Cell, Stored, run_cell
+from cgda.tasks import get_task
 
 
 def _say(message: str, progress: bool) -> None:
@@ -55,8 +56,10 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
     The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy,
     evaluations, best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of
-    what the camera perceived in the replay to the goal, and the task's own outcome, such as
-    final_painted_percent), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
+    what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
+    predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
+    tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
+    prediction, simulated truth and perception per feature), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
     results were stored already). With ``resume``, the run continues in its folder's cache, and an
     interrupted execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a
     cache to use instead of the one in the run folder (to share results between runs).
@@ -130,14 +133,16 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
     goal.save(out / "goal.csv")
     execution, goal_values = stored.execution(keys["execute"])
     atomic_write(out / "motion.csv", cache.read("execute", keys["execute"], "motion.csv"))
-    verification = stored.verification(keys["verify"])
+    perceived_outcome = stored.verification(keys["verify"])["perceived"]
+    task = get_task(config["teach"]["task"])
     verified = cache.path("verify", keys["verify"])
     perceived_all = load_demonstrations(verified / "perceived.csv")
     save_demonstrations(perceived_all, out / "perceived", file_format="csv", metadata={"task": config["teach"]["task"]})
     perceived = perceived_all[0].select_features(goal.feature_names).values
+    true = load_demonstrations(verified / "truth.csv")[0].select_features(goal.feature_names).values
     atomic_write(out / "goal-vs-executed.png", plot_goal_comparison(
         goal.feature_names, goal_values, {"predicted (kinematics)": execution.best_features,
-                                          "perceived (camera)": perceived}))
+                                          "simulated truth": true, "perceived (camera)": perceived}))
     atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
     atomic_write(out / "last-look.png", (verified / "last-look.png").read_bytes())
     report = {
@@ -147,7 +152,9 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
         "goal": {"method": goal.method, "features": list(goal.feature_names), "points": len(goal_values)},
         "execution": {"strategy": execution.strategy, "evaluations": execution.evaluations,
                       "best_fitness": execution.best_fitness, "stop_reason": execution.stop_reason,
-                      **verification["perceived"]},
+                      **{k: v for k, v in perceived_outcome.items() if k not in ("physics", "gaps")}},
+        "verification": {**perceived_outcome["physics"], "success": task.success(perceived_outcome),
+                         "success_criterion": task.success_criterion, "gaps": perceived_outcome["gaps"]},
         "timing": timing,
         "cached": cached,
     }

@@ -43,6 +43,7 @@ from cgda.report import json_text, png_image
 from cgda.runner.cache import Cache, Files, folder_files, step_key
 from cgda.runner.engines import Engine
 from cgda.selection import dmf
+from cgda.tasks import get_task
 
 STEPS = ("teach", "select", "generalize", "execute", "verify")
 # Raised when a step's code changes what it computes, so that older results are not taken for new ones.
@@ -59,12 +60,11 @@ SELECT_KEYS = ("demonstration_selection", "feature_selection", "normalization", 
 
 def teach_step(task: str, seed: int, settings: Mapping, progress: bool = False) -> Files:
     """Record the taught set; its files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``."""
-    from robots.teach import teach
-
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch) / "taught"
-        teach(task, demos=settings["demos"], incorrect=settings["incorrect"], seed=seed, out=folder,
-              progress=progress, width=settings["width"], height=settings["height"])
+        get_task(task).teach(demos=settings["demos"], incorrect=settings["incorrect"], seed=seed, out=folder,
+                             progress=progress, width=settings["width"], height=settings["height"],
+                             robot=settings["robot"])
         return folder_files(folder)
 
 
@@ -110,7 +110,7 @@ def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, 
                  checkpoint: Path | None = None, resume: bool = False) -> Files:
     """CMA-ES on the task's kinematic environment towards the goal; its files: ``execution.json`` (the
     result and the goal values searched against) and ``motion.csv`` (time [s], joint angles [rad])."""
-    kinematic, _ = _environments(task, seed)
+    kinematic, _ = _environments(task, seed, settings["robot"])
     goal_values = goal.values if settings["goal_points"] is None else goal.resample(settings["goal_points"])
     execution = execute(
         kinematic, goal_values, goal.feature_names, strategy=settings["strategy"],
@@ -124,42 +124,53 @@ def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, 
             "motion.csv": demonstration_text(motion, "csv").encode()}
 
 
-def verify_step(task: str, seed: int, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
+def verify_step(task: str, seed: int, robot: str, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
                 settings: Mapping) -> Files:
     """The task's outcome: as the kinematics predict it and, with ``camera``, as the head camera perceives
-    it after a replay in PyBullet. Files: ``verification.json``; with ``camera`` also ``perceived.csv`` and
-    ``last-look.png``."""
-    kinematic, sensed = _environments(task, seed, settings["width"], settings["height"])
-    predicted = kinematic.rollout(execution.best_trajectory[None])[0]
-    columns = [list(kinematic.feature_names).index(name) for name in execution.feature_names]
-    report = {"mode": mode, "predicted": _final_outcome(sensed, predicted[-1]), "perceived": None}
+    it after the motion is run in the physical world.
+
+    Files: ``verification.json`` (``predicted``: the outcome from the predicted final features; ``perceived``:
+    the outcome as perceived, true and predicted, the DTW of the perceived features to the goal and to the
+    prediction, ``physics`` and the largest ``gaps`` per feature between prediction, truth and perception;
+    None without ``camera``); with ``camera`` also ``perceived.csv``, ``truth.csv`` and ``last-look.png``.
+    """
+    kinematic, sensed = _environments(task, seed, robot, settings["width"], settings["height"])
+    final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
+    outcome = get_task(task).outcome(final, final, final)
+    report = {"mode": mode, "predicted": {key: value for key, value in outcome.items()
+                                          if not key.startswith(("true_", "predicted_"))}, "perceived": None}
     files: dict[str, bytes] = {}
     if mode == "camera":
         with sensed:
             verification = sensed.verify(execution.best_trajectory)
+        columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
         perceived = verification.perceived[:, columns]
         report["perceived"] = {**verification.outcome, "perceived_error": dtw_cost(perceived, goal_values),
-                               "predicted_vs_perceived": dtw_cost(perceived, execution.best_features)}
+                               "predicted_vs_perceived": dtw_cost(perceived, execution.best_features),
+                               "physics": verification.physics, "gaps": _gaps(verification)}
         times = np.arange(len(verification.perceived)) * SAMPLE_PERIOD
-        files["perceived.csv"] = demonstration_text(Demonstration(
-            "perceived", times, verification.perceived, verification.feature_names), "csv").encode()
+        for name, values in (("perceived", verification.perceived), ("truth", verification.truth)):
+            files[f"{name}.csv"] = demonstration_text(Demonstration(
+                name, times, values, verification.feature_names), "csv").encode()
         files["last-look.png"] = png_image(verification.last_look)
     files["verification.json"] = json_text(report).encode()
     return files
 
 
+def _gaps(verification) -> dict:
+    """The largest gap per feature, over the motion's samples, between prediction, simulated truth and perception."""
+    pairs = {"prediction_vs_truth": (verification.predicted, verification.truth),
+             "truth_vs_perception": (verification.truth, verification.perceived),
+             "prediction_vs_perception": (verification.predicted, verification.perceived)}
+    return {pair: dict(zip(verification.feature_names, np.abs(a - b).max(axis=0).tolist()))
+            for pair, (a, b) in pairs.items()}
+
+
 @lru_cache(maxsize=8)
-def _environments(task: str, seed: int, width: int = 640, height: int = 480) -> tuple:
+def _environments(task: str, seed: int, robot: str, width: int = 640, height: int = 480) -> tuple:
     """The task's kinematic and sensed environments, made once per worker process: loading the robot's
     model costs seconds, a search on it a fraction of one."""
-    from robots.environments import environments
-
-    return environments(task, seed=seed, width=width, height=height)
-
-
-def _final_outcome(sensed, final: np.ndarray) -> dict:
-    """The task's outcome from the final features (F,) the kinematics predict, as the replay reports it."""
-    return {key: value for key, value in sensed._outcome(final, final).items() if not key.startswith("true_")}
+    return get_task(task).environments(seed=seed, width=width, height=height, robot=robot)
 
 
 def _saved(save: Callable[[Path], object], name: str) -> bytes:
@@ -281,8 +292,8 @@ def plan(step: str, cell: Cell, keys: Mapping[str, str], stored: Stored, n_jobs:
     settings = dict(config["verify"])
     key = step_key("verify", VERSIONS["verify"], execution=keys["execute"], mode=cell.verify,
                    settings=settings if cell.verify == "camera" else None)
-    return key, lambda: (verify_step, cell.task, cell.seed, *stored.execution(keys["execute"]), cell.verify,
-                         settings)
+    return key, lambda: (verify_step, cell.task, cell.seed, config["execute"]["robot"],
+                         *stored.execution(keys["execute"]), cell.verify, settings)
 
 
 def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Path | None = None,
@@ -435,6 +446,4 @@ def _limits_used(cell: Cell) -> dict | None:
         return None
     if select["limits"] is not None:
         return read_json_object(Path(select["limits"]), 'a JSON object {"feature": [lo, hi], ...}')
-    from cgda.tasks import get_task
-
     return {name: [float(lo), float(hi)] for name, (lo, hi) in get_task(cell.task).physical_limits.items()}
