@@ -140,6 +140,8 @@ class ExperimentSection(Section):
     name: Annotated[str, AfterValidator(_folder_name)] = Field(
         "experiment", description="letters, digits, '.', '_', '-', not starting with '.', '_' or '-'")
     seed: int = integer(0, 0, MAX_SEED)
+    # Modules imported before the rest is checked, for the stages they register (cgda.stages.register).
+    plugins: list[str] = Field([], description="a list of module names")
 
 
 class TeachSection(Section):
@@ -368,12 +370,28 @@ def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] 
         raise InputError(path, error.strerror or str(error)) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise InputError(path, f"not valid TOML ({error})") from None
+    _load_plugins(path, loaded)
     given = [(section, key) for section, values in (overrides or {}).items()
              for key, value in values.items() if value is not None]
     for section, key in given:
         if isinstance(loaded.get(section, {}), dict):
             loaded.setdefault(section, {})[key] = overrides[section][key]
     return check(loaded, path, path.parent, given)
+
+
+def _load_plugins(path: Path, loaded: Mapping) -> None:
+    """Import the modules ``[experiment] plugins`` names (found beside the file too): their stages' names
+    are then valid in the rest of it."""
+    section = loaded.get("experiment")
+    plugins = section.get("plugins") if isinstance(section, Mapping) else None
+    if isinstance(plugins, list) and all(isinstance(name, str) for name in plugins):
+        from cgda.errors import CGDAError
+        from cgda.plugins import load_plugins
+
+        try:
+            load_plugins(plugins, [path.parent])
+        except CGDAError as error:
+            raise InputError(path, f"[experiment] plugins: {error}") from None
 
 
 def override(config: dict, section: str, key: str, value: object) -> dict:

@@ -65,14 +65,15 @@ class Engine(ABC):
         """Start ``function(*args)`` on a worker; the future's result is an :data:`Outcome`."""
 
     @abstractmethod
-    def close(self) -> None:
-        """Stop the workers (jobs still running are abandoned)."""
+    def close(self, abandon: bool = False) -> None:
+        """Stop the workers once their jobs end, or at once with ``abandon`` (their jobs are lost)."""
 
     def __enter__(self) -> Engine:
         return self
 
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
+    def __exit__(self, kind: type | None, *exc_info: object) -> None:
+        # Interrupted (Ctrl-C, SIGTERM) or failed: what runs is abandoned, not waited for.
+        self.close(abandon=kind is not None)
 
 
 class LocalEngine(Engine):
@@ -101,8 +102,12 @@ class LocalEngine(Engine):
             self._pool = self._new_pool()
             return self._pool.submit(run_job, self.plugins, self.search, function, args)
 
-    def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, abandon: bool = False) -> None:
+        if abandon:
+            # The pool has no public way to stop a running job; its worker processes are ours to end.
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                process.terminate()
+        self._pool.shutdown(wait=not abandon, cancel_futures=True)
         for name, value in self._environment.items():
             if value is None:
                 os.environ.pop(name, None)
@@ -131,12 +136,18 @@ class RayEngine(Engine):
             else:
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         self._ray = ray
+        self._submitted: list = []
         self._job = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": ONE_THREAD})(run_job)
 
     def submit(self, function: Callable, *args: object) -> Future:
-        return self._job.remote(self.plugins, self.search, function, args).future()
+        reference = self._job.remote(self.plugins, self.search, function, args)
+        self._submitted.append(reference)
+        return reference.future()
 
-    def close(self) -> None:
+    def close(self, abandon: bool = False) -> None:
+        if abandon and not self._started:  # a cluster of someone else's: stop only our tasks
+            for reference in self._submitted:
+                self._ray.cancel(reference, force=True)
         if self._started and self._ray.is_initialized():
             self._ray.shutdown()
 

@@ -73,11 +73,7 @@ class Sweep:
     verify: str
     plugins: tuple[str, ...]
     checked: tuple = ()  # (settings, seed, config or error) per cell, from load_sweep
-
-    @property
-    def search(self) -> tuple[str, ...]:
-        """Folders where plugin modules are looked for: the sweep file's."""
-        return (str(self.path.parent.resolve()),)
+    search: tuple[str, ...] = ()  # where the workers look for plugin modules: the sweep's and the base's folders
 
     def cells(self) -> list[tuple[dict, int, Cell | str]]:
         """(settings, seed, cell) for every combination of the grid's values (the last key varying fastest) and
@@ -137,6 +133,8 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     except CGDAError as error:
         raise InputError(path, f"[sweep] plugins: {error}") from None
     base = _base(path, loaded)
+    # The base's own plugins are the workers' too.
+    plugins = plugins + [name for name in base["experiment"]["plugins"] if name not in plugins]
 
     seeds = _list(path, "seeds", table.get("seeds", [base["experiment"]["seed"]]))
     if not all(isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed <= MAX_SEED for seed in seeds):
@@ -150,7 +148,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     if not isinstance(grid, Mapping):
         raise InputError(path, "[sweep.grid] must be a table")
     grid = {dotted: _grid_values(path, dotted, values) for dotted, values in grid.items()}
-    return Sweep(path, base, grid, tuple(seeds), verify, tuple(plugins), _checked_cells(path, base, grid, seeds))
+    search = tuple(dict.fromkeys(str(folder.resolve()) for folder in (path.parent, (path.parent / loaded["base"]).parent)))
+    return Sweep(path, base, grid, tuple(seeds), verify, tuple(plugins), _checked_cells(path, base, grid, seeds),
+                 search)
 
 
 def _base(path: Path, loaded: Mapping) -> dict:
