@@ -157,3 +157,11 @@ def test_teach_options_are_checked_by_the_same_schema():
 def test_text_is_valid_toml_without_empty_values():
     parsed = tomllib.loads(config_text(DEFAULTS))
     assert "band" not in parsed["select"] and parsed["teach"]["demos"] == 10
+
+
+def test_the_select_options_default_to_the_schema():
+    from cgda.cli import build_parser
+
+    options = vars(build_parser().parse_args(["select", "somewhere"]))
+    shared = {key for key in DEFAULTS["select"] if key in options}
+    assert len(shared) >= 6 and {k: options[k] for k in shared} == {k: DEFAULTS["select"][k] for k in shared}
