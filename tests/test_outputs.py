@@ -81,12 +81,13 @@ def test_a_fifo_is_written_into(demos, tmp_path, capsys):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     received = []
-    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()))
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
     reader.start()
     status, _, error = run(["select", demos, "--json", fifo], capsys)
     reader.join(timeout=30)
     assert status == 0, error
-    assert stat.S_ISFIFO(fifo.lstat().st_mode) and json.loads(received[0])["demonstrations"]["discarded"]
+    assert stat.S_ISFIFO(fifo.lstat().st_mode) and received, "the FIFO was replaced, its reader never served"
+    assert json.loads(received[0])["demonstrations"]["discarded"]
 
 
 def test_a_link_stays_a_link_and_its_file_is_replaced(demos, tmp_path, capsys):
