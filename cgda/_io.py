@@ -157,6 +157,8 @@ def assembled_folder(out: str | os.PathLike, *, resume: bool = False, keep_parti
     out = Path(os.path.realpath(out))
     check_output_folder(out, option)
     partial, old = _beside(out, "partial"), _beside(out, "old")
+    if old.is_dir() and not out.exists():
+        os.rename(old, out)  # a build killed between its two renames: the earlier result comes back
     shutil.rmtree(old, ignore_errors=True)
     if resume and not partial.is_dir() and out.is_dir():
         shutil.copytree(out, partial, symlinks=True)

@@ -230,6 +230,18 @@ def test_an_interrupted_run_never_leaves_the_earlier_report_beside_its_files(tmp
     assert run(["run", bad, "--out", out, "--quiet"], capsys)[0] == 2 and partial.exists()
 
 
+def test_a_build_killed_between_its_renames_gets_the_earlier_result_back(tmp_path):
+    out = tmp_path / "selected"
+    with assembled_folder(out) as folder:
+        (folder / "selection.json").write_text("{}")
+    os.rename(out, tmp_path / ".selected.old")  # as if killed right after the first rename
+    with assembled_folder(out) as folder:
+        assert out.is_dir() and (out / "selection.json").exists()
+        (folder / "selection.json").write_text('{"new": 1}')
+    assert json.loads((out / "selection.json").read_text()) == {"new": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["selected"]
+
+
 def test_resume_refuses_a_taught_folder_made_with_other_settings(tmp_path, capsys):
     config = load_config(EXPERIMENTS / "block_moving.toml")
     path = tmp_path / "block.toml"
