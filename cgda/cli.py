@@ -173,6 +173,10 @@ def _add_recognize(commands) -> None:
     parser.set_defaults(run=_recognize)
 
 
+def _is_goal_file(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in (".csv", ".json")
+
+
 def _action_library(args: argparse.Namespace) -> dict:
     from cgda.demonstrations import load_demonstrations
     from cgda.generalization import GoalTrajectory
@@ -186,7 +190,7 @@ def _action_library(args: argparse.Namespace) -> dict:
         if name in taught or name in goals:
             raise SettingsError(f"--action {name!r} is given twice")
         path = Path(path)
-        if path.is_file() and path.suffix.lower() in (".csv", ".json"):
+        if _is_goal_file(path):
             goals[name] = GoalTrajectory.load(path)
         else:
             taught[name] = load_demonstrations(path, time_column=args.time_column,
@@ -202,7 +206,8 @@ def _recognize(args: argparse.Namespace) -> int:
     from cgda.recognition import recognize
     from cgda.report import json_text
 
-    actions = {f"the action {name!r}": _input_folder(Path(path))
+    # A goal file is read alone; a folder (or a demonstration file) with what lies beside it.
+    actions = {f"the action {name!r}": Path(path) if _is_goal_file(Path(path)) else _input_folder(Path(path))
                for name, _, path in (given.partition("=") for given in args.action) if path}
     refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
     library = _action_library(args)
