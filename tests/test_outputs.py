@@ -81,12 +81,13 @@ def test_a_fifo_is_written_into(demos, tmp_path, capsys):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     received = []
-    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()))
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
     reader.start()
     status, _, error = run(["select", demos, "--json", fifo], capsys)
     reader.join(timeout=30)
     assert status == 0, error
-    assert stat.S_ISFIFO(fifo.lstat().st_mode) and json.loads(received[0])["demonstrations"]["discarded"]
+    assert stat.S_ISFIFO(fifo.lstat().st_mode) and received, "the FIFO was replaced, its reader never served"
+    assert json.loads(received[0])["demonstrations"]["discarded"]
 
 
 def test_a_link_stays_a_link_and_its_file_is_replaced(demos, tmp_path, capsys):
@@ -227,6 +228,18 @@ def test_an_interrupted_run_never_leaves_the_earlier_report_beside_its_files(tmp
     bad = tmp_path / "bad.toml"
     bad.write_text("[execute]\nsigma0 = -1.0\n")
     assert run(["run", bad, "--out", out, "--quiet"], capsys)[0] == 2 and partial.exists()
+
+
+def test_a_build_killed_between_its_renames_gets_the_earlier_result_back(tmp_path):
+    out = tmp_path / "selected"
+    with assembled_folder(out) as folder:
+        (folder / "selection.json").write_text("{}")
+    os.rename(out, tmp_path / ".selected.old")  # as if killed right after the first rename
+    with assembled_folder(out) as folder:
+        assert out.is_dir() and (out / "selection.json").exists()
+        (folder / "selection.json").write_text('{"new": 1}')
+    assert json.loads((out / "selection.json").read_text()) == {"new": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["selected"]
 
 
 def test_resume_refuses_a_taught_folder_made_with_other_settings(tmp_path, capsys):
