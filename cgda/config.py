@@ -36,10 +36,9 @@ MAX_SEED = 2**32 - 1
 
 
 def _task_names() -> Iterable[str]:
-    # The one place that knows where tasks are registered (issue 7's cgda.tasks replaces it).
-    from robots.teach import TASKS
+    from cgda.tasks import task_names
 
-    return TASKS
+    return task_names()
 
 
 def _registry(module: str, name: str) -> Callable[[], Iterable[str]]:
@@ -149,6 +148,8 @@ class TeachSection(Section):
     incorrect: int = integer(2, 0)
     width: int = integer(640, 16, MAX_PIXELS)
     height: int = integer(480, 16, MAX_PIXELS)
+    # The robot is checked when the task builds it (its URDF, by yourdfpy): cgda does not know the robots.
+    robot: str = Field("talos", description="the humanoid whose head camera watches (talos, icub, romeo)")
 
     @model_validator(mode="after")
     def _incorrect_among_demos(self) -> TeachSection:
@@ -212,6 +213,7 @@ class ExecuteSection(Section):
     max_evaluations: int = integer(1000, 1)
     target_fitness: float | None = number(None, at_least=0)
     goal_points: int | None = integer(None, 2)
+    robot: str = Field("talos", description="the humanoid that executes (talos, icub, romeo)")
 
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:

@@ -1,7 +1,7 @@
 """A whole experiment: teach -> select -> generalize -> execute -> verify, and its report.
 
-This is the one place that knows both packages: ``robots`` is imported here, lazily, so that the rest of
-``cgda`` (and ``cgda select``) works without a simulator.
+The task comes from the registry (:mod:`cgda.tasks`) by the configuration's name; it brings its teacher and
+its environments, so this module knows no robot or simulator.
 
 The output folder holds::
 
@@ -36,6 +36,7 @@ from cgda.execution import execute
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_trajectories, plot_zscores, png_image
 from cgda.selection import dmf
+from cgda.tasks import get_task
 
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
@@ -85,9 +86,11 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
 
     The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy,
     evaluations, best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of
-    what the camera perceived in the replay to the goal, and the task's own outcome, such as
-    final_painted_percent) and ``timing`` [s] per step. With ``resume``, the execution continues from
-    ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
+    what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
+    predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
+    tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
+    prediction, simulated truth and perception per feature) and ``timing`` [s] per step. With ``resume``, the
+    execution continues from ``out/checkpoint.pkl`` (left by an interrupted run with the same configuration); otherwise it starts afresh.
     """
     check_output_folder(out, "the run folder")
     if resume:
@@ -115,9 +118,7 @@ def _check_taught(config: dict, folder: Path) -> None:
 
 
 def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
-    from robots.environments import environments
-    from robots.teach import teach
-
+    task = get_task(config["teach"]["task"])
     atomic_write(out / "config.toml", config_text(config))
     seed = config["experiment"]["seed"]
     timing: dict[str, float] = {}
@@ -135,8 +136,8 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
         else:
             _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
                  progress)
-            teach(taught["task"], demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
-                  progress=progress, width=taught["width"], height=taught["height"])
+            task.teach(demos=taught["demos"], incorrect=taught["incorrect"], seed=seed, out=folder,
+                       progress=progress, width=taught["width"], height=taught["height"], robot=taught["robot"])
         demonstrations = load_demonstrations(folder)
     timing["teach"] = time.perf_counter() - clock
 
@@ -163,8 +164,8 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
     checkpoint = out / "checkpoint.pkl"
     if not resume:
         checkpoint.unlink(missing_ok=True)
-    kinematic, sensed = environments(taught["task"], seed=seed, width=config["verify"]["width"],
-                                     height=config["verify"]["height"])
+    kinematic, sensed = task.environments(seed=seed, width=config["verify"]["width"],
+                                          height=config["verify"]["height"], robot=executing["robot"])
     goal_values = goal.values if executing["goal_points"] is None else goal.resample(executing["goal_points"])
     execution = execute(
         kinematic, goal_values, goal.feature_names, strategy=executing["strategy"],
@@ -183,6 +184,7 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
         verification = sensed.verify(execution.best_trajectory)
     columns = [list(verification.feature_names).index(name) for name in goal.feature_names]
     perceived = verification.perceived[:, columns]
+    true = verification.truth[:, columns]
     predicted = execution.best_features
     save_demonstrations(DemonstrationSet((Demonstration("perceived", motion_times, verification.perceived,
                                                         verification.feature_names),)), out / "perceived",
@@ -190,7 +192,8 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
     timing["verify"] = time.perf_counter() - clock
 
     atomic_write(out / "goal-vs-executed.png", plot_goal_comparison(
-        goal.feature_names, goal_values, {"predicted (kinematics)": predicted, "perceived (camera)": perceived}))
+        goal.feature_names, goal_values, {"predicted (kinematics)": predicted, "simulated truth": true,
+                                          "perceived (camera)": perceived}))
     atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
     atomic_write(out / "last-look.png", png_image(verification.last_look))
     report = {
@@ -207,10 +210,21 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool) -> dict:
             "predicted_vs_perceived": dtw_cost(perceived, predicted),
             **verification.outcome,
         },
+        "verification": {**verification.physics, "success": task.success(verification.outcome),
+                         "success_criterion": task.success_criterion, "gaps": _gaps(verification)},
         "timing": timing,
     }
     atomic_write(out / "report.json", json_text(report))
     return report
+
+
+def _gaps(verification) -> dict:
+    """The largest gap per feature, over the motion's samples, between prediction, simulated truth and perception."""
+    pairs = {"prediction_vs_truth": (verification.predicted, verification.truth),
+             "truth_vs_perception": (verification.truth, verification.perceived),
+             "prediction_vs_perception": (verification.predicted, verification.perceived)}
+    return {pair: dict(zip(verification.feature_names, np.abs(a - b).max(axis=0).tolist()))
+            for pair, (a, b) in pairs.items()}
 
 
 def _summarize_selection(selection, progress: bool) -> None:

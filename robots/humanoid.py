@@ -147,6 +147,54 @@ def robots_directory() -> Path:
     return share_directory() / "example-robot-data" / "robots"
 
 
+_CHECKED: set[str] = set()
+
+
+def check_urdf(model: str) -> None:
+    """Check, with yourdfpy, that a model's URDF is one a task can run: it has the head camera's frame, every arm
+    joint has position, effort and velocity limits, and every mesh it names exists (once per model).
+
+    Raises
+    ------
+    UnknownChoiceError
+        For a model not in :data:`MODELS`.
+    SettingsError
+        Naming the URDF and what is missing.
+    """
+    if model in _CHECKED:
+        return
+    if model not in MODELS:
+        raise UnknownChoiceError("robot model", model, MODELS)
+    import yourdfpy
+
+    spec = MODELS[model]
+    path = robots_directory() / spec.urdf
+    try:
+        urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
+    except Exception as error:  # yourdfpy raises whatever its XML parser does
+        raise SettingsError(f"{path}: not a readable URDF ({error})") from None
+    problems = []
+    if spec.camera_frame not in urdf.link_map:
+        problems.append(f"no head camera frame {spec.camera_frame!r}")
+    for arm in spec.arms.values():
+        for name in arm.joints:
+            joint = urdf.joint_map.get(name)
+            limit = None if joint is None else joint.limit
+            if limit is None or limit.lower is None or limit.upper is None or not limit.lower < limit.upper:
+                problems.append(f"arm joint {name!r} without position limits")
+            elif not (limit.effort or 0.0) > 0.0 or not (limit.velocity or 0.0) > 0.0:
+                problems.append(f"arm joint {name!r} without effort or velocity limits")
+    share = share_directory()
+    for link in urdf.robot.links:
+        for shape in [*link.visuals, *link.collisions]:
+            mesh = shape.geometry.mesh
+            if mesh is not None and not (share / mesh.filename.removeprefix("package://")).is_file():
+                problems.append(f"missing mesh {mesh.filename}")
+    if problems:
+        raise SettingsError(f"{path}: robot {model!r} cannot run a task: {'; '.join(problems[:5])}")
+    _CHECKED.add(model)
+
+
 # Axis of each Pinocchio revolute joint type, in the joint's own frame.
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
@@ -170,6 +218,9 @@ class Humanoid:
     arm : {"right", "left"}
     posture : mapping of joint name to angle [rad], optional
         Overrides of the SRDF reference configuration (for example ``{"head_1_joint": 0.785}``).
+    reach : float
+        How far beyond the arm's grasp point a held tool's centre is [m], along the grasp offset (a brush on a
+        handle, whose head is clear of the fingers); 0 holds objects at the grasp point.
 
     Attributes
     ----------
@@ -180,6 +231,8 @@ class Humanoid:
     arm_joint_names : tuple of str, length n_joints
     lower, upper : array, shape (n_joints,)
         The arm's joint limits from the URDF [rad].
+    speed : array, shape (n_joints,)
+        The arm's velocity limits from the URDF [rad/s].
     hand_frame : str
         The URDF frame that holds objects; the grasp point is ``grasp_offset`` in it.
     grasp_offset : array, shape (3,)
@@ -191,7 +244,8 @@ class Humanoid:
         The posture, with the arm at its reference angles too.
     """
 
-    def __init__(self, model: str = "talos", *, arm: str = "right", posture: Mapping[str, float] | None = None):
+    def __init__(self, model: str = "talos", *, arm: str = "right", posture: Mapping[str, float] | None = None,
+                 reach: float = 0.0):
         if model not in MODELS:
             raise UnknownChoiceError("robot model", model, MODELS)
         spec = MODELS[model]
@@ -214,8 +268,12 @@ class Humanoid:
         self._arm_q = np.array([self._q_index(joint) for joint in arm_spec.joints])
         self.lower = np.array(self.model.lowerPositionLimit[self._arm_q], dtype=float)
         self.upper = np.array(self.model.upperPositionLimit[self._arm_q], dtype=float)
+        arm_v = [int(self.model.idx_vs[self.model.getJointId(joint)]) for joint in arm_spec.joints]
+        self.speed = np.array(self.model.velocityLimit[arm_v], dtype=float)
         self.hand_frame = arm_spec.hand_frame
-        self.grasp_offset = np.array(arm_spec.grasp_offset, dtype=float)
+        offset = np.array(arm_spec.grasp_offset, dtype=float)
+        length = np.linalg.norm(offset)
+        self.grasp_offset = offset * (1.0 + reach / length) if length > 0 else offset + [0.0, 0.0, -reach]
         self.camera_frame = spec.camera_frame
         self.camera_to_optical = np.array(spec.camera_to_optical, dtype=float).reshape(3, 3)
         self._chain = self._extract_chain()
