@@ -150,7 +150,8 @@ class TeachSection(Section):
     incorrect: int = integer(2, 0)
     width: int = integer(640, 16, MAX_PIXELS)
     height: int = integer(480, 16, MAX_PIXELS)
-    robot: str = Field("talos", description="the humanoid whose head camera watches, for example talos")
+    # The robot is checked when the task builds it (its URDF, by yourdfpy): cgda does not know the robots.
+    robot: str = Field("talos", description="the humanoid whose head camera watches (talos, icub, romeo)")
 
     @model_validator(mode="after")
     def _incorrect_among_demos(self) -> TeachSection:
@@ -213,7 +214,7 @@ class ExecuteSection(Section):
     max_evaluations: int = integer(1000, 1)
     target_fitness: float | None = number(None, at_least=0)
     goal_points: int | None = integer(None, 2)
-    robot: str = Field("talos", description="the humanoid that executes, for example talos")
+    robot: str = Field("talos", description="the humanoid that executes (talos, icub, romeo)")
 
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:

@@ -81,12 +81,13 @@ def test_a_fifo_is_written_into(demos, tmp_path, capsys):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     received = []
-    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()))
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
     reader.start()
     status, _, error = run(["select", demos, "--json", fifo], capsys)
     reader.join(timeout=30)
     assert status == 0, error
-    assert stat.S_ISFIFO(fifo.lstat().st_mode) and json.loads(received[0])["demonstrations"]["discarded"]
+    assert stat.S_ISFIFO(fifo.lstat().st_mode) and received, "the FIFO was replaced, its reader never served"
+    assert json.loads(received[0])["demonstrations"]["discarded"]
 
 
 def test_a_link_stays_a_link_and_its_file_is_replaced(demos, tmp_path, capsys):
@@ -133,6 +134,24 @@ def test_a_single_file_input_protects_its_folder(demos, tmp_path, capsys):
     status, _, error = run(["select", demos / "demo-01.csv", "--no-demonstration-selection", "--json",
                             demos / "demo-02.csv"], capsys)
     assert status == 2 and "is inside the input folder" in error and tree(demos) == before
+
+
+def test_generalize_and_recognize_never_write_into_their_inputs(demos, tmp_path, capsys):
+    before = tree(demos)
+    status, _, error = run(["generalize", demos, "--out", demos / "goal.csv"], capsys)
+    assert status == 2 and "--out" in error and "is inside the input folder" in error
+    status, _, error = run(["recognize", demos / "demo-01.csv", "--action", f"a={demos}", "--json",
+                            demos / "r.json"], capsys)
+    assert status == 2 and "--json" in error and "is inside the query folder" in error and tree(demos) == before
+    assert run(["generalize", demos, "--out", tmp_path / "goal.csv"], capsys)[0] == 0
+
+
+def test_a_run_folder_inside_its_recorded_demonstrations_is_refused(demos, tmp_path, capsys):
+    config = tmp_path / "from.toml"
+    config.write_text(f'[demonstrations]\nfrom = "{demos}"\n')
+    before = tree(tmp_path)
+    status, _, error = run(["run", config, "--out", demos / "run", "--quiet"], capsys)
+    assert status == 2 and "is inside the recorded demonstrations" in error and tree(tmp_path) == before
 
 
 def test_a_run_folder_holding_its_config_is_refused_unless_resumed(tmp_path, capsys):
@@ -209,6 +228,18 @@ def test_an_interrupted_run_never_leaves_the_earlier_report_beside_its_files(tmp
     bad = tmp_path / "bad.toml"
     bad.write_text("[execute]\nsigma0 = -1.0\n")
     assert run(["run", bad, "--out", out, "--quiet"], capsys)[0] == 2 and partial.exists()
+
+
+def test_a_build_killed_between_its_renames_gets_the_earlier_result_back(tmp_path):
+    out = tmp_path / "selected"
+    with assembled_folder(out) as folder:
+        (folder / "selection.json").write_text("{}")
+    os.rename(out, tmp_path / ".selected.old")  # as if killed right after the first rename
+    with assembled_folder(out) as folder:
+        assert out.is_dir() and (out / "selection.json").exists()
+        (folder / "selection.json").write_text('{"new": 1}')
+    assert json.loads((out / "selection.json").read_text()) == {"new": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["selected"]
 
 
 def test_resume_refuses_a_taught_folder_made_with_other_settings(tmp_path, capsys):
