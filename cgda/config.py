@@ -365,12 +365,7 @@ def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] 
         For a missing or unparsable file, or any problem :func:`check` finds.
     """
     path = Path(path)
-    try:
-        loaded = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid TOML ({error})") from None
+    loaded = read_toml(path)
     _load_plugins(path, loaded)
     given = [(section, key) for section, values in (overrides or {}).items()
              for key, value in values.items() if value is not None]
@@ -378,6 +373,16 @@ def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] 
         if isinstance(loaded.get(section, {}), dict):
             loaded.setdefault(section, {})[key] = overrides[section][key]
     return check(loaded, path, path.parent, given)
+
+
+def read_toml(path: Path) -> dict:
+    """A TOML file's tables, or an InputError naming the file."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except OSError as error:
+        raise InputError(path, error.strerror or str(error)) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid TOML ({error})") from None
 
 
 def _load_plugins(path: Path, loaded: Mapping) -> None:

@@ -27,13 +27,12 @@ import json
 import os
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from cgda._io import atomic_write
-from cgda.config import DEFAULTS, MAX_SEED, check, load_config
+from cgda.config import DEFAULTS, MAX_SEED, check, load_config, read_toml
 from cgda.errors import CGDAError, InputError, SettingsError, UnknownChoiceError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
@@ -109,12 +108,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         a plugin that does not import.
     """
     path = Path(path)
-    try:
-        loaded = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid TOML ({error})") from None
+    loaded = read_toml(path)
     unknown = sorted(set(loaded) - {"base", "sweep", *DEFAULTS})
     if unknown:
         raise InputError(path, f"unknown section or key {unknown[0]!r} (valid: base, sweep, {', '.join(DEFAULTS)})")
