@@ -16,7 +16,6 @@ from pathlib import Path
 
 from cgda.errors import CGDAError, SettingsError
 from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS
-from cgda.tasks import get_task
 
 EXIT_BUG, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 1, 2, 130, 143
 
@@ -26,6 +25,18 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                        help="import MODULE first, for the stages it registers (repeatable)")
+
+
+def _plugins_named(argv: Sequence[str]) -> list[str]:
+    """The ``--plugin`` modules, read before the parser is built: their stages become valid choices."""
+    early = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    _add_plugin_option(early)
+    return early.parse_known_args(argv)[0].plugin
 
 
 def _add_select(commands) -> None:
@@ -46,6 +57,7 @@ def _add_select(commands) -> None:
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
     parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
+    _add_plugin_option(parser)
     parser.set_defaults(run=_select)
 
 
@@ -86,6 +98,8 @@ def _select(args: argparse.Namespace) -> int:
                  reduction=args.reduction, dissimilarity=args.dissimilarity, mapping=args.mapping,
                  filter=args.filter, alpha=args.alpha, limits=_read_limits(args.limits), band=args.band,
                  n_jobs=args.n_jobs)
+    for warning in result.warnings:
+        print(f"cgda select: warning: {warning}", file=sys.stderr)
     text = json_text(result.to_dict())
     if args.out is not None:
         with assembled_folder(args.out) as folder:
@@ -174,6 +188,10 @@ def _add_recognize(commands) -> None:
     parser.set_defaults(run=_recognize)
 
 
+def _is_goal_file(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in (".csv", ".json")
+
+
 def _action_library(args: argparse.Namespace) -> dict:
     from cgda.demonstrations import load_demonstrations
     from cgda.generalization import GoalTrajectory
@@ -187,7 +205,7 @@ def _action_library(args: argparse.Namespace) -> dict:
         if name in taught or name in goals:
             raise SettingsError(f"--action {name!r} is given twice")
         path = Path(path)
-        if path.is_file() and path.suffix.lower() in (".csv", ".json"):
+        if _is_goal_file(path):
             goals[name] = GoalTrajectory.load(path)
         else:
             taught[name] = load_demonstrations(path, time_column=args.time_column,
@@ -203,9 +221,9 @@ def _recognize(args: argparse.Namespace) -> int:
     from cgda.recognition import recognize
     from cgda.report import json_text
 
-    # An action is a folder of demonstrations or a goal file, which is read alone.
-    actions = {f"the action {name!r}": path for name, _, path in (given.partition("=") for given in args.action)
-               if path}
+    # A goal file is read alone; a folder (or a demonstration file) with what lies beside it.
+    actions = {f"the action {name!r}": Path(path) if _is_goal_file(Path(path)) else _input_folder(Path(path))
+               for name, _, path in (given.partition("=") for given in args.action) if path}
     refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
     library = _action_library(args)
     queries = load_demonstrations(args.query, time_column=args.time_column,
@@ -252,6 +270,7 @@ def _teach(args: argparse.Namespace) -> int:
                                        "width": args.width, "height": args.height, "robot": args.robot})
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
+    from cgda.tasks import get_task
 
     check_output_folder(args.out)
     with assembled_folder(args.out) as folder:
@@ -269,8 +288,11 @@ def _add_run(commands) -> None:
     parser.add_argument("--strategy", help="an execution strategy, for example fte or iet")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
+                        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl")
+    parser.add_argument("--cache", type=Path,
+                        help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_plugin_option(parser)
     parser.set_defaults(run=_run)
 
 
@@ -288,12 +310,48 @@ def _run(args: argparse.Namespace) -> int:
         refuse_overlap({"the run folder": out}, {"the config": args.config})
     from cgda.experiment import run_experiment  # after the checks: they need none of what it imports
 
-    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
+    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
                         if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))
     print(f"{name}: {execution['strategy'].upper()} {execution['evaluations']} evaluations, best fitness "
           f"{execution['best_fitness']:.4g}, perceived error {execution['perceived_error']:.4g}; {outcome}")
+    print(f"results in {out}")
+    return 0
+
+
+def _add_sweep(commands) -> None:
+    from cgda.runner.engines import ENGINES
+
+    parser = commands.add_parser("sweep", help="many selection settings x many seeds, each run end to end and "
+                                               "scored against the task's ground truth",
+                                 description="Run every cell of a sweep file's grid, cached so that no work is "
+                                             "done twice, on a local process pool or a Ray cluster.")
+    parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help="local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
+    parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
+    parser.add_argument("--cache", type=Path, help="the step cache, to share between sweeps (default: OUT/cache)")
+    parser.add_argument("--resume", action="store_true", help="compute only the cells missing from OUT/results.jsonl")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    _add_plugin_option(parser)
+    parser.set_defaults(run=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from cgda.runner.sweep import load_sweep, run_sweep
+    from cgda.runner.sweep_report import write_reports
+
+    sweep = load_sweep(args.sweep)
+    out = args.out or Path("sweeps") / args.sweep.stem
+    counts = run_sweep(sweep, out, engine=args.engine, workers=args.workers, address=args.address,
+                       resume=args.resume, cache=args.cache, progress=not args.quiet)
+    write_reports(out, counts)
+    computed = ", ".join(f"{step} {n}" for step, n in counts["computed"].items())
+    print(f"{counts['cells']} cells ({counts['resumed']} from an earlier run, {counts['failed']} failed); "
+          f"computed: {computed}")
     print(f"results in {out}")
     return 0
 
@@ -307,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_recognize(commands)
     _add_teach(commands)
     _add_run(commands)
+    _add_sweep(commands)
     return parser
 
 
@@ -324,6 +383,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     2: bad input, settings or files (CGDAError, OSError); 130: Ctrl-C; 143: SIGTERM; 1: a bug in cgda (set
     CGDA_DEBUG=1 for its traceback). Every subcommand runs through here, so one added later is covered too.
     """
+    from cgda.plugins import load_plugins
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        # Before the parser is built, so that the plugins' stages are valid choices; the working folder is
+        # searched as `python -m` would, so that `--plugin my_stages` finds my_stages.py.
+        load_plugins(_plugins_named(argv), search=[Path.cwd()])
+    except CGDAError as error:
+        return _fail(f"cgda: error: {error}", EXIT_BAD_INPUT)
     args = build_parser().parse_args(argv)
     prefix = f"cgda {args.command}"
     in_main_thread = threading.current_thread() is threading.main_thread()

@@ -141,7 +141,9 @@ def test_select_on_malformed_files(files, metadata, good, archive_input, options
         if status == 0:
             report = json.loads(stdout.getvalue(), parse_constant=lambda name: (_ for _ in ()).throw(
                 AssertionError(f"{name} in the JSON")))
-            assert "settings" in report and error == ""
+            # Identical good files give degenerate selections: a warning line each, nothing else.
+            assert "settings" in report
+            assert all(line.startswith("cgda select: warning: ") for line in error.splitlines()), error
         else:
             assert status == 2, error
             assert error.count("\n") == 1 and error.startswith("cgda select: error: "), error
