@@ -362,7 +362,11 @@ class SensedEnvironment:
         simulation, _ = self._world()
         arm = self.setup.arm_trajectories(np.atleast_2d(segment))
         perceived = []
-        for target in arm:
+        step = self.setup.humanoid.speed * FRAME_PERIOD
+        for planned in arm:
+            # The controller never asks a joint for more than its velocity limit: the command goes as far towards
+            # the plan as that allows, exactly as the prediction's arm does (speed_limited).
+            target = self._commanded + np.clip(planned - self._commanded, -step, step)
             velocity = (target - self._commanded) / FRAME_PERIOD
             simulation.command_arm(target, velocity)
             self._commanded = target

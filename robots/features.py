@@ -37,7 +37,8 @@ def block_features(red: np.ndarray, green: np.ndarray) -> np.ndarray:
     return np.concatenate([red, green, difference, np.abs(difference), distance], axis=-1)
 
 
-def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touching: float | None = None) -> np.ndarray:
+def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touching: float | None = None,
+                    pressing: np.ndarray | None = None) -> np.ndarray:
     """Which squares are painted at each step, as the held object sweeps along a path.
 
     The object moves continuously, in a straight line from each sample to the next: a square is painted at
@@ -45,7 +46,8 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touchi
     within ``radius`` of its centre, and stays painted. A fast brush thus paints what it passes between two
     samples, and the result does not depend on how densely a motion is sampled. With ``touching``, only a brush
     on the wall paints: the sweep's point nearest the centre must also be at ``x >= touching`` (the plane a
-    touching brush's centre is on, less a tolerance).
+    touching brush's centre is on, less a tolerance). With ``pressing``, that test is on ``pressing`` (..., n_steps)
+    (an x [m], as along the path: where the hand would put the brush, which the wall stops) instead of the path's x.
 
     Parameters
     ----------
@@ -72,8 +74,9 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touchi
     swept = np.sum((nearest - centres) ** 2, axis=-1) <= radius * radius
     first = np.sum((path[..., :1, None, :] - centres) ** 2, axis=-1) <= radius * radius
     if touching is not None:
-        swept &= nearest[..., 0] >= touching
-        first &= path[..., :1, None, 0] >= touching
+        x = path[..., 0] if pressing is None else np.asarray(pressing, dtype=float)
+        swept &= x[..., :-1, None] + t * (x[..., 1:, None] - x[..., :-1, None]) >= touching
+        first &= x[..., :1, None] >= touching
     return np.logical_or.accumulate(np.concatenate([first, swept], axis=-2), axis=-2)
 
 
@@ -101,6 +104,6 @@ def against_wall(path: np.ndarray, plane_x: float, y: tuple[float, float], z: tu
 
 
 def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float,
-                       touching: float | None = None) -> np.ndarray:
+                       touching: float | None = None, pressing: np.ndarray | None = None) -> np.ndarray:
     """Percentage of the wall painted at each step, shape (..., n_steps) [%] (see :func:`painted_squares`)."""
-    return 100.0 * painted_squares(path, centres, radius, touching).mean(axis=-1)
+    return 100.0 * painted_squares(path, centres, radius, touching, pressing).mean(axis=-1)

@@ -241,8 +241,9 @@ class PaintTeacher:
 
     def demonstrate(self, rng: np.random.Generator, *, incorrect: bool = False) -> Motion:
         wall = self.scene.wall
-        # Brush touching the wall: its centre a brush radius in front of the plane, well within the paint radius.
-        contact = wall.centres - [self.scene.brush_radius, 0.0, 0.0]
+        # Brush pressed on the wall: the person's hand aims its centre 1 cm behind where it touches (a brush radius
+        # in front of the plane; the wall stops it there), well within the paint radius.
+        contact = wall.centres - [self.scene.brush_radius - 0.01, 0.0, 0.0]
         order = self.order(rng)
         if incorrect:
             order = order[:rng.integers(4, 11)]

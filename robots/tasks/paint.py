@@ -26,9 +26,13 @@ from robots.scenes import TALOS_WALL, PaintScene
 from robots.tasks.base import SimulatedTask
 from robots.teachers import PaintTeacher
 
-COMPLIANCE = 0.02  # [m] how far behind the wall's surface the hand may push the brush before it is stopped
+CLEARANCE = 0.01  # [m] the hand's front nearer the wall than this meets it (a margin for the arm's tracking)
 BACK_OFF = 0.10  # [m] off the wall, before the arm withdraws
 CONTACT = 0.005  # [m] a brush nearer a square than this touches it (its bristles)
+# [m] how far behind the wall's surface the hand must put the brush for the prediction to count it touching: the
+# simulator reports a contact only for a brush on the surface (one planned 2 mm short of it touches nothing, a
+# tracking error of a few mm would lose it), so the search paints only pressing, where the brush surely touches.
+PRESS = 0.003
 
 
 class Paint(SimulatedTask):
@@ -45,8 +49,10 @@ class Paint(SimulatedTask):
     # The brush's head is on a handle, 10 cm beyond the grasp point, so that the fingers stay off the wall; the
     # wall is as much nearer than the lab's (TALOS_WALL), which leaves the hand where it was.
     reach = 0.10
-    # A light grip: the wall's push on the brush, 17 cm from the wrist, must not overpower the wrist's 3 N m.
-    grip_force = 10.0
+    # A compliant grip: the brush gives (it slides in the hand, and comes back) beyond 4 N, as spring-loaded
+    # bristles would; pressed on the wall, 17 cm from the wrist, it loads the wrist with at most ~0.7 N m, under
+    # its 3 N m (with 10 N the wrist yielded); 4 N still carries the 0.05 kg brush's weight and the arm's swings.
+    grip_force = 4.0
     truth_columns = ("brush_x", "brush_y", "brush_z", "painted")
 
     def success(self, outcome) -> bool:
@@ -127,36 +133,39 @@ class Paint(SimulatedTask):
         y, z = (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half)
         # The hand's farthest point forward: each hull corner's x is the pose's first row applied to it.
         front = None if hand is None else hand[0][..., 0, 3] + np.max(hand[0][..., 0, :3] @ hand[1].T, axis=-1)
-        path = against_wall(stuck_against(grasp_path, wall.x - scene.brush_radius + COMPLIANCE, y, z, front, wall.x),
-                            wall.x, y, z, scene.brush_radius)
-        touching = wall.x - scene.brush_radius - CONTACT
-        return painted_percentage(path, wall.centres, wall.radius, touching)[..., None]
+        stuck = stuck_against(grasp_path, y, z, front, wall.x)
+        path = against_wall(stuck, wall.x, y, z, scene.brush_radius)
+        # It touches where the hand presses it PRESS into the wall; it paints around where the wall stops it.
+        touching = wall.x - scene.brush_radius + PRESS
+        return painted_percentage(path, wall.centres, wall.radius, touching, stuck[..., 0])[..., None]
 
     def outcome(self, perceived, true, predicted) -> dict:
         return {"final_painted_percent": float(perceived[0]), "true_final_painted_percent": float(true[0]),
                 "predicted_final_painted_percent": float(predicted[0])}
 
 
-def stuck_against(path: np.ndarray, limit: float, y: tuple[float, float], z: tuple[float, float],
+def stuck_against(path: np.ndarray, y: tuple[float, float], z: tuple[float, float],
                   hand_front: np.ndarray | None = None, plane: float = np.inf) -> np.ndarray:
-    """Where the brush gets, if the hand cannot push it deeper than ``limit`` (an x [m]) into the wall, nor go
-    through the wall itself.
+    """Where the brush gets, if the hand is stopped for good once its own front comes within :data:`CLEARANCE`
+    of the wall's ``plane`` (an x [m]).
 
-    The grip gives a little (the brush slides on the wall while the grasp point is within ``COMPLIANCE`` behind
-    its surface), but a hand that would push farther, or whose own front (``hand_front`` (..., n_steps), an x [m])
-    would pass the wall's ``plane``, is stopped: the arm stays where it was last free until the planned path
-    comes back. ``path`` (..., n_steps, 3) [m]; the wall spans ``y`` and ``z`` [m].
+    The brush itself may be pushed as deep as the hand puts it: the grip gives (``Paint.grip_force``) and the
+    wall stops it on its surface (:func:`robots.features.against_wall`). But a hand that meets the wall is
+    stopped by it, and what the brush then does (knocked in the grip, wedged between the fingers and the wall) is
+    nothing a plan can count on: the prediction has the arm stay where it was last clear, painting nothing more,
+    for the rest of the motion. ``path`` (..., n_steps, 3) [m]; ``hand_front`` (..., n_steps), the x [m] of the
+    hand's farthest point forward (None: no robot hand, a person's); the wall spans ``y`` and ``z`` [m].
     """
     path = np.asarray(path, dtype=float)
+    if hand_front is None:
+        return path
     facing = (path[..., 1] >= y[0]) & (path[..., 1] <= y[1]) & (path[..., 2] >= z[0]) & (path[..., 2] <= z[1])
-    blocked = path[..., 0] > limit
-    if hand_front is not None:
-        blocked |= hand_front > plane
-    free = ~(facing & blocked)
-    free[..., 0] = True  # where the motion starts is where the arm is
-    steps = np.arange(path.shape[-2])
-    last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
-    return np.take_along_axis(path, last_free[..., None], axis=-2)
+    hit = facing & (hand_front > plane - CLEARANCE)
+    hit[..., 0] = False  # where the motion starts is where the arm is
+    n_steps = path.shape[-2]
+    first = np.where(hit.any(axis=-1), hit.argmax(axis=-1), n_steps)
+    last_clear = np.minimum(np.arange(n_steps), first[..., None] - 1)
+    return np.take_along_axis(path, last_clear[..., None], axis=-2)
 
 
 class _WallSensor:
