@@ -81,9 +81,10 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
                      sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"], seed=seed,
                      progress=False)
     assert result.evaluations < BUDGET
-    # Since the prediction knows the physics (issue 7: velocity limits, a brush that paints only touching the
-    # wall, a hand that cannot push through it), FTE stops one square short on seeds 0 and 1: pinned.
-    assert result.best_features[-1, 0] == (100.0 if strategy == "iet" else 93.75)
+    # The prediction knows the physics (issue 7: the motors' velocity limits, a brush that paints only pressed
+    # on the wall, a hand the wall stops); with 16 steps a segment FTE paints it all on seeds 0 and 1, and IET
+    # stops one square short on seed 0: pinned.
+    assert result.best_features[-1, 0] == (93.75 if (strategy, seed) == ("iet", 0) else 100.0)
     # The motion stays within the search's bounds, and what the search predicted is what the path paints.
     assert np.all(result.best_trajectory >= paint_env.joint_lower - 1e-12)
     assert np.all(result.best_trajectory <= paint_env.joint_upper + 1e-12)

@@ -7,11 +7,14 @@ the wall's centre, moves the shoulder's roll and yaw and the elbow (three joints
 and withdraws its arm, brush in hand; success is the whole wall painted as the camera sees it.
 
 What paints: a square is painted once the brush *touches the wall* (a contact of the brush with a square, in
-the simulator) with its centre within the wall's paint radius of the square's centre. The kinematic prediction
-has the brush stopped by the wall (it slides on the surface where the hand would push it through,
-:func:`robots.features.against_wall`), the hand stopped where it would push it more than :data:`COMPLIANCE` into
-the wall (:func:`stuck_against`), and paints, touching the wall, within the radius
-(:func:`robots.features.painted_squares`): what it plans is what the world does.
+the simulator) with its centre within the wall's paint radius of the square's centre. The brush is held in a
+compliant grip (:attr:`Paint.grip_force`, 4 N: it gives like spring-loaded bristles, so pressing it on the wall
+never loads the wrist beyond its effort limit). The kinematic prediction has the arm follow the plan no faster
+than its motors (the controller sends them the same speed-limited commands), the brush stopped by the wall (it
+slides on the surface where the hand would push it through, :func:`robots.features.against_wall`), the hand
+stopped where its own front would meet the wall (:func:`stuck_against`), and paints only where the hand presses
+the brush :data:`PRESS` into the wall, within the radius (:func:`robots.features.painted_squares`): a brush
+planned to hover a few mm off the wall touches nothing in the simulator, so the search may not count on it.
 """
 
 from __future__ import annotations
@@ -146,26 +149,24 @@ class Paint(SimulatedTask):
 
 def stuck_against(path: np.ndarray, y: tuple[float, float], z: tuple[float, float],
                   hand_front: np.ndarray | None = None, plane: float = np.inf) -> np.ndarray:
-    """Where the brush gets, if the hand is stopped for good once its own front comes within :data:`CLEARANCE`
-    of the wall's ``plane`` (an x [m]).
+    """Where the brush gets, if the hand is stopped where its own front would come within :data:`CLEARANCE` of
+    the wall's ``plane`` (an x [m]).
 
     The brush itself may be pushed as deep as the hand puts it: the grip gives (``Paint.grip_force``) and the
-    wall stops it on its surface (:func:`robots.features.against_wall`). But a hand that meets the wall is
-    stopped by it, and what the brush then does (knocked in the grip, wedged between the fingers and the wall) is
-    nothing a plan can count on: the prediction has the arm stay where it was last clear, painting nothing more,
-    for the rest of the motion. ``path`` (..., n_steps, 3) [m]; ``hand_front`` (..., n_steps), the x [m] of the
-    hand's farthest point forward (None: no robot hand, a person's); the wall spans ``y`` and ``z`` [m].
+    wall stops it on its surface (:func:`robots.features.against_wall`). A hand that would meet the wall is
+    stopped: the arm stays where it was last clear until the planned path comes back. ``path`` (..., n_steps, 3)
+    [m]; ``hand_front`` (..., n_steps), the x [m] of the hand's farthest point forward (None: no robot hand, a
+    person's); the wall spans ``y`` and ``z`` [m].
     """
     path = np.asarray(path, dtype=float)
     if hand_front is None:
         return path
     facing = (path[..., 1] >= y[0]) & (path[..., 1] <= y[1]) & (path[..., 2] >= z[0]) & (path[..., 2] <= z[1])
-    hit = facing & (hand_front > plane - CLEARANCE)
-    hit[..., 0] = False  # where the motion starts is where the arm is
-    n_steps = path.shape[-2]
-    first = np.where(hit.any(axis=-1), hit.argmax(axis=-1), n_steps)
-    last_clear = np.minimum(np.arange(n_steps), first[..., None] - 1)
-    return np.take_along_axis(path, last_clear[..., None], axis=-2)
+    free = ~(facing & (hand_front > plane - CLEARANCE))
+    free[..., 0] = True  # where the motion starts is where the arm is
+    steps = np.arange(path.shape[-2])
+    last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
+    return np.take_along_axis(path, last_free[..., None], axis=-2)
 
 
 class _WallSensor:
