@@ -162,7 +162,7 @@ class PaintScene:
     posture: dict = field(default_factory=lambda: {"head_1_joint": 0.69, "head_2_joint": -0.6})
     wall: PaintWall = TALOS_WALL
     brush_radius: float = 0.02
-    thickness: float = 0.01
+    thickness: float = 0.05  # thicker than the brush's radius: a brush pressed hard is not pushed out behind
 
     def square_name(self, square: int) -> str:
         return f"square-{square:02d}"
