@@ -24,6 +24,7 @@ The machine is shared: take the best of ``--repeat`` runs.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -92,6 +93,8 @@ def main() -> int:
             runs[f"ray x {args.workers}"].append(seconds)
             print(f"  (ray start-up {started:.1f} s, not timed)", file=sys.stderr)
     best = {name: min(times) for name, times in runs.items()}
+    # On a shared machine the others' load decides much: say what it was.
+    print(f"load average over the last 15 minutes: {os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
     anchor = best["local x 1"]
     print(f"{'engine':<12} {'seconds':>8} {'cells/min':>10} {'vs local x 1':>13}")
     for name, seconds in best.items():

@@ -29,3 +29,20 @@ def icra2018() -> Path:
     if not ICRA2018.is_dir():
         pytest.skip(f"the lab's recordings are not at {ICRA2018} (../shared is absent)")
     return ICRA2018
+
+
+@pytest.fixture
+def registered():
+    """Registries and imported modules as they were before the test: its plugins' stages and modules go."""
+    import sys
+
+    from cgda import stages
+
+    before = {kind: dict(registry) for kind, registry in stages.STAGES.items()}
+    modules = set(sys.modules)
+    yield
+    for kind, registry in stages.STAGES.items():
+        registry.clear()
+        registry.update(before[kind])
+    for name in set(sys.modules) - modules:
+        del sys.modules[name]

@@ -27,16 +27,6 @@ PLUGIN = textwrap.dedent('''
 ''')
 
 
-@pytest.fixture
-def registered():
-    """Remove whatever a test registered, so that the registries stay as they were."""
-    before = {kind: dict(registry) for kind, registry in stages.STAGES.items()}
-    yield
-    for kind, registry in stages.STAGES.items():
-        registry.clear()
-        registry.update(before[kind])
-
-
 def demonstration_set(outlier: int = 2):
     rng = np.random.default_rng(1)
     demonstrations = []
@@ -81,7 +71,7 @@ def test_select_loads_a_plugin_module(registered, tmp_path, monkeypatch, capsys)
     assert exit_.value.code == 2 and "invalid choice: 'drop-top-2'" in capsys.readouterr().err
 
 
-def test_a_plugin_that_does_not_import(tmp_path, monkeypatch, capsys):
+def test_a_plugin_that_does_not_import(registered, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "broken_stages.py").write_text("import numpy\nraise RuntimeError('half written')\n")
     assert main(["select", "demos", "--plugin", "no_such_module"]) == 2

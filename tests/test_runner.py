@@ -81,6 +81,7 @@ def test_a_line_cut_short_by_a_kill_is_dropped(tmp_path):
 def record(normalization: str, seed: int, success: bool, fitness: float, right: bool = True) -> dict:
     names = list(PAPER_TABLE_1["minmax"])
     return {"settings": {"select.normalization": normalization}, "seed": seed, "error": None, "success": success,
+            "select": {"normalization": normalization, "filter": "zscore", "dissimilarity": "dtw"},
             "demonstrations": {"right": right, "degenerate": False},
             "features": {"right": True, "degenerate": False, "names": names,
                          "zscores": [float(seed + k) for k in range(len(names))]},

@@ -83,7 +83,7 @@ def without_timing(records: list[dict]) -> list[dict]:
      "[select] limits: 'missing.json': no such file or folder"),
     (SMALL.replace("[teach]", "[teaching]"), "unknown section or key 'teaching'"),
 ])
-def test_a_bad_sweep_file_is_one_line_and_exit_2(tmp_path, capsys, text, expected):
+def test_a_bad_sweep_file_is_one_line_and_exit_2(registered, tmp_path, capsys, text, expected):
     path = sweep_file(tmp_path, text)
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out)]) == 2
@@ -219,7 +219,7 @@ def drop_top(scores, embedding, alpha):
 
 
 @pytest.mark.slow
-def test_a_plugin_stage_runs_in_the_workers(taught, tmp_path, monkeypatch):
+def test_a_plugin_stage_runs_in_the_workers(registered, taught, tmp_path, monkeypatch):
     folder = tmp_path / "mine"
     sweep_file(folder, PLUGIN, "my_stages.py")
     path = sweep_file(folder, SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nplugins = ["my_stages"]')

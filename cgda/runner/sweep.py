@@ -256,12 +256,14 @@ class _Results:
 
 
 def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, truth) -> dict:
-    """One line of ``results.jsonl``: the cell's settings, seed, scores against ground truth, outcome,
-    ``success``, ``error`` (None, or one line) and ``timing`` [s] of each of its steps."""
+    """One line of ``results.jsonl``: the cell's settings (the grid's; ``select``: all of the selection's), seed,
+    scores against ground truth, outcome, ``success``, ``error`` (None, or one line) and ``timing`` [s] of
+    each of its steps."""
     record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
     keys = done.keys
     if "select" in keys:
         selection = pipeline.stored.selection(keys["select"])
+        record["select"] = selection["settings"]
         taught = pipeline.stored.taught(keys["teach"])
         incorrect = [d["name"] for d in taught.metadata.get("demonstrations", []) if d.get("incorrect")]
         for kind, expected in (("demonstrations", incorrect), ("features", truth.irrelevant_features)):

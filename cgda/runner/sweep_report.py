@@ -188,7 +188,8 @@ def success_heatmap(records: Sequence[Mapping], keys: Sequence[str]) -> bytes:
 
 def table_1(records: Sequence[Mapping]) -> dict[str, dict]:
     """Feature z-scores per normalization, one set per seed, from the cells whose demonstration selection
-    discarded exactly the incorrect demonstrations (as the paper's Table I was made).
+    discarded exactly the incorrect demonstrations (as the paper's Table I was made), with the z-score filter
+    and DTW.
 
     Returns {normalization: {"features": names, "zscores": (n_seeds, n_features) list, "seeds": [...]}}.
     Feature z-scores depend on the normalization and the kept demonstrations only (not on the filter or
@@ -196,9 +197,11 @@ def table_1(records: Sequence[Mapping]) -> dict[str, dict]:
     """
     table: dict[str, dict] = {}
     for record in records:
-        if not (record.get("demonstrations", {}).get("right") and "features" in record):
+        # The paper's z-scores: the standard ones (a robust filter's are on another scale), DTW as its measure.
+        if not (record.get("demonstrations", {}).get("right") and "features" in record
+                and record["select"]["filter"] == "zscore" and record["select"]["dissimilarity"] == "dtw"):
             continue
-        normalization = record["settings"].get("select.normalization", "none")
+        normalization = record["select"]["normalization"]
         entry = table.setdefault(normalization, {"features": record["features"]["names"], "zscores": [],
                                                  "seeds": []})
         if record["seed"] not in entry["seeds"]:
