@@ -227,6 +227,33 @@ def dtw_cost(a: np.ndarray, b: np.ndarray, *, band: int | None = None, metric: s
     return cost / (a.shape[0] + b.shape[0]) if normalize else cost
 
 
+@njit(cache=True, nogil=True)
+def _costs_to(batch, b, metric, out):
+    for n in range(batch.shape[0]):
+        out[n] = _accumulated_unbanded(batch[n], b, metric)
+
+
+def dtw_costs_to(batch: np.ndarray, b: np.ndarray, *, metric: str = "l1", normalize: bool = True) -> np.ndarray:
+    """DTW cost (unbanded) of each series of a batch to one series, in one compiled call.
+
+    Parameters
+    ----------
+    batch : array, shape (n, P, n_dims)
+    b : array, shape (Q, n_dims)
+
+    Returns
+    -------
+    array, shape (n,): ``dtw_cost(batch[k], b, metric=metric, normalize=normalize)`` for each k.
+    """
+    batch = np.ascontiguousarray(batch, dtype=float)
+    b = _as_series(b)
+    if batch.ndim != 3 or batch.shape[1] == 0 or batch.shape[2] != b.shape[1]:
+        raise ValueError(f"batch must have shape (n, P >= 1, {b.shape[1]}), not {batch.shape}")
+    out = np.empty(batch.shape[0])
+    _costs_to(batch, b, _metric_code(metric), out)
+    return out / (batch.shape[1] + b.shape[0]) if normalize else out
+
+
 def distance_matrix(series: Sequence[np.ndarray], *, band: int | None = None, metric: str = "l1",
                     normalize: bool = True, n_jobs: int = -1) -> np.ndarray:
     """Symmetric DTW distance matrix of series of different lengths.

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cgda.dtw import distance_matrix, dtw_cost, dtw_path
+from cgda.dtw import distance_matrix, dtw_cost, dtw_costs_to, dtw_path
 from cgda.errors import SettingsError, UnknownChoiceError
 from reference import reference_dtw
 
@@ -23,6 +23,18 @@ def test_dtw_equals_reference(shape, band, metric):
     a, b = rng.normal(size=(P, d)) * 10, rng.normal(size=(Q, d)) * 10
     expected = reference_dtw(a, b, band, metric)
     assert dtw_cost(a, b, band=band, metric=metric) == pytest.approx(expected, abs=1e-12, rel=1e-12)
+
+
+@pytest.mark.parametrize("metric", ["l1", "euclidean"])
+def test_batch_costs_to_one_series_equal_the_reference(metric):
+    rng = np.random.default_rng(4)
+    batch, b = rng.normal(size=(6, 13, 3)), rng.normal(size=(9, 3))
+    expected = [reference_dtw(a, b, None, metric) for a in batch]
+    np.testing.assert_allclose(dtw_costs_to(batch, b, metric=metric), expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(dtw_costs_to(batch, b, metric=metric, normalize=False),
+                               np.array(expected) * (13 + 9), rtol=1e-12)
+    with pytest.raises(ValueError, match="batch must have shape"):
+        dtw_costs_to(batch[..., :2], b)
 
 
 def test_univariate_input_and_unnormalized_cost():

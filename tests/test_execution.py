@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 
+import cma
 import numpy as np
 import pytest
 from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
@@ -22,6 +23,7 @@ from cgda.execution import (
     genes_to_waypoints,
     waypoints_to_trajectory,
 )
+from cgda.execution.search import StageSearch, _Normal
 
 STEPS = 8  # samples per segment
 KNOWN_WAYPOINTS = np.array([[-0.6, 0.2, 0.1], [0.0, 0.4, 0.3], [0.6, 0.1, 0.0]])  # [rad]
@@ -205,7 +207,44 @@ def test_same_seed_same_result_whatever_the_global_random_state(arm, goal):
     assert not np.array_equal(first.best_waypoints, other.best_waypoints)
 
 
+def test_the_population_s_bound_transformation_is_cma_s_bounds_option_bit_for_bit():
+    def fitness(genes: np.ndarray) -> np.ndarray:  # rugged, with its optimum partly outside [0, 1]
+        return np.abs(genes - np.linspace(-0.2, 1.2, genes.shape[1])).sum(axis=1) + np.sin(9 * genes).sum(axis=1)
+
+    ours = StageSearch.start(np.full(6, 0.3), 0.4, 10, 5, 2)
+    options = {"bounds": [0.0, 1.0], "randn": _Normal(5, 2), "seed": np.nan, "popsize": 10, "tolfun": 0.0,
+               "tolfunhist": 0.0, "tolflatfitness": np.inf, "verbose": -9, "verb_disp": 0, "verb_log": 0}
+    theirs = cma.CMAEvolutionStrategy(np.full(6, 0.3), 0.4, options)
+    for _ in range(150):
+        asked = []
+        ours.generation(lambda genes: (asked.append(genes) or fitness(genes), genes))
+        solutions = np.asarray(theirs.ask())
+        theirs.tell(list(solutions), fitness(solutions).tolist())
+        np.testing.assert_array_equal(asked[0], solutions)
+        assert np.all((asked[0] >= 0) & (asked[0] <= 1))
+    assert (ours.optimizer.sigma, ours.optimizer.stop()) == (theirs.sigma, theirs.stop())
+    assert ours.best_fitness == theirs.result.fbest
+
+
 # ------------------------------------------------------------------------------------------- checkpoints
+
+
+class Interrupted(Exception):
+    pass
+
+
+class InterruptedArm(PlanarArm):
+    """The arm whose controlling process is killed at its ``after``-th rollout."""
+
+    def __init__(self, targets: np.ndarray, after: int):
+        super().__init__(targets)
+        self.rollouts, self.after = 0, after
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        self.rollouts += 1
+        if self.rollouts == self.after:
+            raise Interrupted
+        return super().rollout(trajectories)
 
 
 @pytest.mark.parametrize("strategy", ["fte", "iet"])
@@ -228,6 +267,19 @@ def test_resuming_an_interrupted_run_ends_as_an_uninterrupted_one(arm, goal, tmp
     _assert_same(straight, resumed)
     again = _run(arm, goal, ("x", "y", "painted"), max_evaluations=600, checkpoint=path, resume=True, **settings)
     _assert_same(straight, again)  # a finished run resumed with the same budget does nothing more
+
+
+@pytest.mark.parametrize("strategy", ["fte", "iet"])
+def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(arm, goal, tmp_path, strategy):
+    # The checkpoint is rewritten at most once a second, so a kill loses the generations since: resuming
+    # from whatever state it holds repeats them and ends where the uninterrupted run ends.
+    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 4}
+    straight = _run(arm, goal[:, :2], **settings)
+    path = tmp_path / "run.checkpoint"
+    with pytest.raises(Interrupted):
+        _run(InterruptedArm(arm.targets, after=30), goal[:, :2], checkpoint=path, **settings)
+    assert path.exists()
+    _assert_same(straight, _run(arm, goal[:, :2], checkpoint=path, resume=True, **settings))
 
 
 def test_resume_without_a_checkpoint_file_starts_afresh(arm, goal, tmp_path):

@@ -1,0 +1,368 @@
+"""FTE and IET: plan the whole motion in the model with CMA-ES, then hand it over to be replayed open loop.
+
+- **Motion**: a genome is ``W`` waypoints of ``J`` joints; the trajectory starts at the environment's
+  ``start`` pose and passes through the waypoints (:func:`cgda.execution.motion.waypoints_to_trajectory`).
+  The initial mean is the start pose at every waypoint (the arm has not moved yet); ``sigma0`` is in units
+  of each joint's range.
+- **Fitness**: DTW (L1 local cost, divided by P + Q) between the features the rollout predicts (the goal's
+  features, chosen by name) and the goal; lower is better.
+- **Strategies** (:data:`STRATEGIES`): ``"fte"`` evolves the full trajectory at once; ``"iet"`` evolves one
+  waypoint at a time with the earlier best ones fixed. Stage ``i`` of ``W`` rolls out the motion through
+  waypoint ``i`` and compares it with the goal's first :func:`~cgda.execution.problem.prefix_points` points;
+  the last stage compares the whole motion with the whole goal.
+- **Stopping**: a fitness target, an evaluation budget that is never exceeded (every rolled-out candidate
+  counts), or CMA-ES's own convergence tests. In IET a stage also ends on its share of the budget
+  (``stage_evaluations``, cumulative: what a stage leaves unused goes to the next one); the last stage has
+  whatever remains.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cgda._io import read_only
+from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.execution.environment import Environment
+from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
+from cgda.execution.problem import checked_goal, checked_limits, feature_columns, goal_digest, prefix_points
+from cgda.execution.search import Checkpoint, StageSearch, new_optimizer, population_fitness
+from cgda.progress import ProgressLine
+
+_CHECKPOINT_FORMAT = "cgda-execution-checkpoint-2"
+# Settings that may change when a run is resumed: raising the budget continues a finished run.
+_RESUMABLE_CHANGES = ("max_evaluations",)
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """One CMA-ES run: waypoints ``[first, first + count)`` evolve, the earlier ones are fixed."""
+
+    first: int
+    count: int
+    goal_points: int  # compared with goal_values[:goal_points]
+
+
+def _fte_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
+    return (_Stage(0, n_waypoints, n_goal),)
+
+
+def _iet_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
+    return tuple(_Stage(i, 1, prefix_points(i, n_waypoints, n_goal)) for i in range(n_waypoints))
+
+
+STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {"fte": _fte_stages, "iet": _iet_stages}
+
+
+@dataclass(frozen=True)
+class ExecutionResult:
+    """The best motion found and how the search went.
+
+    Attributes
+    ----------
+    strategy : str
+        ``"fte"`` or ``"iet"``.
+    feature_names : tuple of str, length F
+        The goal's features, the columns of ``best_features``.
+    best_waypoints : array, shape (W, J)
+        [rad]. For an IET run stopped before its last stage, the waypoints not evolved yet hold the last
+        evolved pose.
+    best_trajectory : array, shape (n_steps, J)
+        [rad], n_steps = W * steps_per_segment + 1.
+    best_features : array, shape (n_steps, F)
+        What the environment predicted for ``best_trajectory``.
+    best_fitness : float
+        DTW cost of ``best_features`` to the whole goal.
+    evaluations : int
+        Candidates rolled out, the final completion of an unfinished IET run included.
+    history : array, shape (n_generations, 2)
+        After each generation: evaluations so far, and the best fitness so far of the current stage
+        (in IET, a prefix of the motion against a prefix of the goal).
+    stages : array of int, shape (n_generations,)
+        The stage each generation belonged to (all 0 for FTE).
+    settings : dict
+        The keyword arguments of :func:`execute`, resolved (the population and the stage budget).
+    stop_reason : str
+        ``"target"``, ``"budget"`` or ``"converged: <CMA-ES criteria>"``.
+    """
+
+    strategy: str
+    feature_names: tuple[str, ...]
+    best_waypoints: np.ndarray
+    best_trajectory: np.ndarray
+    best_features: np.ndarray
+    best_fitness: float
+    evaluations: int
+    history: np.ndarray
+    stages: np.ndarray
+    settings: dict
+    stop_reason: str
+
+    def __post_init__(self) -> None:
+        for name in ("best_waypoints", "best_trajectory", "best_features", "history"):
+            object.__setattr__(self, name, read_only(getattr(self, name)))
+        object.__setattr__(self, "stages", read_only(self.stages, int))
+        object.__setattr__(self, "feature_names", tuple(self.feature_names))
+
+    def to_dict(self) -> dict:
+        """Everything as JSON-ready Python values (lists, not arrays)."""
+        return {
+            "strategy": self.strategy,
+            "feature_names": list(self.feature_names),
+            "best_fitness": float(self.best_fitness),
+            "evaluations": int(self.evaluations),
+            "stop_reason": self.stop_reason,
+            "settings": dict(self.settings),
+            "best_waypoints": self.best_waypoints.tolist(),
+            "best_trajectory": self.best_trajectory.tolist(),
+            "best_features": self.best_features.tolist(),
+            "history": self.history.tolist(),
+            "stages": self.stages.tolist(),
+        }
+
+
+@dataclass
+class _State:
+    """Everything needed to continue a search; what the checkpoint holds."""
+
+    stage: int = 0
+    search: StageSearch | None = None
+    fixed: list[np.ndarray] = field(default_factory=list)  # best waypoints of finished stages, (J,) [rad]
+    evaluations: int = 0
+    history: list[tuple[int, float, int]] = field(default_factory=list)  # (evaluations, best, stage)
+
+
+class _Planner:
+    """One FTE or IET search over validated settings: :meth:`run` evolves, :meth:`result` completes."""
+
+    def __init__(self, env: Environment, goal_values: np.ndarray, columns: np.ndarray, stages: tuple[_Stage, ...],
+                 names: tuple[str, ...], settings: dict, limits: tuple[np.ndarray, ...], checkpoint: Checkpoint,
+                 progress: bool):
+        self.env, self.goal_values, self.columns, self.stages = env, goal_values, columns, stages
+        self.names = names
+        self.settings, self.checkpoint = settings, checkpoint
+        self.lower, self.upper, self.start = limits
+        self.display = ProgressLine(progress, sys.stderr)
+        self.state = _State()
+
+    def rollout(self, waypoints: np.ndarray) -> np.ndarray:
+        """Features (n, n_steps, F) of motions through waypoints (n, w, J), counted against the budget."""
+        trajectories = waypoints_to_trajectory(self.start, waypoints, self.settings["steps_per_segment"])
+        features = np.asarray(self.env.rollout(trajectories), dtype=float)
+        expected = trajectories.shape[:2] + (len(self.env.feature_names),)
+        if features.shape != expected:
+            raise ValueError(f"env.rollout returned features {features.shape}, expected {expected}")
+        self.state.evaluations += waypoints.shape[0]
+        return features[:, :, self.columns]
+
+    def _stage_search(self, index: int) -> StageSearch:
+        stage = self.stages[index]
+        mean = np.tile(np.clip((self.start - self.lower) / (self.upper - self.lower), 0.0, 1.0), stage.count)
+        settings = self.settings
+        return StageSearch.start(mean, settings["sigma0"], settings["population"], settings["seed"], index)
+
+    def _evaluate(self, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fitness (n,) and features (n, n_steps, F) of the current stage's genes (n, count * J)."""
+        state, J = self.state, self.lower.shape[0]
+        fixed = np.broadcast_to(np.reshape(state.fixed, (len(state.fixed), J)), (genes.shape[0], len(state.fixed), J))
+        features = self.rollout(np.concatenate([fixed, genes_to_waypoints(genes, self.lower, self.upper)], axis=1))
+        return population_fitness(features, self.goal_values[:self.stages[state.stage].goal_points]), features
+
+    def _stop_reason(self, search: StageSearch) -> str | None:
+        state, settings = self.state, self.settings
+        last = state.stage == len(self.stages) - 1
+        # An unfinished IET run keeps one evaluation to sense its completed motion.
+        budget_left = settings["max_evaluations"] - (0 if last else 1) - state.evaluations
+        if reason := search.stop_reason(settings["target_fitness"]):
+            return reason
+        if search.population > budget_left:
+            return "budget"
+        if not last and state.evaluations + search.population > (state.stage + 1) * settings["stage_evaluations"]:
+            return "stage budget"
+        return None
+
+    def _line(self, best: float) -> str:
+        where = f" stage {self.state.stage + 1}/{len(self.stages)}" if len(self.stages) > 1 else ""
+        return (f"{self.settings['strategy'].upper()}{where}: {self.state.evaluations}/"
+                f"{self.settings['max_evaluations']} evaluations, best {best:.4g}")
+
+    def run(self) -> str:
+        """Evolve stage after stage from the current state; the reason the search stopped."""
+        state = self.state
+        while True:
+            if state.search is None:
+                state.search = self._stage_search(state.stage)
+            search = state.search
+            reason = self._stop_reason(search)
+            if reason is None:
+                search.generation(self._evaluate)
+                state.history.append((state.evaluations, search.best_fitness, state.stage))
+                self.checkpoint.save(state)
+                self.display.show(self._line(search.best_fitness))
+                continue
+            if state.stage == len(self.stages) - 1 or reason == "budget":
+                self.checkpoint.save(state, force=True)
+                return reason
+            state.fixed.extend(self._evolved(search))
+            state.stage += 1
+            state.search = None
+            self.checkpoint.save(state, force=True)
+
+    def _evolved(self, search: StageSearch) -> list[np.ndarray]:
+        """The stage's best waypoints, (J,) each [rad]; none before its first generation."""
+        if search.best_genes is None:
+            return []
+        return list(genes_to_waypoints(search.best_genes, self.lower, self.upper))
+
+    def result(self, reason: str) -> ExecutionResult:
+        """The best motion; a run stopped before its last stage holds its last evolved pose to the end."""
+        state, settings = self.state, self.settings
+        search = state.search
+        evolved = list(state.fixed) + self._evolved(search)
+        n_waypoints = settings["n_waypoints"]
+        if len(evolved) == n_waypoints:
+            best_waypoints, best_features, best_fitness = np.array(evolved), search.best_features, search.best_fitness
+        else:
+            best_waypoints = np.array(evolved + [evolved[-1]] * (n_waypoints - len(evolved)))
+            best_features = self.rollout(best_waypoints[None])[0]
+            best_fitness = float(population_fitness(best_features[None], self.goal_values)[0])
+        self.display.show(self._line(best_fitness) + f", {reason}", final=True)
+        history = np.array([entry[:2] for entry in state.history], dtype=float).reshape(-1, 2)
+        return ExecutionResult(
+            strategy=settings["strategy"],
+            feature_names=self.names,
+            best_waypoints=best_waypoints,
+            best_trajectory=waypoints_to_trajectory(self.start, best_waypoints, settings["steps_per_segment"]),
+            best_features=best_features,
+            best_fitness=best_fitness,
+            evaluations=state.evaluations,
+            history=history,
+            stages=np.array([entry[2] for entry in state.history], dtype=int),
+            settings=dict(settings),
+            stop_reason=reason,
+        )
+
+
+def execute(
+    env: Environment,
+    goal_values: np.ndarray,
+    goal_feature_names: Sequence[str],
+    *,
+    strategy: str = "fte",
+    n_waypoints: int = 5,
+    steps_per_segment: int = 10,
+    population: int | None = None,
+    sigma0: float = 0.3,  # in units of each joint's range
+    max_evaluations: int = 1000,
+    stage_evaluations: int | None = None,
+    target_fitness: float | None = None,
+    seed: int = 0,
+    progress: bool = True,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
+) -> ExecutionResult:
+    """Search a joint motion whose features follow the goal, with CMA-ES.
+
+    Each generation is one ``env.rollout`` of the whole population; the motion is planned in ``env`` alone.
+
+    Parameters
+    ----------
+    env : Environment
+    goal_values : array, shape (K, F)
+        The goal feature trajectory, at as many points as the caller wants DTW to compare (K >= 2).
+    goal_feature_names : sequence of str, length F
+        Its features, looked up by name among ``env.feature_names``.
+    strategy : {"fte", "iet"}
+        Full trajectory at once, or incremental waypoint by waypoint (see the module's description).
+    n_waypoints : int
+        W, waypoints after the start pose.
+    steps_per_segment : int
+        Samples between consecutive waypoints.
+    population : int, optional
+        CMA-ES population; None for cma's default, 4 + floor(3 ln N) with N evolved genes.
+    sigma0 : float
+        Initial step size, in units of each joint's range.
+    max_evaluations : int
+        Budget: rolled-out candidates, never exceeded (a generation that would not fit is not started).
+    stage_evaluations : int, optional
+        IET only: stage i ends once the run has spent (i + 1) * stage_evaluations; None for
+        max_evaluations // W. Must be given to resume an IET run with a different budget.
+    target_fitness : float, optional
+        Stop (in IET: end the stage) once the best fitness is at most this.
+    seed : int
+        Same seed, same settings, same environment: same result.
+    progress : bool
+        Show evaluations and best fitness on one line of standard error.
+    checkpoint : path, optional
+        The search's state, written atomically at most once a second and at every stage's end (a pickle:
+        resume only from your own files).
+    resume : bool
+        Continue from ``checkpoint`` if it exists (else start afresh). The settings must match those it
+        was made with, except ``max_evaluations``; the result is the one an uninterrupted run would give.
+
+    Returns
+    -------
+    ExecutionResult
+
+    Raises
+    ------
+    UnknownChoiceError
+        For an unknown strategy or a goal feature the environment does not produce.
+    SettingsError
+        For settings that cannot work (a budget smaller than one generation, ...).
+    InputError
+        For a checkpoint that is unreadable or was made for another goal or other settings.
+    """
+    if strategy not in STRATEGIES:
+        raise UnknownChoiceError("strategy", strategy, STRATEGIES)
+    goal_values, names = checked_goal(goal_values, goal_feature_names)
+    if n_waypoints < 1 or steps_per_segment < 1:
+        raise SettingsError("n_waypoints and steps_per_segment must be >= 1")
+    if sigma0 <= 0:
+        raise SettingsError(f"sigma0 must be > 0, not {sigma0}")
+    if resume and checkpoint is None:
+        raise SettingsError("resume needs a checkpoint path")
+    limits = checked_limits(env.joint_lower, env.joint_upper, env.start)
+    columns = feature_columns(env.feature_names, names)
+    stages = STRATEGIES[strategy](n_waypoints, goal_values.shape[0])
+    # Every stage evolves as many genes as the first, so they all have its population.
+    population = checked_population(population, stages[0].count * limits[0].shape[0])
+    stage_evaluations = checked_budget(max_evaluations, stage_evaluations, population, len(stages))
+    settings = {"strategy": strategy, "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
+                "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,
+                "stage_evaluations": stage_evaluations, "target_fitness": target_fitness, "seed": seed,
+                "metric": "l1"}
+    saved = Checkpoint(None if checkpoint is None else Path(checkpoint), _CHECKPOINT_FORMAT, settings,
+                       goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES)
+    planner = _Planner(env, goal_values, columns, stages, names, settings, limits, saved, progress)
+    if resume and saved.path.exists():
+        planner.state = saved.load()
+    return planner.result(planner.run())
+
+
+def checked_population(population: int | None, n_genes: int) -> int:
+    """The CMA-ES population for ``n_genes`` genes: ``population``, or cma's default 4 + floor(3 ln N) for None."""
+    if population is not None and population < 2:
+        raise SettingsError(f"population must be >= 2, not {population}")
+    return population if population is not None else new_optimizer(np.full(n_genes, 0.5), 0.3, None, 0, 0).popsize
+
+
+def checked_budget(max_evaluations: int, stage_evaluations: int | None, population: int, n_stages: int) -> int | None:
+    """The stage budget (None for a single stage), after checking that the budgets fit a generation."""
+    # A run of several stages needs room for its first stage and for sensing the completed motion if it stops there.
+    minimum = population + (1 if n_stages > 1 else 0)
+    if max_evaluations < minimum:
+        raise SettingsError(f"max_evaluations={max_evaluations} is less than {minimum}: one generation of "
+                            f"{population}" + (" and the completed motion's rollout" if minimum > population else ""))
+    if n_stages == 1:
+        return None
+    if stage_evaluations is None:
+        stage_evaluations = max_evaluations // n_stages
+    if stage_evaluations < population:
+        raise SettingsError(f"stage_evaluations={stage_evaluations} is less than one generation ({population})")
+    return stage_evaluations

@@ -1,0 +1,63 @@
+"""What every strategy checks and derives first: the goal, the environment's limits, the goal's prefixes."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from cgda.errors import SettingsError, UnknownChoiceError
+
+
+def checked_goal(goal_values: np.ndarray, goal_feature_names: Sequence[str]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The goal (K >= 2, F) as floats and its F distinct feature names, or a SettingsError saying what is wrong."""
+    goal_values = np.asarray(goal_values, dtype=float)
+    names = tuple(goal_feature_names)
+    if goal_values.ndim != 2 or goal_values.shape[0] < 2 or goal_values.shape[1] != len(names):
+        raise SettingsError(f"goal_values must be (K >= 2, {len(names)} features), not {goal_values.shape}")
+    if not np.all(np.isfinite(goal_values)):
+        raise SettingsError("goal_values must be finite")
+    if len(set(names)) != len(names):
+        raise SettingsError(f"goal feature names repeat: {', '.join(names)}")
+    return goal_values, names
+
+
+def checked_limits(lower: np.ndarray, upper: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Joint limits and a pose (each (J,) [rad]) as floats, or a SettingsError if they cannot work."""
+    lower, upper, start = (np.asarray(a, dtype=float) for a in (lower, upper, start))
+    if lower.ndim != 1 or lower.shape != upper.shape or start.shape != lower.shape:
+        raise SettingsError(f"joint_lower {lower.shape}, joint_upper {upper.shape} and start {start.shape} "
+                            "must be the same (J,)")
+    if not np.all(upper > lower):
+        raise SettingsError("every joint needs joint_upper > joint_lower")
+    if np.any(start < lower - 1e-9) or np.any(start > upper + 1e-9):
+        raise SettingsError("the start pose is outside the joint limits")
+    return lower, upper, start
+
+
+def feature_columns(available: Sequence[str], names: Sequence[str]) -> np.ndarray:
+    """Indices of ``names`` among the environment's ``available`` features; an unknown name lists the valid ones."""
+    available = list(available)
+    for name in names:
+        if name not in available:
+            raise UnknownChoiceError("feature", name, available)
+    return np.array([available.index(name) for name in names], dtype=int)
+
+
+def prefix_points(waypoint: int, n_waypoints: int, n_goal: int) -> int:
+    """How many goal points the motion through ``waypoint`` (counted from 0) is compared with.
+
+    The motion through waypoint i covers the fraction (i + 1) / W of the whole, so it is compared with the
+    same fraction of the goal, start included: ``floor((i + 1) * (K - 1) / W + 1/2) + 1`` points. With
+    K = W + 1 this is the lab's rule, "waypoint i (counted from 1) against the goal's first i + 1 points".
+    """
+    return math.floor((waypoint + 1) * (n_goal - 1) / n_waypoints + 0.5) + 1
+
+
+def goal_digest(goal_values: np.ndarray, names: Sequence[str]) -> str:
+    """A fingerprint of the goal, so that a checkpoint is never resumed against another one."""
+    digest = hashlib.sha256(np.ascontiguousarray(goal_values, dtype=float).tobytes())
+    digest.update(repr((goal_values.shape, tuple(names))).encode())
+    return digest.hexdigest()

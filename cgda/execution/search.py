@@ -1,0 +1,183 @@
+"""The one CMA-ES loop every strategy runs, and the checkpoint file that lets a run resume.
+
+- **Genes** live in [0, 1]. The optimizer itself is unbounded; each generation's genotypes are mapped into
+  the box by cma's own bound transformation (:class:`cma.transformations.BoxConstraintsLinQuadTransformation`,
+  the identity inside, smooth and periodic outside), applied to the whole population in one call. This is,
+  bit for bit, what cma's ``bounds=[0, 1]`` option does candidate by candidate, at a fraction of the cost
+  (``tests/test_execution.py`` checks it against that option); the step size is capped at a third of the box,
+  as that option caps it.
+- **Reproducibility**: each stage's optimizer draws its normal samples from its own generator seeded from
+  ``(seed, stage)``, never from numpy's global one; the generator pickles with the optimizer, so a checkpoint
+  resumes the same random stream.
+- **Stopping**: the caller enforces budgets; :meth:`StageSearch.stop_reason` gives the fitness target and
+  CMA-ES's own convergence tests on its step size and covariance (its tests on equal fitness values are off:
+  a painted percentage is piecewise constant, and its plateaus are not convergence).
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cma
+import numpy as np
+from cma.transformations import BoxConstraintsLinQuadTransformation
+
+from cgda._io import atomic_write
+from cgda.dtw import dtw_costs_to
+from cgda.errors import InputError
+
+# cma's ``bounds`` option caps every coordinate's standard deviation at this fraction of its range.
+_MAX_STD = 1.0 / 3.0
+
+
+def population_fitness(features: np.ndarray, goal_values: np.ndarray) -> np.ndarray:
+    """DTW cost (L1, divided by P + Q) of each candidate's features to one goal.
+
+    Parameters
+    ----------
+    features : array, shape (n, n_steps, F)
+    goal_values : array, shape (K, F)
+
+    Returns
+    -------
+    array, shape (n,)
+    """
+    return dtw_costs_to(features, goal_values, metric="l1")
+
+
+class _Normal:
+    """Standard normal draws for CMA-ES from a private generator (cma's ``randn`` option).
+
+    It pickles with its generator's state, so a checkpointed optimizer resumes the same random stream.
+    """
+
+    def __init__(self, seed: int, stage: int):
+        self.generator = np.random.default_rng(np.random.SeedSequence([seed, stage]))
+
+    def __call__(self, *shape: int) -> np.ndarray:
+        return self.generator.standard_normal(shape)
+
+
+def new_optimizer(mean: np.ndarray, sigma0: float, population: int | None, seed: int,
+                  stage: int) -> cma.CMAEvolutionStrategy:
+    """An unbounded CMA-ES from ``mean`` (N,) in [0, 1] with step ``sigma0``; None population: cma's default."""
+    options = {"randn": _Normal(seed, stage), "seed": np.nan, "maxstd": _MAX_STD,
+               # Budget and target are the caller's to enforce; the tests on equal fitness values are off.
+               "maxiter": np.inf, "maxfevals": np.inf, "tolfun": 0.0, "tolfunhist": 0.0,
+               "tolflatfitness": np.inf, "verbose": -9, "verb_disp": 0, "verb_log": 0}
+    if population is not None:
+        options["popsize"] = population
+    return cma.CMAEvolutionStrategy(mean, sigma0, options)
+
+
+@dataclass
+class StageSearch:
+    """One CMA-ES run over genes in [0, 1], and the best candidate it has seen.
+
+    Attributes
+    ----------
+    optimizer : cma.CMAEvolutionStrategy
+    box : BoxConstraintsLinQuadTransformation
+        Genotypes -> genes in [0, 1].
+    best_fitness : float
+    best_genes : array, shape (N,), or None before the first generation
+    best_features : array, or None
+        What the evaluation predicted for the best candidate.
+    """
+
+    optimizer: cma.CMAEvolutionStrategy
+    box: BoxConstraintsLinQuadTransformation
+    best_fitness: float = math.inf
+    best_genes: np.ndarray | None = None
+    best_features: np.ndarray | None = None
+
+    @classmethod
+    def start(cls, mean: np.ndarray, sigma0: float, population: int | None, seed: int,
+              stage: int) -> StageSearch:
+        return cls(new_optimizer(mean, sigma0, population, seed, stage),
+                   BoxConstraintsLinQuadTransformation([[0.0, 1.0]]))
+
+    @property
+    def population(self) -> int:
+        return self.optimizer.popsize
+
+    def stop_reason(self, target_fitness: float | None) -> str | None:
+        """"target", "converged: <CMA-ES criteria>", or None to go on (budgets are the caller's)."""
+        if target_fitness is not None and self.best_fitness <= target_fitness:
+            return "target"
+        if self.optimizer.countiter and (criteria := self.optimizer.stop()):
+            return "converged: " + ", ".join(sorted(criteria))
+        return None
+
+    def generation(self, evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]) -> None:
+        """Ask a population, evaluate it, tell the optimizer.
+
+        ``evaluate`` takes genes (n, N) in [0, 1] and returns their fitness (n,) and predicted features
+        (n, ...); the best candidate is kept.
+        """
+        genotypes = np.asarray(self.optimizer.ask())
+        genes = np.asarray(self.box(genotypes.ravel())).reshape(genotypes.shape)
+        fitness, features = evaluate(genes)
+        self.optimizer.tell(list(genotypes), fitness.tolist())
+        best = int(np.argmin(fitness))
+        if fitness[best] < self.best_fitness:
+            self.best_fitness = float(fitness[best])
+            self.best_genes, self.best_features = genes[best], features[best]
+
+
+class Checkpoint:
+    """A run's state in a file, rewritten atomically at most every ``interval`` seconds, or when forced.
+
+    Pickling the optimizer costs about as much as a generation, so it is not done after every one: an
+    interruption loses at most ``interval`` seconds of search, and resuming from any saved state gives the
+    uninterrupted run's result. The file is a pickle: resume only from your own files.
+
+    Parameters
+    ----------
+    path : path or None
+        None: nothing is saved or loaded.
+    format : str
+        Written into the file and required on loading.
+    settings : dict
+        The run's settings; on loading, any that differ (except ``resumable``) are refused.
+    digest : str
+        Identifies the goal.
+    """
+
+    def __init__(self, path: Path | None, format: str, settings: dict, digest: str, *,
+                 resumable: tuple[str, ...] = (), interval: float = 1.0):
+        self.path, self.format, self.settings, self.digest = path, format, settings, digest
+        self.resumable, self.interval = resumable, interval
+        self.saved = -math.inf
+
+    def save(self, state: object, force: bool = False) -> None:
+        if self.path is None:
+            return
+        now = time.monotonic()
+        if force or now - self.saved >= self.interval:
+            atomic_write(self.path, pickle.dumps({"format": self.format, "settings": self.settings,
+                                                  "goal": self.digest, "state": state}))
+            self.saved = now
+
+    def load(self) -> object:
+        """The saved state, after checking it belongs to this run (checkpoints are trusted local files)."""
+        path = self.path
+        try:
+            content = pickle.loads(path.read_bytes())
+        except Exception as error:  # a truncated or foreign file fails in many ways inside pickle
+            raise InputError(path, f"not a readable execution checkpoint ({type(error).__name__})") from None
+        if not isinstance(content, dict) or content.get("format") != self.format:
+            raise InputError(path, "not an execution checkpoint of this version")
+        if content["goal"] != self.digest:
+            raise InputError(path, "the checkpoint was made for a different goal")
+        saved = content["settings"]
+        changed = [f"{key}={saved.get(key)!r} (now {value!r})" for key, value in self.settings.items()
+                   if key not in self.resumable and saved.get(key) != value]
+        if changed:
+            raise InputError(path, f"the checkpoint was made with other settings: {', '.join(changed)}")
+        return content["state"]
