@@ -8,13 +8,18 @@ knows nothing about any robot or simulator.
   at both ends, never past its knots, so never past the joint limits).
 - :mod:`~cgda.execution.search`: the one CMA-ES loop the strategies share (genes in [0, 1], private seeded
   generators, convergence tests) and the checkpoint file.
-- :mod:`~cgda.execution.offline`: FTE and IET, which plan the whole motion in the model.
+- :mod:`~cgda.execution.offline`: FTE and IET, which plan the whole motion in the model
+  (:func:`execute`);
+- :mod:`~cgda.execution.online`: OET, which plans a waypoint at a time from what the robot senses, drives
+  it and senses again (:func:`execute_online`).
 """
 
-from cgda.execution.environment import Environment
+from cgda.execution.environment import Environment, OnlineEnvironment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.offline import STRATEGIES, ExecutionResult, execute
+from cgda.execution.offline import STRATEGIES, execute
+from cgda.execution.online import execute_online
+from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import population_fitness
 
-__all__ = ["STRATEGIES", "Environment", "ExecutionResult", "execute", "genes_to_waypoints", "population_fitness",
-           "waypoints_to_trajectory"]
+__all__ = ["STRATEGIES", "Environment", "ExecutionResult", "OnlineEnvironment", "WaypointRecord", "execute",
+           "execute_online", "genes_to_waypoints", "population_fitness", "waypoints_to_trajectory"]

@@ -42,3 +42,51 @@ class Environment(Protocol):
         array, shape (n, n_steps, n_features)
         """
         ...
+
+
+@runtime_checkable
+class OnlineEnvironment(Protocol):
+    """A robot in its world, driven a segment at a time and sensed as it goes (what OET executes on).
+
+    The world may change under the robot (a block pushed, paint wiped); the executor is not told, it only
+    senses. Every array of features has the columns of ``feature_names``.
+
+    Attributes
+    ----------
+    feature_names : tuple of str, length n_features
+    joint_lower, joint_upper : array, shape (J,)
+        Joint limits [rad].
+    """
+
+    feature_names: tuple[str, ...]
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+
+    def joint_positions(self) -> np.ndarray:
+        """The arm's joints now, as its joint sensors read them, shape (J,) [rad]."""
+        ...
+
+    def perceive(self) -> np.ndarray:
+        """The features as the robot senses the world now, shape (n_features,)."""
+        ...
+
+    def model(self) -> Environment:
+        """A model in which to plan the next segment, started from what is sensed now.
+
+        Its ``start`` is :meth:`joint_positions`; its world is the world as perceived now (where the
+        blocks are seen, which squares look painted), so that its rollouts predict the features from here on.
+        """
+        ...
+
+    def drive(self, segment: np.ndarray) -> np.ndarray:
+        """Move the arm along ``segment`` (n, J) [rad], one sample per sensing period; the features sensed at
+        each sample, shape (n, n_features)."""
+        ...
+
+    def save_state(self) -> object:
+        """Everything needed to put the world back as it is now (picklable: it goes into a checkpoint)."""
+        ...
+
+    def restore_state(self, state: object) -> None:
+        """Put the world back as :meth:`save_state` found it."""
+        ...

@@ -26,12 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from cgda._io import read_only
 from cgda.errors import SettingsError, UnknownChoiceError
 from cgda.execution.environment import Environment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.problem import checked_goal, checked_limits, feature_columns, goal_digest, prefix_points
-from cgda.execution.search import Checkpoint, StageSearch, new_optimizer, population_fitness
+from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_population,
+                                    feature_columns, goal_digest, prefix_points)
+from cgda.execution.result import ExecutionResult
+from cgda.execution.search import Checkpoint, StageSearch, population_fitness
 from cgda.progress import ProgressLine
 
 _CHECKPOINT_FORMAT = "cgda-execution-checkpoint-2"
@@ -57,73 +58,6 @@ def _iet_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
 
 
 STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {"fte": _fte_stages, "iet": _iet_stages}
-
-
-@dataclass(frozen=True)
-class ExecutionResult:
-    """The best motion found and how the search went.
-
-    Attributes
-    ----------
-    strategy : str
-        ``"fte"`` or ``"iet"``.
-    feature_names : tuple of str, length F
-        The goal's features, the columns of ``best_features``.
-    best_waypoints : array, shape (W, J)
-        [rad]. For an IET run stopped before its last stage, the waypoints not evolved yet hold the last
-        evolved pose.
-    best_trajectory : array, shape (n_steps, J)
-        [rad], n_steps = W * steps_per_segment + 1.
-    best_features : array, shape (n_steps, F)
-        What the environment predicted for ``best_trajectory``.
-    best_fitness : float
-        DTW cost of ``best_features`` to the whole goal.
-    evaluations : int
-        Candidates rolled out, the final completion of an unfinished IET run included.
-    history : array, shape (n_generations, 2)
-        After each generation: evaluations so far, and the best fitness so far of the current stage
-        (in IET, a prefix of the motion against a prefix of the goal).
-    stages : array of int, shape (n_generations,)
-        The stage each generation belonged to (all 0 for FTE).
-    settings : dict
-        The keyword arguments of :func:`execute`, resolved (the population and the stage budget).
-    stop_reason : str
-        ``"target"``, ``"budget"`` or ``"converged: <CMA-ES criteria>"``.
-    """
-
-    strategy: str
-    feature_names: tuple[str, ...]
-    best_waypoints: np.ndarray
-    best_trajectory: np.ndarray
-    best_features: np.ndarray
-    best_fitness: float
-    evaluations: int
-    history: np.ndarray
-    stages: np.ndarray
-    settings: dict
-    stop_reason: str
-
-    def __post_init__(self) -> None:
-        for name in ("best_waypoints", "best_trajectory", "best_features", "history"):
-            object.__setattr__(self, name, read_only(getattr(self, name)))
-        object.__setattr__(self, "stages", read_only(self.stages, int))
-        object.__setattr__(self, "feature_names", tuple(self.feature_names))
-
-    def to_dict(self) -> dict:
-        """Everything as JSON-ready Python values (lists, not arrays)."""
-        return {
-            "strategy": self.strategy,
-            "feature_names": list(self.feature_names),
-            "best_fitness": float(self.best_fitness),
-            "evaluations": int(self.evaluations),
-            "stop_reason": self.stop_reason,
-            "settings": dict(self.settings),
-            "best_waypoints": self.best_waypoints.tolist(),
-            "best_trajectory": self.best_trajectory.tolist(),
-            "best_features": self.best_features.tolist(),
-            "history": self.history.tolist(),
-            "stages": self.stages.tolist(),
-        }
 
 
 @dataclass
@@ -332,7 +266,9 @@ def execute(
     stages = STRATEGIES[strategy](n_waypoints, goal_values.shape[0])
     # Every stage evolves as many genes as the first, so they all have its population.
     population = checked_population(population, stages[0].count * limits[0].shape[0])
-    stage_evaluations = checked_budget(max_evaluations, stage_evaluations, population, len(stages))
+    # A run of several stages keeps one evaluation to sense its completed motion if it stops early.
+    stage_evaluations = checked_budget(max_evaluations, stage_evaluations, population, len(stages),
+                                       reserve=1 if len(stages) > 1 else 0)
     settings = {"strategy": strategy, "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
                 "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,
                 "stage_evaluations": stage_evaluations, "target_fitness": target_fitness, "seed": seed,
@@ -343,26 +279,3 @@ def execute(
     if resume and saved.path.exists():
         planner.state = saved.load()
     return planner.result(planner.run())
-
-
-def checked_population(population: int | None, n_genes: int) -> int:
-    """The CMA-ES population for ``n_genes`` genes: ``population``, or cma's default 4 + floor(3 ln N) for None."""
-    if population is not None and population < 2:
-        raise SettingsError(f"population must be >= 2, not {population}")
-    return population if population is not None else new_optimizer(np.full(n_genes, 0.5), 0.3, None, 0, 0).popsize
-
-
-def checked_budget(max_evaluations: int, stage_evaluations: int | None, population: int, n_stages: int) -> int | None:
-    """The stage budget (None for a single stage), after checking that the budgets fit a generation."""
-    # A run of several stages needs room for its first stage and for sensing the completed motion if it stops there.
-    minimum = population + (1 if n_stages > 1 else 0)
-    if max_evaluations < minimum:
-        raise SettingsError(f"max_evaluations={max_evaluations} is less than {minimum}: one generation of "
-                            f"{population}" + (" and the completed motion's rollout" if minimum > population else ""))
-    if n_stages == 1:
-        return None
-    if stage_evaluations is None:
-        stage_evaluations = max_evaluations // n_stages
-    if stage_evaluations < population:
-        raise SettingsError(f"stage_evaluations={stage_evaluations} is less than one generation ({population})")
-    return stage_evaluations

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.execution.search import new_optimizer
 
 
 def checked_goal(goal_values: np.ndarray, goal_feature_names: Sequence[str]) -> tuple[np.ndarray, tuple[str, ...]]:
@@ -61,3 +62,29 @@ def goal_digest(goal_values: np.ndarray, names: Sequence[str]) -> str:
     digest = hashlib.sha256(np.ascontiguousarray(goal_values, dtype=float).tobytes())
     digest.update(repr((goal_values.shape, tuple(names))).encode())
     return digest.hexdigest()
+
+
+def checked_population(population: int | None, n_genes: int) -> int:
+    """The CMA-ES population for ``n_genes`` genes: ``population``, or cma's default 4 + floor(3 ln N) for None."""
+    if population is not None and population < 2:
+        raise SettingsError(f"population must be >= 2, not {population}")
+    return population if population is not None else new_optimizer(np.full(n_genes, 0.5), 0.3, None, 0, 0).popsize
+
+
+def checked_budget(max_evaluations: int, stage_evaluations: int | None, population: int, n_stages: int, *,
+                   reserve: int = 0) -> int | None:
+    """The stage budget (None for a single stage; by default an equal share), after checking that it fits.
+
+    The whole budget must hold a generation and ``reserve`` more evaluations, every stage's share a generation.
+    """
+    minimum = population + reserve
+    if max_evaluations < minimum:
+        raise SettingsError(f"max_evaluations={max_evaluations} is less than {minimum}: one generation of "
+                            f"{population}" + (" and the completed motion's rollout" if minimum > population else ""))
+    if n_stages == 1:
+        return None
+    if stage_evaluations is None:
+        stage_evaluations = max_evaluations // n_stages
+    if stage_evaluations < population:
+        raise SettingsError(f"stage_evaluations={stage_evaluations} is less than one generation ({population})")
+    return stage_evaluations

@@ -1,0 +1,230 @@
+"""OET: execute online, sensing as the robot goes, and adapt when the world changes under it.
+
+After Fernandez-Fernandez et al., "Robot imitation through vision, kinesthetic and force features with online
+adaptation to changing environments" (IROS 2018; xgnitive's ``cgdaExecutionOET``). FTE and IET plan the whole
+motion in the model and replay it open loop; OET plans one waypoint at a time from what the robot senses:
+
+for waypoint i = 1 .. W
+    1. sense: the arm's joints (:meth:`~cgda.execution.environment.OnlineEnvironment.joint_positions`) and the
+       model started from the world as perceived now (:meth:`~cgda.execution.environment.OnlineEnvironment.model`);
+    2. plan: CMA-ES evolves waypoint i in that model. A candidate's segment runs from the sensed joints to it,
+       at rest at both ends (the next waypoint is not known yet); its fitness is the DTW between the goal's
+       first :func:`~cgda.execution.problem.prefix_points` points (IET's prefix rule) and the features
+       perceived so far followed by the segment's predicted features;
+    3. act: the best segment is driven in the world, sensed at every sample.
+
+The budget is shared across waypoints as in IET (``stage_evaluations``, cumulative). A checkpoint is written
+after every waypoint, with the world's state (:meth:`~cgda.execution.environment.OnlineEnvironment.save_state`);
+resuming puts the world back and goes on with the next waypoint, to the uninterrupted run's result.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cgda.dtw import dtw_costs_to
+from cgda.errors import SettingsError
+from cgda.execution.environment import OnlineEnvironment
+from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
+from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_population,
+                                    feature_columns, goal_digest, prefix_points)
+from cgda.execution.result import ExecutionResult, WaypointRecord
+from cgda.execution.search import Checkpoint, StageSearch
+from cgda.progress import ProgressLine
+
+_CHECKPOINT_FORMAT = "cgda-online-execution-checkpoint-1"
+_RESUMABLE_CHANGES = ("max_evaluations",)
+
+
+@dataclass
+class _State:
+    """The run between two waypoints: what the checkpoint holds, the world's state with it."""
+
+    waypoint: int = 0  # the next one to plan
+    evaluations: int = 0
+    trajectory: list[np.ndarray] = field(default_factory=list)  # joints commanded, (J,) each [rad]
+    perceived: list[np.ndarray] = field(default_factory=list)  # goal features sensed, (F,) each
+    history: list[tuple[int, float, int]] = field(default_factory=list)  # (evaluations, best, waypoint)
+    log: list[WaypointRecord] = field(default_factory=list)
+    world: object = None  # env.save_state() after the last waypoint driven
+
+
+class _OnlineRun:
+    """One OET execution over validated settings; :meth:`run` drives waypoint after waypoint."""
+
+    def __init__(self, env: OnlineEnvironment, goal_values: np.ndarray, names: tuple[str, ...],
+                 columns: np.ndarray, settings: dict, checkpoint: Checkpoint, progress: bool):
+        self.env, self.goal_values, self.names, self.columns = env, goal_values, names, columns
+        self.settings, self.checkpoint = settings, checkpoint
+        self.lower, self.upper = (np.asarray(a, dtype=float) for a in (env.joint_lower, env.joint_upper))
+        self.display = ProgressLine(progress, sys.stderr)
+        self.state = _State()
+
+    def _sense(self, expected: int) -> np.ndarray:
+        features = np.asarray(self.env.perceive(), dtype=float)
+        if features.shape != (expected,):
+            raise ValueError(f"env.perceive returned features {features.shape}, expected ({expected},)")
+        return features[self.columns]
+
+    def _line(self, best: float) -> str:
+        s = self.settings
+        return (f"OET waypoint {self.state.waypoint + 1}/{s['n_waypoints']}: {self.state.evaluations}/"
+                f"{s['max_evaluations']} evaluations, best {best:.4g}")
+
+    def _plan(self, joints: np.ndarray, goal_points: int) -> tuple[np.ndarray, StageSearch, str]:
+        """Evolve the next waypoint (J,) [rad] from ``joints`` in the model of the world as sensed now."""
+        state, s = self.state, self.settings
+        model = self.env.model()
+        steps = s["steps_per_segment"]
+        perceived = np.array(state.perceived)  # (P, F)
+        goal = self.goal_values[:goal_points]
+        expected = (steps + 1, len(model.feature_names))
+        model_columns = feature_columns(model.feature_names, self.names)
+
+        def evaluate(genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            segments = waypoints_to_trajectory(joints, genes_to_waypoints(genes, self.lower, self.upper), steps)
+            predicted = np.asarray(model.rollout(segments), dtype=float)
+            if predicted.shape[1:] != expected:
+                raise ValueError(f"the model's rollout returned features {predicted.shape[1:]} per motion, "
+                                 f"expected {expected}")
+            state.evaluations += genes.shape[0]
+            # What was perceived so far, then what the candidate would make the robot perceive next.
+            series = np.concatenate([np.broadcast_to(perceived, (genes.shape[0],) + perceived.shape),
+                                     predicted[:, 1:, model_columns]], axis=1)
+            return dtw_costs_to(series, goal, metric="l1"), predicted[:, 1:, model_columns]
+
+        mean = np.clip((joints - self.lower) / (self.upper - self.lower), 0.0, 1.0)
+        search = StageSearch.start(mean, s["sigma0"], s["population"], s["seed"], state.waypoint)
+        last = state.waypoint == s["n_waypoints"] - 1
+        while True:
+            reason = search.stop_reason(s["target_fitness"])
+            if reason is None and search.population > s["max_evaluations"] - state.evaluations:
+                reason = "budget"
+            if reason is None and not last and \
+                    state.evaluations + search.population > (state.waypoint + 1) * s["stage_evaluations"]:
+                reason = "stage budget"
+            if reason is not None:
+                break
+            search.generation(evaluate)
+            state.history.append((state.evaluations, search.best_fitness, state.waypoint))
+            self.display.show(self._line(search.best_fitness))
+        # With no generation (a budget spent before this waypoint), the arm holds its pose.
+        waypoint = joints if search.best_genes is None else genes_to_waypoints(search.best_genes, self.lower,
+                                                                               self.upper)[0]
+        return waypoint, search, reason
+
+    def _drive(self, joints: np.ndarray, waypoint: np.ndarray, expected: int) -> None:
+        """Drive the segment from ``joints`` to ``waypoint`` and keep what was sensed along it."""
+        segment = waypoints_to_trajectory(joints, waypoint[None], self.settings["steps_per_segment"])[1:]
+        sensed = np.asarray(self.env.drive(segment), dtype=float)
+        if sensed.shape != (segment.shape[0], expected):
+            raise ValueError(f"env.drive returned features {sensed.shape}, expected {(segment.shape[0], expected)}")
+        self.state.trajectory.extend(segment)
+        self.state.perceived.extend(sensed[:, self.columns])
+
+    def run(self) -> ExecutionResult:
+        state, s = self.state, self.settings
+        n_features = len(self.env.feature_names)
+        if state.world is not None:
+            self.env.restore_state(state.world)
+        while state.waypoint < s["n_waypoints"]:
+            joints = np.asarray(self.env.joint_positions(), dtype=float)
+            if not state.perceived:
+                state.trajectory.append(joints)
+                state.perceived.append(self._sense(n_features))
+            sensed = state.perceived[-1]
+            goal_points = prefix_points(state.waypoint, s["n_waypoints"], self.goal_values.shape[0])
+            spent = state.evaluations
+            waypoint, search, reason = self._plan(joints, goal_points)
+            self._drive(joints, waypoint, n_features)
+            perceived_fitness = float(dtw_costs_to(np.array(state.perceived)[None],
+                                                   self.goal_values[:goal_points])[0])
+            state.log.append(WaypointRecord(joints, sensed, waypoint, state.evaluations - spent,
+                                            search.best_fitness, perceived_fitness, goal_points, reason))
+            state.waypoint += 1
+            state.world = self.env.save_state()
+            self.checkpoint.save(state, force=True)
+        return self._result()
+
+    def _result(self) -> ExecutionResult:
+        state = self.state
+        perceived = np.array(state.perceived)
+        fitness = float(dtw_costs_to(perceived[None], self.goal_values)[0])
+        self.display.show(f"OET: {state.evaluations}/{self.settings['max_evaluations']} evaluations, "
+                          f"perceived {fitness:.4g}", final=True)
+        return ExecutionResult(
+            strategy="oet",
+            feature_names=self.names,
+            best_waypoints=np.array([record.waypoint for record in state.log]),
+            best_trajectory=np.array(state.trajectory),
+            best_features=perceived,
+            best_fitness=fitness,
+            evaluations=state.evaluations,
+            history=np.array([entry[:2] for entry in state.history], dtype=float).reshape(-1, 2),
+            stages=np.array([entry[2] for entry in state.history], dtype=int),
+            settings=dict(self.settings),
+            stop_reason=state.log[-1].stop_reason,
+            waypoint_log=tuple(state.log),
+        )
+
+
+def execute_online(
+    env: OnlineEnvironment,
+    goal_values: np.ndarray,
+    goal_feature_names: Sequence[str],
+    *,
+    n_waypoints: int = 5,
+    steps_per_segment: int = 10,
+    population: int | None = None,
+    sigma0: float = 0.3,  # in units of each joint's range
+    max_evaluations: int = 1000,
+    stage_evaluations: int | None = None,
+    target_fitness: float | None = None,
+    seed: int = 0,
+    progress: bool = True,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
+) -> ExecutionResult:
+    """Execute online (OET): plan each waypoint from what is sensed, drive it, sense, and go on.
+
+    Parameters are those of :func:`cgda.execution.execute` (``strategy`` aside); ``env`` is the world itself
+    (an :class:`~cgda.execution.environment.OnlineEnvironment`), which the motion changes as it is driven.
+
+    Returns
+    -------
+    ExecutionResult
+        ``strategy="oet"``; ``best_trajectory`` is what was driven, ``best_features`` what was perceived
+        along it, ``best_fitness`` their DTW to the whole goal, ``waypoint_log`` one record per waypoint.
+
+    Raises
+    ------
+    UnknownChoiceError, SettingsError, InputError
+        As :func:`cgda.execution.execute`.
+    """
+    goal_values, names = checked_goal(goal_values, goal_feature_names)
+    if n_waypoints < 1 or steps_per_segment < 1:
+        raise SettingsError("n_waypoints and steps_per_segment must be >= 1")
+    if sigma0 <= 0:
+        raise SettingsError(f"sigma0 must be > 0, not {sigma0}")
+    if resume and checkpoint is None:
+        raise SettingsError("resume needs a checkpoint path")
+    lower, _, _ = checked_limits(env.joint_lower, env.joint_upper, env.joint_positions())
+    columns = feature_columns(env.feature_names, names)
+    population = checked_population(population, lower.shape[0])
+    stage_evaluations = checked_budget(max_evaluations, stage_evaluations, population, n_waypoints)
+    settings = {"strategy": "oet", "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
+                "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,
+                "stage_evaluations": stage_evaluations, "target_fitness": target_fitness, "seed": seed,
+                "metric": "l1"}
+    saved = Checkpoint(None if checkpoint is None else Path(checkpoint), _CHECKPOINT_FORMAT, settings,
+                       goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES)
+    run = _OnlineRun(env, goal_values, names, columns, settings, saved, progress)
+    if resume and saved.path.exists():
+        run.state = saved.load()
+    return run.run()

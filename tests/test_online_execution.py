@@ -1,0 +1,173 @@
+"""OET on a planar arm reaching for a marker that can be moved while the arm goes: the answer is known.
+
+The features are the hand's position relative to the marker, as a camera would see them, so the goal (a known
+motion's features) ends with the hand on the marker. Open-loop plans (FTE) go where the marker was; OET senses
+the moved marker, plans in a model re-based on it, and ends on it.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from cgda.dtw import dtw_cost
+from cgda.errors import SettingsError
+from cgda.execution import Environment, OnlineEnvironment, execute, execute_online, waypoints_to_trajectory
+
+STEPS = 8  # samples per segment
+KNOWN_WAYPOINTS = np.array([[-0.5, 0.4, 0.2], [0.1, 0.5, 0.4], [0.5, 0.3, 0.3]])  # [rad]
+LOWER, UPPER = np.array([-1.5, -2.0, -2.0]), np.array([1.5, 2.0, 2.0])  # [rad]
+START = np.array([0.0, 0.3, 0.3])  # [rad]
+LENGTHS = np.array([0.4, 0.3, 0.2])  # [m]
+
+
+def hand(joints: np.ndarray) -> np.ndarray:
+    """Hand positions (..., 2) [m] of joint positions (..., 3) [rad]."""
+    angles = np.cumsum(joints, axis=-1)
+    return np.stack([(LENGTHS * np.cos(angles)).sum(-1), (LENGTHS * np.sin(angles)).sum(-1)], -1)
+
+
+class ReachModel:
+    """The kinematic model: the hand relative to a marker standing where it was last seen."""
+
+    feature_names = ("dx", "dy")
+
+    def __init__(self, start: np.ndarray, marker: np.ndarray):
+        self.joint_lower, self.joint_upper, self.start = LOWER, UPPER, np.asarray(start, dtype=float)
+        self.marker = np.asarray(marker, dtype=float)  # (2,) [m]
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        return hand(trajectories) - self.marker
+
+
+class ReachWorld:
+    """The arm in its world: the marker is pushed by ``push`` [m] when the arm reaches sample ``push_at``."""
+
+    feature_names = ReachModel.feature_names
+
+    def __init__(self, marker: np.ndarray, push: np.ndarray | None = None, push_at: int = 0):
+        self.joint_lower, self.joint_upper = LOWER, UPPER
+        self.push, self.push_at = push, push_at
+        self.world = {"joints": START.copy(), "marker": np.asarray(marker, dtype=float), "samples": 0}
+        self.drives = 0
+
+    def joint_positions(self) -> np.ndarray:
+        return self.world["joints"].copy()
+
+    def perceive(self) -> np.ndarray:
+        return hand(self.world["joints"]) - self.world["marker"]
+
+    def model(self) -> ReachModel:
+        return ReachModel(self.world["joints"], self.world["marker"])
+
+    def drive(self, segment: np.ndarray) -> np.ndarray:
+        self.drives += 1
+        sensed = []
+        for joints in segment:
+            self.world["joints"] = np.array(joints)
+            self.world["samples"] += 1
+            if self.push is not None and self.world["samples"] == self.push_at:
+                self.world["marker"] = self.world["marker"] + self.push
+            sensed.append(self.perceive())
+        return np.array(sensed)
+
+    def save_state(self) -> dict:
+        return copy.deepcopy(self.world)
+
+    def restore_state(self, state: dict) -> None:
+        self.world = copy.deepcopy(state)
+
+
+class KilledWorld(ReachWorld):
+    """The world whose controlling process is killed as it starts its ``after``-th segment."""
+
+    def __init__(self, marker: np.ndarray, after: int, **push):
+        super().__init__(marker, **push)
+        self.after = after
+
+    def drive(self, segment: np.ndarray) -> np.ndarray:
+        if self.drives + 1 == self.after:
+            raise KeyboardInterrupt
+        return super().drive(segment)
+
+
+MARKER = hand(KNOWN_WAYPOINTS[-1])  # the known motion ends on the marker
+PUSH = np.array([0.06, -0.05])  # [m]
+PUSH_AT = 10  # of 24 samples: during the second segment
+SETTINGS = {"n_waypoints": 3, "steps_per_segment": STEPS, "population": 10, "max_evaluations": 900,
+            "seed": 1, "progress": False}
+
+
+@pytest.fixture(scope="module")
+def goal() -> np.ndarray:
+    """The known motion's features, shape (25, 2), ending at (0, 0): the hand on the marker."""
+    return ReachModel(START, MARKER).rollout(waypoints_to_trajectory(START, KNOWN_WAYPOINTS, STEPS))
+
+
+def _miss(world: ReachWorld) -> float:
+    """How far the hand ends from the marker, as sensed [m]."""
+    return float(np.linalg.norm(world.perceive()))
+
+
+def test_the_worlds_meet_the_protocols(goal):
+    assert isinstance(ReachModel(START, MARKER), Environment)
+    assert isinstance(ReachWorld(MARKER), OnlineEnvironment)
+    np.testing.assert_allclose(goal[-1], 0.0, atol=1e-12)
+    world = ReachWorld(MARKER, PUSH, PUSH_AT)
+    world.drive(np.tile(START, (PUSH_AT, 1)))
+    np.testing.assert_allclose(world.world["marker"], MARKER + PUSH)
+
+
+def test_in_a_still_world_oet_reaches_the_marker_as_fte_does(goal):
+    world = ReachWorld(MARKER)
+    result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
+    assert result.strategy == "oet" and result.evaluations <= 900
+    assert _miss(world) < 0.01
+    planned = execute(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
+    assert _miss(world) <= np.linalg.norm(planned.best_features[-1]) + 0.002
+    # The result is what was driven and sensed: the trajectory commanded, the features perceived along it.
+    assert result.best_trajectory.shape == (25, 3) and result.best_features.shape == (25, 2)
+    np.testing.assert_allclose(result.best_features, ReachModel(START, MARKER).rollout(result.best_trajectory))
+    assert result.best_fitness == pytest.approx(dtw_cost(result.best_features, goal))
+    assert [record.goal_points for record in result.waypoint_log] == [9, 17, 25]
+    assert sum(record.evaluations for record in result.waypoint_log) == result.evaluations
+
+
+def test_when_the_marker_is_pushed_oet_follows_it_and_an_open_loop_plan_misses(goal):
+    world = ReachWorld(MARKER, PUSH, PUSH_AT)
+    result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
+    assert _miss(world) < 0.01
+    # The third waypoint was planned from the marker as sensed after the push.
+    np.testing.assert_allclose(result.waypoint_log[2].sensed_features,
+                               hand(result.waypoint_log[2].sensed_joints) - (MARKER + PUSH))
+    open_loop = ReachWorld(MARKER, PUSH, PUSH_AT)
+    plan = execute(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
+    open_loop.drive(plan.best_trajectory[1:])
+    assert _miss(open_loop) > 0.06
+
+
+def test_a_run_killed_between_waypoints_resumes_to_the_uninterrupted_result(goal, tmp_path):
+    push = {"push": PUSH, "push_at": PUSH_AT}
+    straight = execute_online(ReachWorld(MARKER, **push), goal, ("dx", "dy"), **SETTINGS)
+    path = tmp_path / "oet.checkpoint"
+    with pytest.raises(KeyboardInterrupt):
+        execute_online(KilledWorld(MARKER, after=3, **push), goal, ("dx", "dy"), checkpoint=path, **SETTINGS)
+    # A new process: a world at its start, put back from the checkpoint before the third waypoint.
+    resumed_world = ReachWorld(MARKER, **push)
+    resumed = execute_online(resumed_world, goal, ("dx", "dy"), checkpoint=path, resume=True, **SETTINGS)
+    assert resumed_world.drives == 1
+    for name in ("best_waypoints", "best_trajectory", "best_features", "history", "stages"):
+        np.testing.assert_array_equal(getattr(straight, name), getattr(resumed, name), err_msg=name)
+    assert (straight.best_fitness, straight.evaluations) == (resumed.best_fitness, resumed.evaluations)
+    assert [r.to_dict() for r in straight.waypoint_log] == [r.to_dict() for r in resumed.waypoint_log]
+
+
+def test_the_budget_is_shared_across_waypoints_and_never_exceeded(goal):
+    result = execute_online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 300})
+    assert result.evaluations <= 300
+    assert [record.stop_reason for record in result.waypoint_log[:2]] == ["stage budget", "stage budget"]
+    assert all(record.evaluations <= 100 for record in result.waypoint_log[:2])
+    with pytest.raises(SettingsError, match="stage_evaluations=3 is less than one generation"):
+        execute_online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 10})
