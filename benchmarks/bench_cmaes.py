@@ -10,7 +10,7 @@ features at 20 points. Rows:
 - **execute**: the whole search, without and with its checkpoint file, in evaluations/s and as a fraction of
   the anchor.
 
-Each population size given is measured (the experiment's is 16). Timings are the best of ``--repeat`` runs, in
+Each population size given is measured (16, the experiment's until issue 7, and 48, its own now). Timings are the best of ``--repeat`` runs, in
 this process's CPU seconds (all of it is single-threaded): on a machine shared with other work, wall time
 measures the others. ``--wall`` times wall-clock seconds instead.
 
@@ -37,7 +37,7 @@ N_WAYPOINTS, STEPS_PER_SEGMENT, EVALUATIONS, GOAL_POINTS = 3, 10, 4000, 20  # ex
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--population", type=int, nargs="+", default=[16, 32])
+    parser.add_argument("--population", type=int, nargs="+", default=[16, 48])
     parser.add_argument("--wall", action="store_true", help="wall-clock seconds instead of CPU seconds")
     args = parser.parse_args()
     clock = time.perf_counter if args.wall else time.process_time
