@@ -139,7 +139,7 @@ def _add_run(commands) -> None:
                                              "override the file.")
     parser.add_argument("config", type=Path, help="experiment configuration, e.g. experiments/block_moving.toml")
     parser.add_argument("--seed", type=int)
-    parser.add_argument("--strategy", help="an execution strategy, for example fte or iet")
+    parser.add_argument("--strategy", help="an execution strategy: fte, iet or oet (online)")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the execution from OUT/checkpoint.pkl of an interrupted run")

@@ -207,13 +207,25 @@ class ExecuteSection(Section):
 
         stages = len(STRATEGIES[self.strategy](self.n_waypoints, 2))
         # A multi-stage run splits its budget evenly; each stage needs one generation (and IET one
-        # more rollout, of the completed motion).
-        need = self.population if stages == 1 else stages * self.population + 1
+        # more rollout, of the completed motion; OET drives what it has).
+        need = self.population if stages == 1 else stages * self.population + (self.strategy == "iet")
         if self.max_evaluations < need:
             per = "" if stages == 1 else f" ({stages} stages of one generation of {self.population}, and one rollout)"
             raise problem(f"max_evaluations: {self.max_evaluations} is less than {need}{per} "
                           f"(valid: >= {need}, or a smaller population or fewer waypoints)")
         return self
+
+
+class PerturbSection(Section):
+    """A world that changes under the robot while it executes (the executor is not told: it only senses)."""
+
+    enabled: bool = flag(False)
+    at: float = Field(0.4, ge=0.0, le=1.0, description="a number from 0 to 1: the fraction of the motion")
+    # Block moving: the red block is pushed this far [m], in this direction [deg] (none: drawn from the seed).
+    displacement: float = number(0.06, above=0)
+    direction: float | None = number(None)
+    # Paint: this many painted squares are wiped clean.
+    squares: int = integer(3, 1)
 
 
 class VerifySection(Section):
@@ -232,6 +244,7 @@ class Experiment(BaseModel):
     generalize: GeneralizeSection = Field(default_factory=GeneralizeSection)
     execute: ExecuteSection = Field(default_factory=ExecuteSection)
     verify: VerifySection = Field(default_factory=VerifySection)
+    perturb: PerturbSection = Field(default_factory=PerturbSection)
 
     @model_validator(mode="after")
     def _enough_demonstrations(self) -> Experiment:

@@ -111,13 +111,16 @@ def plot_trajectories(demonstrations: DemonstrationSet, feature_names: Sequence[
     return figure_bytes(figure)
 
 
-def plot_goal_comparison(feature_names: Sequence[str], goal: np.ndarray, curves: Mapping[str, np.ndarray]) -> bytes:
+def plot_goal_comparison(feature_names: Sequence[str], goal: np.ndarray, curves: Mapping[str, np.ndarray],
+                         marks: Mapping[str, float] | None = None) -> bytes:
     """Each goal feature against other trajectories of it over normalized time.
 
     Parameters
     ----------
     goal : array, shape (K, n_features)
     curves : name -> array (n_steps, n_features), for example the kinematic prediction and the perceived replay.
+    marks : name -> normalized time, optional
+        Moments drawn as vertical lines in every panel (for example when the world was perturbed).
     """
     n = len(feature_names)
     n_columns = 3 if n > 4 else n
@@ -128,6 +131,8 @@ def plot_goal_comparison(feature_names: Sequence[str], goal: np.ndarray, curves:
         panel.plot(np.linspace(0, 1, len(goal)), goal[:, k], "k-o", markersize=3, linewidth=2, label="goal")
         for label, curve in curves.items():
             panel.plot(np.linspace(0, 1, len(curve)), curve[:, k], linewidth=1.2, label=label)
+        for (label, moment), colour in zip((marks or {}).items(), ("tab:red", "tab:purple", "tab:brown")):
+            panel.axvline(moment, color=colour, linestyle="--", linewidth=1, label=label)
         panel.set_title(name, fontsize=9)
     for panel in panels.flat[n:]:
         panel.set_visible(False)

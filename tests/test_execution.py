@@ -305,7 +305,9 @@ def test_a_checkpoint_refuses_other_settings_other_goals_and_foreign_files(arm, 
 
 
 def test_unknown_strategy_and_feature_list_the_valid_ones(arm, goal):
-    with pytest.raises(UnknownChoiceError, match="unknown strategy 'oet'; valid: fte, iet"):
+    with pytest.raises(UnknownChoiceError, match="unknown strategy 'xet'; valid: fte, iet, oet"):
+        _run(arm, goal[:, :2], strategy="xet")
+    with pytest.raises(SettingsError, match="'oet' executes online, in the world: use execute_online"):
         _run(arm, goal[:, :2], strategy="oet")
     with pytest.raises(UnknownChoiceError, match="unknown feature 'z'; valid: painted, x, y"):
         _run(arm, goal[:, :2], ("x", "z"))

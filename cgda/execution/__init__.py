@@ -16,10 +16,10 @@ knows nothing about any robot or simulator.
 
 from cgda.execution.environment import Environment, OnlineEnvironment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.offline import STRATEGIES, execute
+from cgda.execution.offline import ONLINE_STRATEGIES, STRATEGIES, execute
 from cgda.execution.online import execute_online
 from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import population_fitness
 
-__all__ = ["STRATEGIES", "Environment", "ExecutionResult", "OnlineEnvironment", "WaypointRecord", "execute",
+__all__ = ["ONLINE_STRATEGIES", "STRATEGIES", "Environment", "ExecutionResult", "OnlineEnvironment", "WaypointRecord", "execute",
            "execute_online", "genes_to_waypoints", "population_fitness", "waypoints_to_trajectory"]

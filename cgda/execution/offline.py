@@ -57,7 +57,10 @@ def _iet_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
     return tuple(_Stage(i, 1, prefix_points(i, n_waypoints, n_goal)) for i in range(n_waypoints))
 
 
-STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {"fte": _fte_stages, "iet": _iet_stages}
+# OET (cgda.execution.online) evolves IET's stages, online: each from the world as sensed after the last.
+STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {"fte": _fte_stages, "iet": _iet_stages,
+                                                                   "oet": _iet_stages}
+ONLINE_STRATEGIES = frozenset({"oet"})
 
 
 @dataclass
@@ -254,6 +257,8 @@ def execute(
     """
     if strategy not in STRATEGIES:
         raise UnknownChoiceError("strategy", strategy, STRATEGIES)
+    if strategy in ONLINE_STRATEGIES:
+        raise SettingsError(f"strategy {strategy!r} executes online, in the world: use execute_online")
     goal_values, names = checked_goal(goal_values, goal_feature_names)
     if n_waypoints < 1 or steps_per_segment < 1:
         raise SettingsError("n_waypoints and steps_per_segment must be >= 1")
