@@ -27,6 +27,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                        help="import MODULE first, for the stages it registers (repeatable)")
+
+
+def _plugins_named(argv: Sequence[str]) -> list[str]:
+    """The ``--plugin`` modules, read before the parser is built: their stages become valid choices."""
+    early = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    _add_plugin_option(early)
+    return early.parse_known_args(argv)[0].plugin
+
+
 def _add_select(commands) -> None:
     parser = commands.add_parser("select", help="DMF: keep the consistent demonstrations and relevant features",
                                  description="Dissimilarity Mapping Filtering on a folder of demonstrations.")
@@ -45,7 +57,13 @@ def _add_select(commands) -> None:
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
     parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
+    _add_plugin_option(parser)
     parser.set_defaults(run=_select)
+
+
+def _input_folder(path: Path) -> Path:
+    """What an input of demonstrations covers: its folder, since a file's neighbours (demonstrations.json) are read too."""
+    return path if path.is_dir() else path.parent
 
 
 def _read_limits(path: Path | None) -> dict | None:
@@ -69,10 +87,8 @@ def _select(args: argparse.Namespace) -> int:
     from cgda.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
-    # The input region is the folder: a file's neighbours (demonstrations.json) are read too.
-    folder = args.path if args.path.is_dir() else args.path.parent
     refuse_overlap({"--out": args.out, "--json": args.json_path},
-                   {"the input folder": folder, "the limits file": args.limits})
+                   {"the input folder": _input_folder(args.path), "the limits file": args.limits})
     if args.out is not None:
         check_output_folder(args.out)
     demonstrations = load_demonstrations(args.path, time_column=args.time_column,
@@ -82,6 +98,8 @@ def _select(args: argparse.Namespace) -> int:
                  reduction=args.reduction, dissimilarity=args.dissimilarity, mapping=args.mapping,
                  filter=args.filter, alpha=args.alpha, limits=_read_limits(args.limits), band=args.band,
                  n_jobs=args.n_jobs)
+    for warning in result.warnings:
+        print(f"cgda select: warning: {warning}", file=sys.stderr)
     text = json_text(result.to_dict())
     if args.out is not None:
         with assembled_folder(args.out) as folder:
@@ -134,6 +152,9 @@ def _generalize(args: argparse.Namespace) -> int:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
     if args.method == "dba" and (args.lab_compatible or args.interval_seconds is not None):
         raise SettingsError("--lab-compatible and --interval-seconds are for --method lab")
+    from cgda._io import refuse_overlap
+
+    refuse_overlap({"--out": args.out}, {"the input folder": _input_folder(args.path)})
     demonstrations = load_demonstrations(args.path, time_column=args.time_column,
                                          first_feature_column=args.first_feature_column)
     if args.features:
@@ -160,9 +181,15 @@ def _add_recognize(commands) -> None:
                         help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
                              "each action. All are compared over the features DMF keeps for every taught one")
     parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
+    parser.add_argument("--normalization", choices=list(NORMALIZATIONS), default="standardize",
+                        help="DMF's normalization when it chooses the features (standardize)")
     _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the recognitions as JSON to FILE ('-': stdout)")
     parser.set_defaults(run=_recognize)
+
+
+def _is_goal_file(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in (".csv", ".json")
 
 
 def _action_library(args: argparse.Namespace) -> dict:
@@ -178,21 +205,26 @@ def _action_library(args: argparse.Namespace) -> dict:
         if name in taught or name in goals:
             raise SettingsError(f"--action {name!r} is given twice")
         path = Path(path)
-        if path.is_file() and path.suffix.lower() in (".csv", ".json"):
+        if _is_goal_file(path):
             goals[name] = GoalTrajectory.load(path)
         else:
             taught[name] = load_demonstrations(path, time_column=args.time_column,
                                                first_feature_column=args.first_feature_column)
-    library = dmf_library(taught, goals, n_intervals=args.intervals)
+    library = dmf_library(taught, goals, normalization=args.normalization, n_intervals=args.intervals)
     # In the order given.
     return {given.partition("=")[0]: library[given.partition("=")[0]] for given in args.action}
 
 
 def _recognize(args: argparse.Namespace) -> int:
+    from cgda._io import refuse_overlap
     from cgda.demonstrations import load_demonstrations
     from cgda.recognition import recognize
     from cgda.report import json_text
 
+    # A goal file is read alone; a folder (or a demonstration file) with what lies beside it.
+    actions = {f"the action {name!r}": Path(path) if _is_goal_file(Path(path)) else _input_folder(Path(path))
+               for name, _, path in (given.partition("=") for given in args.action) if path}
+    refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
     library = _action_library(args)
     queries = load_demonstrations(args.query, time_column=args.time_column,
                                   first_feature_column=args.first_feature_column)
@@ -226,6 +258,7 @@ def _add_teach(commands) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for demo-01.csv ... and the metadata")
     parser.add_argument("--width", type=int, help="camera image width [px] (640)")
     parser.add_argument("--height", type=int, help="camera image height [px] (480)")
+    parser.add_argument("--robot", help="the humanoid whose head camera watches (talos)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_teach)
 
@@ -234,14 +267,14 @@ def _teach(args: argparse.Namespace) -> int:
     from cgda.config import check_options
 
     settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
-                                       "width": args.width, "height": args.height})
+                                       "width": args.width, "height": args.height, "robot": args.robot})
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
-    from robots.teach import teach
+    from cgda.tasks import get_task
 
     check_output_folder(args.out)
     with assembled_folder(args.out) as folder:
-        teach(settings.pop("task"), **settings, seed=seed, out=folder, progress=not args.quiet)
+        get_task(settings.pop("task")).teach(**settings, seed=seed, out=folder, progress=not args.quiet)
     print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 
@@ -255,28 +288,70 @@ def _add_run(commands) -> None:
     parser.add_argument("--strategy", help="an execution strategy: fte, iet or oet (online)")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the execution from OUT/checkpoint.pkl of an interrupted run")
+                        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl")
+    parser.add_argument("--cache", type=Path,
+                        help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_plugin_option(parser)
     parser.set_defaults(run=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cgda.config import load_config
-    from cgda.experiment import run_experiment
-
     from cgda._io import refuse_overlap
+    from cgda.config import load_config
 
     config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
+    recorded = config["demonstrations"]["from"]
+    refuse_overlap({"the run folder": out},
+                   {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
-    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume)
+    from cgda.experiment import run_experiment  # after the checks: they need none of what it imports
+
+    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
                         if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))
     print(f"{name}: {execution['strategy'].upper()} {execution['evaluations']} evaluations, best fitness "
           f"{execution['best_fitness']:.4g}, perceived error {execution['perceived_error']:.4g}; {outcome}")
+    print(f"results in {out}")
+    return 0
+
+
+def _add_sweep(commands) -> None:
+    from cgda.runner.engines import ENGINES
+
+    parser = commands.add_parser("sweep", help="many selection settings x many seeds, each run end to end and "
+                                               "scored against the task's ground truth",
+                                 description="Run every cell of a sweep file's grid, cached so that no work is "
+                                             "done twice, on a local process pool or a Ray cluster.")
+    parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help="local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
+    parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
+    parser.add_argument("--cache", type=Path, help="the step cache, to share between sweeps (default: OUT/cache)")
+    parser.add_argument("--resume", action="store_true", help="compute only the cells missing from OUT/results.jsonl")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    _add_plugin_option(parser)
+    parser.set_defaults(run=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from cgda.runner.sweep import load_sweep, run_sweep
+    from cgda.runner.sweep_report import write_reports
+
+    sweep = load_sweep(args.sweep)
+    out = args.out or Path("sweeps") / args.sweep.stem
+    counts = run_sweep(sweep, out, engine=args.engine, workers=args.workers, address=args.address,
+                       resume=args.resume, cache=args.cache, progress=not args.quiet)
+    write_reports(out, counts)
+    computed = ", ".join(f"{step} {n}" for step, n in counts["computed"].items())
+    print(f"{counts['cells']} cells ({counts['resumed']} from an earlier run, {counts['failed']} failed); "
+          f"computed: {computed}")
     print(f"results in {out}")
     return 0
 
@@ -290,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_recognize(commands)
     _add_teach(commands)
     _add_run(commands)
+    _add_sweep(commands)
     return parser
 
 
@@ -307,6 +383,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     2: bad input, settings or files (CGDAError, OSError); 130: Ctrl-C; 143: SIGTERM; 1: a bug in cgda (set
     CGDA_DEBUG=1 for its traceback). Every subcommand runs through here, so one added later is covered too.
     """
+    from cgda.plugins import load_plugins
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        # Before the parser is built, so that the plugins' stages are valid choices; the working folder is
+        # searched as `python -m` would, so that `--plugin my_stages` finds my_stages.py.
+        load_plugins(_plugins_named(argv), search=[Path.cwd()])
+    except CGDAError as error:
+        return _fail(f"cgda: error: {error}", EXIT_BAD_INPUT)
     args = build_parser().parse_args(argv)
     prefix = f"cgda {args.command}"
     in_main_thread = threading.current_thread() is threading.main_thread()

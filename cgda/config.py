@@ -36,10 +36,9 @@ MAX_SEED = 2**32 - 1
 
 
 def _task_names() -> Iterable[str]:
-    # The one place that knows where tasks are registered (issue 7's cgda.tasks replaces it).
-    from robots.teach import TASKS
+    from cgda.tasks import task_names
 
-    return TASKS
+    return task_names()
 
 
 def _registry(module: str, name: str) -> Callable[[], Iterable[str]]:
@@ -141,6 +140,8 @@ class ExperimentSection(Section):
     name: Annotated[str, AfterValidator(_folder_name)] = Field(
         "experiment", description="letters, digits, '.', '_', '-', not starting with '.', '_' or '-'")
     seed: int = integer(0, 0, MAX_SEED)
+    # Modules imported before the rest is checked, for the stages they register (cgda.stages.register).
+    plugins: list[str] = Field([], description="a list of module names")
 
 
 class TeachSection(Section):
@@ -149,6 +150,8 @@ class TeachSection(Section):
     incorrect: int = integer(2, 0)
     width: int = integer(640, 16, MAX_PIXELS)
     height: int = integer(480, 16, MAX_PIXELS)
+    # The robot is checked when the task builds it (its URDF, by yourdfpy): cgda does not know the robots.
+    robot: str = Field("talos", description="the humanoid whose head camera watches (talos, icub, romeo)")
 
     @model_validator(mode="after")
     def _incorrect_among_demos(self) -> TeachSection:
@@ -168,15 +171,14 @@ class SelectSection(Section):
     filter: str = choice("zscore", "filter")
     alpha: float = number(0.5, above=0)
     band: int | None = integer(None, 0)
+    # For the physical normalization: a JSON {"feature": [lo, hi], ...}; without it, the task's own limits.
+    limits: str | None = existing_path(None)
 
     @model_validator(mode="after")
     def _something_to_do(self) -> SelectSection:
         if not (self.demonstration_selection or self.feature_selection):
             raise problem("demonstration_selection and feature_selection are both false: nothing to select "
                           "(valid: at least one true)")
-        if self.normalization == "physical":
-            raise problem("normalization: 'physical' needs per-feature limits, which a config cannot give "
-                          "(valid: any other normalization; cgda select --limits for physical)")
         if self.feature_selection and self.mapping != "sum":
             raise problem(f"mapping: {self.mapping!r} applies to demonstration selection only, and "
                           "feature_selection is true (valid: sum, or feature_selection = false)")
@@ -212,6 +214,7 @@ class ExecuteSection(Section):
     max_evaluations: int = integer(1000, 1)
     target_fitness: float | None = number(None, at_least=0)
     goal_points: int | None = integer(None, 2)
+    robot: str = Field("talos", description="the humanoid that executes (talos, icub, romeo)")
 
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:
@@ -375,18 +378,39 @@ def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] 
         For a missing or unparsable file, or any problem :func:`check` finds.
     """
     path = Path(path)
-    try:
-        loaded = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid TOML ({error})") from None
+    loaded = read_toml(path)
+    _load_plugins(path, loaded)
     given = [(section, key) for section, values in (overrides or {}).items()
              for key, value in values.items() if value is not None]
     for section, key in given:
         if isinstance(loaded.get(section, {}), dict):
             loaded.setdefault(section, {})[key] = overrides[section][key]
     return check(loaded, path, path.parent, given)
+
+
+def read_toml(path: Path) -> dict:
+    """A TOML file's tables, or an InputError naming the file."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except OSError as error:
+        raise InputError(path, error.strerror or str(error)) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid TOML ({error})") from None
+
+
+def _load_plugins(path: Path, loaded: Mapping) -> None:
+    """Import the modules ``[experiment] plugins`` names (found beside the file too): their stages' names
+    are then valid in the rest of it."""
+    section = loaded.get("experiment")
+    plugins = section.get("plugins") if isinstance(section, Mapping) else None
+    if isinstance(plugins, list) and all(isinstance(name, str) for name in plugins):
+        from cgda.errors import CGDAError
+        from cgda.plugins import load_plugins
+
+        try:
+            load_plugins(plugins, [path.parent])
+        except CGDAError as error:
+            raise InputError(path, f"[experiment] plugins: {error}") from None
 
 
 def override(config: dict, section: str, key: str, value: object) -> dict:

@@ -7,17 +7,30 @@ Every registry below is where an unknown name's error message gets its list of v
 - dissimilarity: ``list of (n_points_r, n_dims) -> (R, R)``
 - mapping: ``(R, R) -> (scores (R,), embedding (R, k) or None)``
 - filter: ``(scores (R,), embedding, alpha) -> (zscores (R,), discard (R,) bool)``
+
+A stage of one's own joins a registry with :func:`register`; once its module is imported (``--plugin MODULE``
+on the command line, ``plugins = [...]`` in a TOML file: :func:`cgda.plugins.load_plugins`) it is chosen by
+name like the built-in ones::
+
+    import cgda.stages
+
+    @cgda.stages.register("filter", "top-two")
+    def top_two(scores, embedding, alpha):
+        z = cgda.stages.zscores(scores)
+        return z, z >= np.sort(z)[-2]
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TypeVar
 
 import numpy as np
 
 from cgda.errors import SettingsError, UnknownChoiceError
 
 Values = Sequence[np.ndarray]
+Stage = TypeVar("Stage", bound=Callable)
 
 
 def choose(registry: Mapping[str, Callable], kind: str, name: str) -> Callable:
@@ -136,12 +149,30 @@ DISSIMILARITIES: dict[str, Callable] = {"dtw": _dtw, "euclidean": _euclidean}
 # ---------------------------------------------------------------------------------------------- mapping
 
 
+# Magnitudes above this overflow when squared; the computations that square rescale them first.
+_SQUARE_SAFE = 1e150
+
+
+def _row_norms(points: np.ndarray) -> np.ndarray:
+    """Euclidean norms of the rows of (R, k), without overflow where the entries are huge."""
+    largest = float(np.abs(points).max(initial=0.0))
+    if _SQUARE_SAFE < largest < np.inf:
+        return np.linalg.norm(points / largest, axis=1) * largest
+    return np.linalg.norm(points, axis=1)
+
+
 def classical_mds(matrix: np.ndarray, n_components: int = 2) -> np.ndarray:
     """Classical (Torgerson) metric MDS of a distance matrix (R, R) -> coordinates (R, n_components).
 
     Deterministic up to each axis's sign, which is fixed so that the largest coordinate is positive.
     """
     R = matrix.shape[0]
+    if not np.all(np.isfinite(matrix)):
+        return np.full((R, n_components), np.nan)  # no embedding; the selection refuses it as overflowed
+    largest = float(matrix.max())
+    if largest > _SQUARE_SAFE:
+        # The squares below would overflow; MDS coordinates scale with the distances, so scale them out.
+        return classical_mds(matrix / largest, n_components) * largest
     centring = np.eye(R) - np.full((R, R), 1.0 / R)
     gram = -0.5 * centring @ (matrix**2) @ centring
     eigenvalues, eigenvectors = np.linalg.eigh(gram)
@@ -159,7 +190,7 @@ def _sum_mapping(matrix: np.ndarray) -> tuple[np.ndarray, None]:
 def _mds_mapping(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """MDS to 2-D; V_i = distance of demonstration i from the embedding's centroid."""
     embedding = classical_mds(matrix, n_components=min(2, matrix.shape[0]))
-    return np.linalg.norm(embedding - embedding.mean(axis=0), axis=1), embedding
+    return _row_norms(embedding - embedding.mean(axis=0)), embedding
 
 
 MAPPINGS: dict[str, Callable] = {"sum": _sum_mapping, "mds": _mds_mapping}
@@ -236,3 +267,46 @@ FILTERS: dict[str, Callable] = {
     "robust-zscore": _robust_zscore_filter,
     "dbscan": _dbscan_filter,
 }
+
+
+# ------------------------------------------------------------------------------------------ registration
+
+STAGES: dict[str, dict[str, Callable]] = {
+    "normalization": NORMALIZATIONS,
+    "reduction": REDUCTIONS,
+    "dissimilarity": DISSIMILARITIES,
+    "mapping": MAPPINGS,
+    "filter": FILTERS,
+}
+
+
+def register(kind: str, name: str) -> Callable[[Stage], Stage]:
+    """A decorator that registers a stage of one's own under ``name`` in the registry of ``kind``.
+
+    The stage takes and returns what the built-in stages of its kind do (the module's description).
+    Registering the same function again (its module imported twice) is harmless; taking a name that
+    another stage holds is an error.
+
+    Raises
+    ------
+    UnknownChoiceError
+        For a ``kind`` that is not one of :data:`STAGES`.
+    SettingsError
+        For a name that another stage of that kind holds already.
+    """
+    registry = choose(STAGES, "stage kind", kind)
+    if not isinstance(name, str) or not name:
+        raise SettingsError(f"a {kind} stage needs a non-empty name, not {name!r}")
+
+    def decorator(stage: Stage) -> Stage:
+        held = registry.get(name)
+        if held is not None and _identity(held) != _identity(stage):
+            raise SettingsError(f"{kind} {name!r} is registered already (by {held.__module__}); choose another name")
+        registry[name] = stage
+        return stage
+
+    return decorator
+
+
+def _identity(stage: Callable) -> tuple[str, str]:
+    return getattr(stage, "__module__", ""), getattr(stage, "__qualname__", repr(stage))

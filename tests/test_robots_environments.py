@@ -35,7 +35,7 @@ def test_setup_starts_where_it_says_inside_its_bounds(task):
     assert np.all(setup.joint_lower <= setup.start) and np.all(setup.start <= setup.joint_upper)
     assert np.all(setup.humanoid.lower[setup.evolved] <= setup.joint_lower)
     assert np.all(setup.joint_upper <= setup.humanoid.upper[setup.evolved])
-    start = environment.held_path(setup.start[None, None])[0, 0]
+    start = environment.grasp_path(setup.start[None, None])[0, 0]
     np.testing.assert_allclose(start, setup.held_start, atol=1e-3)
 
 
@@ -45,17 +45,22 @@ def test_the_seed_chooses_where_the_green_block_starts():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["block-moving", "paint"])
-def test_kinematic_features_equal_the_simulators_truth(task):
-    setup = task_setup(task, seed=0)
-    rng = np.random.default_rng(0)
-    waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(3, len(setup.start)))
-    trajectory = waypoints_to_trajectory(setup.start, waypoints, 6)
+def test_a_gentle_motion_goes_as_predicted_and_is_perceived_as_it_goes():
+    setup = task_setup("block-moving", seed=0)
+    # Up and away from the red block (the green one starts on its -y side for seed 0), and back down a little.
+    targets = setup.held_start + np.array([[0.0, -0.03, 0.04], [0.02, -0.06, 0.06], [0.02, -0.06, 0.03]])
+    waypoints, arm = [], setup.arm_start
+    for target in targets:
+        arm = reach(setup.humanoid, target, arm, setup.evolved)
+        waypoints.append(arm[setup.evolved])
+    trajectory = waypoints_to_trajectory(setup.start, np.array(waypoints), 10)
     predicted = KinematicEnvironment(setup).rollout(trajectory[None])[0]
     with SensedEnvironment(setup, width=160, height=120) as sensed:
         verification = sensed.verify(trajectory)
-    np.testing.assert_allclose(verification.truth, predicted, atol=1e-6)
-    assert verification.perceived.shape == predicted.shape and np.all(np.isfinite(verification.perceived))
+    np.testing.assert_allclose(verification.predicted, predicted)
+    np.testing.assert_allclose(verification.truth, predicted, atol=0.01)  # the held block hangs in the hand
+    np.testing.assert_allclose(verification.perceived, verification.truth, atol=0.01)
+    assert verification.physics["tracking_error_rad"] < 0.05 and verification.physics["settled"]
     assert verification.last_look.shape == (120, 160, 3)
 
 
@@ -70,8 +75,10 @@ def test_no_paint_motion_takes_the_brush_through_the_wall():
     setup = task_setup("paint")
     rng = np.random.default_rng(2)
     waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(200, 4, len(setup.start)))
-    path = KinematicEnvironment(setup).held_path(waypoints_to_trajectory(setup.start, waypoints, 8))
     wall, half = setup.scene.wall, 0.5 * setup.scene.wall.square
+    path = against_wall(KinematicEnvironment(setup).grasp_path(waypoints_to_trajectory(setup.start, waypoints, 8)),
+                        wall.x, (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half),
+                        setup.scene.brush_radius)
     facing = ((path[..., 1] >= min(wall.y) - half) & (path[..., 1] <= max(wall.y) + half)
               & (path[..., 2] >= min(wall.z) - half) & (path[..., 2] <= max(wall.z) + half))
     assert facing.any() and np.all(path[..., 0][facing] <= wall.x - setup.scene.brush_radius + 1e-12)

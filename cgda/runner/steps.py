@@ -1,0 +1,449 @@
+"""An experiment as steps: teach -> select -> generalize -> execute -> verify.
+
+Each step is a function of its inputs that returns its result as files ({relative path: bytes}); the
+:class:`Pipeline` stores each result in the :class:`~cgda.runner.cache.Cache` under a key made from those
+inputs (the settings that matter to the step and the keys of the results it reads), and runs a step only
+where its key is not stored yet. So cells that teach the same (task, seed, teach settings) share one taught
+set, and cells whose selections keep the same demonstrations and features share one goal, one execution and
+one verification. The step functions run in the engine's workers; the pipeline, in the caller's process,
+only hashes, stores and loads.
+
+The key of a step:
+
+- teach: the task, the seed, the ``[teach]`` settings;
+- select: the taught set's key, the ``[select]`` settings, the physical limits (where they are used);
+- generalize: the taught set's key, the names of the kept demonstrations and features, ``[generalize]``;
+- execute: the goal's key, the task, the seed, ``[execute]``;
+- verify: the execution's key, the mode (``kinematic``: the search's own prediction, or ``camera``: a replay
+  in PyBullet sensed by the head camera) and, for ``camera``, ``[verify]``.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from dataclasses import dataclass, field
+from functools import lru_cache
+from hashlib import sha256
+from pathlib import Path
+
+import numpy as np
+
+from cgda._io import read_json_object
+from cgda.demonstrations import (Demonstration, DemonstrationSet, demonstration_text, load_demonstrations,
+                                 save_demonstrations)
+from cgda.dtw import dtw_cost
+from cgda.errors import SettingsError
+from cgda.execution import ExecutionResult, execute
+from cgda.generalization import GoalTrajectory, generalize
+from cgda.report import json_text, png_image
+from cgda.runner.cache import Cache, Files, folder_files, step_key
+from cgda.runner.engines import Engine
+from cgda.selection import dmf
+from cgda.tasks import get_task
+
+STEPS = ("teach", "select", "generalize", "execute", "verify")
+# Raised when a step's code changes what it computes, so that older results are not taken for new ones.
+VERSIONS = {"teach": 1, "select": 1, "generalize": 1, "execute": 1, "verify": 1}
+VERIFY_MODES = ("kinematic", "camera")
+# Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
+SAMPLE_PERIOD = 0.04
+SELECT_KEYS = ("demonstration_selection", "feature_selection", "normalization", "reduction", "dissimilarity",
+               "mapping", "filter", "alpha", "band")
+
+
+# ----------------------------------------------------------------------------------- the step functions
+
+
+def teach_step(task: str, seed: int, settings: Mapping, progress: bool = False) -> Files:
+    """Record the taught set; its files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``."""
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch) / "taught"
+        get_task(task).teach(demos=settings["demos"], incorrect=settings["incorrect"], seed=seed, out=folder,
+                             progress=progress, width=settings["width"], height=settings["height"],
+                             robot=settings["robot"])
+        return folder_files(folder)
+
+
+def recorded_step(settings: Mapping) -> Files:
+    """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
+    demonstrations = load_demonstrations(settings["from"], time_column=settings["time_column"],
+                                         first_feature_column=settings["first_feature_column"])
+    names = settings["feature_names"]
+    if names is not None:
+        if len(names) != len(demonstrations.feature_names):
+            raise SettingsError(f"[demonstrations] feature_names names {len(names)} features, but "
+                                f"{settings['from']} has {len(demonstrations.feature_names)}")
+        demonstrations = DemonstrationSet(tuple(Demonstration(d.name, d.times, d.values, tuple(names))
+                                                for d in demonstrations), demonstrations.metadata,
+                                          demonstrations.file_format)
+    with tempfile.TemporaryDirectory() as folder:
+        save_demonstrations(demonstrations, folder, file_format="csv")
+        return folder_files(folder)
+
+
+def select_step(demonstrations: DemonstrationSet, settings: Mapping, limits: Mapping | None,
+                n_jobs: int = 1) -> Files:
+    """DMF on the taught set; its file: ``selection.json`` (the ``cgda select`` JSON)."""
+    chosen = {key: settings[key] for key in SELECT_KEYS}
+    return {"selection.json": json_text(dmf(demonstrations, **chosen, limits=limits, n_jobs=n_jobs).to_dict())
+            .encode()}
+
+
+def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
+    """The goal from the kept demonstrations' kept features; its file: ``goal.json``."""
+    if len(kept) == 0 or not kept.feature_names:
+        raise SettingsError("the selection kept no demonstrations" if len(kept) == 0 else
+                            "the selection kept no features")
+    if settings["method"] == "lab":
+        goal = generalize(kept, "lab", n_intervals=settings["n_intervals"],
+                          interval_seconds=settings["interval_seconds"])
+    else:
+        goal = generalize(kept, settings["method"], n_points=settings["n_points"])
+    return {"goal.json": _saved(goal.save, "goal.json")}
+
+
+def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, progress: bool = False,
+                 checkpoint: Path | None = None, resume: bool = False) -> Files:
+    """CMA-ES on the task's kinematic environment towards the goal; its files: ``execution.json`` (the
+    result and the goal values searched against) and ``motion.csv`` (time [s], joint angles [rad])."""
+    kinematic, _ = _environments(task, seed, settings["robot"])
+    goal_values = goal.values if settings["goal_points"] is None else goal.resample(settings["goal_points"])
+    execution = execute(
+        kinematic, goal_values, goal.feature_names, strategy=settings["strategy"],
+        n_waypoints=settings["n_waypoints"], steps_per_segment=settings["steps_per_segment"],
+        population=settings["population"], sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"],
+        target_fitness=settings["target_fitness"], seed=seed, progress=progress, checkpoint=checkpoint,
+        resume=resume)
+    times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
+    motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
+    return {"execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode(),
+            "motion.csv": demonstration_text(motion, "csv").encode()}
+
+
+def verify_step(task: str, seed: int, robot: str, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
+                settings: Mapping) -> Files:
+    """The task's outcome: as the kinematics predict it and, with ``camera``, as the head camera perceives
+    it after the motion is run in the physical world.
+
+    Files: ``verification.json`` (``predicted``: the outcome from the predicted final features; ``perceived``:
+    the outcome as perceived, true and predicted, the DTW of the perceived features to the goal and to the
+    prediction, ``physics`` and the largest ``gaps`` per feature between prediction, truth and perception;
+    None without ``camera``); with ``camera`` also ``perceived.csv``, ``truth.csv`` and ``last-look.png``.
+    """
+    kinematic, sensed = _environments(task, seed, robot, settings["width"], settings["height"])
+    final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
+    outcome = get_task(task).outcome(final, final, final)
+    report = {"mode": mode, "predicted": {key: value for key, value in outcome.items()
+                                          if not key.startswith(("true_", "predicted_"))}, "perceived": None}
+    files: dict[str, bytes] = {}
+    if mode == "camera":
+        with sensed:
+            verification = sensed.verify(execution.best_trajectory)
+        columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
+        perceived = verification.perceived[:, columns]
+        report["perceived"] = {**verification.outcome, "perceived_error": dtw_cost(perceived, goal_values),
+                               "predicted_vs_perceived": dtw_cost(perceived, execution.best_features),
+                               "physics": verification.physics, "gaps": _gaps(verification)}
+        times = np.arange(len(verification.perceived)) * SAMPLE_PERIOD
+        for name, values in (("perceived", verification.perceived), ("truth", verification.truth)):
+            files[f"{name}.csv"] = demonstration_text(Demonstration(
+                name, times, values, verification.feature_names), "csv").encode()
+        files["last-look.png"] = png_image(verification.last_look)
+    files["verification.json"] = json_text(report).encode()
+    return files
+
+
+def _gaps(verification) -> dict:
+    """The largest gap per feature, over the motion's samples, between prediction, simulated truth and perception."""
+    pairs = {"prediction_vs_truth": (verification.predicted, verification.truth),
+             "truth_vs_perception": (verification.truth, verification.perceived),
+             "prediction_vs_perception": (verification.predicted, verification.perceived)}
+    return {pair: dict(zip(verification.feature_names, np.abs(a - b).max(axis=0).tolist()))
+            for pair, (a, b) in pairs.items()}
+
+
+@lru_cache(maxsize=8)
+def _environments(task: str, seed: int, robot: str, width: int = 640, height: int = 480) -> tuple:
+    """The task's kinematic and sensed environments, made once per worker process: loading the robot's
+    model costs seconds, a search on it a fraction of one."""
+    return get_task(task).environments(seed=seed, width=width, height=height, robot=robot)
+
+
+def _saved(save: Callable[[Path], object], name: str) -> bytes:
+    with tempfile.TemporaryDirectory() as folder:
+        save(Path(folder) / name)
+        return (Path(folder) / name).read_bytes()
+
+
+# ------------------------------------------------------------------------------------------ the pipeline
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One experiment to run end to end: a configuration (every section, checked) and the verification mode."""
+
+    config: Mapping[str, Mapping]
+    verify: str = "kinematic"
+
+    @property
+    def task(self) -> str:
+        return self.config["teach"]["task"]
+
+    @property
+    def seed(self) -> int:
+        return self.config["experiment"]["seed"]
+
+
+@dataclass
+class Done:
+    """A cell's outcome: the keys of its steps' results (those it reached), or its error.
+
+    ``computed`` names the steps this cell ran itself: the others were stored already, or another cell
+    asked for the same result first.
+    """
+
+    cell: Cell
+    keys: dict[str, str] = field(default_factory=dict)
+    computed: set[str] = field(default_factory=set)
+    error: str | None = None
+
+
+class Stored:
+    """The results in a cache, read as the objects the steps take (each read once, the last 256 kept)."""
+
+    def __init__(self, cache: Cache):
+        self.cache = cache
+        self._loaded: dict[tuple[str, str], object] = {}
+
+    def _memo(self, step: str, key: str, load: Callable[[Path], object]) -> object:
+        if (step, key) not in self._loaded:
+            if len(self._loaded) > 256:
+                self._loaded.clear()
+            self._loaded[(step, key)] = load(self.cache.path(step, key))
+        return self._loaded[(step, key)]
+
+    def taught(self, key: str) -> DemonstrationSet:
+        return self._memo("teach", key, load_demonstrations)
+
+    def selection(self, key: str) -> dict:
+        return self._memo("select", key, lambda folder: json.loads((folder / "selection.json").read_text()))
+
+    def kept_names(self, teach: str, select: str) -> tuple[list[str], list[str]]:
+        """The names of the demonstrations and features the selection kept."""
+        selection, taught = self.selection(select), self.taught(teach)
+        demonstrations = selection["demonstrations"]["kept"] if "demonstrations" in selection else list(taught.names)
+        features = selection["features"]["kept"] if "features" in selection else list(taught.feature_names)
+        return demonstrations, features
+
+    def kept(self, teach: str, select: str) -> DemonstrationSet:
+        demonstrations, features = self.kept_names(teach, select)
+        taught = self.taught(teach)
+        return taught.subset([taught.names.index(name) for name in demonstrations]).select_features(features)
+
+    def goal(self, key: str) -> GoalTrajectory:
+        return self._memo("generalize", key, lambda folder: GoalTrajectory.load(folder / "goal.json"))
+
+    def execution(self, key: str) -> tuple[ExecutionResult, np.ndarray]:
+        """The execution result and the goal values (K, F) it was searched against."""
+        def load(folder: Path) -> tuple[ExecutionResult, np.ndarray]:
+            stored = json.loads((folder / "execution.json").read_text())
+            goal_values = np.array(stored.pop("goal_values"))
+            return ExecutionResult(**stored), goal_values
+        return self._memo("execute", key, load)
+
+    def verification(self, key: str) -> dict:
+        return self._memo("verify", key, lambda folder: json.loads((folder / "verification.json").read_text()))
+
+    def seconds(self, step: str, key: str) -> float:
+        """How long the stored result took to compute [s]."""
+        return json.loads(self.cache.read(step, key, "step.json"))["seconds"]
+
+
+# What each step of a cell needs: its key from the cell and the keys before it, and its job (the function and
+# its arguments, read from the stored results only when the job is to run).
+Job = Callable[[], tuple]
+
+
+def plan(step: str, cell: Cell, keys: Mapping[str, str], stored: Stored, n_jobs: int = 1) -> tuple[str, Job]:
+    """(key, job) of ``step`` for ``cell``, given the keys of its earlier steps."""
+    config = cell.config
+    if step == "teach":
+        if config["demonstrations"]["from"] is not None:
+            recorded = dict(config["demonstrations"])
+            return recorded_key(recorded), lambda: (recorded_step, recorded)
+        return teach_key(cell), lambda: (teach_step, cell.task, cell.seed, dict(config["teach"]))
+    if step == "select":
+        return select_key(cell, keys["teach"]), lambda: (
+            select_step, stored.taught(keys["teach"]), dict(config["select"]), _limits_used(cell), n_jobs)
+    if step == "generalize":
+        demonstrations, features = stored.kept_names(keys["teach"], keys["select"])
+        key = step_key("generalize", VERSIONS["generalize"], teach=keys["teach"], demonstrations=demonstrations,
+                       features=features, settings=dict(config["generalize"]))
+        return key, lambda: (generalize_step, stored.kept(keys["teach"], keys["select"]), dict(config["generalize"]))
+    if step == "execute":
+        key = step_key("execute", VERSIONS["execute"], goal=keys["generalize"], task=cell.task, seed=cell.seed,
+                       settings=dict(config["execute"]))
+        return key, lambda: (execute_step, cell.task, cell.seed, stored.goal(keys["generalize"]),
+                             dict(config["execute"]))
+    settings = dict(config["verify"])
+    key = step_key("verify", VERSIONS["verify"], execution=keys["execute"], mode=cell.verify,
+                   settings=settings if cell.verify == "camera" else None)
+    return key, lambda: (verify_step, cell.task, cell.seed, config["execute"]["robot"],
+                         *stored.execution(keys["execute"]), cell.verify, settings)
+
+
+def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Path | None = None,
+             resume: bool = False, done: Callable[[str, str, bool], None] = lambda step, key, cached: None
+             ) -> tuple[dict, dict, list]:
+    """Run one cell's steps here, in order, each only where its key is not stored yet (``cgda run``).
+
+    The steps' own progress is shown (teaching's frames, the search's generations); the execution keeps
+    ``checkpoint``, from which ``resume`` continues an interrupted one. ``done(step, key, cached)`` is
+    called after each step.
+
+    Returns
+    -------
+    keys : dict of str to str
+        Each step's key.
+    timing : dict of str to float
+        The seconds each step took here (near 0 where it was stored already).
+    cached : list of str
+        The steps found stored.
+    """
+    stored = Stored(cache)
+    keys: dict[str, str] = {}
+    timing: dict[str, float] = {}
+    cached: list[str] = []
+    extra = {"teach": {"progress": progress}, "execute": {"progress": progress, "checkpoint": checkpoint,
+                                                          "resume": resume}}
+    for step in STEPS:
+        start = time.perf_counter()
+        key, job = plan(step, cell, keys, stored, n_jobs=-1)
+        if cache.has(step, key):
+            cached.append(step)
+        else:
+            function, *args = job()
+            files = function(*args, **(extra.get(step, {}) if function is not recorded_step else {}))
+            cache.put(step, key, {**files, "step.json": json_text({"seconds": time.perf_counter() - start}).encode()})
+        keys[step] = key
+        timing[step] = time.perf_counter() - start
+        done(step, key, step in cached)
+    return keys, timing, cached
+
+
+class Pipeline:
+    """Runs cells' steps on an engine, each distinct step once, its result kept in the cache.
+
+    Counts, per step: ``requested`` (by cells), ``computed`` (run here), ``cached`` (found stored).
+    """
+
+    def __init__(self, cache: Cache, engine: Engine, *, n_jobs: int = 1):
+        self.cache, self.engine, self.n_jobs = cache, engine, n_jobs
+        self.stored = Stored(cache)
+        self.requested = dict.fromkeys(STEPS, 0)
+        self.computed = dict.fromkeys(STEPS, 0)
+        self.cached = dict.fromkeys(STEPS, 0)
+        self._running: dict[Future, tuple[str, str]] = {}
+        self._jobs: dict[tuple[str, str], tuple] = {}  # (step, key) -> (function, *args), while it runs
+        self._retried: set[tuple[str, str]] = set()
+        self._waiting: dict[tuple[str, str], list[Callable[[str | None], None]]] = {}
+
+    def run(self, cells: list[Cell], finished: Callable[[Done], None]) -> None:
+        """Run every cell to its end; ``finished`` is called once per cell, as each finishes."""
+        for cell in cells:
+            self._step(Done(cell), 0, finished)
+        while self._running:
+            completed, _ = wait(list(self._running), return_when=FIRST_COMPLETED)
+            for future in completed:
+                step, key = self._running.pop(future)
+                try:
+                    ok, value, seconds = future.result()
+                except Exception as error:  # the worker died (a crash in C, killed) and took its jobs along
+                    if (step, key) not in self._retried:  # an innocent bystander, maybe: once more
+                        self._retried.add((step, key))
+                        self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
+                        continue
+                    ok, value, seconds = False, f"the worker stopped: {type(error).__name__}: {error}", 0.0
+                del self._jobs[(step, key)]
+                if ok:
+                    self.cache.put(step, key, {**value, "step.json": json_text({"seconds": seconds}).encode()})
+                    self.computed[step] += 1
+                for then in self._waiting.pop((step, key)):
+                    then(None if ok else value)
+
+    def _step(self, done: Done, index: int, finished: Callable[[Done], None]) -> None:
+        """Start step ``STEPS[index]`` of a cell; when it is stored, the next one (or ``finished``)."""
+        step = STEPS[index]
+        try:
+            key, job = plan(step, done.cell, done.keys, self.stored, self.n_jobs)
+        except Exception as error:  # a stored result this step cannot read: the cell fails, the others go on
+            done.error = f"{step}: {type(error).__name__}: {error}"
+            finished(done)
+            return
+
+        def then(error: str | None) -> None:
+            if error is not None:
+                done.error = f"{step}: {error}"
+                finished(done)
+                return
+            done.keys[step] = key
+            if index + 1 < len(STEPS):
+                self._step(done, index + 1, finished)
+            else:
+                finished(done)
+
+        self._need(done, step, key, job, then)
+
+    def _need(self, done: Done, step: str, key: str, job: Job, then: Callable[[str | None], None]) -> None:
+        """Call ``then(None)`` once (step, key) is stored (running ``job()``'s function if no one has), or
+        ``then(error)`` if it failed."""
+        self.requested[step] += 1
+        if (step, key) in self._waiting:
+            self._waiting[(step, key)].append(then)
+        elif self.cache.has(step, key):
+            self.cached[step] += 1
+            then(None)
+        else:
+            done.computed.add(step)
+            try:
+                self._jobs[(step, key)] = job()
+            except Exception as error:  # an input that does not load: this step fails, the others go on
+                then(f"{type(error).__name__}: {error}")
+                return
+            self._waiting[(step, key)] = [then]
+            self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
+
+
+def teach_key(cell: Cell) -> str:
+    return step_key("teach", VERSIONS["teach"], task=cell.task, seed=cell.seed, settings=dict(cell.config["teach"]))
+
+
+def recorded_key(settings: Mapping) -> str:
+    """The key of recorded demonstrations: how they are read, and the content of every file they are read from."""
+    source = Path(settings["from"])
+    files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+    digest = sha256()
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return step_key("teach", VERSIONS["teach"], recorded={k: v for k, v in settings.items() if k != "from"},
+                    content=digest.hexdigest())
+
+
+def select_key(cell: Cell, teach: str) -> str:
+    settings = {key: cell.config["select"][key] for key in SELECT_KEYS}
+    return step_key("select", VERSIONS["select"], teach=teach, settings=settings, limits=_limits_used(cell))
+
+
+def _limits_used(cell: Cell) -> dict | None:
+    """The physical limits {feature: [lo, hi]} where the normalization uses them (so they are in the key only
+    then): from the file ``[select] limits`` names, else the task's own."""
+    select = cell.config["select"]
+    if select["normalization"] != "physical":
+        return None
+    if select["limits"] is not None:
+        return read_json_object(Path(select["limits"]), 'a JSON object {"feature": [lo, hi], ...}')
+    return {name: [float(lo), float(hi)] for name, (lo, hi) in get_task(cell.task).physical_limits.items()}
