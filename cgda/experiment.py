@@ -29,9 +29,10 @@ from cgda._io import assembled_folder, atomic_write, check_output_folder, read_j
 from cgda.config import config_text
 from cgda.demonstrations import METADATA_FILE, DemonstrationSet, load_demonstrations, save_demonstrations
 from cgda.errors import SettingsError
+from cgda.execution import ONLINE_STRATEGIES
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_selection_block, plot_trajectories
 from cgda.runner.cache import Cache
-from cgda.runner.steps import Cell, Stored, run_cell
+from cgda.runner.steps import SAMPLE_PERIOD, Cell, Stored, perturbation_settings, run_cell
 from cgda.tasks import get_task
 
 
@@ -107,7 +108,7 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
             _say(f"{step}: stored already, with these inputs ({cache.path(step, key)})", progress)
         if step == "select":
             _summarize_selection(stored.selection(key), progress)
-        elif step == "execute":
+        elif step == "execute" and config["execute"]["strategy"] not in ONLINE_STRATEGIES:
             _say("verify: replaying the best motion in PyBullet, sensed by the head camera", progress)
 
     keys, timing, cached = run_cell(Cell(config, verify="camera"), cache, progress=progress, checkpoint=checkpoint,
@@ -133,16 +134,22 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
     goal.save(out / "goal.csv")
     execution, goal_values = stored.execution(keys["execute"])
     atomic_write(out / "motion.csv", cache.read("execute", keys["execute"], "motion.csv"))
-    perceived_outcome = stored.verification(keys["verify"])["perceived"]
+    verified_report = stored.verification(keys["verify"])
+    perceived_outcome = verified_report["perceived"]
     task = get_task(config["teach"]["task"])
     verified = cache.path("verify", keys["verify"])
     perceived_all = load_demonstrations(verified / "perceived.csv")
     save_demonstrations(perceived_all, out / "perceived", file_format="csv", metadata={"task": config["teach"]["task"]})
     perceived = perceived_all[0].select_features(goal.feature_names).values
     true = load_demonstrations(verified / "truth.csv")[0].select_features(goal.feature_names).values
+    # OET's own features are those it perceived; FTE's and IET's, the kinematic prediction they were planned in.
+    curves = {} if execution.strategy in ONLINE_STRATEGIES else {"predicted (kinematics)": execution.best_features}
+    perturbation = _perturbation_report(config, verified_report["perturbation"])
+    marks = {} if not (perturbation or {}).get("happened") else {
+        f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
     atomic_write(out / "goal-vs-executed.png", plot_goal_comparison(
-        goal.feature_names, goal_values, {"predicted (kinematics)": execution.best_features,
-                                          "simulated truth": true, "perceived (camera)": perceived}))
+        goal.feature_names, goal_values, {**curves, "simulated truth": true, "perceived (camera)": perceived},
+        marks=marks))
     atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
     atomic_write(out / "last-look.png", (verified / "last-look.png").read_bytes())
     report = {
@@ -152,7 +159,9 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
         "goal": {"method": goal.method, "features": list(goal.feature_names), "points": len(goal_values)},
         "execution": {"strategy": execution.strategy, "evaluations": execution.evaluations,
                       "best_fitness": execution.best_fitness, "stop_reason": execution.stop_reason,
-                      **{k: v for k, v in perceived_outcome.items() if k not in ("physics", "gaps")}},
+                      **{k: v for k, v in perceived_outcome.items() if k not in ("physics", "gaps")},
+                      "waypoints": [record.to_dict() for record in execution.waypoint_log]},
+        "perturbation": perturbation,
         "verification": {**perceived_outcome["physics"], "success": task.success(perceived_outcome),
                          "success_criterion": task.success_criterion, "gaps": perceived_outcome["gaps"]},
         "timing": timing,
@@ -160,6 +169,15 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
     }
     atomic_write(out / "report.json", json_text(report))
     return report
+
+
+def _perturbation_report(config: dict, done: dict | None) -> dict | None:
+    """``[perturb]`` as it happened: when (fraction of the motion, sample, seconds) and what was done."""
+    planned = perturbation_settings(config)
+    if planned is None:
+        return None
+    return {"fraction": config["perturb"]["at"], "frame": planned["frame"],
+            "time_s": planned["frame"] * SAMPLE_PERIOD, "happened": done is not None, **(done or {})}
 
 
 def _write_unless_same(path: Path, content: bytes) -> None:

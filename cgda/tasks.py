@@ -63,11 +63,14 @@ class Task(ABC):
 
     @abstractmethod
     def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
-                     robot: str | None = None) -> tuple[object, object]:
+                     robot: str | None = None, perturbation: Mapping | None = None) -> tuple[object, object]:
         """The kinematic environment (the search's inner loop) and the sensed one (verification).
 
         Both implement :class:`cgda.execution.Environment` on the same start and search space; the sensed one
-        also has ``verify(trajectory (n_steps, J))`` returning the verification, and ``close()``.
+        also has ``verify(trajectory (n_steps, J))`` returning the verification, ``online()`` returning the
+        world to drive online (a :class:`cgda.execution.OnlineEnvironment`, at the start), and ``close()``.
+        ``perturbation``, if given, changes the sensed world at sample ``perturbation["frame"]`` of a motion
+        (the other keys are the experiment's ``[perturb]`` settings and ``seed``); the executor is not told.
         """
 
 

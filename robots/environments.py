@@ -24,6 +24,7 @@ fixed one of TEO's joints.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +35,7 @@ from cgda.tasks import get_task
 from robots.camera import Camera
 from robots.humanoid import Humanoid, check_urdf
 from robots.simulation import TIME_STEP, Simulation
+from robots.tasks.base import Perturbation
 
 SPAN = 1.0  # [rad] how far from its start angle the search may turn each joint
 FRAME_PERIOD = 0.04  # [s] the camera senses every 40 ms, and a motion's samples are that far apart
@@ -281,8 +283,11 @@ class SensedEnvironment:
     The simulator is started on first use and reused; :meth:`close` ends it.
     """
 
-    def __init__(self, setup: TaskSetup, *, width: int = 640, height: int = 480, renderer: str = "auto"):
+    def __init__(self, setup: TaskSetup, *, width: int = 640, height: int = 480, renderer: str = "auto",
+                 perturbation: Perturbation | None = None):
         self.setup = setup
+        self.perturbation = perturbation
+        self.perturbed: dict | None = None  # what the perturbation did, once it happened in this run
         self.feature_names = setup.feature_names
         self.joint_names = setup.joint_names
         self.joint_lower, self.joint_upper, self.start = setup.joint_lower, setup.joint_upper, setup.start
@@ -329,6 +334,7 @@ class SensedEnvironment:
         simulation.time, simulation.contacts = 0.0, {}
         self._task_state, self._sensed, self._frames, self._tracking_error = {}, [], 0, 0.0
         self._commanded = setup.arm_start.copy()
+        self.perturbed = None
 
     def joint_positions(self) -> np.ndarray:
         """The evolved joints' simulated angles now, shape (J,) [rad]."""
@@ -366,6 +372,9 @@ class SensedEnvironment:
             simulation.command_arm(target, velocity)
             self._commanded = target
             self._frames += 1
+            if self.perturbation is not None and self._frames == self.perturbation.frame:
+                self.perturbed = self.setup.task.perturb(simulation, self.setup.scene, self._task_state,
+                                                         self.perturbation)
             self.setup.task.advance(simulation, self.setup.scene, self._task_state,
                                     int(round(self._frames * FRAME_PERIOD / TIME_STEP))
                                     - int(round((self._frames - 1) * FRAME_PERIOD / TIME_STEP)))
@@ -402,14 +411,19 @@ class SensedEnvironment:
     def verify(self, trajectory: np.ndarray) -> Verification:
         """Run one motion (n_steps, J) [rad] from the start, sensing every sample; then let go, withdraw and look."""
         trajectory = np.asarray(trajectory, dtype=float)
-        setup, task = self.setup, self.setup.task
-        simulation, camera = self._world()
         self.reset()
         perceived = [self.perceive()]
         truth = [self.truth()]
         for row in trajectory[1:]:
             perceived.append(self.drive(row[None])[0])
             truth.append(self.truth())
+        return self.conclude(trajectory, perceived, truth)
+
+    def conclude(self, trajectory: np.ndarray, perceived: list, truth: list) -> Verification:
+        """After a motion driven from the start (n_steps, J) [rad], its features perceived and true at each
+        sample (n_steps, F): let the arm finish, let go, withdraw and look; the verification."""
+        setup, task = self.setup, self.setup.task
+        simulation, camera = self._world()
         tracking_error = self._tracking_error
         # The last sample is a target the arm may still be on its way to: let it get there.
         self._finish(simulation, setup.arm_trajectories(trajectory[-1:])[0])
@@ -451,15 +465,40 @@ class SensedEnvironment:
                 self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
         self._finish(simulation, poses[-1])
 
+    @property
+    def simulation(self) -> Simulation:
+        """The PyBullet world (started on first use)."""
+        return self._world()[0]
+
+    @property
+    def sensed(self) -> list[np.ndarray]:
+        """The raw measurements of every frame of this run so far (:meth:`perceive`), each (R,)."""
+        return list(self._sensed)
+
+    def online(self):
+        """This world, at the start, to be driven online (:class:`robots.online.OnlineWorld`)."""
+        from robots.online import OnlineWorld
+
+        return OnlineWorld(self)
+
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
         """Joint trajectories (n, n_steps, J) [rad] -> perceived features (n, n_steps, F), one run each."""
         return np.stack([self.verify(trajectory).perceived for trajectory in np.asarray(trajectories)])
 
 
 def environments(task, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
-                 robot: str | None = None) -> tuple[KinematicEnvironment, SensedEnvironment]:
-    """The kinematic and the sensed environment of ``task`` (a task or its name), on one shared setup."""
+                 robot: str | None = None, perturbation: Mapping | None = None
+                 ) -> tuple[KinematicEnvironment, SensedEnvironment]:
+    """The kinematic and the sensed environment of ``task`` (a task or its name), on one shared setup.
+
+    ``perturbation`` (``frame``, ``seed`` and the task's ``[perturb]`` settings) changes the sensed world at that
+    sample of every motion it runs (:class:`robots.tasks.base.Perturbation`).
+    """
     if width < 16 or height < 16:
         raise SettingsError(f"image size {width} x {height}: both must be >= 16 pixels")
     setup = task_setup(task, seed=seed, robot=robot)
-    return KinematicEnvironment(setup), SensedEnvironment(setup, width=width, height=height, renderer=renderer)
+    if perturbation is not None:
+        settings = dict(perturbation)
+        perturbation = Perturbation(int(settings.pop("frame")), settings, int(settings.pop("seed", seed)))
+    return KinematicEnvironment(setup), SensedEnvironment(setup, width=width, height=height, renderer=renderer,
+                                                          perturbation=perturbation)

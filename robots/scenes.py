@@ -156,6 +156,8 @@ class PaintScene:
         [m]
     thickness : float
         Of the wall's squares, behind the painted plane [m].
+    painted_start : tuple of bool
+        The squares painted before the motion starts, for a model started from a sensed wall (empty: none).
     """
 
     name: str = "paint"
@@ -163,6 +165,7 @@ class PaintScene:
     wall: PaintWall = TALOS_WALL
     brush_radius: float = 0.02
     thickness: float = 0.01
+    painted_start: tuple[bool, ...] = ()
 
     def square_name(self, square: int) -> str:
         return f"square-{square:02d}"

@@ -109,6 +109,13 @@ class ExecutionResult:
         object.__setattr__(self, "feature_names", tuple(self.feature_names))
         object.__setattr__(self, "waypoint_log", tuple(self.waypoint_log))
 
+    @classmethod
+    def from_dict(cls, data: dict) -> ExecutionResult:
+        """The result :meth:`to_dict` gave."""
+        data = dict(data)
+        log = tuple(WaypointRecord(**record) for record in data.pop("waypoints", ()))
+        return cls(**data, waypoint_log=log)
+
     def to_dict(self) -> dict:
         """Everything as JSON-ready Python values (lists, not arrays)."""
         return {

@@ -13,9 +13,11 @@ The key of a step:
 - teach: the task, the seed, the ``[teach]`` settings;
 - select: the taught set's key, the ``[select]`` settings, the physical limits (where they are used);
 - generalize: the taught set's key, the names of the kept demonstrations and features, ``[generalize]``;
-- execute: the goal's key, the task, the seed, ``[execute]``;
+- execute: the goal's key, the task, the seed, ``[execute]``; for OET, which executes in the sensed world
+  itself, also ``[verify]`` and ``[perturb]``;
 - verify: the execution's key, the mode (``kinematic``: the search's own prediction, or ``camera``: a replay
-  in PyBullet sensed by the head camera) and, for ``camera``, ``[verify]``.
+  in PyBullet sensed by the head camera; for OET the online run itself) and, for ``camera``, ``[verify]`` and
+  ``[perturb]`` (a world that changes under the robot: the executor is not told).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from cgda.demonstrations import (Demonstration, DemonstrationSet, demonstration_
                                  save_demonstrations)
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
-from cgda.execution import ExecutionResult, execute
+from cgda.execution import ONLINE_STRATEGIES, ExecutionResult, execute, execute_online
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.report import json_text, png_image
 from cgda.runner.cache import Cache, Files, folder_files, step_key
@@ -106,55 +108,97 @@ def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
     return {"goal.json": _saved(goal.save, "goal.json")}
 
 
-def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, progress: bool = False,
-                 checkpoint: Path | None = None, resume: bool = False) -> Files:
-    """CMA-ES on the task's kinematic environment towards the goal; its files: ``execution.json`` (the
-    result and the goal values searched against) and ``motion.csv`` (time [s], joint angles [rad])."""
+def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, world: Mapping | None = None,
+                 progress: bool = False, checkpoint: Path | None = None, resume: bool = False) -> Files:
+    """CMA-ES towards the goal; its files: ``execution.json`` (the result and the goal values searched against)
+    and ``motion.csv`` (time [s], joint angles [rad]).
+
+    FTE and IET search the task's kinematic environment. OET executes online in the sensed world that
+    ``world`` describes (``width``, ``height``, ``perturbation``), so its files also hold that run's
+    verification, under ``online/`` (as :func:`verify_step` writes them).
+    """
     kinematic, _ = _environments(task, seed, settings["robot"])
     goal_values = goal.values if settings["goal_points"] is None else goal.resample(settings["goal_points"])
-    execution = execute(
-        kinematic, goal_values, goal.feature_names, strategy=settings["strategy"],
-        n_waypoints=settings["n_waypoints"], steps_per_segment=settings["steps_per_segment"],
-        population=settings["population"], sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"],
-        target_fitness=settings["target_fitness"], seed=seed, progress=progress, checkpoint=checkpoint,
-        resume=resume)
+    search = {key: settings[key] for key in ("n_waypoints", "steps_per_segment", "population", "sigma0",
+                                             "max_evaluations", "target_fitness")}
+    search.update(seed=seed, progress=progress, checkpoint=checkpoint, resume=resume)
+    files: dict[str, bytes] = {}
+    if settings["strategy"] in ONLINE_STRATEGIES:
+        _, sensed = _environments(task, seed, settings["robot"], world["width"], world["height"],
+                                  _hashable(world["perturbation"]))
+        with sensed:
+            online = sensed.online()
+            execution = execute_online(online, goal_values, goal.feature_names, **search)
+            verification = online.finish(execution.best_trajectory)
+            files.update({f"online/{name}": content for name, content in
+                          _camera_files(verification, execution, goal_values, sensed.perturbed).items()})
+    else:
+        execution = execute(kinematic, goal_values, goal.feature_names, strategy=settings["strategy"], **search)
     times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
     motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
-    return {"execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode(),
+    return {**files, "execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode(),
             "motion.csv": demonstration_text(motion, "csv").encode()}
 
 
 def verify_step(task: str, seed: int, robot: str, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
-                settings: Mapping) -> Files:
+                settings: Mapping, perturbation: Mapping | None = None, online: Files | None = None) -> Files:
     """The task's outcome: as the kinematics predict it and, with ``camera``, as the head camera perceives
-    it after the motion is run in the physical world.
+    it after the motion is run in the physical world (changed under the robot as ``perturbation`` says).
+    An OET execution ran in that world already: ``online`` (its ``online/`` files) is its verification.
 
     Files: ``verification.json`` (``predicted``: the outcome from the predicted final features; ``perceived``:
     the outcome as perceived, true and predicted, the DTW of the perceived features to the goal and to the
     prediction, ``physics`` and the largest ``gaps`` per feature between prediction, truth and perception;
-    None without ``camera``); with ``camera`` also ``perceived.csv``, ``truth.csv`` and ``last-look.png``.
+    None without ``camera``; ``perturbation``: what was done to the world, and when, or None); with ``camera``
+    also ``perceived.csv``, ``truth.csv`` and ``last-look.png``.
     """
-    kinematic, sensed = _environments(task, seed, robot, settings["width"], settings["height"])
+    kinematic, sensed = _environments(task, seed, robot, settings["width"], settings["height"],
+                                      _hashable(perturbation))
     final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
     outcome = get_task(task).outcome(final, final, final)
-    report = {"mode": mode, "predicted": {key: value for key, value in outcome.items()
-                                          if not key.startswith(("true_", "predicted_"))}, "perceived": None}
-    files: dict[str, bytes] = {}
-    if mode == "camera":
+    predicted = {key: value for key, value in outcome.items() if not key.startswith(("true_", "predicted_"))}
+    if mode != "camera":
+        return {"verification.json": json_text({"mode": mode, "predicted": predicted, "perceived": None,
+                                                "perturbation": None}).encode()}
+    if online is not None:
+        files = {name.removeprefix("online/"): content for name, content in online.items()}
+    else:
         with sensed:
             verification = sensed.verify(execution.best_trajectory)
-        columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
-        perceived = verification.perceived[:, columns]
-        report["perceived"] = {**verification.outcome, "perceived_error": dtw_cost(perceived, goal_values),
-                               "predicted_vs_perceived": dtw_cost(perceived, execution.best_features),
-                               "physics": verification.physics, "gaps": _gaps(verification)}
-        times = np.arange(len(verification.perceived)) * SAMPLE_PERIOD
-        for name, values in (("perceived", verification.perceived), ("truth", verification.truth)):
-            files[f"{name}.csv"] = demonstration_text(Demonstration(
-                name, times, values, verification.feature_names), "csv").encode()
-        files["last-look.png"] = png_image(verification.last_look)
-    files["verification.json"] = json_text(report).encode()
+            files = _camera_files(verification, execution, goal_values, sensed.perturbed)
+    report = json.loads(files["verification.json"])
+    files["verification.json"] = json_text({"mode": mode, "predicted": predicted, **report}).encode()
     return files
+
+
+def _camera_files(verification, execution: ExecutionResult, goal_values: np.ndarray, perturbed: dict | None) -> Files:
+    """A camera verification's files (see :func:`verify_step`); ``perturbed``: what the world's perturbation did."""
+    columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
+    perceived = verification.perceived[:, columns]
+    predicted = verification.predicted[:, columns]
+    report = {"perceived": {**verification.outcome, "perceived_error": dtw_cost(perceived, goal_values),
+                            "predicted_vs_perceived": dtw_cost(perceived, predicted),
+                            "physics": verification.physics, "gaps": _gaps(verification)},
+              "perturbation": perturbed}
+    times = np.arange(len(verification.perceived)) * SAMPLE_PERIOD
+    files = {f"{name}.csv": demonstration_text(Demonstration(name, times, values, verification.feature_names),
+                                               "csv").encode()
+             for name, values in (("perceived", verification.perceived), ("truth", verification.truth))}
+    return {**files, "last-look.png": png_image(verification.last_look), "verification.json": json_text(report).encode()}
+
+
+def perturbation_settings(config: Mapping) -> dict | None:
+    """The sensed world's perturbation (``[perturb]``, None if not enabled): the motion's sample it happens at
+    (``at`` of the motion's ``n_waypoints * steps_per_segment``), the seed, and the task's settings."""
+    settings = dict(config["perturb"])
+    if not settings.pop("enabled"):
+        return None
+    samples = config["execute"]["n_waypoints"] * config["execute"]["steps_per_segment"]
+    return {"frame": max(1, round(settings.pop("at") * samples)), "seed": config["experiment"]["seed"], **settings}
+
+
+def _hashable(perturbation: Mapping | None) -> tuple | None:
+    return None if perturbation is None else tuple(sorted(perturbation.items()))
 
 
 def _gaps(verification) -> dict:
@@ -167,10 +211,13 @@ def _gaps(verification) -> dict:
 
 
 @lru_cache(maxsize=8)
-def _environments(task: str, seed: int, robot: str, width: int = 640, height: int = 480) -> tuple:
-    """The task's kinematic and sensed environments, made once per worker process: loading the robot's
-    model costs seconds, a search on it a fraction of one."""
-    return get_task(task).environments(seed=seed, width=width, height=height, robot=robot)
+def _environments(task: str, seed: int, robot: str, width: int = 640, height: int = 480,
+                  perturbation: tuple | None = None) -> tuple:
+    """The task's kinematic and sensed environments (the sensed one perturbed as the items of ``perturbation``
+    say), made once per worker process: loading the robot's model costs seconds, a search on it a fraction of
+    one."""
+    return get_task(task).environments(seed=seed, width=width, height=height, robot=robot,
+                                       perturbation=None if perturbation is None else dict(perturbation))
 
 
 def _saved(save: Callable[[Path], object], name: str) -> bytes:
@@ -252,7 +299,7 @@ class Stored:
         def load(folder: Path) -> tuple[ExecutionResult, np.ndarray]:
             stored = json.loads((folder / "execution.json").read_text())
             goal_values = np.array(stored.pop("goal_values"))
-            return ExecutionResult(**stored), goal_values
+            return ExecutionResult.from_dict(stored), goal_values
         return self._memo("execute", key, load)
 
     def verification(self, key: str) -> dict:
@@ -284,16 +331,27 @@ def plan(step: str, cell: Cell, keys: Mapping[str, str], stored: Stored, n_jobs:
         key = step_key("generalize", VERSIONS["generalize"], teach=keys["teach"], demonstrations=demonstrations,
                        features=features, settings=dict(config["generalize"]))
         return key, lambda: (generalize_step, stored.kept(keys["teach"], keys["select"]), dict(config["generalize"]))
+    perturbation = perturbation_settings(config)
+    online = config["execute"]["strategy"] in ONLINE_STRATEGIES
     if step == "execute":
+        # OET executes in the sensed world itself: that world is one of its inputs.
+        world = {"width": config["verify"]["width"], "height": config["verify"]["height"],
+                 "perturbation": perturbation} if online else None
         key = step_key("execute", VERSIONS["execute"], goal=keys["generalize"], task=cell.task, seed=cell.seed,
-                       settings=dict(config["execute"]))
+                       settings=dict(config["execute"]), **({"world": world} if online else {}))
         return key, lambda: (execute_step, cell.task, cell.seed, stored.goal(keys["generalize"]),
-                             dict(config["execute"]))
+                             dict(config["execute"]), world)
     settings = dict(config["verify"])
+    camera = cell.verify == "camera"
     key = step_key("verify", VERSIONS["verify"], execution=keys["execute"], mode=cell.verify,
-                   settings=settings if cell.verify == "camera" else None)
-    return key, lambda: (verify_step, cell.task, cell.seed, config["execute"]["robot"],
-                         *stored.execution(keys["execute"]), cell.verify, settings)
+                   settings=settings if camera else None, **({"perturbation": perturbation} if camera else {}))
+
+    def job() -> tuple:
+        files = stored.cache.files("execute", keys["execute"])
+        ran = {name: content for name, content in files.items() if name.startswith("online/")} if online else None
+        return (verify_step, cell.task, cell.seed, config["execute"]["robot"], *stored.execution(keys["execute"]),
+                cell.verify, settings, perturbation, ran)
+    return key, job
 
 
 def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Path | None = None,

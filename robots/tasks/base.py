@@ -11,12 +11,35 @@ such file and one entry point in the ``cgda.tasks`` group.
 from __future__ import annotations
 
 from abc import abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from cgda.errors import SettingsError
 from cgda.tasks import Task
 from robots.simulation import GRIP_FORCE
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A change of the world under the robot, at a moment of its motion (the executor is not told).
+
+    Attributes
+    ----------
+    frame : int
+        The motion's sample (counted from 1, 40 ms apart) before whose physics it happens.
+    settings : dict
+        The experiment's ``[perturb]`` keys (each task reads its own: ``displacement`` and ``direction`` for
+        a push, ``squares`` for a wipe).
+    seed : int
+        What the task draws (a direction, which squares) follows it.
+    """
+
+    frame: int
+    settings: Mapping = field(default_factory=dict)
+    seed: int = 0
 
 
 class SimulatedTask(Task):
@@ -65,6 +88,19 @@ class SimulatedTask(Task):
 
     def show_state(self, simulation, scene, state: dict) -> None:
         """Make the world show the task's ``state`` again (after the physics was restored to a snapshot)."""
+
+    def perturb(self, simulation, scene, state: dict, perturbation: Perturbation) -> dict:
+        """Change the world now, as ``perturbation`` says (the simulation carries it out over the next steps,
+        through :meth:`after_step` and ``state``); what was done, JSON-ready, for the report."""
+        raise SettingsError(f"the task {self.name!r} has no perturbation")
+
+    def rebased(self, scene, sensed: np.ndarray, perceived: np.ndarray):
+        """The scene as the robot perceives it now, for its model to plan from (by default: as it was set up).
+
+        ``sensed`` (n_frames, R) are the raw measurements of the run so far (:meth:`perception`), ``perceived``
+        (F,) the features now.
+        """
+        return scene
 
     # ------------------------------------------------------------------ teaching
 
@@ -129,11 +165,11 @@ class SimulatedTask(Task):
                      height=height, renderer=renderer, robot=robot or self.default_robot)
 
     def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
-                     robot: str | None = None):
+                     robot: str | None = None, perturbation: Perturbation | None = None):
         from robots.environments import environments
 
         return environments(self, seed=seed, width=width, height=height, renderer=renderer,
-                            robot=robot or self.default_robot)
+                            robot=robot or self.default_robot, perturbation=perturbation)
 
     def advance(self, simulation, scene, state: dict, steps: int) -> None:
         """Run the physics ``steps`` time steps, with :meth:`after_step` after each."""

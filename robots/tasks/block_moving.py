@@ -14,18 +14,22 @@ it; meeting the red block from a side it pushes it along; the hand's own collisi
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numba import njit
 
 from robots.features import BLOCK_FEATURES, block_features
 from robots.perception import BlockPerception, tracked_block_features
 from robots.scenes import BlockScene
-from robots.tasks.base import SimulatedTask
+from robots.simulation import TIME_STEP
+from robots.tasks.base import Perturbation, SimulatedTask
 from robots.teachers import BlockTeacher
 
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
+PUSH_SECONDS = 0.25  # [s] a perturbation's push of the red block, from rest to rest
 HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
 
 
@@ -153,6 +157,41 @@ class BlockMoving(SimulatedTask):
 
     def reset_world(self, simulation, scene: BlockScene) -> None:
         simulation.set_position("red", scene.red_start)
+
+    # ------------------------------------------------------------------ a changing world
+
+    def perturb(self, simulation, scene, state, perturbation: Perturbation) -> dict:
+        """Someone pushes the red block ``displacement`` [m] along the table, towards ``direction`` [deg] (from
+        +x towards +y; drawn from the seed if None): a hand's constraint pulls it there along a minimum-jerk path
+        over PUSH_SECONDS, pushing what it meets, and lets go (:meth:`after_step`)."""
+        settings = perturbation.settings
+        direction = settings.get("direction")
+        if direction is None:
+            direction = float(np.random.default_rng([perturbation.seed, 1]).uniform(0.0, 360.0))
+        angle = np.radians(direction)
+        before = simulation.position("red")
+        target = before + settings["displacement"] * np.array([np.cos(angle), np.sin(angle), 0.0])
+        state["push"] = np.concatenate([before, target, [0.0]])  # from, to, physics steps done
+        return {"kind": "push", "body": "red", "displacement_m": float(settings["displacement"]),
+                "direction_deg": float(direction), "red_before": before.tolist(), "red_target": target.tolist(),
+                "duration_s": PUSH_SECONDS}
+
+    def after_step(self, simulation, scene, state) -> None:
+        """Carry on a push (:meth:`perturb`) by one physics step."""
+        push = state.get("push")
+        if push is None:
+            return
+        steps = int(round(PUSH_SECONDS / TIME_STEP))
+        push[6] += 1
+        s = min(push[6] / steps, 1.0)
+        simulation.carry("red", push[:3] + (push[3:6] - push[:3]) * s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
+        if push[6] >= steps:
+            simulation.put_down("red")
+            del state["push"]
+
+    def rebased(self, scene: BlockScene, sensed, perceived) -> BlockScene:
+        """The red block where the camera sees it now (on the table: its height is the table's)."""
+        return dataclasses.replace(scene, red_home=(float(perceived[0]), float(perceived[1])))
 
     # ------------------------------------------------------------------ teaching
 

@@ -16,14 +16,16 @@ the wall (:func:`stuck_against`), and paints, touching the wall, within the radi
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from cgda.errors import SettingsError
 from robots.environments import reach
-from robots.features import PAINT_FEATURES, against_wall, painted_percentage
+from robots.features import PAINT_FEATURES, against_wall, painted_squares
 from robots.perception import WallPerception, hold_last_seen
 from robots.scenes import TALOS_WALL, PaintScene
-from robots.tasks.base import SimulatedTask
+from robots.tasks.base import Perturbation, SimulatedTask
 from robots.teachers import PaintTeacher
 
 COMPLIANCE = 0.02  # [m] how far behind the wall's surface the hand may push the brush before it is stopped
@@ -72,6 +74,25 @@ class Paint(SimulatedTask):
             painted |= near
             scene.show_painted(simulation, painted)
 
+    # ------------------------------------------------------------------ a changing world
+
+    def perturb(self, simulation, scene: PaintScene, state, perturbation: Perturbation) -> dict:
+        """Someone wipes ``squares`` of the painted squares clean (drawn from the seed; all of them if fewer are
+        painted). The brush paints them again if it touches them."""
+        painted = state.setdefault("painted", np.zeros(len(scene.wall.centres), dtype=bool))
+        candidates = np.flatnonzero(painted)
+        count = min(int(perturbation.settings["squares"]), len(candidates))
+        wiped = np.sort(np.random.default_rng([perturbation.seed, 2]).choice(candidates, count, replace=False))
+        before = 100.0 * painted.mean()
+        painted[wiped] = False
+        scene.show_painted(simulation, painted)
+        return {"kind": "wipe", "squares": wiped.tolist(), "asked": int(perturbation.settings["squares"]),
+                "painted_before_percent": float(before), "painted_after_percent": float(100.0 * painted.mean())}
+
+    def rebased(self, scene: PaintScene, sensed, perceived) -> PaintScene:
+        """The squares the camera sees painted now count as painted from the start."""
+        return dataclasses.replace(scene, painted_start=tuple(bool(v) for v in sensed[-1, 1:] > 0.5))
+
     # ------------------------------------------------------------------ teaching
 
     def motions(self, scene, rngs, wrong, rng):
@@ -91,7 +112,7 @@ class Paint(SimulatedTask):
         return _WallSensor(WallPerception(scene.wall))
 
     def track(self, sensed, name):
-        return hold_last_seen(sensed, name)
+        return hold_last_seen(np.asarray(sensed)[:, :1], name)
 
     def truth(self, simulation, scene, state) -> np.ndarray:
         painted = state.get("painted", np.zeros(len(scene.wall.centres), dtype=bool))
@@ -130,7 +151,10 @@ class Paint(SimulatedTask):
         path = against_wall(stuck_against(grasp_path, wall.x - scene.brush_radius + COMPLIANCE, y, z, front, wall.x),
                             wall.x, y, z, scene.brush_radius)
         touching = wall.x - scene.brush_radius - CONTACT
-        return painted_percentage(path, wall.centres, wall.radius, touching)[..., None]
+        squares = painted_squares(path, wall.centres, wall.radius, touching)
+        if scene.painted_start:
+            squares = squares | np.asarray(scene.painted_start)
+        return 100.0 * squares.mean(axis=-1)[..., None]
 
     def outcome(self, perceived, true, predicted) -> dict:
         return {"final_painted_percent": float(perceived[0]), "true_final_painted_percent": float(true[0]),
@@ -164,4 +188,6 @@ class _WallSensor:
         self.perception = perception
 
     def sense(self, frame) -> np.ndarray:
-        return np.array([self.perception.percentage(frame)])
+        """The percentage painted, then each square (1 painted, 0 not), shape (1 + n_squares,)."""
+        squares = self.perception.painted_squares(frame)
+        return np.concatenate([[100.0 * squares.mean()], squares.astype(float)])

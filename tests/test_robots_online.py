@@ -1,0 +1,97 @@
+"""The physical world driven online: perturbations checked against the simulator's ground truth, the model
+re-based on what is sensed, and OET resumed between waypoints. Small images (160 x 120) keep it quick."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from cgda.execution import OnlineEnvironment, execute, execute_online, waypoints_to_trajectory
+from cgda.tasks import get_task
+
+WIDTH, HEIGHT = 160, 120
+SQUARE = 100.0 / 16  # [%] one square of the paint wall
+
+
+def _world(task: str, **perturbation):
+    _, sensed = get_task(task).environments(seed=0, width=WIDTH, height=HEIGHT,
+                                            perturbation=perturbation or None)
+    return sensed
+
+
+@pytest.mark.slow
+def test_a_push_really_moves_the_red_block_and_the_camera_and_the_model_see_it():
+    with _world("block-moving", frame=2, displacement=0.06, direction=90.0) as sensed:
+        world = sensed.online()
+        assert isinstance(world, OnlineEnvironment)
+        before = sensed.simulation.position("red")
+        still = np.tile(world.joint_positions(), (20, 1))  # the arm holds the green block still, for 0.8 s
+        world.drive(still)
+        after = sensed.simulation.position("red")
+        np.testing.assert_allclose(after - before, [0.0, 0.06, 0.0], atol=0.005)  # the simulator's truth
+        assert sensed.perturbed["kind"] == "push" and sensed.perturbed["direction_deg"] == 90.0
+        np.testing.assert_allclose(world.perceive()[:3], after, atol=0.005)  # x1, y1, z1 as perceived
+        np.testing.assert_allclose(world.model().setup.scene.red_start[:2], world.perceive()[:2])
+
+
+@pytest.mark.slow
+def test_a_wipe_really_unpaints_squares_and_the_model_starts_from_the_wall_as_seen():
+    # A motion that paints: FTE in the kinematic model, for a wall painted steadily to 100 %.
+    kinematic, _ = get_task("paint").environments(seed=0)
+    painting = execute(kinematic, np.linspace(0.0, 100.0, 6)[:, None], ("painted",), n_waypoints=4,
+                       steps_per_segment=8, population=10, max_evaluations=300, progress=False).best_trajectory
+    with _world("paint", frame=30, squares=2) as sensed:
+        world = sensed.online()
+        world.drive(painting[1:30])
+        painted = sensed.truth()[0]
+        assert painted >= 3 * SQUARE
+        world.drive(painting[30:31])
+        assert sensed.perturbed["kind"] == "wipe" and len(sensed.perturbed["squares"]) == 2
+        assert sensed.truth()[0] == painted - 2 * SQUARE  # the simulator's painted squares
+        assert world.perceive()[0] == painted - 2 * SQUARE  # as the camera sees the wall
+        model = world.model()
+        assert sum(model.setup.scene.painted_start) == round((painted - 2 * SQUARE) / SQUARE) >= 1
+        assert not any(model.setup.scene.painted_start[k] for k in sensed.perturbed["squares"])
+        # Holding still, the model keeps what is seen painted (and may paint where the brush touches).
+        assert model.rollout(np.tile(model.start, (1, 3, 1)))[0, -1, 0] >= world.perceive()[0]
+
+
+class KilledWorld:
+    """An online world whose controlling process is killed as it starts its ``after``-th segment."""
+
+    def __init__(self, world, after: int):
+        self.world, self.after, self.drives = world, after, 0
+
+    def __getattr__(self, name):
+        return getattr(self.world, name)
+
+    def drive(self, segment):
+        self.drives += 1
+        if self.drives == self.after:
+            raise KeyboardInterrupt
+        return self.world.drive(segment)
+
+
+@pytest.mark.slow
+def test_oet_in_the_pushed_block_world_resumed_between_waypoints_ends_as_an_uninterrupted_run(tmp_path):
+    task = get_task("block-moving")
+    kinematic, _ = task.environments(seed=0)
+    reference = kinematic.rollout(waypoints_to_trajectory(kinematic.start, kinematic.start[None] + 0.2, 12)[None])
+    goal, names = reference[0, ::3], kinematic.feature_names
+    settings = {"n_waypoints": 2, "steps_per_segment": 6, "population": 8, "max_evaluations": 64, "seed": 2,
+                "progress": False}
+    push = {"frame": 5, "displacement": 0.06, "direction": None}
+    with _world("block-moving", **push) as sensed:
+        straight = execute_online(sensed.online(), goal, names, **settings)
+    path = tmp_path / "oet.pkl"
+    with _world("block-moving", **push) as sensed, pytest.raises(KeyboardInterrupt):
+        execute_online(KilledWorld(sensed.online(), after=2), goal, names, checkpoint=path, **settings)
+    assert pickle.loads(path.read_bytes())["state"].waypoint == 1
+    with _world("block-moving", **push) as sensed:  # a new world, as a new process would build
+        resumed = execute_online(sensed.online(), goal, names, checkpoint=path, resume=True, **settings)
+        assert sensed.perturbed is not None
+    for name in ("best_waypoints", "best_trajectory", "best_features", "history"):
+        np.testing.assert_array_equal(getattr(straight, name), getattr(resumed, name), err_msg=name)
+    assert [r.to_dict() for r in straight.waypoint_log] == [r.to_dict() for r in resumed.waypoint_log]
