@@ -29,8 +29,8 @@ import numpy as np
 from cgda.errors import SettingsError, UnknownChoiceError
 from cgda.execution.environment import Environment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_population,
-                                    feature_columns, goal_digest, prefix_points)
+from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_motion,
+                                    checked_population, feature_columns, goal_digest, prefix_points)
 from cgda.execution.result import ExecutionResult
 from cgda.execution.search import Checkpoint, StageSearch, population_fitness
 from cgda.progress import ProgressLine
@@ -260,12 +260,7 @@ def execute(
     if strategy in ONLINE_STRATEGIES:
         raise SettingsError(f"strategy {strategy!r} executes online, in the world: use execute_online")
     goal_values, names = checked_goal(goal_values, goal_feature_names)
-    if n_waypoints < 1 or steps_per_segment < 1:
-        raise SettingsError("n_waypoints and steps_per_segment must be >= 1")
-    if sigma0 <= 0:
-        raise SettingsError(f"sigma0 must be > 0, not {sigma0}")
-    if resume and checkpoint is None:
-        raise SettingsError("resume needs a checkpoint path")
+    checked_motion(n_waypoints, steps_per_segment, sigma0, resume and checkpoint is None)
     limits = checked_limits(env.joint_lower, env.joint_upper, env.start)
     columns = feature_columns(env.feature_names, names)
     stages = STRATEGIES[strategy](n_waypoints, goal_values.shape[0])

@@ -29,11 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from cgda.dtw import dtw_costs_to
-from cgda.errors import SettingsError
 from cgda.execution.environment import OnlineEnvironment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_population,
-                                    feature_columns, goal_digest, prefix_points)
+from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_motion,
+                                    checked_population, feature_columns, goal_digest, prefix_points)
 from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import Checkpoint, StageSearch
 from cgda.progress import ProgressLine
@@ -208,12 +207,7 @@ def execute_online(
         As :func:`cgda.execution.execute`.
     """
     goal_values, names = checked_goal(goal_values, goal_feature_names)
-    if n_waypoints < 1 or steps_per_segment < 1:
-        raise SettingsError("n_waypoints and steps_per_segment must be >= 1")
-    if sigma0 <= 0:
-        raise SettingsError(f"sigma0 must be > 0, not {sigma0}")
-    if resume and checkpoint is None:
-        raise SettingsError("resume needs a checkpoint path")
+    checked_motion(n_waypoints, steps_per_segment, sigma0, resume and checkpoint is None)
     lower, _, _ = checked_limits(env.joint_lower, env.joint_upper, env.joint_positions())
     columns = feature_columns(env.feature_names, names)
     population = checked_population(population, lower.shape[0])
