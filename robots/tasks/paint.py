@@ -19,14 +19,16 @@ planned to hover a few mm off the wall touches nothing in the simulator, so the 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from cgda.errors import SettingsError
 from robots.environments import reach
-from robots.features import PAINT_FEATURES, against_wall, painted_percentage
+from robots.features import PAINT_FEATURES, against_wall, painted_squares
 from robots.perception import WallPerception, hold_last_seen
 from robots.scenes import TALOS_WALL, PaintScene
-from robots.tasks.base import SimulatedTask
+from robots.tasks.base import Perturbation, SimulatedTask
 from robots.teachers import PaintTeacher
 
 CLEARANCE = 0.01  # [m] the hand's front nearer the wall than this meets it (a margin for the arm's tracking)
@@ -81,6 +83,25 @@ class Paint(SimulatedTask):
             painted |= near
             scene.show_painted(simulation, painted)
 
+    # ------------------------------------------------------------------ a changing world
+
+    def perturb(self, simulation, scene: PaintScene, state, perturbation: Perturbation) -> dict:
+        """Someone wipes ``squares`` of the painted squares clean (drawn from the seed; all of them if fewer are
+        painted). The brush paints them again if it touches them."""
+        painted = state.setdefault("painted", np.zeros(len(scene.wall.centres), dtype=bool))
+        candidates = np.flatnonzero(painted)
+        count = min(int(perturbation.settings["squares"]), len(candidates))
+        wiped = np.sort(np.random.default_rng([perturbation.seed, 2]).choice(candidates, count, replace=False))
+        before = 100.0 * painted.mean()
+        painted[wiped] = False
+        scene.show_painted(simulation, painted)
+        return {"kind": "wipe", "squares": wiped.tolist(), "asked": int(perturbation.settings["squares"]),
+                "painted_before_percent": float(before), "painted_after_percent": float(100.0 * painted.mean())}
+
+    def rebased(self, scene: PaintScene, sensed, perceived) -> PaintScene:
+        """The squares the camera sees painted now count as painted from the start."""
+        return dataclasses.replace(scene, painted_start=tuple(bool(v) for v in sensed[-1, 1:] > 0.5))
+
     # ------------------------------------------------------------------ teaching
 
     def motions(self, scene, rngs, wrong, rng):
@@ -100,7 +121,7 @@ class Paint(SimulatedTask):
         return _WallSensor(WallPerception(scene.wall))
 
     def track(self, sensed, name):
-        return hold_last_seen(sensed, name)
+        return hold_last_seen(np.asarray(sensed)[:, :1], name)
 
     def truth(self, simulation, scene, state) -> np.ndarray:
         painted = state.get("painted", np.zeros(len(scene.wall.centres), dtype=bool))
@@ -140,7 +161,10 @@ class Paint(SimulatedTask):
         path = against_wall(stuck, wall.x, y, z, scene.brush_radius)
         # It touches where the hand presses it PRESS into the wall; it paints around where the wall stops it.
         touching = wall.x - scene.brush_radius + PRESS
-        return painted_percentage(path, wall.centres, wall.radius, touching, stuck[..., 0])[..., None]
+        squares = painted_squares(path, wall.centres, wall.radius, touching, stuck[..., 0])
+        if scene.painted_start:
+            squares = squares | np.asarray(scene.painted_start)
+        return 100.0 * squares.mean(axis=-1)[..., None]
 
     def outcome(self, perceived, true, predicted) -> dict:
         return {"final_painted_percent": float(perceived[0]), "true_final_painted_percent": float(true[0]),
@@ -174,4 +198,6 @@ class _WallSensor:
         self.perception = perception
 
     def sense(self, frame) -> np.ndarray:
-        return np.array([self.perception.percentage(frame)])
+        """The percentage painted, then each square (1 painted, 0 not), shape (1 + n_squares,)."""
+        squares = self.perception.painted_squares(frame)
+        return np.concatenate([[100.0 * squares.mean()], squares.astype(float)])
