@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cgda.errors import SettingsError
+from robots.environments import hand_hull, reach
 from robots.features import BLOCK_FEATURES, block_features
 from robots.perception import BlockPerception, tracked_block_features
 from robots.scenes import BlockScene
@@ -26,25 +28,31 @@ from robots.teachers import BlockTeacher
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
+START_CLEARANCE = 0.02  # [m] the least gap between the hand's hull and the red block at the start
 HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
+# [m] A pushed block slides on this much further than the push: the simulated red block, knocked by the hand at
+# its speed, slides and turns rather than stopping where it was pushed to. This makes a push, however light,
+# cost the search a red block moved out of place, so it plans motions that do not touch it (a near-miss
+# by a plan that grazes the red block is not what the physics does).
+SLIDE = 0.03
 
 
 @njit(cache=True, nogil=True)
-def _push(r, p, half):
-    """Red centre ``r`` (3,) moved horizontally out of the way of point ``p`` (3,), if ``p`` is inside the cube."""
-    dx, dy, dz = p[0] - r[0], p[1] - r[1], p[2] - r[2]
-    px, py = half - abs(dx), half - abs(dy)
-    if px > 0.0 and py > 0.0 and half - abs(dz) > 0.0:
-        if px <= py:
-            r[0] -= px if dx > 0.0 else -px
-        else:
-            r[1] -= py if dy > 0.0 else -py
+def _push(r, dx, dy, reach_x, reach_y):
+    """Move the red centre ``r`` (3,) out of the way of something ``(dx, dy)`` from it that overlaps it by
+    ``reach_x``, ``reach_y`` [m] (both > 0), along the axis of least overlap, and as far again as it slides on:
+    :data:`SLIDE`."""
+    if reach_x <= reach_y:
+        r[0] -= (reach_x + SLIDE) if dx > 0.0 else -(reach_x + SLIDE)
+    else:
+        r[1] -= (reach_y + SLIDE) if dy > 0.0 else -(reach_y + SLIDE)
 
 
 @njit(cache=True, nogil=True)
 def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
     point = np.empty(3)
     r = np.empty(3)
+    half = 0.5 * size
     for i in range(grasp.shape[0]):
         r[:] = red_start
         for k in range(grasp.shape[1]):
@@ -54,23 +62,23 @@ def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
                 z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
                     poses[i, k, 2, 2] * hull[c, 2]
                 lift = max(lift, table_top + HAND_CLEARANCE - z)
-            # The hand's corners push the red block out of their way.
+            # The hand's corners push the red block out of their way (PyBullet's contacts begin 1 mm out).
             for c in range(hull.shape[0]):
                 for axis in range(3):
                     point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * hull[c, 0]
                                    + poses[i, k, axis, 1] * hull[c, 1] + poses[i, k, axis, 2] * hull[c, 2])
                 point[2] += lift
-                _push(r, point, 0.5 * size)
+                dx, dy, dz = point[0] - r[0], point[1] - r[1], point[2] - r[2]
+                px, py = half + HAND_CLEARANCE - abs(dx), half + HAND_CLEARANCE - abs(dy)
+                if px > 0.0 and py > 0.0 and half + HAND_CLEARANCE - abs(dz) > 0.0:
+                    _push(r, dx, dy, px, py)
             g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2] + lift, rest)
             dx, dy, dz = g0 - r[0], g1 - r[1], g2 - r[2]
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
-            if px > 0.0 and py > 0.0 and pz > 0.0:
-                if dz > 0.0 and pz <= px and pz <= py:
-                    g2 = r[2] + size  # from above: it rests on the red block
-                elif px <= py:
-                    r[0] -= px if dx > 0.0 else -px  # from a side: the red block is pushed away
-                else:
-                    r[1] -= py if dy > 0.0 else -py
+            if px > 0.0 and py > 0.0 and pz > 0.0 and dz > 0.0 and pz <= px and pz <= py:
+                g2 = r[2] + size  # from above: it rests on the red block
+            elif px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
+                _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)  # from a side: pushed away
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
@@ -113,6 +121,13 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     _meet(flat, poses, hull, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top), red,
           green)
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
+
+
+def hand_clearance(pose: np.ndarray, hull: np.ndarray, red: np.ndarray, size: float) -> float:
+    """The gap [m] between the hand's hull corners ``hull`` (m, 3) in the grasp frame ``pose`` (4, 4) and the
+    red cube of side ``size`` centred at ``red`` (3,): 0 where a corner is inside it."""
+    corners = hull @ pose[:3, :3].T + pose[:3, 3]
+    return float(np.linalg.norm(np.maximum(np.abs(corners - red) - 0.5 * size, 0.0), axis=1).min())
 
 
 def _limits(scene: BlockScene) -> dict[str, tuple[float, float]]:
@@ -193,11 +208,25 @@ class BlockMoving(SimulatedTask):
     # ------------------------------------------------------------------ the robot
 
     def start(self, humanoid, scene: BlockScene, seed: int):
-        # Beside the red block, away from the robot's body (y < red's) or in front of it, chosen by the seed.
+        """Beside the red block, away from the robot's body (y < red's) or in front of it, at an angle the seed
+        chooses; turned towards the side away from the body (in steps of 15 degrees) until the hand holding the
+        green block there is :data:`START_CLEARANCE` clear of the red one."""
         angle = np.random.default_rng(seed).uniform(-0.75 * np.pi, 0.25 * np.pi) - 0.25 * np.pi
+        away = -0.5 * np.pi  # straight out of the robot's side: the hand reaches the green block past the red one
+        hull = hand_hull(humanoid)
+        for turn in np.arange(0.0, np.pi, np.pi / 12.0):
+            held_start = self._held_start(scene, angle + np.clip(away - angle, -turn, turn))
+            arm = reach(humanoid, held_start, humanoid.arm_reference, np.array(self.evolved_joints))
+            if hand_clearance(humanoid.hand_poses(arm), hull, scene.red_start, scene.block_size) >= START_CLEARANCE:
+                return humanoid.arm_reference, held_start, None
+        raise SettingsError(f"the {humanoid.name} hand holding the green block beside the red one touches it "
+                            f"from every start")
+
+    @staticmethod
+    def _held_start(scene: BlockScene, angle: float) -> np.ndarray:
         held_start = scene.red_start + [START_DISTANCE * np.cos(angle), START_DISTANCE * np.sin(angle), LIFT]
         low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
-        return humanoid.arm_reference, np.clip(held_start, low + 0.5 * scene.block_size, high), None
+        return np.clip(held_start, low + 0.5 * scene.block_size, high)
 
     def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
         red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height,
