@@ -28,6 +28,7 @@ from robots.teachers import BlockTeacher
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
+LIFT_OFF = 0.1  # [m] how far the hand rises, having let go, before it withdraws
 START_CLEARANCE = 0.02  # [m] the least gap between the hand's hull and the red block at the start
 HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
 # [m] A pushed block slides on this much further than the push: the simulated red block, knocked by the hand at
@@ -35,6 +36,13 @@ HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collis
 # cost the search a red block moved out of place, so it plans motions that do not touch it (a near-miss
 # by a plan that grazes the red block is not what the physics does).
 SLIDE = 0.03
+# [m] Where the hand or the held block would be pressed into the table, the arm's motors fight the table and the
+# arm goes off its plan (0.5 to 0.8 rad of tracking error measured in such runs): the prediction does not know
+# where to, and shows the held block this much higher than the table lets it be, and as much again as the plan
+# goes into the table (or nearer to it than TABLE_MARGIN: the arm sags and lags behind its plan): a cost rather
+# than a place.
+PRESSED = 0.03
+TABLE_MARGIN = 0.01
 
 
 @njit(cache=True, nogil=True)
@@ -57,11 +65,12 @@ def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
         r[:] = red_start
         for k in range(grasp.shape[1]):
             # The hand rides on the table: its lowest hull corner no lower than the table's top.
-            lift = 0.0
+            lift, depth = 0.0, 0.0
             for c in range(hull.shape[0]):
                 z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
                     poses[i, k, 2, 2] * hull[c, 2]
                 lift = max(lift, table_top + HAND_CLEARANCE - z)
+                depth = max(depth, table_top + TABLE_MARGIN - z)
             # The hand's corners push the red block out of their way (PyBullet's contacts begin 1 mm out).
             for c in range(hull.shape[0]):
                 for axis in range(3):
@@ -72,11 +81,16 @@ def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
                 px, py = half + HAND_CLEARANCE - abs(dx), half + HAND_CLEARANCE - abs(dy)
                 if px > 0.0 and py > 0.0 and half + HAND_CLEARANCE - abs(dz) > 0.0:
                     _push(r, dx, dy, px, py)
-            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2] + lift, rest)
+            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], grasp[i, k, 2] + lift
+            depth = max(depth, rest - g2)
+            if depth > 0.0:  # pressed onto the table: the arm goes off its plan, the more the deeper
+                g2 = max(g2, rest) + PRESSED + depth
             dx, dy, dz = g0 - r[0], g1 - r[1], g2 - r[2]
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
             if px > 0.0 and py > 0.0 and pz > 0.0 and dz > 0.0 and pz <= px and pz <= py:
-                g2 = r[2] + size  # from above: it rests on the red block
+                # From above: it rests on the red block. Where the plan goes on down, the hand presses it into the
+                # red block and sinks beside it (the grasp yields): a cost, the block shown as far above the top.
+                g2 = 2.0 * (r[2] + size) - g2
             elif px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
                 _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)  # from a side: pushed away
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
@@ -227,6 +241,16 @@ class BlockMoving(SimulatedTask):
         held_start = scene.red_start + [START_DISTANCE * np.cos(angle), START_DISTANCE * np.sin(angle), LIFT]
         low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
         return np.clip(held_start, low + 0.5 * scene.block_size, high)
+
+    def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
+        """First lift the hand straight up off the blocks (:data:`LIFT_OFF`), then back to the start: going straight
+        back, the hand would sweep through the blocks it has just let go of."""
+        grasp = setup.humanoid.hand_positions(arm)
+        try:
+            up = reach(setup.humanoid, grasp + [0.0, 0.0, LIFT_OFF], arm, np.array(self.evolved_joints))
+        except SettingsError:
+            return [setup.arm_withdrawn]
+        return [up, setup.arm_withdrawn]
 
     def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
         red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height,
