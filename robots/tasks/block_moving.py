@@ -7,9 +7,11 @@ discards the four that depend on where the green block starts (x2, y2, x1-x2, y1
 the green block beside the red one (the side follows the seed), moves its shoulder and elbow, lets go and
 withdraws; success is the green block resting on the red one.
 
-The kinematic prediction knows what the table and the red block do to the held block (:func:`blocks_meeting`):
-the table stops it, and the hand holding it (so they slide on it); coming down onto the red block it rests on
-it; meeting the red block from a side it pushes it along; the hand's own collision hull pushes the red block too.
+The kinematic prediction (:func:`blocks_meeting`) knows what the table and the red block do to the held block,
+and makes costly what the physics would not follow: a hand or held block pressed onto the table shows the held
+block below it (the arm would go off its plan); the held block comes to rest on the
+red block's top from above, and is shown inside it where the plan presses on; meeting the red block from a side,
+or the hand's hull meeting it, pushes it away and on (it slides), so a push always costs a red block out of place.
 """
 
 from __future__ import annotations
@@ -36,11 +38,14 @@ HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collis
 # cost the search a red block moved out of place, so it plans motions that do not touch it (a near-miss
 # by a plan that grazes the red block is not what the physics does).
 SLIDE = 0.03
+# [m] The hand's hull corners count as touching the red block this far out: they only sample the hand's surface
+# (a face between corners meets the cube's edge first), and the arm lags behind its plan.
+HULL_MARGIN = 0.005
 # [m] Where the hand or the held block would be pressed into the table, the arm's motors fight the table and the
 # arm goes off its plan (0.5 to 0.8 rad of tracking error measured in such runs): the prediction does not know
-# where to, and shows the held block this much higher than the table lets it be, and as much again as the plan
-# goes into the table (or nearer to it than TABLE_MARGIN: the arm sags and lags behind its plan): a cost rather
-# than a place.
+# where to, and shows the held block this much below the table's top, and as much again as the plan goes into the
+# table (or nearer to it than TABLE_MARGIN: the arm sags and lags behind its plan): a cost rather than a place,
+# and one that never looks like lifting the block (a raised block would, and the search used it so).
 PRESSED = 0.03
 TABLE_MARGIN = 0.01
 
@@ -64,35 +69,33 @@ def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
     for i in range(grasp.shape[0]):
         r[:] = red_start
         for k in range(grasp.shape[1]):
-            # The hand rides on the table: its lowest hull corner no lower than the table's top.
-            lift, depth = 0.0, 0.0
+            # How far the hand's lowest hull corner comes nearer the table than TABLE_MARGIN.
+            depth = 0.0
             for c in range(hull.shape[0]):
                 z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
                     poses[i, k, 2, 2] * hull[c, 2]
-                lift = max(lift, table_top + HAND_CLEARANCE - z)
                 depth = max(depth, table_top + TABLE_MARGIN - z)
-            # The hand's corners push the red block out of their way (PyBullet's contacts begin 1 mm out).
+            # The hand's corners push the red block out of their way.
             for c in range(hull.shape[0]):
                 for axis in range(3):
                     point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * hull[c, 0]
                                    + poses[i, k, axis, 1] * hull[c, 1] + poses[i, k, axis, 2] * hull[c, 2])
-                point[2] += lift
                 dx, dy, dz = point[0] - r[0], point[1] - r[1], point[2] - r[2]
-                px, py = half + HAND_CLEARANCE - abs(dx), half + HAND_CLEARANCE - abs(dy)
-                if px > 0.0 and py > 0.0 and half + HAND_CLEARANCE - abs(dz) > 0.0:
+                px, py = half + HULL_MARGIN - abs(dx), half + HULL_MARGIN - abs(dy)
+                if px > 0.0 and py > 0.0 and half + HULL_MARGIN - abs(dz) > 0.0:
                     _push(r, dx, dy, px, py)
-            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], grasp[i, k, 2] + lift
+            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], grasp[i, k, 2]
             depth = max(depth, rest - g2)
             if depth > 0.0:  # pressed onto the table: the arm goes off its plan, the more the deeper
-                g2 = max(g2, rest) + PRESSED + depth
+                g2 = rest - PRESSED - depth
             dx, dy, dz = g0 - r[0], g1 - r[1], g2 - r[2]
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
-            if px > 0.0 and py > 0.0 and pz > 0.0 and dz > 0.0 and pz <= px and pz <= py:
-                # From above: it rests on the red block. Where the plan goes on down, the hand presses it into the
-                # red block and sinks beside it (the grasp yields): a cost, the block shown as far above the top.
-                g2 = 2.0 * (r[2] + size) - g2
-            elif px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
-                _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)  # from a side: pushed away
+            # From above (the least overlap vertical) it is on the red block's top, which the plan should not go
+            # below: where it does, the block is shown inside the red one (a cost: the hand would press it in and
+            # sink beside it as the grasp yields). From a side it pushes the red block away.
+            from_above = dz > 0.0 and pz <= px and pz <= py
+            if not from_above and px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
+                _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
@@ -101,12 +104,14 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
                    hand: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where the red and the held green cube are as the hand moves the green one along ``grasp``.
 
-    The cubes stay square to the table. The hand rides on the table where it would enter it (its lowest hull
-    corner stays on the top), carrying the green cube that much higher than planned, and its hull's corners push
-    the red cube out of their way (horizontally, along the axis of least overlap). The table stops the green cube
-    at ``rest`` (its centre's height on the table); where it would enter the red cube, it is stopped on the red
-    cube's top if it came from above (the smallest overlap is vertical), else it pushes the red cube out of its
-    way along the axis of smallest overlap.
+    The cubes stay square to the table. Where the hand's hull comes nearer
+    the table than :data:`TABLE_MARGIN` or the green cube would go below ``rest`` (its centre's height on the
+    table), the arm is pressed against the table and goes off its plan, and the green cube is shown
+    :data:`PRESSED` plus that depth below ``rest``. Coming down onto the red cube (the smallest overlap vertical)
+    the green one is on its top, and shown inside it where the plan goes below the top. Otherwise, where it would
+    enter the red cube, or a hull corner comes within :data:`HULL_MARGIN` of it, the red cube is pushed out of the
+    way along the axis of smallest overlap, and :data:`SLIDE` further. These costs are what the search must
+    avoid: the simulated arm, pressed or pushing, does not go where a plan would put it.
 
     Parameters
     ----------
