@@ -62,6 +62,16 @@ def _push(r, dx, dy, reach_x, reach_y):
 
 
 @njit(cache=True, nogil=True)
+def _tilt_extent(pose, start, half):
+    """How far below its centre the held cube reaches [m]: it turns with the hand (``pose``, (4, 4)) from square
+    to the table at the ``start`` pose (4, 4)."""
+    extent = 0.0
+    for j in range(3):
+        extent += abs(pose[2, 0] * start[j, 0] + pose[2, 1] * start[j, 1] + pose[2, 2] * start[j, 2])
+    return half * extent
+
+
+@njit(cache=True, nogil=True)
 def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
     point = np.empty(3)
     r = np.empty(3)
@@ -92,8 +102,12 @@ def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
             # From above (the least overlap vertical) it is on the red block's top, which the plan should not go
             # below: where it does, the block is shown inside the red one (a cost: the hand would press it in and
-            # sink beside it as the grasp yields). From a side it pushes the red block away.
+            # sink beside it as the grasp yields). Tilted, it meets the top by its lowest corner first, and is
+            # shown that much higher: let go so, it would tip off (a cost too). From a side it pushes the red
+            # block away.
             from_above = dz > 0.0 and pz <= px and pz <= py
+            if from_above:
+                g2 += _tilt_extent(poses[i, k], poses[i, 0], half) - half
             if not from_above and px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
                 _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
@@ -132,7 +146,7 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     grasp = np.asarray(grasp, dtype=float)
     flat = np.ascontiguousarray(grasp.reshape(-1, grasp.shape[-2], 3))
     if hand is None:
-        poses, hull = np.zeros(flat.shape[:2] + (4, 4)), np.zeros((0, 3))
+        poses, hull = np.ascontiguousarray(np.broadcast_to(np.eye(4), flat.shape[:2] + (4, 4))), np.zeros((0, 3))
     else:
         poses = np.ascontiguousarray(np.reshape(hand[0], flat.shape[:2] + (4, 4)), dtype=float)
         hull = np.ascontiguousarray(hand[1], dtype=float)
