@@ -16,6 +16,8 @@ or the hand's hull meeting it, pushes it away and on (it slides), so a push alwa
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numba import njit
 
@@ -24,7 +26,8 @@ from robots.environments import hand_hull, reach
 from robots.features import BLOCK_FEATURES, block_features
 from robots.perception import BlockPerception, tracked_block_features
 from robots.scenes import BlockScene
-from robots.tasks.base import SimulatedTask
+from robots.simulation import TIME_STEP
+from robots.tasks.base import Perturbation, SimulatedTask
 from robots.teachers import BlockTeacher
 
 LIFT = 0.03  # [m] the held green block starts this far above the table
@@ -32,6 +35,7 @@ START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
 LIFT_OFF = 0.1  # [m] how far the hand rises, having let go, before it withdraws
 START_CLEARANCE = 0.02  # [m] the least gap between the hand's hull and the red block at the start
+PUSH_SECONDS = 0.25  # [s] a perturbation's push of the red block, from rest to rest
 HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
 # [m] A pushed block slides on this much further than the push: the simulated red block, knocked by the hand at
 # its speed, slides and turns rather than stopping where it was pushed to. This makes a push, however light,
@@ -72,7 +76,7 @@ def _tilt_extent(pose, start, half):
 
 
 @njit(cache=True, nogil=True)
-def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
+def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, green):
     point = np.empty(3)
     r = np.empty(3)
     half = 0.5 * size
@@ -107,7 +111,7 @@ def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
             # block away.
             from_above = dz > 0.0 and pz <= px and pz <= py
             if from_above:
-                g2 += _tilt_extent(poses[i, k], poses[i, 0], half) - half
+                g2 += _tilt_extent(poses[i, k], start, half) - half
             if not from_above and px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
                 _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
@@ -136,8 +140,9 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
         The cubes' side [m].
     rest, table_top : float
         [m]
-    hand : (poses (..., n_steps, 4, 4), hull (m, 3)), optional
-        The hand's grasp-frame poses and its hull's corners in that frame [m]; None for no hand.
+    hand : (poses (..., n_steps, 4, 4), hull (m, 3), start (4, 4)), optional
+        The hand's grasp-frame poses, its hull's corners in that frame [m], and its pose at the start, where it
+        holds the green cube square to the table; None for no hand (the cube stays square).
 
     Returns
     -------
@@ -147,12 +152,14 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     flat = np.ascontiguousarray(grasp.reshape(-1, grasp.shape[-2], 3))
     if hand is None:
         poses, hull = np.ascontiguousarray(np.broadcast_to(np.eye(4), flat.shape[:2] + (4, 4))), np.zeros((0, 3))
+        start = np.eye(4)
     else:
         poses = np.ascontiguousarray(np.reshape(hand[0], flat.shape[:2] + (4, 4)), dtype=float)
         hull = np.ascontiguousarray(hand[1], dtype=float)
+        start = np.ascontiguousarray(hand[2], dtype=float)
     red, green = np.empty_like(flat), np.empty_like(flat)
-    _meet(flat, poses, hull, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top), red,
-          green)
+    _meet(flat, poses, hull, start, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top),
+          red, green)
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
 
 
@@ -201,6 +208,41 @@ class BlockMoving(SimulatedTask):
 
     def reset_world(self, simulation, scene: BlockScene) -> None:
         simulation.set_position("red", scene.red_start)
+
+    # ------------------------------------------------------------------ a changing world
+
+    def perturb(self, simulation, scene, state, perturbation: Perturbation) -> dict:
+        """Someone pushes the red block ``displacement`` [m] along the table, towards ``direction`` [deg] (from
+        +x towards +y; drawn from the seed if None): a hand's constraint pulls it there along a minimum-jerk path
+        over PUSH_SECONDS, pushing what it meets, and lets go (:meth:`after_step`)."""
+        settings = perturbation.settings
+        direction = settings.get("direction")
+        if direction is None:
+            direction = float(np.random.default_rng([perturbation.seed, 1]).uniform(0.0, 360.0))
+        angle = np.radians(direction)
+        before = simulation.position("red")
+        target = before + settings["displacement"] * np.array([np.cos(angle), np.sin(angle), 0.0])
+        state["push"] = np.concatenate([before, target, [0.0]])  # from, to, physics steps done
+        return {"kind": "push", "body": "red", "displacement_m": float(settings["displacement"]),
+                "direction_deg": float(direction), "red_before": before.tolist(), "red_target": target.tolist(),
+                "duration_s": PUSH_SECONDS}
+
+    def after_step(self, simulation, scene, state) -> None:
+        """Carry on a push (:meth:`perturb`) by one physics step."""
+        push = state.get("push")
+        if push is None:
+            return
+        steps = int(round(PUSH_SECONDS / TIME_STEP))
+        push[6] += 1
+        s = min(push[6] / steps, 1.0)
+        simulation.carry("red", push[:3] + (push[3:6] - push[:3]) * s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
+        if push[6] >= steps:
+            simulation.put_down("red")
+            del state["push"]
+
+    def rebased(self, scene: BlockScene, sensed, perceived) -> BlockScene:
+        """The red block where the camera sees it now (on the table: its height is the table's)."""
+        return dataclasses.replace(scene, red_home=(float(perceived[0]), float(perceived[1])))
 
     # ------------------------------------------------------------------ teaching
 
