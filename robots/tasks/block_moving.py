@@ -34,7 +34,7 @@ LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
 LIFT_OFF = 0.1  # [m] how far the hand rises, having let go, before it withdraws
-START_CLEARANCE = 0.02  # [m] the least gap between the hand's hull and the red block at the start
+START_CLEARANCE = 0.04  # [m] the least gap between the hand's hull and the red block at the start
 PUSH_SECONDS = 0.25  # [s] a perturbation's push of the red block, from rest to rest
 HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
 # [m] A pushed block slides on this much further than the push: the simulated red block, knocked by the hand at
