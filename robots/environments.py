@@ -143,7 +143,8 @@ class TaskSetup:
 
     def features_from_poses(self, poses: np.ndarray) -> np.ndarray:
         """The kinematic prediction from grasp-frame poses (..., n_steps, 4, 4): features (..., n_steps, F)."""
-        return self.task.kinematic_features(self.scene, poses[..., :3, 3], (poses, self.hand_points))
+        return self.task.kinematic_features(self.scene, poses[..., :3, 3],
+                                            (poses, self.hand_points, self.humanoid.hand_poses(self.arm_start)))
 
 
 def speed_limited(arm: np.ndarray, step: np.ndarray) -> np.ndarray:

@@ -148,7 +148,8 @@ class SimulatedTask(Task):
         with what the world does to the held object (a wall or a table stops it, a block it meets is pushed).
 
         ``hand`` is the holding hand: (grasp-frame poses (..., n_steps, 4, 4), the corners of its collision hull
-        in the grasp frame (m, 3) [m]); None for no robot hand (a person's)."""
+        in the grasp frame (m, 3) [m], its grasp-frame pose at the start (4, 4), where it took the object as it
+        stood); None for no robot hand (a person's)."""
 
     @abstractmethod
     def outcome(self, perceived: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> dict:

@@ -7,9 +7,11 @@ discards the four that depend on where the green block starts (x2, y2, x1-x2, y1
 the green block beside the red one (the side follows the seed), moves its shoulder and elbow, lets go and
 withdraws; success is the green block resting on the red one.
 
-The kinematic prediction knows what the table and the red block do to the held block (:func:`blocks_meeting`):
-the table stops it, and the hand holding it (so they slide on it); coming down onto the red block it rests on
-it; meeting the red block from a side it pushes it along; the hand's own collision hull pushes the red block too.
+The kinematic prediction (:func:`blocks_meeting`) knows what the table and the red block do to the held block,
+and makes costly what the physics would not follow: a hand or held block pressed onto the table shows the held
+block below it (the arm would go off its plan); the held block comes to rest on the
+red block's top from above, and is shown inside it where the plan presses on; meeting the red block from a side,
+or the hand's hull meeting it, pushes it away and on (it slides), so a push always costs a red block out of place.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import dataclasses
 import numpy as np
 from numba import njit
 
+from cgda.errors import SettingsError
+from robots.environments import hand_hull, reach
 from robots.features import BLOCK_FEATURES, block_features
 from robots.perception import BlockPerception, tracked_block_features
 from robots.scenes import BlockScene
@@ -29,52 +33,90 @@ from robots.teachers import BlockTeacher
 LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
+LIFT_OFF = 0.1  # [m] how far the hand rises, having let go, before it withdraws
+START_CLEARANCE = 0.04  # [m] the least gap between the hand's hull and the red block at the start
 PUSH_SECONDS = 0.25  # [s] a perturbation's push of the red block, from rest to rest
 HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collision margin)
+# [m] A pushed block slides on this much further than the push: the simulated red block, knocked by the hand at
+# its speed, slides and turns rather than stopping where it was pushed to. This makes a push, however light,
+# cost the search a red block moved out of place, so it plans motions that do not touch it (a near-miss
+# by a plan that grazes the red block is not what the physics does).
+SLIDE = 0.03
+# [m] The hand's hull corners count as touching the red block this far out: they only sample the hand's surface
+# (a face between corners meets the cube's edge first), and the arm lags behind its plan.
+HULL_MARGIN = 0.005
+# [m] Where the hand or the held block would be pressed into the table, the arm's motors fight the table and the
+# arm goes off its plan (0.5 to 0.8 rad of tracking error measured in such runs): the prediction does not know
+# where to, and shows the held block this much below the table's top, and as much again as the plan goes into the
+# table (or nearer to it than TABLE_MARGIN: the arm sags and lags behind its plan): a cost rather than a place,
+# and one that never looks like lifting the block (a raised block would, and the search used it so).
+PRESSED = 0.03
+TABLE_MARGIN = 0.01
 
 
 @njit(cache=True, nogil=True)
-def _push(r, p, half):
-    """Red centre ``r`` (3,) moved horizontally out of the way of point ``p`` (3,), if ``p`` is inside the cube."""
-    dx, dy, dz = p[0] - r[0], p[1] - r[1], p[2] - r[2]
-    px, py = half - abs(dx), half - abs(dy)
-    if px > 0.0 and py > 0.0 and half - abs(dz) > 0.0:
-        if px <= py:
-            r[0] -= px if dx > 0.0 else -px
-        else:
-            r[1] -= py if dy > 0.0 else -py
+def _push(r, dx, dy, reach_x, reach_y):
+    """Move the red centre ``r`` (3,) out of the way of something ``(dx, dy)`` from it that overlaps it by
+    ``reach_x``, ``reach_y`` [m] (both > 0), along the axis of least overlap, and as far again as it slides on:
+    :data:`SLIDE`."""
+    if reach_x <= reach_y:
+        r[0] -= (reach_x + SLIDE) if dx > 0.0 else -(reach_x + SLIDE)
+    else:
+        r[1] -= (reach_y + SLIDE) if dy > 0.0 else -(reach_y + SLIDE)
 
 
 @njit(cache=True, nogil=True)
-def _meet(grasp, poses, hull, red_start, size, rest, table_top, red, green):
+def _tilt_extent(pose, start, half):
+    """How far below its centre the held cube reaches [m]: it turns with the hand (``pose``, (4, 4)) from square
+    to the table at the ``start`` pose (4, 4)."""
+    extent = 0.0
+    for j in range(3):
+        extent += abs(pose[2, 0] * start[j, 0] + pose[2, 1] * start[j, 1] + pose[2, 2] * start[j, 2])
+    return half * extent
+
+
+@njit(cache=True, nogil=True)
+def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, green):
     point = np.empty(3)
     r = np.empty(3)
+    half = 0.5 * size
     for i in range(grasp.shape[0]):
         r[:] = red_start
         for k in range(grasp.shape[1]):
-            # The hand rides on the table: its lowest hull corner no lower than the table's top.
-            lift = 0.0
+            # How far the hand's lowest hull corner comes nearer the table than TABLE_MARGIN.
+            depth = 0.0
             for c in range(hull.shape[0]):
                 z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
                     poses[i, k, 2, 2] * hull[c, 2]
-                lift = max(lift, table_top + HAND_CLEARANCE - z)
+                depth = max(depth, table_top + TABLE_MARGIN - z)
             # The hand's corners push the red block out of their way.
             for c in range(hull.shape[0]):
                 for axis in range(3):
                     point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * hull[c, 0]
                                    + poses[i, k, axis, 1] * hull[c, 1] + poses[i, k, axis, 2] * hull[c, 2])
-                point[2] += lift
-                _push(r, point, 0.5 * size)
-            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], max(grasp[i, k, 2] + lift, rest)
+                dx, dy, dz = point[0] - r[0], point[1] - r[1], point[2] - r[2]
+                px, py = half + HULL_MARGIN - abs(dx), half + HULL_MARGIN - abs(dy)
+                if px > 0.0 and py > 0.0 and half + HULL_MARGIN - abs(dz) > 0.0:
+                    _push(r, dx, dy, px, py)
+            g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], grasp[i, k, 2]
+            depth = max(depth, rest - g2)
+            if depth > 0.0:  # pressed onto the table: the arm goes off its plan, the more the deeper
+                g2 = rest - PRESSED - depth
             dx, dy, dz = g0 - r[0], g1 - r[1], g2 - r[2]
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
-            if px > 0.0 and py > 0.0 and pz > 0.0:
-                if dz > 0.0 and pz <= px and pz <= py:
-                    g2 = r[2] + size  # from above: it rests on the red block
-                elif px <= py:
-                    r[0] -= px if dx > 0.0 else -px  # from a side: the red block is pushed away
-                else:
-                    r[1] -= py if dy > 0.0 else -py
+            # From above (the least overlap vertical) it is on the red block's top, which the plan should not go
+            # below: where it does, the block is shown inside the red one (a cost: the hand would press it in and
+            # sink beside it as the grasp yields). Tilted, it meets the top by its lowest corner, and cannot
+            # rest square on it (let go so, it tips off): it is shown as much further from the square resting
+            # height, above or below, a cost the plan cannot make up by pressing lower. From a side it pushes
+            # the red block away.
+            off = _tilt_extent(poses[i, k], start, half) - half  # how much lower its lowest corner reaches
+            tilted_pz = pz + off
+            from_above = px > 0.0 and py > 0.0 and tilted_pz > 0.0 and dz > 0.0 and tilted_pz <= px and tilted_pz <= py
+            if from_above:  # a tilted block rests on its corner, never square: shown that much off, up or down
+                g2 += off if dz >= size else -off
+            if not from_above and px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
+                _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
@@ -83,12 +125,14 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
                    hand: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where the red and the held green cube are as the hand moves the green one along ``grasp``.
 
-    The cubes stay square to the table. The hand rides on the table where it would enter it (its lowest hull
-    corner stays on the top), carrying the green cube that much higher than planned, and its hull's corners push
-    the red cube out of their way (horizontally, along the axis of least overlap). The table stops the green cube
-    at ``rest`` (its centre's height on the table); where it would enter the red cube, it is stopped on the red
-    cube's top if it came from above (the smallest overlap is vertical), else it pushes the red cube out of its
-    way along the axis of smallest overlap.
+    The cubes stay square to the table. Where the hand's hull comes nearer
+    the table than :data:`TABLE_MARGIN` or the green cube would go below ``rest`` (its centre's height on the
+    table), the arm is pressed against the table and goes off its plan, and the green cube is shown
+    :data:`PRESSED` plus that depth below ``rest``. Coming down onto the red cube (the smallest overlap vertical)
+    the green one is on its top, and shown inside it where the plan goes below the top. Otherwise, where it would
+    enter the red cube, or a hull corner comes within :data:`HULL_MARGIN` of it, the red cube is pushed out of the
+    way along the axis of smallest overlap, and :data:`SLIDE` further. These costs are what the search must
+    avoid: the simulated arm, pressed or pushing, does not go where a plan would put it.
 
     Parameters
     ----------
@@ -99,8 +143,9 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
         The cubes' side [m].
     rest, table_top : float
         [m]
-    hand : (poses (..., n_steps, 4, 4), hull (m, 3)), optional
-        The hand's grasp-frame poses and its hull's corners in that frame [m]; None for no hand.
+    hand : (poses (..., n_steps, 4, 4), hull (m, 3), start (4, 4)), optional
+        The hand's grasp-frame poses, its hull's corners in that frame [m], and its pose at the start, where it
+        holds the green cube square to the table; None for no hand (the cube stays square).
 
     Returns
     -------
@@ -109,14 +154,23 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
     grasp = np.asarray(grasp, dtype=float)
     flat = np.ascontiguousarray(grasp.reshape(-1, grasp.shape[-2], 3))
     if hand is None:
-        poses, hull = np.zeros(flat.shape[:2] + (4, 4)), np.zeros((0, 3))
+        poses, hull = np.ascontiguousarray(np.broadcast_to(np.eye(4), flat.shape[:2] + (4, 4))), np.zeros((0, 3))
+        start = np.eye(4)
     else:
         poses = np.ascontiguousarray(np.reshape(hand[0], flat.shape[:2] + (4, 4)), dtype=float)
         hull = np.ascontiguousarray(hand[1], dtype=float)
+        start = np.ascontiguousarray(hand[2], dtype=float)
     red, green = np.empty_like(flat), np.empty_like(flat)
-    _meet(flat, poses, hull, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top), red,
-          green)
+    _meet(flat, poses, hull, start, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top),
+          red, green)
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
+
+
+def hand_clearance(pose: np.ndarray, hull: np.ndarray, red: np.ndarray, size: float) -> float:
+    """The gap [m] between the hand's hull corners ``hull`` (m, 3) in the grasp frame ``pose`` (4, 4) and the
+    red cube of side ``size`` centred at ``red`` (3,): 0 where a corner is inside it."""
+    corners = hull @ pose[:3, :3].T + pose[:3, 3]
+    return float(np.linalg.norm(np.maximum(np.abs(corners - red) - 0.5 * size, 0.0), axis=1).min())
 
 
 def _limits(scene: BlockScene) -> dict[str, tuple[float, float]]:
@@ -232,11 +286,35 @@ class BlockMoving(SimulatedTask):
     # ------------------------------------------------------------------ the robot
 
     def start(self, humanoid, scene: BlockScene, seed: int):
-        # Beside the red block, away from the robot's body (y < red's) or in front of it, chosen by the seed.
+        """Beside the red block, away from the robot's body (y < red's) or in front of it, at an angle the seed
+        chooses; turned towards the side away from the body (in steps of 15 degrees) until the hand holding the
+        green block there is :data:`START_CLEARANCE` clear of the red one."""
         angle = np.random.default_rng(seed).uniform(-0.75 * np.pi, 0.25 * np.pi) - 0.25 * np.pi
+        away = -0.5 * np.pi  # straight out of the robot's side: the hand reaches the green block past the red one
+        hull = hand_hull(humanoid)
+        for turn in np.arange(0.0, np.pi, np.pi / 12.0):
+            held_start = self._held_start(scene, angle + np.clip(away - angle, -turn, turn))
+            arm = reach(humanoid, held_start, humanoid.arm_reference, np.array(self.evolved_joints))
+            if hand_clearance(humanoid.hand_poses(arm), hull, scene.red_start, scene.block_size) >= START_CLEARANCE:
+                return humanoid.arm_reference, held_start, None
+        raise SettingsError(f"the {humanoid.name} hand holding the green block beside the red one touches it "
+                            f"from every start")
+
+    @staticmethod
+    def _held_start(scene: BlockScene, angle: float) -> np.ndarray:
         held_start = scene.red_start + [START_DISTANCE * np.cos(angle), START_DISTANCE * np.sin(angle), LIFT]
         low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
-        return humanoid.arm_reference, np.clip(held_start, low + 0.5 * scene.block_size, high), None
+        return np.clip(held_start, low + 0.5 * scene.block_size, high)
+
+    def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
+        """First lift the hand straight up off the blocks (:data:`LIFT_OFF`), then back to the start: going straight
+        back, the hand would sweep through the blocks it has just let go of."""
+        grasp = setup.humanoid.hand_positions(arm)
+        try:
+            up = reach(setup.humanoid, grasp + [0.0, 0.0, LIFT_OFF], arm, np.array(self.evolved_joints))
+        except SettingsError:
+            return [setup.arm_withdrawn]
+        return [up, setup.arm_withdrawn]
 
     def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
         red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height,
