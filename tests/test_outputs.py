@@ -305,8 +305,11 @@ def test_unwritable_outputs_are_one_line(demos, tmp_path, capsys):
 def test_signals_end_with_one_line(demos, tmp_path, signum, status, word):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)  # nobody reads it: the command waits there until the signal comes
+    # A shell that starts the tests in the background ignores SIGINT for them, and children inherit that: give
+    # the command the default disposition, as a terminal would.
     process = subprocess.Popen([sys.executable, "-m", "cgda.cli", "select", str(demos), "--json", str(fifo)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not _waits_on(process.pid, fifo):
         time.sleep(0.05)
