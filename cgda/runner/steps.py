@@ -22,6 +22,8 @@ The key of a step:
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import json
 import tempfile
 import time
@@ -409,11 +411,16 @@ class Pipeline:
         self._jobs: dict[tuple[str, str], tuple] = {}  # (step, key) -> (function, *args), while it runs
         self._retried: set[tuple[str, str]] = set()
         self._waiting: dict[tuple[str, str], list[Callable[[str | None], None]]] = {}
+        # Jobs not yet sent, later steps first: cells then finish one by one (each record is written as its
+        # cell finishes, so a killed sweep keeps them), not all together once every cell's first steps ran.
+        self._queue: list[tuple[int, int, str, str]] = []
+        self._order = itertools.count()
 
     def run(self, cells: list[Cell], finished: Callable[[Done], None]) -> None:
         """Run every cell to its end; ``finished`` is called once per cell, as each finishes."""
         for cell in cells:
             self._step(Done(cell), 0, finished)
+        self._launch()
         while self._running:
             completed, _ = wait(list(self._running), return_when=FIRST_COMPLETED)
             for future in completed:
@@ -432,6 +439,7 @@ class Pipeline:
                     self.computed[step] += 1
                 for then in self._waiting.pop((step, key)):
                     then(None if ok else value)
+            self._launch()
 
     def _step(self, done: Done, index: int, finished: Callable[[Done], None]) -> None:
         """Start step ``STEPS[index]`` of a cell; when it is stored, the next one (or ``finished``)."""
@@ -473,6 +481,12 @@ class Pipeline:
                 then(f"{type(error).__name__}: {error}")
                 return
             self._waiting[(step, key)] = [then]
+            heapq.heappush(self._queue, (-STEPS.index(step), next(self._order), step, key))
+
+    def _launch(self) -> None:
+        """Send queued jobs, later steps first, while fewer than the engine's workers run."""
+        while self._queue and len(self._running) < self.engine.workers:
+            _, _, step, key = heapq.heappop(self._queue)
             self._running[self.engine.submit(*self._jobs[(step, key)])] = (step, key)
 
 
