@@ -25,6 +25,7 @@ GREEN = (0.08, 0.70, 0.15, 1.0)
 WALL_WHITE = (0.92, 0.92, 0.90, 1.0)
 PAINT_BLUE = (0.10, 0.25, 0.85, 1.0)
 BRUSH_GREY = (0.25, 0.25, 0.28, 1.0)
+BOARD_BROWN = (0.55, 0.40, 0.25, 1.0)  # neither the wall's white nor the paint's blue, for the camera
 BLOCK_MASS = 0.1  # [kg] a 5 cm cube of wood
 BRUSH_MASS = 0.05  # [kg]
 BRUSH_FRICTION = 0.1  # a wet brush slides on the wall
@@ -156,6 +157,11 @@ class PaintScene:
         [m]
     thickness : float
         Of the wall's squares, behind the painted plane [m].
+    board_margin : float
+        How far the board the squares are on extends beyond them on every side [m]: farther than the brush can
+        go in the search's span, so that the brush and the hand meet a flat wall wherever they go forward (a
+        brush that went round the edge of a bare square wall and came back at it from the side would be caught
+        on the edge, which the prediction does not model).
     painted_start : tuple of bool
         The squares painted before the motion starts, for a model started from a sensed wall (empty: none).
     """
@@ -165,15 +171,27 @@ class PaintScene:
     wall: PaintWall = TALOS_WALL
     brush_radius: float = 0.02
     thickness: float = 0.05  # thicker than the brush's radius: a brush pressed hard is not pushed out behind
+    board_margin: float = 0.4
     painted_start: tuple[bool, ...] = ()
 
     def square_name(self, square: int) -> str:
         return f"square-{square:02d}"
 
+    @property
+    def board(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The (y, z) spans [m] of the board, whose front is the wall's plane."""
+        wall, edge = self.wall, 0.5 * self.wall.square + self.board_margin
+        return (min(wall.y) - edge, max(wall.y) + edge), (min(wall.z) - edge, max(wall.z) + edge)
+
     def build(self, simulation: Simulation) -> None:
-        """Add the floor and the unpainted squares ("square-00" ...), static, and the brush (dynamic, at the wall's
-        centre, 0.15 m off)."""
+        """Add the floor, the board and the unpainted squares on it ("square-00" ...), static, and the brush
+        (dynamic, at the wall's centre, 0.15 m off)."""
         simulation.add_box("floor", (2.5, 2.5, 0.01), (0.5, 0.0, FLOOR - 0.01), FLOOR_GREY)
+        (y0, y1), (z0, z1) = self.board
+        # The board's front is a millimetre behind the squares', so that what the brush touches there is a square.
+        simulation.add_box("board", (0.5 * self.thickness, 0.5 * (y1 - y0), 0.5 * (z1 - z0)),
+                           (self.wall.x + 0.001 + 0.5 * self.thickness, 0.5 * (y0 + y1), 0.5 * (z0 + z1)),
+                           BOARD_BROWN)
         half = 0.5 * self.wall.square
         for square, centre in enumerate(self.wall.centres):
             # The squares touch; each is a thin box whose front face is the wall's plane.

@@ -38,6 +38,10 @@ CONTACT = 0.005  # [m] a brush nearer a square than this touches it (its bristle
 # simulator reports a contact only for a brush on the surface (one planned 2 mm short of it touches nothing, a
 # tracking error of a few mm would lose it), so the search paints only pressing, where the brush surely touches.
 PRESS = 0.003
+# [m] the prediction counts a square painted where the brush passes this much nearer its centre than the wall's
+# paint radius: the simulated arm lags the plan by up to a centimetre where the motion turns (measured), so a
+# pass planned at the radius's very edge misses the square in the simulator.
+MARGIN = 0.01
 
 
 class Paint(SimulatedTask):
@@ -153,15 +157,14 @@ class Paint(SimulatedTask):
         return [off, setup.arm_withdrawn]
 
     def kinematic_features(self, scene: PaintScene, grasp_path, hand=None):
-        wall, half = scene.wall, 0.5 * scene.wall.square
-        y, z = (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half)
+        wall, (y, z) = scene.wall, scene.board
         # The hand's farthest point forward: each hull corner's x is the pose's first row applied to it.
         front = None if hand is None else hand[0][..., 0, 3] + np.max(hand[0][..., 0, :3] @ hand[1].T, axis=-1)
         stuck = stuck_against(grasp_path, y, z, front, wall.x)
         path = against_wall(stuck, wall.x, y, z, scene.brush_radius)
         # It touches where the hand presses it PRESS into the wall; it paints around where the wall stops it.
         touching = wall.x - scene.brush_radius + PRESS
-        squares = painted_squares(path, wall.centres, wall.radius, touching, stuck[..., 0])
+        squares = painted_squares(path, wall.centres, wall.radius - MARGIN, touching, stuck[..., 0])
         if scene.painted_start:
             squares = squares | np.asarray(scene.painted_start)
         return 100.0 * squares.mean(axis=-1)[..., None]
