@@ -375,15 +375,19 @@ class SensedEnvironment:
             # the plan as that allows, exactly as the prediction's arm does (speed_limited).
             target = self._commanded + np.clip(planned - self._commanded, -step, step)
             velocity = (target - self._commanded) / FRAME_PERIOD
-            simulation.command_arm(target, velocity)
-            self._commanded = target
             self._frames += 1
             if self.perturbation is not None and self._frames == self.perturbation.frame:
                 self.perturbed = self.setup.task.perturb(simulation, self.setup.scene, self._task_state,
                                                          self.perturbation)
-            self.setup.task.advance(simulation, self.setup.scene, self._task_state,
-                                    int(round(self._frames * FRAME_PERIOD / TIME_STEP))
-                                    - int(round((self._frames - 1) * FRAME_PERIOD / TIME_STEP)))
+            # The controller streams the reference at the physics' rate (a straight line from the last target to
+            # this one, at the velocity that leads there), so that the motors track it closely instead of
+            # chasing a target 40 ms ahead.
+            steps = (int(round(self._frames * FRAME_PERIOD / TIME_STEP))
+                     - int(round((self._frames - 1) * FRAME_PERIOD / TIME_STEP)))
+            for k in range(1, steps + 1):
+                simulation.command_arm(self._commanded + (target - self._commanded) * (k / steps), velocity)
+                self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
+            self._commanded = target
             self._tracking_error = max(self._tracking_error, float(np.abs(simulation.arm() - target).max()))
             if sense:
                 perceived.append(self.perceive())
