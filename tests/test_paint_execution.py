@@ -3,7 +3,7 @@ evaluations, with the settings of experiments/paint.toml.
 
 The fast tests search in the kinematic environment against the goal `cgda run` would generalize, built here
 without the camera: the teacher's demonstrations (same seeds as :func:`robots.teach.teach`), their true painted
-percentage (which perception reproduces: test_robots_teach) and the lab's 17 interval means. The slow tests run
+percentage (which perception reproduces: test_robots_teach) and the lab's interval means (as many as the motion has samples). The slow tests run
 the whole pipeline, camera included.
 """
 
@@ -30,7 +30,7 @@ BUDGET = 1000  # the issue's: fewer evaluations than this
 
 
 def taught_goal(seed: int, demos: int) -> np.ndarray:
-    """The generalized goal (17, 1) [%] of ``demos`` correct paint demonstrations taught with ``seed``."""
+    """The generalized goal (K, 1) [%] of ``demos`` correct paint demonstrations taught with ``seed``."""
     scene = PAINT.scene()
     _, *streams = np.random.SeedSequence(seed).spawn(demos + 1)  # as teach(): the first picks the incorrect ones
     teacher = PaintTeacher(scene)
@@ -75,16 +75,16 @@ def test_the_paint_search_starts_on_the_wall_with_nothing_painted(paint_env):
 def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_env, strategy, seed):
     settings = CONFIG["execute"]
     goal = taught_goal(seed, CONFIG["teach"]["demos"])
-    assert goal.shape == (17, 1) and goal[0, 0] < 1.0 and goal[-1, 0] == 100.0
+    n_samples = settings["n_waypoints"] * settings["steps_per_segment"] + 1
+    assert goal.shape == (n_samples, 1) and goal[0, 0] < 1.0 and goal[-1, 0] == 100.0
     result = execute(paint_env, goal, ("painted",), strategy=strategy, n_waypoints=settings["n_waypoints"],
                      steps_per_segment=settings["steps_per_segment"], population=settings["population"],
                      sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"], seed=seed,
                      progress=False)
     assert result.evaluations < BUDGET
     # The prediction knows the physics (issue 7: the motors' velocity limits, a brush that paints only pressed
-    # on the wall, a hand the wall stops); with 16 steps a segment FTE paints it all on seeds 0 and 1, and IET
-    # stops one square short on seed 0: pinned.
-    assert result.best_features[-1, 0] == (93.75 if (strategy, seed) == ("iet", 0) else 100.0)
+    # on the wall, a hand the wall stops, a margin on the paint radius), and still paints it all.
+    assert result.best_features[-1, 0] == 100.0
     # The motion stays within the search's bounds, and what the search predicted is what the path paints.
     assert np.all(result.best_trajectory >= paint_env.joint_lower - 1e-12)
     assert np.all(result.best_trajectory <= paint_env.joint_upper + 1e-12)

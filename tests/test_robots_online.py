@@ -54,11 +54,18 @@ def test_a_wipe_really_unpaints_squares_and_the_model_starts_from_the_wall_as_se
         painted = sensed.truth()[0]
         assert painted >= 4 * SQUARE
         world.drive(painting[30:31])
-        assert sensed.perturbed["kind"] == "wipe" and len(sensed.perturbed["squares"]) == 2
-        assert sensed.truth()[0] == painted - 2 * SQUARE  # the simulator's painted squares
-        assert world.perceive()[0] == painted - 2 * SQUARE  # as the camera sees the wall
+        wiped = sensed.perturbed["squares"]
+        assert sensed.perturbed["kind"] == "wipe" and len(wiped) == 2
+        assert sensed.perturbed["painted_after_percent"] == painted - 2 * SQUARE
+        # The simulator's squares: the wiped ones stay clean unless the brush, still moving in that 40 ms frame,
+        # came over them again.
+        wall = sensed.setup.scene.wall
+        near = np.linalg.norm(wall.centres[wiped] - sensed.simulation.position("brush"), axis=1) <= wall.radius
+        assert np.all(~state["painted"][wiped] | near) and not near.all()
+        now = sensed.truth()[0]
+        assert world.perceive()[0] == now  # as the camera sees the wall
         model = world.model()
-        assert sum(model.setup.scene.painted_start) == round((painted - 2 * SQUARE) / SQUARE) >= 1
+        assert sum(model.setup.scene.painted_start) == round(now / SQUARE) >= 1
         assert not any(model.setup.scene.painted_start[k] for k in sensed.perturbed["squares"])
         # Holding still, the model keeps what is seen painted (and may paint where the brush touches).
         assert model.rollout(np.tile(model.start, (1, 3, 1)))[0, -1, 0] >= world.perceive()[0]
