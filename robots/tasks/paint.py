@@ -1,6 +1,7 @@
 """CGDA's paint task: paint the whole wall with a brush.
 
-Scene: a 4 x 4 wall of squares and a brush (:class:`robots.scenes.PaintScene`). Teacher: a person sweeps the
+Scene: a 4 x 4 wall of squares on a board that extends 40 cm beyond them, and a brush
+(:class:`robots.scenes.PaintScene`). Teacher: a person sweeps the
 brush over every square (:class:`robots.teachers.PaintTeacher`); the incorrect ones stop half way. One
 feature, the percentage painted (nothing for a selection to discard). The robot starts with the brush touching
 the wall's centre, moves the shoulder's roll and yaw and the elbow (three joints, as the lab evolved on TEO),
@@ -13,8 +14,9 @@ never loads the wrist beyond its effort limit). The kinematic prediction has the
 than its motors (the controller sends them the same speed-limited commands), the brush stopped by the wall (it
 slides on the surface where the hand would push it through, :func:`robots.features.against_wall`), the hand
 stopped where its own front would meet the wall (:func:`stuck_against`), and paints only where the hand presses
-the brush :data:`PRESS` into the wall, within the radius (:func:`robots.features.painted_squares`): a brush
-planned to hover a few mm off the wall touches nothing in the simulator, so the search may not count on it.
+the brush :data:`PRESS` into the wall, within the radius less a :data:`MARGIN`
+(:func:`robots.features.painted_squares`): a brush planned to hover a few mm off the wall, or to pass at the
+radius's very edge, touches or passes nothing in the simulator, so the search may not count on it.
 """
 
 from __future__ import annotations
