@@ -54,15 +54,20 @@ PRESSED = 0.03
 TABLE_MARGIN = 0.01
 
 
+# [m] Rounding allowance of the hull's bounding box (below): its corners' coordinates are computed to ~1e-15 m.
+BOX_SLACK = 1e-9
+
+
 @njit(cache=True, nogil=True)
-def _push(r, dx, dy, reach_x, reach_y):
-    """Move the red centre ``r`` (3,) out of the way of something ``(dx, dy)`` from it that overlaps it by
+def _pushed(r0, r1, dx, dy, reach_x, reach_y):
+    """The red centre ``(r0, r1)`` moved out of the way of something ``(dx, dy)`` from it that overlaps it by
     ``reach_x``, ``reach_y`` [m] (both > 0), along the axis of least overlap, and as far again as it slides on:
     :data:`SLIDE`."""
     if reach_x <= reach_y:
-        r[0] -= (reach_x + SLIDE) if dx > 0.0 else -(reach_x + SLIDE)
+        r0 -= (reach_x + SLIDE) if dx > 0.0 else -(reach_x + SLIDE)
     else:
-        r[1] -= (reach_y + SLIDE) if dy > 0.0 else -(reach_y + SLIDE)
+        r1 -= (reach_y + SLIDE) if dy > 0.0 else -(reach_y + SLIDE)
+    return r0, r1
 
 
 @njit(cache=True, nogil=True)
@@ -76,33 +81,75 @@ def _tilt_extent(pose, start, half):
 
 
 @njit(cache=True, nogil=True)
+def _box_reach(pose, centre, extent, axis):
+    """Where along world ``axis`` the hull's bounding box (``centre``, half-``extent`` (3,), grasp frame) lies in
+    ``pose`` (4, 4): its lowest and highest coordinate [m], widened by :data:`BOX_SLACK`."""
+    middle = pose[axis, 3] + pose[axis, 0] * centre[0] + pose[axis, 1] * centre[1] + pose[axis, 2] * centre[2]
+    spread = (abs(pose[axis, 0]) * extent[0] + abs(pose[axis, 1]) * extent[1] + abs(pose[axis, 2]) * extent[2]
+              + BOX_SLACK)
+    return middle - spread, middle + spread
+
+
+@njit(cache=True, nogil=True)
+def _hull_depth(pose, hull, centre, extent, level):
+    """How far the lowest of the hull's corners ``hull`` (m, 3) in ``pose`` (4, 4) comes below ``level`` [m]:
+    0 if none does (at once where its bounding box is above it)."""
+    if _box_reach(pose, centre, extent, 2)[0] > level:
+        return 0.0
+    p20, p21, p22, p23 = pose[2, 0], pose[2, 1], pose[2, 2], pose[2, 3]
+    depth = 0.0
+    for c in range(hull.shape[0]):
+        depth = max(depth, level - (p23 + p20 * hull[c, 0] + p21 * hull[c, 1] + p22 * hull[c, 2]))
+    return depth
+
+
+@njit(cache=True, nogil=True)
+def _hull_pushes(pose, hull, centre, extent, r0, r1, r2, reach):
+    """The red centre ``(r0, r1)`` after the hull's corners ``hull`` (m, 3) in ``pose`` (4, 4), one after the
+    other, have pushed it out of their way where they come within ``reach`` [m] of it on every axis (none can
+    where the hull's bounding box does not)."""
+    for axis, middle in ((0, r0), (1, r1), (2, r2)):
+        low, high = _box_reach(pose, centre, extent, axis)
+        if low >= middle + reach or high <= middle - reach:
+            return r0, r1
+    p00, p01, p02, p03 = pose[0, 0], pose[0, 1], pose[0, 2], pose[0, 3]
+    p10, p11, p12, p13 = pose[1, 0], pose[1, 1], pose[1, 2], pose[1, 3]
+    p20, p21, p22, p23 = pose[2, 0], pose[2, 1], pose[2, 2], pose[2, 3]
+    for c in range(hull.shape[0]):
+        h0, h1, h2 = hull[c, 0], hull[c, 1], hull[c, 2]
+        dx = p03 + p00 * h0 + p01 * h1 + p02 * h2 - r0
+        px = reach - abs(dx)
+        if px <= 0.0:
+            continue
+        dy = p13 + p10 * h0 + p11 * h1 + p12 * h2 - r1
+        py = reach - abs(dy)
+        if py > 0.0 and reach - abs(p23 + p20 * h0 + p21 * h1 + p22 * h2 - r2) > 0.0:
+            r0, r1 = _pushed(r0, r1, dx, dy, px, py)
+    return r0, r1
+
+
+@njit(cache=True, nogil=True)
 def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, green):
-    point = np.empty(3)
-    r = np.empty(3)
     half = 0.5 * size
+    reach = half + HULL_MARGIN  # a hull corner this near the red centre on every axis pushes it
+    level = table_top + TABLE_MARGIN
+    centre, extent = np.zeros(3), np.zeros(3)  # the hull's bounding box in the grasp frame
+    if hull.shape[0] > 0:
+        for axis in range(3):
+            low, high = hull[:, axis].min(), hull[:, axis].max()
+            centre[axis], extent[axis] = 0.5 * (low + high), 0.5 * (high - low)
     for i in range(grasp.shape[0]):
-        r[:] = red_start
+        r0, r1, r2 = red_start[0], red_start[1], red_start[2]
         for k in range(grasp.shape[1]):
-            # How far the hand's lowest hull corner comes nearer the table than TABLE_MARGIN.
-            depth = 0.0
-            for c in range(hull.shape[0]):
-                z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
-                    poses[i, k, 2, 2] * hull[c, 2]
-                depth = max(depth, table_top + TABLE_MARGIN - z)
-            # The hand's corners push the red block out of their way.
-            for c in range(hull.shape[0]):
-                for axis in range(3):
-                    point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * hull[c, 0]
-                                   + poses[i, k, axis, 1] * hull[c, 1] + poses[i, k, axis, 2] * hull[c, 2])
-                dx, dy, dz = point[0] - r[0], point[1] - r[1], point[2] - r[2]
-                px, py = half + HULL_MARGIN - abs(dx), half + HULL_MARGIN - abs(dy)
-                if px > 0.0 and py > 0.0 and half + HULL_MARGIN - abs(dz) > 0.0:
-                    _push(r, dx, dy, px, py)
+            pose = poses[i, k]
+            depth = _hull_depth(pose, hull, centre, extent, level) if hull.shape[0] > 0 else 0.0
+            if hull.shape[0] > 0:
+                r0, r1 = _hull_pushes(pose, hull, centre, extent, r0, r1, r2, reach)
             g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], grasp[i, k, 2]
             depth = max(depth, rest - g2)
             if depth > 0.0:  # pressed onto the table: the arm goes off its plan, the more the deeper
                 g2 = rest - PRESSED - depth
-            dx, dy, dz = g0 - r[0], g1 - r[1], g2 - r[2]
+            dx, dy, dz = g0 - r0, g1 - r1, g2 - r2
             px, py, pz = size - abs(dx), size - abs(dy), size - abs(dz)
             # From above (the least overlap vertical) it is on the red block's top, which the plan should not go
             # below: where it does, the block is shown inside the red one (a cost: the hand would press it in and
@@ -110,14 +157,14 @@ def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, gree
             # rest square on it (let go so, it tips off): it is shown as much further from the square resting
             # height, above or below, a cost the plan cannot make up by pressing lower. From a side it pushes
             # the red block away.
-            off = _tilt_extent(poses[i, k], start, half) - half  # how much lower its lowest corner reaches
+            off = _tilt_extent(pose, start, half) - half  # how much lower its lowest corner reaches
             tilted_pz = pz + off
             from_above = px > 0.0 and py > 0.0 and tilted_pz > 0.0 and dz > 0.0 and tilted_pz <= px and tilted_pz <= py
             if from_above:  # a tilted block rests on its corner, never square: shown that much off, up or down
                 g2 += off if dz >= size else -off
             if not from_above and px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
-                _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
-            red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
+                r0, r1 = _pushed(r0, r1, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
+            red[i, k, 0], red[i, k, 1], red[i, k, 2] = r0, r1, r2
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
 
