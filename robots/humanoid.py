@@ -383,44 +383,49 @@ class Humanoid:
 
 
 @njit(cache=True, nogil=True)
+def _times(a, b):
+    """The product of 3 x 3 matrices ``a`` and ``b``, each a 9-tuple row by row: element (r, c) is
+    ``a[r, 0] * b[0, c] + a[r, 1] * b[1, c] + a[r, 2] * b[2, c]``, summed in that order."""
+    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
+
+
+@njit(cache=True, nogil=True)
 def _chain_poses(q, base, placements, axes, out):
     """out[i] = base * R(axis_0, q[i,0]) * P_0 * R(axis_1, q[i,1]) * P_1 * ... (homogeneous transforms)."""
     n_joints = axes.shape[0]
-    rotation = np.empty((3, 3))
-    position = np.empty(3)
-    step = np.empty((3, 3))
-    new = np.empty((3, 3))
+    # Each joint's sine and cosine are kept while its angle repeats (the joints a search does not move, an arm
+    # at rest): the same angle gives the same values, without the cost of computing them.
+    angles, sines, cosines = np.full(n_joints, np.nan), np.empty(n_joints), np.empty(n_joints)
     for i in range(q.shape[0]):
-        rotation[:, :] = base[:3, :3]
-        position[:] = base[:3, 3]
+        rotation = (base[0, 0], base[0, 1], base[0, 2], base[1, 0], base[1, 1], base[1, 2],
+                    base[2, 0], base[2, 1], base[2, 2])
+        p0, p1, p2 = base[0, 3], base[1, 3], base[2, 3]
         for k in range(n_joints):
+            angle = q[i, k]
+            if angle != angles[k] or angle == 0.0:  # (a zero's sign is its sine's)
+                angles[k], sines[k], cosines[k] = angle, np.sin(angle), np.cos(angle)
+            s, c = sines[k], cosines[k]
             # Rodrigues: exp([axis] q) = I + sin q [axis] + (1 - cos q) [axis]^2.
             x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
-            s, c = np.sin(q[i, k]), np.cos(q[i, k])
             v = 1.0 - c
-            step[0, 0] = c + x * x * v
-            step[0, 1] = x * y * v - z * s
-            step[0, 2] = x * z * v + y * s
-            step[1, 0] = y * x * v + z * s
-            step[1, 1] = c + y * y * v
-            step[1, 2] = y * z * v - x * s
-            step[2, 0] = z * x * v - y * s
-            step[2, 1] = z * y * v + x * s
-            step[2, 2] = c + z * z * v
-            for r in range(3):
-                for col in range(3):
-                    new[r, col] = rotation[r, 0] * step[0, col] + rotation[r, 1] * step[1, col] + rotation[r, 2] * step[2, col]
-            rotation[:, :] = new
+            rotation = _times(rotation, (c + x * x * v, x * y * v - z * s, x * z * v + y * s,
+                                         y * x * v + z * s, c + y * y * v, y * z * v - x * s,
+                                         z * x * v - y * s, z * y * v + x * s, c + z * z * v))
             # Then the fixed placement to the next joint (or to the grasp point).
-            for r in range(3):
-                position[r] += (rotation[r, 0] * placements[k, 0, 3] + rotation[r, 1] * placements[k, 1, 3]
-                                + rotation[r, 2] * placements[k, 2, 3])
-            for r in range(3):
-                for col in range(3):
-                    new[r, col] = (rotation[r, 0] * placements[k, 0, col] + rotation[r, 1] * placements[k, 1, col]
-                                   + rotation[r, 2] * placements[k, 2, col])
-            rotation[:, :] = new
-        out[i, :3, :3] = rotation
-        out[i, :3, 3] = position
+            placement = placements[k]
+            p0 += rotation[0] * placement[0, 3] + rotation[1] * placement[1, 3] + rotation[2] * placement[2, 3]
+            p1 += rotation[3] * placement[0, 3] + rotation[4] * placement[1, 3] + rotation[5] * placement[2, 3]
+            p2 += rotation[6] * placement[0, 3] + rotation[7] * placement[1, 3] + rotation[8] * placement[2, 3]
+            rotation = _times(rotation, (placement[0, 0], placement[0, 1], placement[0, 2], placement[1, 0],
+                                         placement[1, 1], placement[1, 2], placement[2, 0], placement[2, 1],
+                                         placement[2, 2]))
+        for r in range(3):
+            out[i, r, 0], out[i, r, 1], out[i, r, 2] = rotation[3 * r], rotation[3 * r + 1], rotation[3 * r + 2]
+        out[i, 0, 3], out[i, 1, 3], out[i, 2, 3] = p0, p1, p2
         out[i, 3, :3] = 0.0
         out[i, 3, 3] = 1.0
