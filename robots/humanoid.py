@@ -407,7 +407,7 @@ def _chain_poses(q, base, placements, axes, out):
         p0, p1, p2 = base[0, 3], base[1, 3], base[2, 3]
         for k in range(n_joints):
             angle = q[i, k]
-            if angle != angles[k] or angle == 0.0:  # (a zero's sign is its sine's)
+            if angle != angles[k]:
                 angles[k], sines[k], cosines[k] = angle, np.sin(angle), np.cos(angle)
             s, c = sines[k], cosines[k]
             # Rodrigues: exp([axis] q) = I + sin q [axis] + (1 - cos q) [axis]^2.
