@@ -10,7 +10,7 @@ features at 20 points. Rows:
 - **execute**: the whole search, without and with its checkpoint file, in evaluations/s and as a fraction of
   the anchor.
 
-Each population size given is measured (by default 16, the experiment's, and 48). Timings are the best of
+Each population size given is measured (by default 16, and 48: the experiment's). Timings are the best of
 ``--repeat`` runs, in this process's CPU seconds (all of it is single-threaded): on a machine shared with other
 work, wall time measures the others. ``--wall`` times wall-clock seconds instead.
 
