@@ -142,8 +142,9 @@ def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, gree
         r0, r1, r2 = red_start[0], red_start[1], red_start[2]
         for k in range(grasp.shape[1]):
             pose = poses[i, k]
-            depth = _hull_depth(pose, hull, centre, extent, level) if hull.shape[0] > 0 else 0.0
+            depth = 0.0  # how far the hand's lowest corner comes nearer the table than TABLE_MARGIN
             if hull.shape[0] > 0:
+                depth = _hull_depth(pose, hull, centre, extent, level)
                 r0, r1 = _hull_pushes(pose, hull, centre, extent, r0, r1, r2, reach)
             g0, g1, g2 = grasp[i, k, 0], grasp[i, k, 1], grasp[i, k, 2]
             depth = max(depth, rest - g2)
