@@ -1,8 +1,9 @@
 """The block-moving prediction (robots.tasks.block_moving.blocks_meeting) against a slow, obvious one.
 
-The compiled prediction skips a hand's hull corner by corner where its bounding box cannot reach the table or the
-red block; the reference below computes every corner of every sample in plain Python floats, as the
-prediction's docstring describes it, so the two must agree bit for bit.
+The compiled prediction skips the hand's hull corners where their bounding box cannot reach the table or the red
+block, and tests a corner's x before it computes its y and z; the reference below computes every corner of every
+sample in plain Python floats, as the prediction's docstring describes it. The sums are the same, in the same
+order, so the two must agree bit for bit.
 """
 
 from __future__ import annotations
