@@ -192,8 +192,9 @@ def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = S
     evolved = np.array(task.evolved_joints)
     seed_pose, held_start, withdrawn = task.start(humanoid, scene, seed)
     arm_start = reach(humanoid, np.asarray(held_start, dtype=float), seed_pose, evolved)
-    lower = np.maximum(humanoid.lower[evolved], arm_start[evolved] - span)
-    upper = np.minimum(humanoid.upper[evolved], arm_start[evolved] + span)
+    lower, upper = task.search_box(humanoid, scene, arm_start, evolved,
+                                   np.maximum(humanoid.lower[evolved], arm_start[evolved] - span),
+                                   np.minimum(humanoid.upper[evolved], arm_start[evolved] + span))
     return TaskSetup(task, humanoid, scene, tuple(task.feature_names),
                      tuple(humanoid.arm_joint_names[k] for k in evolved), lower, upper, arm_start[evolved].copy(),
                      arm_start, np.asarray(held_start, float), evolved,

@@ -99,7 +99,9 @@ class _Planner:
 
     def _stage_search(self, index: int) -> StageSearch:
         stage = self.stages[index]
-        mean = np.tile(np.clip((self.start - self.lower) / (self.upper - self.lower), 0.0, 1.0), stage.count)
+        # The search starts where the arm is when the stage's motion begins: the last fixed waypoint, or the start.
+        here = self.state.fixed[-1] if self.state.fixed else self.start
+        mean = np.tile(np.clip((here - self.lower) / (self.upper - self.lower), 0.0, 1.0), stage.count)
         settings = self.settings
         return StageSearch.start(mean, settings["sigma0"], settings["population"], settings["seed"], index)
 

@@ -137,6 +137,13 @@ class SimulatedTask(Task):
         """(arm pose to start the reach from (n_arm,), held object's start (3,) [m], arm pose to withdraw to
         (n_arm,) or None for the start pose)."""
 
+    def search_box(self, humanoid, scene, arm_start: np.ndarray, evolved: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The evolved joints' search bounds (J,) [rad], within ``lower`` and ``upper`` (the URDF's limits and
+        the span around the start): by default those. ``arm_start`` (n_arm,) is the whole arm at the start,
+        ``evolved`` (J,) the evolved joints' indices in it."""
+        return lower, upper
+
     def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
         """The whole-arm poses (n_arm,) the arm passes through from ``arm``, where the motion left it, to withdraw:
         by default straight to ``setup.arm_withdrawn``."""

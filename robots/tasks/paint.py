@@ -41,9 +41,12 @@ CONTACT = 0.005  # [m] a brush nearer a square than this touches it (its bristle
 # tracking error of a few mm would lose it), so the search paints only pressing, where the brush surely touches.
 PRESS = 0.003
 # [m] the prediction counts a square painted where the brush passes this much nearer its centre than the wall's
-# paint radius: the simulated arm lags the plan by up to a centimetre where the motion turns (measured), so a
-# pass planned at the radius's very edge misses the square in the simulator.
-MARGIN = 0.01
+# paint radius: the simulated arm strays from the plan by a few millimetres where the motion turns (measured), so
+# a pass planned at the radius's very edge may miss the square in the simulator.
+MARGIN = 0.005
+BOX_GRID = 40  # poses per joint, to find the search's box (Paint.search_box)
+BOX_DEPTH = 0.03  # [m]
+BOX_PAD = 0.05  # [rad]
 
 
 class Paint(SimulatedTask):
@@ -148,6 +151,24 @@ class Paint(SimulatedTask):
         seed_pose = reach(humanoid, centre, humanoid.arm_reference, np.arange(4))
         # The brush starts on the wall, where the hand would hide squares: the arm withdraws to hang at the side.
         return seed_pose, held_start, humanoid.arm_reference
+
+    def search_box(self, humanoid, scene: PaintScene, arm_start, evolved, lower, upper):
+        """The joints' box that holds every pose (on a grid of :data:`BOX_GRID` per joint) in which the brush
+        faces a square, on the wall or pressed up to :data:`BOX_DEPTH` into it, widened by :data:`BOX_PAD`:
+        within the span around the start, only about 7 % of the poses put the brush on the squares, the rest
+        are off the wall or push the hand into it."""
+        axes = [np.linspace(low, high, BOX_GRID) for low, high in zip(lower, upper)]
+        poses = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(evolved))
+        arm = np.tile(arm_start, (len(poses), 1))
+        arm[:, evolved] = poses
+        brush = humanoid.hand_positions(arm)
+        wall, half = scene.wall, 0.5 * scene.wall.square
+        surface = wall.x - scene.brush_radius
+        on = ((brush[:, 1] >= min(wall.y) - half) & (brush[:, 1] <= max(wall.y) + half)
+              & (brush[:, 2] >= min(wall.z) - half) & (brush[:, 2] <= max(wall.z) + half)
+              & (brush[:, 0] >= surface) & (brush[:, 0] <= surface + BOX_DEPTH))
+        return (np.maximum(lower, poses[on].min(axis=0) - BOX_PAD),
+                np.minimum(upper, poses[on].max(axis=0) + BOX_PAD))
 
     def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
         """First back off the wall (the brush 10 cm in front of it, as a painter lifts the brush), then down."""
