@@ -1,7 +1,8 @@
 """DMF's DTW distance matrix against the named anchors, timed in the same run on the same data.
 
-Anchors: dtaidistance's ``distance_matrix_fast`` (C, OpenMP; its cost is squared Euclidean, so its values
-differ, its work per cell does not) and tslearn's ``cdist_dtw`` (numba, joblib), where installed
+Anchors: dtaidistance's ``distance_matrix_fast`` (C, OpenMP, no window as ours; on 1-D series with
+``inner_dist="euclidean"``, |a - b|, which is our L1 cost: the same values, checked; on n-D its default
+squared Euclidean, so its values differ, its work per cell does not) and tslearn's ``cdist_dtw`` (numba, joblib), where installed
 (``pip install -e ".[benchmark]"``). Workloads: 50 demonstrations of 1000 steps, 1-D and 13-D, and the lab's
 icra2018 paint recordings (end-effector, 7-D). Prints ns per DTW cell (cells of the pairs each computes, the
 upper triangle) and each anchor's time over ours; checks our values against the plain reference.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +43,7 @@ def anchors(series: list[np.ndarray]) -> dict:
 
         if univariate:
             flat = [np.ascontiguousarray(s[:, 0]) for s in series]
-            found["dtaidistance"] = lambda: dtw.distance_matrix_fast(flat, parallel=True)
+            found["dtaidistance"] = lambda: dtw.distance_matrix_fast(flat, parallel=True, inner_dist="euclidean")
         else:
             found["dtaidistance"] = lambda: dtw_ndim.distance_matrix_fast(series, parallel=True)
     except ImportError:
@@ -72,15 +74,23 @@ def run(name: str, series: list[np.ndarray], repeat: int, n_check: int) -> None:
     cells = (np.triu(np.outer(lengths, lengths), k=1)).sum()
     distance_matrix(series[:2])  # compile or load the cache outside the timing
     ours = best_time(lambda: distance_matrix(series), repeat)
-    error = check_against_reference(series, distance_matrix(series), n_check)
+    ours_cpu = best_time(lambda: distance_matrix(series), repeat, clock=time.process_time)
+    matrix = distance_matrix(series)
+    error = check_against_reference(series, matrix, n_check)
     print(f"\n{name}: {len(series)} series, {series[0].shape[1]}-D, lengths {lengths.min()}..{lengths.max()}, "
           f"{cells / 1e6:.1f} M cells; max |ours - reference| = {error:.1e} over {n_check} pairs")
-    print(f"  {'cgda':14s} {ours * 1e3:9.1f} ms {ours / cells * 1e9:7.2f} ns/cell")
+    print(f"  {'cgda':14s} {ours * 1e3:9.1f} ms {ours / cells * 1e9:7.2f} ns/cell, CPU {ours_cpu * 1e3:9.1f} ms")
     for anchor, function in anchors(series).items():
-        function()
+        theirs = function()
         elapsed = best_time(function, repeat)
-        print(f"  {anchor:14s} {elapsed * 1e3:9.1f} ms {elapsed / cells * 1e9:7.2f} ns/cell  "
-              f"ratio {anchor}/cgda = {elapsed / ours:5.2f}x")
+        elapsed_cpu = best_time(function, repeat, clock=time.process_time)
+        same = ""
+        if anchor == "dtaidistance" and series[0].shape[1] == 1:
+            first, second = np.triu_indices(len(series), k=1)
+            unnormalized = matrix[first, second] * (lengths[first] + lengths[second])
+            same = f", max relative difference of the values {np.max(np.abs(theirs[first, second] / unnormalized - 1)):.1e}"
+        print(f"  {anchor:14s} {elapsed * 1e3:9.1f} ms {elapsed / cells * 1e9:7.2f} ns/cell, CPU {elapsed_cpu * 1e3:9.1f} "
+              f"ms; {anchor}/cgda = {elapsed / ours:5.2f}x wall, {elapsed_cpu / ours_cpu:5.2f}x CPU{same}")
 
 
 def main() -> None:

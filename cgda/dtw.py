@@ -23,6 +23,10 @@ from cgda.errors import SettingsError, UnknownChoiceError
 
 METRICS = {"l1": 0, "euclidean": 1}
 _NO_BAND = -1
+# Up to this many dimensions the anti-diagonal kernel is the faster (1000 x 1000 on AVX-512: 1-D 0.44 against
+# 1.19 ns per cell, 7-D 1.74 against 1.98); from about 9, computing the local costs dimension by dimension along
+# a diagonal costs as much as the row kernel's dependency chains (13-D 2.83 against 2.77).
+_DIAGONALS_UP_TO_DIMS = 8
 
 
 @njit(cache=True, nogil=True)
@@ -142,12 +146,69 @@ def _accumulated_unbanded(a, b, metric):
 
 
 @njit(cache=True, nogil=True)
+def _accumulated_diagonals(a, b, metric):
+    """Unbanded DTW of ``a`` (P, d) and ``b`` (Q, d), one anti-diagonal i + j = s at a time.
+
+    No cell of an anti-diagonal depends on another of it (only on the two diagonals before), so each is one
+    loop without a dependency chain, which the CPU runs several lanes wide: about 3x the row kernel in one
+    dimension, the same values to the bit (the same additions and minima, in another order of cells). ``a``
+    transposed and ``b`` reversed and transposed put both samples of a diagonal's cells at increasing
+    addresses. (The local costs are computed here, not in a helper: called, their loop was not vectorized.)
+    """
+    P, Q = a.shape[0], b.shape[0]
+    inf = np.inf
+    a_t = np.ascontiguousarray(a.T)
+    b_r = np.ascontiguousarray(b[::-1].T)
+    # Diagonals indexed by row + 1: index 0 is row -1, the border (inf, but for the origin D[-1, -1] = 0).
+    before = np.full(P + 1, inf)  # diagonal s - 2
+    last = np.full(P + 1, inf)    # diagonal s - 1
+    current = np.full(P + 1, inf)
+    before[0] = 0.0
+    cost = np.empty(P)
+    for s in range(P + Q - 1):
+        lo, hi = max(0, s - Q + 1), min(P - 1, s)
+        n, offset = hi - lo + 1, Q - 1 - s  # cell (lo + t, s - lo - t) pairs a_t[:, lo + t] and b_r[:, lo + offset + t]
+        c = cost[:n]
+        c[:] = 0.0
+        for k in range(a_t.shape[0]):
+            x, y = a_t[k, lo:lo + n], b_r[k, lo + offset:lo + offset + n]
+            if metric == 0:
+                for t in range(n):
+                    c[t] += abs(x[t] - y[t])
+            else:
+                for t in range(n):
+                    difference = x[t] - y[t]
+                    c[t] += difference * difference
+        if metric == 1:
+            for t in range(n):
+                c[t] = np.sqrt(c[t])
+        # D[i, j] = cost + min(D[i-1, j-1], D[i-1, j], D[i, j-1]): rows i - 1 and i of the two diagonals before.
+        diagonal, up, left = before[lo:lo + n], last[lo:lo + n], last[lo + 1:lo + 1 + n]
+        out = current[lo + 1:lo + 1 + n]
+        for t in range(n):
+            m = diagonal[t]
+            if up[t] < m:
+                m = up[t]
+            if left[t] < m:
+                m = left[t]
+            out[t] = c[t] + m
+        # The next two diagonals read row -1 and row hi + 1 of this one: outside the matrix.
+        current[0] = inf
+        if hi + 2 <= P:
+            current[hi + 2] = inf
+        before, last, current = last, current, before
+    return last[P]
+
+
+@njit(cache=True, nogil=True)
 def _accumulated(a, b, band, metric):
     """Accumulated cost of the best warping path of ``a`` (P, d) and ``b`` (Q, d)."""
     P, Q = a.shape[0], b.shape[0]
     if band == _NO_BAND:
+        if a.shape[1] <= _DIAGONALS_UP_TO_DIMS:
+            return _accumulated_diagonals(a, b, metric)
         return _accumulated_unbanded(a, b, metric)
-    width = max(P, Q) if band == _NO_BAND else max(band, abs(P - Q))
+    width = max(band, abs(P - Q))
     inf = np.inf
     prev = np.full(Q + 1, inf)
     curr = np.full(Q + 1, inf)
@@ -230,7 +291,7 @@ def dtw_cost(a: np.ndarray, b: np.ndarray, *, band: int | None = None, metric: s
 @njit(cache=True, nogil=True)
 def _costs_to(batch, b, metric, out):
     for n in range(batch.shape[0]):
-        out[n] = _accumulated_unbanded(batch[n], b, metric)
+        out[n] = _accumulated(batch[n], b, _NO_BAND, metric)
 
 
 def dtw_costs_to(batch: np.ndarray, b: np.ndarray, *, metric: str = "l1", normalize: bool = True) -> np.ndarray:

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cgda.dtw import distance_matrix, dtw_cost, dtw_costs_to, dtw_path
+from cgda.dtw import (METRICS, _accumulated_diagonals, _accumulated_unbanded, distance_matrix, dtw_cost,
+                      dtw_costs_to, dtw_path)
 from cgda.errors import SettingsError, UnknownChoiceError
 from reference import reference_dtw
 
@@ -23,6 +24,21 @@ def test_dtw_equals_reference(shape, band, metric):
     a, b = rng.normal(size=(P, d)) * 10, rng.normal(size=(Q, d)) * 10
     expected = reference_dtw(a, b, band, metric)
     assert dtw_cost(a, b, band=band, metric=metric) == pytest.approx(expected, abs=1e-12, rel=1e-12)
+
+
+@pytest.mark.parametrize("metric", ["l1", "euclidean"])
+@pytest.mark.parametrize("d", [1, 4, 9, 13])
+def test_both_unbanded_kernels_equal_the_reference_and_each_other(d, metric):
+    # The anti-diagonal kernel serves up to 8 dimensions, the row kernel beyond: both must give every value
+    # to the bit, whichever shapes (one sample, one row longer than the other, odd and even lengths).
+    rng = np.random.default_rng(d)
+    for P, Q in [(1, 1), (1, 7), (7, 1), (2, 2), (5, 12), (12, 5), (31, 30), (64, 64)]:
+        a, b = rng.normal(size=(P, d)) * 10, rng.normal(size=(Q, d)) * 10
+        code = METRICS[metric]
+        diagonals, rows = _accumulated_diagonals(a, b, code), _accumulated_unbanded(a, b, code)
+        assert diagonals == rows
+        assert dtw_cost(a, b, metric=metric, normalize=False) == rows
+        assert rows == pytest.approx(reference_dtw(a, b, None, metric, normalize=False), rel=1e-12)
 
 
 @pytest.mark.parametrize("metric", ["l1", "euclidean"])
