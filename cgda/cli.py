@@ -138,6 +138,8 @@ def _add_generalize(commands) -> None:
                         help="lab: K from the durations, one point per T seconds (10, the lab's paint)")
     parser.add_argument("--lab-compatible", action="store_true",
                         help="lab: exactly xgnitive's cgda-generalization.py (leaves out each last sample)")
+    parser.add_argument("--demonstrated-ends", action="store_true",
+                        help="lab: start and end at the demonstrations' mean first and last samples")
     parser.add_argument("--features", help="comma-separated features to keep, in this order")
     _add_columns(parser)
     parser.add_argument("--out", type=Path, required=True, help="GOAL.csv or GOAL.json")
@@ -150,8 +152,8 @@ def _generalize(args: argparse.Namespace) -> int:
 
     if args.out.suffix.lower() not in GOAL_SUFFIXES:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
-    if args.method == "dba" and (args.lab_compatible or args.interval_seconds is not None):
-        raise SettingsError("--lab-compatible and --interval-seconds are for --method lab")
+    if args.method == "dba" and (args.lab_compatible or args.demonstrated_ends or args.interval_seconds is not None):
+        raise SettingsError("--lab-compatible, --demonstrated-ends and --interval-seconds are for --method lab")
     from cgda._io import refuse_overlap
 
     refuse_overlap({"--out": args.out}, {"the input folder": _input_folder(args.path)})
@@ -160,7 +162,8 @@ def _generalize(args: argparse.Namespace) -> int:
     if args.features:
         demonstrations = demonstrations.select_features([name.strip() for name in args.features.split(",")])
     if args.method == "lab":
-        options: dict = {"n_intervals": args.intervals, "lab_compatible": args.lab_compatible}
+        options: dict = {"n_intervals": args.intervals, "lab_compatible": args.lab_compatible,
+                         "demonstrated_ends": args.demonstrated_ends}
         if args.interval_seconds is not None:
             options["interval_seconds"] = args.interval_seconds
     else:

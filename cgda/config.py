@@ -193,6 +193,15 @@ class GeneralizeSection(Section):
     n_points: int | None = integer(None, 2)
     # xgnitive's cgda-generalization.py exactly (cgda.generalization.interval_means).
     lab_compatible: bool = flag(False)
+    # The goal starts and ends at the demonstrations' mean first and last samples (cgda.generalization.generalize_lab).
+    demonstrated_ends: bool = flag(False)
+
+    @model_validator(mode="after")
+    def _one_rule_for_the_ends(self) -> GeneralizeSection:
+        if self.lab_compatible and self.demonstrated_ends:
+            raise problem("demonstrated_ends: true adds points that the lab's script does not make, and "
+                          "lab_compatible is true (valid: at most one of them true)")
+        return self
 
 
 # Recorded demonstrations instead of teaching: "from" a folder (or .npz archive), relative to the config file;

@@ -278,11 +278,18 @@ def normalized_times(demonstration: Demonstration) -> np.ndarray:
 
 
 def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *, n_intervals: int | None = None,
-                   interval_seconds: float = 10.0, lab_compatible: bool = False) -> GoalTrajectory:
+                   interval_seconds: float = 10.0, lab_compatible: bool = False,
+                   demonstrated_ends: bool = False) -> GoalTrajectory:
     """The lab's generalization: interval means of the pooled, time-normalized samples.
 
     Every sample counts once, so a longer (more densely sampled) demonstration weighs more in a centre,
-    as in the lab's script.
+    as in the lab's script. As the lab did, centre k is placed at time k / (K - 1): the first and the last
+    centres stand for the start and the end of the action, although each is the mean of a whole interval. Where
+    the demonstrations change over their first or last interval (paint: every recording ends at 100 %, but its
+    last 10 s rise from about 90 %), the goal then starts above and ends below what every demonstration did.
+    ``demonstrated_ends`` keeps those ends instead: the goal is the mean first sample at time 0, centre k at the
+    middle of its interval, (k + 1/2) / K, and the mean last sample at time 1 (K + 2 points). The lab's own
+    goals for execution end so (paint: 0, 10, 40, 80, 100 %).
 
     Parameters
     ----------
@@ -295,13 +302,19 @@ def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *
     lab_compatible : bool
         :func:`interval_means`' lab-compatible intervals, which leave out each demonstration's last sample:
         the centres then equal the lab's saved outputs to the last printed decimal.
+    demonstrated_ends : bool
+        Start and end at the demonstrations' mean first and last samples, the centres at their intervals'
+        middles. Not with ``lab_compatible`` (the lab's script has no such points).
 
     Returns
     -------
     GoalTrajectory
-        K centres at times ``linspace(0, 1, K)``.
+        K centres at times ``linspace(0, 1, K)``; with ``demonstrated_ends``, K + 2 points.
     """
     demonstrations = _as_demonstrations(demonstrations)
+    if lab_compatible and demonstrated_ends:
+        raise SettingsError("demonstrated_ends adds points that xgnitive's script does not make; lab_compatible "
+                            "reproduces that script: choose one")
     details: dict = {}
     if n_intervals is None:
         n_intervals = lab_interval_count([d.duration for d in demonstrations], interval_seconds)
@@ -311,9 +324,15 @@ def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *
     times = np.concatenate([normalized_times(d) for d in demonstrations])
     values = np.concatenate([d.values for d in demonstrations])
     centres = interval_means(times, values, n_intervals, lab_compatible=lab_compatible)
+    goal_times = np.linspace(0.0, 1.0, n_intervals)
     if lab_compatible:
         details["lab_compatible"] = True
-    return GoalTrajectory(demonstrations[0].feature_names, np.linspace(0.0, 1.0, n_intervals), centres, "lab",
+    if demonstrated_ends:
+        details["demonstrated_ends"] = True
+        goal_times = np.concatenate([[0.0], (np.arange(n_intervals) + 0.5) / n_intervals, [1.0]])
+        centres = np.vstack([np.mean([d.values[0] for d in demonstrations], axis=0), centres,
+                             np.mean([d.values[-1] for d in demonstrations], axis=0)])
+    return GoalTrajectory(demonstrations[0].feature_names, goal_times, centres, "lab",
                           tuple(d.name for d in demonstrations), {"n_intervals": n_intervals, **details})
 
 

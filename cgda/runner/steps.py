@@ -104,7 +104,8 @@ def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
                             "the selection kept no features")
     if settings["method"] == "lab":
         goal = generalize(kept, "lab", n_intervals=settings["n_intervals"],
-                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"])
+                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"],
+                          demonstrated_ends=settings["demonstrated_ends"])
     else:
         goal = generalize(kept, settings["method"], n_points=settings["n_points"])
     return {"goal.json": _saved(goal.save, "goal.json")}
