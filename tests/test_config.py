@@ -100,6 +100,8 @@ BAD_CONFIGS = [
     ("[generalize]\nn_intervals = 1\n", "[generalize] n_intervals: 1 is too small (valid: an integer >= 2"),
     ("[generalize]\ninterval_seconds = -3.0\n", "[generalize] interval_seconds: -3.0 is too small"),
     ("[generalize]\nn_points = 0\n", "[generalize] n_points: 0 is too small"),
+    ("[generalize]\nlab_compatible = true\ndemonstrated_ends = true\n",
+     "[generalize] demonstrated_ends: true adds points that the lab's script does not make"),
     ('[execute]\nstrategy = "random"\n', "[execute] strategy: unknown strategy 'random' (valid: fte, iet"),
     ("[execute]\nsigma0 = 0.0\n", "[execute] sigma0: 0.0 is too small (valid: a finite number > 0)"),
     ("[execute]\npopulation = 1\n", "[execute] population: 1 is too small (valid: an integer >= 2)"),

@@ -373,6 +373,36 @@ def test_lab_compatible_leaves_out_the_last_samples() -> None:
     np.testing.assert_array_equal(lab, slow_lab_script_centres([edged], 10))
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_demonstrated_ends_add_the_mean_first_and_last_samples(seed: int) -> None:
+    demonstrations = random_demonstrations(seed)
+    n_intervals = int(np.random.default_rng(seed).integers(2, 9))
+    goal = generalize_lab(demonstrations, n_intervals=n_intervals, demonstrated_ends=True)
+    centres = generalize_lab(demonstrations, n_intervals=n_intervals)
+    assert goal.n_points == n_intervals + 2 and goal.details["demonstrated_ends"] is True
+    np.testing.assert_allclose(goal.times, [0.0, *[(k + 0.5) / n_intervals for k in range(n_intervals)], 1.0],
+                               rtol=1e-15)
+    np.testing.assert_array_equal(goal.values[1:-1], centres.values)
+    firsts, lasts = [d.values[0] for d in demonstrations], [d.values[-1] for d in demonstrations]
+    np.testing.assert_allclose(goal.values[0], np.sum(firsts, axis=0) / len(firsts), rtol=1e-12)
+    np.testing.assert_allclose(goal.values[-1], np.sum(lasts, axis=0) / len(lasts), rtol=1e-12)
+    with pytest.raises(SettingsError, match="choose one"):
+        generalize_lab(demonstrations, n_intervals=n_intervals, demonstrated_ends=True, lab_compatible=True)
+
+
+def test_the_paint_recordings_goal_ends_where_they_end(icra2018) -> None:
+    # Every recording starts at 0 % and ends at 100 %; the lab's last centre is the mean of the last 10 s.
+    demonstrations = load_demonstrations(icra2018 / "paint" / "paintSquaresOnScreen")
+    assert all(d.values[0, 0] == 0.0 and d.values[-1, 0] == 100.0 for d in demonstrations)
+    lab = generalize_lab(demonstrations, interval_seconds=10.0, lab_compatible=True)
+    assert 0.0 == lab.values[0, 0] and 96.0 < lab.values[-1, 0] < 97.0
+    goal = generalize_lab(demonstrations, interval_seconds=10.0, demonstrated_ends=True)
+    assert (goal.values[0, 0], goal.values[-1, 0]) == (0.0, 100.0)
+    # Interpolated for execution, it still ends at the whole wall, and nowhere asks for more.
+    dense = goal.resample(97)[:, 0]
+    assert dense[-1] == pytest.approx(100.0, abs=1e-9) and dense.max() <= 100.0 + 1e-9
+
+
 @pytest.mark.parametrize(("outputs", "recordings", "features", "interval_seconds"), [
     ("percentage-painted-centers.txt", "paint/paintSquaresOnScreen", None, 10.0),
     ("jr3-centers.txt", "iron/jr3", ("f1", "f2", "f3"), 3.0),

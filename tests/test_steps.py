@@ -47,6 +47,8 @@ def test_generalize_picks_and_orders_features(icra2018, tmp_path):
 @pytest.mark.parametrize(("argv", "fragment"), [
     (["--features", "f9"], "unknown feature 'f9'"),
     (["--method", "dba", "--lab-compatible"], "are for --method lab"),
+    (["--method", "dba", "--demonstrated-ends"], "are for --method lab"),
+    (["--lab-compatible", "--demonstrated-ends"], "choose one"),
     (["--intervals", "3", "--interval-seconds", "2"], "not allowed with argument"),
     (["--intervals", "500"], "holds no sample"),
 ])
@@ -176,7 +178,10 @@ def test_paint_from_the_labs_recordings(icra2018, tmp_path):
     assert not (out / "demonstrations").exists()
     assert report["selection"]["demonstrations"]["names"] == [f"reduced-data-{k}" for k in range(1, 5)]
     goal = GoalTrajectory.load(out / "goal.json")
-    assert goal.feature_names == ("painted",) and goal.details["lab_compatible"]
+    # DMF keeps recordings 1 and 3; the goal starts at 0 % and ends at 100 %, as each of them does.
+    assert goal.feature_names == ("painted",) and goal.details["demonstrated_ends"]
+    assert goal.source_demonstrations == ("reduced-data-1", "reduced-data-3")
+    assert (goal.n_points, goal.values[0, 0], goal.values[-1, 0]) == (11, 0.0, 100.0)
     execution = report["execution"]
     assert execution["evaluations"] <= 300
     # The camera sees exactly what the simulated brush painted.
