@@ -5,7 +5,8 @@ time by PyBullet's motors, the head camera senses every 40 ms, a perturbation (i
 changes the world at its moment, and the model the next waypoint is planned in is the kinematic environment
 started from what is sensed: the joints as the simulator's joint sensors read them, the scene re-based on the
 camera's perception by the task (:meth:`robots.tasks.base.SimulatedTask.rebased`: the red block where it is
-seen, the squares seen painted).
+seen, the squares seen painted); the goal is re-based the same way (the red block's demonstrated place is
+where it is seen now).
 
 Its states go into checkpoints, so they are bytes: the physics is written with PyBullet's ``saveBullet`` and
 read back with ``restoreState`` into a world built anew. Saving does the same to the live world, so that an
@@ -69,6 +70,12 @@ class OnlineWorld:
         arm_start[setup.evolved] = joints
         scene = setup.task.rebased(setup.scene, np.array(self.sensed.sensed), self.perceived[-1])
         return KinematicEnvironment(dataclasses.replace(setup, scene=scene, start=joints, arm_start=arm_start))
+
+    def rebased_goal(self, goal_values: np.ndarray, goal_feature_names) -> np.ndarray:
+        """The goal (K, F) as it reads in the world perceived now: the task moves what it places in the world
+        with what was seen moved since the start (:meth:`robots.tasks.base.SimulatedTask.rebased_goal`)."""
+        return self.sensed.setup.task.rebased_goal(goal_values, tuple(goal_feature_names), self.feature_names,
+                                                   self.perceived[0], self.perceived[-1])
 
     def drive(self, segment: np.ndarray) -> np.ndarray:
         """Drive the arm through ``segment`` (n, J) [rad], a sample per 40 ms; the perceived features (n, F)."""

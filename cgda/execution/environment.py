@@ -51,6 +51,11 @@ class OnlineEnvironment(Protocol):
     The world may change under the robot (a block pushed, paint wiped); the executor is not told, it only
     senses. Every array of features has the columns of ``feature_names``.
 
+    Optionally, ``rebased_goal(goal_values (K, F), goal_feature_names) -> (K, F)``: the goal as it reads in the
+    world perceived now. Features that place things in the world (the red block's x and y) say where the
+    demonstrations had them; once someone moved them, the goal is where they are now, and a search against
+    the old values would push them back rather than follow them. Without it the goal is used as it is.
+
     Attributes
     ----------
     feature_names : tuple of str, length n_features

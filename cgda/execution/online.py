@@ -71,18 +71,28 @@ class _OnlineRun:
             raise ValueError(f"env.perceive returned features {features.shape}, expected ({expected},)")
         return features[self.columns]
 
+    def _goal(self) -> np.ndarray:
+        """The goal (K, F) as it reads in the world perceived now (the environment's ``rebased_goal``, if any)."""
+        rebased = getattr(self.env, "rebased_goal", None)
+        if rebased is None:
+            return self.goal_values
+        goal = np.asarray(rebased(self.goal_values, self.names), dtype=float)
+        if goal.shape != self.goal_values.shape or not np.all(np.isfinite(goal)):
+            raise ValueError(f"env.rebased_goal returned {goal.shape}, expected finite {self.goal_values.shape}")
+        return goal
+
     def _line(self, best: float) -> str:
         s = self.settings
         return (f"OET waypoint {self.state.waypoint + 1}/{s['n_waypoints']}: {self.state.evaluations}/"
                 f"{s['max_evaluations']} evaluations, best {best:.4g}")
 
-    def _plan(self, joints: np.ndarray, goal_points: int) -> tuple[np.ndarray, StageSearch, str]:
-        """Evolve the next waypoint (J,) [rad] from ``joints`` in the model of the world as sensed now."""
+    def _plan(self, joints: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, StageSearch, str]:
+        """Evolve the next waypoint (J,) [rad] from ``joints`` in the model of the world as sensed now, towards
+        ``goal`` (the goal's prefix for this waypoint, (P, F))."""
         state, s = self.state, self.settings
         model = self.env.model()
         steps = s["steps_per_segment"]
         perceived = np.array(state.perceived)  # (P, F)
-        goal = self.goal_values[:goal_points]
         expected = (steps + 1, len(model.feature_names))
         model_columns = feature_columns(model.feature_names, self.names)
 
@@ -139,11 +149,11 @@ class _OnlineRun:
                 state.perceived.append(self._sense(n_features))
             sensed = state.perceived[-1]
             goal_points = prefix_points(state.waypoint, s["n_waypoints"], self.goal_values.shape[0])
+            goal = self._goal()[:goal_points]
             spent = state.evaluations
-            waypoint, search, reason = self._plan(joints, goal_points)
+            waypoint, search, reason = self._plan(joints, goal)
             self._drive(joints, waypoint, n_features)
-            perceived_fitness = float(dtw_costs_to(np.array(state.perceived)[None],
-                                                   self.goal_values[:goal_points])[0])
+            perceived_fitness = float(dtw_costs_to(np.array(state.perceived)[None], goal)[0])
             state.log.append(WaypointRecord(joints, sensed, waypoint, state.evaluations - spent,
                                             search.best_fitness, perceived_fitness, goal_points, reason))
             state.waypoint += 1

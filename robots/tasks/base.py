@@ -102,6 +102,12 @@ class SimulatedTask(Task):
         """
         return scene
 
+    def rebased_goal(self, goal_values: np.ndarray, goal_names: tuple[str, ...], feature_names: tuple[str, ...],
+                     start: np.ndarray, perceived: np.ndarray) -> np.ndarray:
+        """The goal (K, len(goal_names)) as it reads in the world perceived now, ``perceived`` (F,) of
+        ``feature_names``, where ``start`` (F,) was perceived when the motion began (by default: as it is)."""
+        return goal_values
+
     # ------------------------------------------------------------------ teaching
 
     @abstractmethod

@@ -247,6 +247,19 @@ class BlockMoving(SimulatedTask):
         """The red block where the camera sees it now (on the table: its height is the table's)."""
         return dataclasses.replace(scene, red_home=(float(perceived[0]), float(perceived[1])))
 
+    def rebased_goal(self, goal_values, goal_names, feature_names, start, perceived):
+        """The demonstrations put the green block on the red one where it stood: the goal's places on the table
+        (x and y of both blocks) move with the red block as far as it is seen moved since the start (someone
+        pushed it); what is relative to it stays. Against the old places, the search would push the red block
+        back rather than follow it."""
+        names = list(feature_names)
+        moved = {axis: perceived[names.index(f"{axis}1")] - start[names.index(f"{axis}1")] for axis in "xy"}
+        goal = np.array(goal_values, dtype=float)
+        for column, name in enumerate(goal_names):
+            if name in ("x1", "x2", "y1", "y2"):
+                goal[:, column] += moved[name[0]]
+        return goal
+
     # ------------------------------------------------------------------ teaching
 
     def motions(self, scene, rngs, wrong, rng):
