@@ -51,7 +51,7 @@ from cgda.tasks import get_task
 
 STEPS = ("teach", "select", "generalize", "execute", "verify")
 # Raised when a step's code changes what it computes, so that older results are not taken for new ones.
-VERSIONS = {"teach": 1, "select": 1, "generalize": 1, "execute": 1, "verify": 1}
+VERSIONS = {"teach": 1, "select": 1, "generalize": 1, "execute": 2, "verify": 1}
 VERIFY_MODES = ("kinematic", "camera")
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
