@@ -171,3 +171,26 @@ def test_the_budget_is_shared_across_waypoints_and_never_exceeded(goal):
     assert all(record.evaluations <= 100 for record in result.waypoint_log[:2])
     with pytest.raises(SettingsError, match="stage_evaluations=3 is less than one generation"):
         execute_online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 10})
+
+
+class RebasingWorld(ReachWorld):
+    """A world that says its goal reads ``shift`` [m] further along dx than demonstrated, wherever it is sensed."""
+
+    def __init__(self, marker: np.ndarray, shift: float):
+        super().__init__(marker)
+        self.shift = shift
+
+    def rebased_goal(self, goal_values: np.ndarray, names) -> np.ndarray:
+        return goal_values + np.array([self.shift, 0.0]) if names == ("dx", "dy") else goal_values[:1]
+
+
+def test_oet_plans_against_the_goal_as_the_world_rebases_it(goal):
+    world = RebasingWorld(MARKER, shift=0.08)
+    result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
+    assert world.perceive()[0] > 0.03  # in the same world without it, within 0.01 of the marker (above)
+    # Each waypoint's record is against the re-based prefix; the result's fitness is against the goal as given.
+    last = result.waypoint_log[-1]
+    assert last.perceived_fitness == pytest.approx(dtw_cost(result.best_features, goal + [0.08, 0.0]))
+    assert result.best_fitness == pytest.approx(dtw_cost(result.best_features, goal))
+    with pytest.raises(ValueError, match="rebased_goal returned"):
+        execute_online(world, goal[:, :1], ("dx",), **SETTINGS)
