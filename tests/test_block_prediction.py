@@ -55,18 +55,6 @@ def test_a_face_of_the_hand_between_far_corners_pushes_the_red_block():
     np.testing.assert_array_equal(red[0], RED)
 
 
-def test_a_green_block_moving_across_the_red_ones_top_drags_it_along():
-    on_top = REST + SIZE
-    grasp = np.array([[0.5, -0.01, on_top + 0.02], [0.5, -0.01, on_top - 0.001], [0.5, 0.01, on_top - 0.001]])
-    red, green = blocks_meeting(grasp, RED, SIZE, REST, TABLE)
-    np.testing.assert_allclose(red[:2], [RED, RED])
-    np.testing.assert_allclose(red[2], RED + [0.0, 0.02, 0.0])
-    # Coming straight down onto it, the red block stays where it is.
-    down = grasp[:2].copy()
-    red, _ = blocks_meeting(down, RED, SIZE, REST, TABLE)
-    np.testing.assert_allclose(red, [RED, RED])
-
-
 def test_the_goal_follows_the_red_block_as_far_as_it_is_seen_moved():
     names = ("x1", "y1", "z1", "x2", "z2", "|x1-x2|", "distance")
     goal = np.arange(len(names) * 3, dtype=float).reshape(3, len(names))

@@ -129,17 +129,13 @@ def _meet(grasp, poses, hull, surface, start, red_start, size, rest, table_top, 
             # below: where it does, the block is shown inside the red one (a cost: the hand would press it in and
             # sink beside it as the grasp yields). Tilted, it meets the top by its lowest corner, and cannot
             # rest square on it (let go so, it tips off): it is shown as much further from the square resting
-            # height, above or below, a cost the plan cannot make up by pressing lower. Moving across the top, it
-            # drags the red block along (a landing still on its way sideways). From a side it pushes the red block
-            # away.
+            # height, above or below, a cost the plan cannot make up by pressing lower. From a side it pushes
+            # the red block away.
             off = _tilt_extent(poses[i, k], start, half) - half  # how much lower its lowest corner reaches
             tilted_pz = pz + off
             from_above = px > 0.0 and py > 0.0 and tilted_pz > 0.0 and dz > 0.0 and tilted_pz <= px and tilted_pz <= py
             if from_above:  # a tilted block rests on its corner, never square: shown that much off, up or down
                 g2 += off if dz >= size else -off
-                if k > 0:  # on the red block's top, it drags it along as far as it moves across it
-                    r[0] += g0 - grasp[i, k - 1, 0]
-                    r[1] += g1 - grasp[i, k - 1, 1]
             if not from_above and px + HAND_CLEARANCE > 0.0 and py + HAND_CLEARANCE > 0.0 and pz > 0.0:
                 _push(r, dx, dy, px + HAND_CLEARANCE, py + HAND_CLEARANCE)
             red[i, k, 0], red[i, k, 1], red[i, k, 2] = r[0], r[1], r[2]
