@@ -20,7 +20,6 @@ import dataclasses
 
 import numpy as np
 from numba import njit
-from scipy.spatial import ConvexHull
 
 from cgda.errors import SettingsError
 from robots.environments import hand_hull, reach
@@ -43,13 +42,9 @@ HAND_CLEARANCE = 0.001  # [m] PyBullet's contacts begin this far out (its collis
 # cost the search a red block moved out of place, so it plans motions that do not touch it (a near-miss
 # by a plan that grazes the red block is not what the physics does).
 SLIDE = 0.03
-# [m] Points of the hand's hull count as touching the red block this far out: they only sample the hand's surface,
-# and the arm lags behind its plan.
+# [m] The hand's hull corners count as touching the red block this far out: they only sample the hand's surface
+# (a face between corners meets the cube's edge first), and the arm lags behind its plan.
 HULL_MARGIN = 0.005
-# [m] The hull's surface is sampled this densely for the red block (:func:`hull_surface`): its corners alone let a
-# face between them graze the block unseen (seed 0 of the perturbed experiment: 5 mm from every corner, a fingertip
-# turned the block by 10 degrees).
-SURFACE_SPACING = 0.008
 # [m] Where the hand or the held block would be pressed into the table, the arm's motors fight the table and the
 # arm goes off its plan (0.5 to 0.8 rad of tracking error measured in such runs): the prediction does not know
 # where to, and shows the held block this much below the table's top, and as much again as the plan goes into the
@@ -81,26 +76,10 @@ def _tilt_extent(pose, start, half):
 
 
 @njit(cache=True, nogil=True)
-def _near(pose, r, low, high, reach):
-    """Whether the point ``r`` (3,) comes within ``reach`` of the box ``low``..``high`` (3,) of the hand frame
-    ``pose`` (4, 4)."""
-    for axis in range(3):
-        local = (pose[0, axis] * (r[0] - pose[0, 3]) + pose[1, axis] * (r[1] - pose[1, 3])
-                 + pose[2, axis] * (r[2] - pose[2, 3]))
-        if local < low[axis] - reach or local > high[axis] + reach:
-            return False
-    return True
-
-
-@njit(cache=True, nogil=True)
-def _meet(grasp, poses, hull, surface, start, red_start, size, rest, table_top, red, green):
+def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, green):
     point = np.empty(3)
     r = np.empty(3)
     half = 0.5 * size
-    low, high = np.zeros(3), np.zeros(3)  # the surface's box in the hand frame
-    for axis in range(3 if surface.shape[0] else 0):
-        low[axis], high[axis] = surface[:, axis].min(), surface[:, axis].max()
-    reach = half * np.sqrt(3.0) + HULL_MARGIN  # a point of the cube, seen from its centre, is no further
     for i in range(grasp.shape[0]):
         r[:] = red_start
         for k in range(grasp.shape[1]):
@@ -110,11 +89,11 @@ def _meet(grasp, poses, hull, surface, start, red_start, size, rest, table_top, 
                 z = poses[i, k, 2, 3] + poses[i, k, 2, 0] * hull[c, 0] + poses[i, k, 2, 1] * hull[c, 1] + \
                     poses[i, k, 2, 2] * hull[c, 2]
                 depth = max(depth, table_top + TABLE_MARGIN - z)
-            # The hand's surface pushes the red block out of its way (where the hand is near it at all).
-            for c in range(surface.shape[0] if surface.shape[0] and _near(poses[i, k], r, low, high, reach) else 0):
+            # The hand's corners push the red block out of their way.
+            for c in range(hull.shape[0]):
                 for axis in range(3):
-                    point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * surface[c, 0]
-                                   + poses[i, k, axis, 1] * surface[c, 1] + poses[i, k, axis, 2] * surface[c, 2])
+                    point[axis] = (poses[i, k, axis, 3] + poses[i, k, axis, 0] * hull[c, 0]
+                                   + poses[i, k, axis, 1] * hull[c, 1] + poses[i, k, axis, 2] * hull[c, 2])
                 dx, dy, dz = point[0] - r[0], point[1] - r[1], point[2] - r[2]
                 px, py = half + HULL_MARGIN - abs(dx), half + HULL_MARGIN - abs(dy)
                 if px > 0.0 and py > 0.0 and half + HULL_MARGIN - abs(dz) > 0.0:
@@ -182,32 +161,9 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
         hull = np.ascontiguousarray(hand[1], dtype=float)
         start = np.ascontiguousarray(hand[2], dtype=float)
     red, green = np.empty_like(flat), np.empty_like(flat)
-    _meet(flat, poses, hull, hull_surface(hull), start, np.asarray(red_start, dtype=float), float(size), float(rest),
-          float(table_top), red, green)
+    _meet(flat, poses, hull, start, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top),
+          red, green)
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
-
-
-_SURFACES: dict[bytes, np.ndarray] = {}
-
-
-def hull_surface(hull: np.ndarray) -> np.ndarray:
-    """Points on the faces of the convex hull of ``hull`` (m, 3) [m], about :data:`SURFACE_SPACING` apart (one per
-    cell of that size), its corners among them, shape (n, 3); computed once per hull."""
-    key = hull.tobytes()
-    if key not in _SURFACES:
-        if len(hull) < 4:
-            _SURFACES[key] = np.array(hull, dtype=float).reshape(-1, 3)
-            return _SURFACES[key]
-        points = [hull]
-        for a, b, c in hull[ConvexHull(hull).simplices]:
-            n = max(1, int(np.ceil(max(np.linalg.norm(b - a), np.linalg.norm(c - a)) / (0.5 * SURFACE_SPACING))))
-            i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-            inside = i + j <= n
-            points.append(a + np.outer(i[inside] / n, b - a) + np.outer(j[inside] / n, c - a))
-        cloud = np.vstack(points)
-        _, first = np.unique(np.floor(cloud / SURFACE_SPACING).astype(np.int64), axis=0, return_index=True)
-        _SURFACES[key] = np.ascontiguousarray(np.vstack([hull, cloud[np.sort(first)]]))
-    return _SURFACES[key]
 
 
 def hand_clearance(pose: np.ndarray, hull: np.ndarray, red: np.ndarray, size: float) -> float:
