@@ -2,7 +2,7 @@
 
 One evaluation: the joint trajectory of one candidate (W = 5 waypoints, 10 steps per segment: 51 samples)
 -> the held object's path -> the task's features at every sample -> DTW (``population_fitness``) to a fixed
-goal (a reference motion's features at the experiments' goal points: 10 for block-moving, 17 for paint).
+goal (a reference motion's features at the experiments' goal points: 10 for block-moving, 193 for paint).
 Batches: a CMA-ES population (16) and a large batch (256). Per task, the path comes from
 
 - **ours**: ``KinematicEnvironment.rollout`` of the whole batch (numba product of exponentials);
@@ -48,7 +48,7 @@ from timing import best_time
 N_WAYPOINTS = 5
 STEPS_PER_SEGMENT = 10
 POPULATION = 16
-GOAL_POINTS = {"block-moving": 10, "paint": 17}  # as in experiments/*.toml
+GOAL_POINTS = {"block-moving": 10, "paint": 193}  # as in experiments/*.toml
 EXECUTE_EVALUATIONS = 400
 OURS = "ours (numba FK)"
 TOLERANCE = {"m": 1e-6, "%": 1e-9}  # anchors' features against ours
