@@ -79,8 +79,8 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
     assert goal.shape == (n_samples, 1) and goal[0, 0] < 1.0 and goal[-1, 0] == 100.0
     result = execute(paint_env, goal, ("painted",), strategy=strategy, n_waypoints=settings["n_waypoints"],
                      steps_per_segment=settings["steps_per_segment"], population=settings["population"],
-                     sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"], seed=seed,
-                     progress=False)
+                     sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"],
+                     target_fitness=settings["target_fitness"], seed=seed, progress=False)
     assert result.evaluations < BUDGET
     # The prediction knows the physics (issue 7: the motors' velocity limits, a brush that paints only pressed
     # on the wall, a hand the wall stops, a margin on the paint radius), and still paints it all.
