@@ -171,13 +171,17 @@ class Paint(SimulatedTask):
                 np.minimum(upper, poses[on].max(axis=0) + BOX_PAD))
 
     def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
-        """First back off the wall (the brush 10 cm in front of it, as a painter lifts the brush), then down."""
+        """First back off the wall (the brush :data:`BACK_OFF` in front of it, as a painter lifts the brush; as far
+        as the shoulder and elbow reach, else the whole arm), then down: straight down from the wall, the hand
+        would sweep the board."""
         grasp = setup.humanoid.hand_positions(arm)
-        try:
-            off = reach(setup.humanoid, grasp - [BACK_OFF, 0.0, 0.0], arm, np.arange(4))
-        except SettingsError:
-            return [setup.arm_withdrawn]
-        return [off, setup.arm_withdrawn]
+        for distance in (BACK_OFF, 0.5 * BACK_OFF):
+            for joints in (np.arange(4), np.arange(len(arm))):
+                try:
+                    return [reach(setup.humanoid, grasp - [distance, 0.0, 0.0], arm, joints), setup.arm_withdrawn]
+                except SettingsError:
+                    continue
+        return [setup.arm_withdrawn]
 
     def kinematic_features(self, scene: PaintScene, grasp_path, hand=None):
         wall, (y, z) = scene.wall, scene.board
