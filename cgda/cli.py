@@ -84,7 +84,7 @@ def _select(args: argparse.Namespace) -> int:
         raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
     if args.normalization == "physical" and args.limits is None:
         raise SettingsError("--normalization physical needs --limits FILE")
-    from cgda.config import check_options
+    from cgda.runner.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
     refuse_overlap({"--out": args.out, "--json": args.json_path},
@@ -264,7 +264,7 @@ def _add_teach(commands) -> None:
 
 
 def _teach(args: argparse.Namespace) -> int:
-    from cgda.config import check_options
+    from cgda.runner.config import check_options
 
     settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
                                        "width": args.width, "height": args.height, "robot": args.robot})
@@ -298,7 +298,7 @@ def _add_run(commands) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from cgda._io import refuse_overlap
-    from cgda.config import load_config
+    from cgda.runner.config import load_config
 
     config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
@@ -308,7 +308,7 @@ def _run(args: argparse.Namespace) -> int:
                    {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
-    from cgda.experiment import run_experiment  # after the checks: they need none of what it imports
+    from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
 
     report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache)
     execution = report["execution"]

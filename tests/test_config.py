@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from cgda.cli import main
-from cgda.config import DEFAULTS, check_options, config_text, load_config, override
 from cgda.errors import InputError, SettingsError
+from cgda.runner.config import DEFAULTS, check_options, config_text, load_config, override
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 

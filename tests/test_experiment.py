@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from cgda.cli import main
-from cgda.config import config_text, load_config, override
+from cgda.runner.config import config_text, load_config, override
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 

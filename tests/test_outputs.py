@@ -20,8 +20,8 @@ import pytest
 from cgda import _io
 from cgda._io import OUTPUT_MARK, assembled_folder, atomic_write
 from cgda.cli import main
-from cgda.config import config_text, load_config, override
 from cgda.demonstrations import Demonstration, DemonstrationSet, save_demonstrations
+from cgda.runner.config import config_text, load_config, override
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cgda.config import load_config
 from cgda.demonstrations import Demonstration
 from cgda.execution import execute
 from cgda.generalization import generalize
+from cgda.runner.config import load_config
 from cgda.tasks import get_task
 from robots.environments import KinematicEnvironment, task_setup
 from robots.features import painted_squares
@@ -94,7 +94,7 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
 @pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["fte", "iet"])
 def test_cgda_run_paints_the_whole_wall_as_the_camera_sees_it(tmp_path, strategy):
-    from cgda.experiment import run_experiment
+    from cgda.runner.experiment import run_experiment
 
     config = copy.deepcopy(CONFIG)
     config["execute"]["strategy"] = strategy

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from cgda.config import load_config
 from cgda.runner.cache import Cache, step_key
+from cgda.runner.config import load_config
 from cgda.runner.scores import discard_scores
 from cgda.runner.steps import Cell, _limits_used, select_key, teach_key
 from cgda.runner.sweep import read_results

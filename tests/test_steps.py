@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from cgda.cli import main
-from cgda.config import config_text, load_config, override
 from cgda.demonstrations import Demonstration, DemonstrationSet, save_demonstrations
 from cgda.errors import InputError
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.recognition import dmf_library, recognize
+from cgda.runner.config import config_text, load_config, override
 from robots.actions import ACTIONS, ActionTeacher
 from robots.features import BLOCK_FEATURES, block_features
 from robots.scenes import BlockScene

@@ -1,5 +1,7 @@
 """The experiment runner: an experiment as steps over a content-addressed cache, run by an engine.
 
+- :mod:`cgda.runner.config`: the experiment file's schema, defaults and checks;
+- :mod:`cgda.runner.experiment`: ``cgda run``: one experiment's steps, then its run folder and report;
 - :mod:`cgda.runner.cache`: step results stored under keys made from their inputs, so no work is done twice;
 - :mod:`cgda.runner.engines`: where steps run (a local process pool by default, Ray for a cluster);
 - :mod:`cgda.runner.steps`: teach, select, generalize, execute, verify, each a function of its inputs;

@@ -32,11 +32,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cgda._io import atomic_write
-from cgda.config import DEFAULTS, MAX_SEED, check, load_config, read_toml
 from cgda.errors import CGDAError, InputError, SettingsError, UnknownChoiceError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
 from cgda.runner.cache import Cache, canonical
+from cgda.runner.config import DEFAULTS, MAX_SEED, check, load_config, read_toml
 from cgda.runner.engines import ENGINES, import_ray, make_engine
 from cgda.runner.scores import discard_scores
 from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline

@@ -26,12 +26,12 @@ import sys
 from pathlib import Path
 
 from cgda._io import assembled_folder, atomic_write, check_output_folder, read_json_object, resumed_folder
-from cgda.config import config_text
 from cgda.demonstrations import METADATA_FILE, DemonstrationSet, load_demonstrations, save_demonstrations
 from cgda.errors import SettingsError
 from cgda.execution import ONLINE_STRATEGIES
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_selection_block, plot_trajectories
 from cgda.runner.cache import Cache
+from cgda.runner.config import config_text
 from cgda.runner.steps import SAMPLE_PERIOD, Cell, Stored, perturbation_settings, run_cell
 from cgda.tasks import get_task
 
