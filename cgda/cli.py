@@ -291,9 +291,19 @@ def _add_run(commands) -> None:
                         help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl")
     parser.add_argument("--cache", type=Path,
                         help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)")
+    _add_engine_options(parser, "the demonstrations are recorded in parallel, one job each")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     _add_plugin_option(parser)
     parser.set_defaults(run=_run)
+
+
+def _add_engine_options(parser: argparse.ArgumentParser, what: str) -> None:
+    from cgda.runner.engines import ENGINES
+
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help=f"{what}: local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -310,7 +320,8 @@ def _run(args: argparse.Namespace) -> int:
         refuse_overlap({"the run folder": out}, {"the config": args.config})
     from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
 
-    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache)
+    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache,
+                            engine=args.engine, workers=args.workers, address=args.address)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
                         if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))
@@ -321,17 +332,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _add_sweep(commands) -> None:
-    from cgda.runner.engines import ENGINES
-
     parser = commands.add_parser("sweep", help="many selection settings x many seeds, each run end to end and "
                                                "scored against the task's ground truth",
                                  description="Run every cell of a sweep file's grid, cached so that no work is "
                                              "done twice, on a local process pool or a Ray cluster.")
     parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
-    parser.add_argument("--engine", choices=ENGINES, default="local",
-                        help="local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
-    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
-    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
+    _add_engine_options(parser, "the cells' steps run as jobs")
     parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
     parser.add_argument("--cache", type=Path, help="the step cache, to share between sweeps (default: OUT/cache)")
     parser.add_argument("--resume", action="store_true", help="compute only the cells missing from OUT/results.jsonl")

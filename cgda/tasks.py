@@ -15,7 +15,7 @@ The entry point names a :class:`Task` subclass (instantiated without arguments) 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import cache
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -56,10 +56,25 @@ class Task(ABC):
     @abstractmethod
     def teach(self, *, demos: int, incorrect: int, seed: int, out: str | Path, progress: bool = True,
               width: int = 640, height: int = 480, renderer: str = "auto", robot: str | None = None) -> Path:
-        """Record ``demos`` demonstrations (``incorrect`` of them done wrong) into the folder ``out``; return it.
+        """Record ``demos`` demonstrations (``incorrect`` of them done wrong) into the folder ``out``, one after
+        the other in this process; return it. The files are those of :meth:`save_taught` over every
+        :meth:`record_demonstration`.
 
         ``robot`` names the demonstrating scene's robot (the task's default if None).
         """
+
+    @abstractmethod
+    def record_demonstration(self, index: int, *, demos: int, incorrect: int, seed: int, width: int = 640,
+                             height: int = 480, renderer: str = "auto", robot: str | None = None) -> object:
+        """Demonstration ``index`` (from 0) of the set :meth:`teach` records with these arguments, recorded on
+        its own: a function of the arguments only (not of the other demonstrations), so that the runner may
+        record a set's demonstrations in parallel processes. The result (picklable) goes to :meth:`save_taught`.
+        """
+
+    @abstractmethod
+    def save_taught(self, recorded: Sequence[object], *, seed: int, out: str | Path) -> Path:
+        """Write the demonstrations :meth:`record_demonstration` gave (in their order) as :meth:`teach` writes
+        its set, into the folder ``out``; return it."""
 
     @abstractmethod
     def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",

@@ -1,9 +1,12 @@
 """Record a taught demonstration set the way the lab did: a person acts, the humanoid's head camera watches.
 
-For each demonstration a scripted teacher (:mod:`robots.teachers`) moves the scene's objects by hand: the hand
-carries an object along the teacher's path (so what it carries pushes what it meets), and lets go where the
-path stops moving it (the object then falls and settles). The physics runs between the frames; every 40 ms the
-head camera renders a frame and perception turns it into features. Output folder:
+Each demonstration is recorded in a world of its own (a new simulation, the scene as built), so it depends
+on the task, the seed, its index and the camera settings only, not on the demonstrations before it: the
+runner may record them in parallel processes and save them together (:func:`record_demonstration`,
+:func:`save_taught`). For each, a scripted teacher (:mod:`robots.teachers`) moves the scene's objects by hand:
+the hand carries an object along the teacher's path (so what it carries pushes what it meets), and lets go
+where the path stops moving it (the object then falls and settles). The physics runs between the frames;
+every 40 ms the head camera renders a frame and perception turns it into features. Output folder:
 
 - ``demo-01.csv`` ...: the lab's layout (id, time [s], features), one file per demonstration;
 - ``demonstrations.json``: task, feature names (CGDA.md's order), units, rate, each demonstration's name,
@@ -18,6 +21,8 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -80,7 +85,8 @@ def _validate(demos: int, incorrect: int, width: int, height: int, out: Path) ->
 def teach(task: SimulatedTask | str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out: str | Path,
           progress: bool = True, width: int = 640, height: int = 480, renderer: str = "auto",
           robot: str = "talos") -> Path:
-    """Record ``demos`` demonstrations of ``task`` through the humanoid's head camera.
+    """Record ``demos`` demonstrations of ``task`` through the humanoid's head camera, one after the other
+    in this process (each in a world of its own: :func:`record_demonstration`), and save them.
 
     Parameters
     ----------
@@ -116,49 +122,110 @@ def teach(task: SimulatedTask | str, *, demos: int = 10, incorrect: int = 2, see
     task = get_task(task) if isinstance(task, str) else task
     out = Path(out)
     _validate(demos, incorrect, width, height, out)
-    sequence = np.random.SeedSequence(seed)
-    choice, *streams = sequence.spawn(demos + 1)
-    choice_rng = np.random.default_rng(choice)
-    wrong = {int(k) for k in choice_rng.choice(demos, size=incorrect, replace=False)}
+    frames = sum(len(m.times) for m in _motions(task, task.scene(), demos, incorrect, seed)[1])
+    bar = _Progress(f"teach {task.name}", frames, progress)
+    try:
+        recorded = [record_demonstration(task, k, demos=demos, incorrect=incorrect, seed=seed, width=width,
+                                         height=height, renderer=renderer, robot=robot,
+                                         advance=lambda k=k: bar.advance(k + 1, demos))
+                    for k in range(demos)]
+    finally:
+        bar.close()
+    return save_taught(task, recorded, seed=seed, out=out)
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """One demonstration as recorded (:func:`record_demonstration`), ready to be saved with the others.
+
+    Attributes
+    ----------
+    demonstration : Demonstration
+        The features the camera perceived, (n_steps, F).
+    truth : Demonstration
+        The simulator's ground truth at the same frames, (n_steps, T).
+    incorrect : bool
+        Whether the teacher did it wrong on purpose.
+    duration : float
+        [s]
+    recording : dict
+        How it was recorded (robot, camera, renderer): the taught set's metadata, the same for each of its
+        demonstrations.
+    """
+
+    demonstration: Demonstration
+    truth: Demonstration
+    incorrect: bool
+    duration: float
+    recording: dict
+
+
+def record_demonstration(task: SimulatedTask | str, index: int, *, demos: int, incorrect: int, seed: int,
+                         width: int = 640, height: int = 480, renderer: str = "auto", robot: str = "talos",
+                         advance: Callable[[], None] = lambda: None) -> Recorded:
+    """Demonstration ``index`` (from 0) of a taught set of ``demos``, recorded in a world of its own.
+
+    A new simulation is built for it, so that nothing of another demonstration (a block left where it fell,
+    a body's velocity, the solver's warm start) carries over: the result is a function of the arguments
+    only, the same whether it is recorded alone, after the others or in another process. ``advance`` is
+    called after each frame. The arguments are :func:`teach`'s.
+    """
+    task = get_task(task) if isinstance(task, str) else task
+    if not 0 <= index < demos:
+        raise SettingsError(f"demonstration index {index} is outside 0 to {demos - 1}")
     scene = task.scene()
+    wrong, motions = _motions(task, scene, demos, incorrect, seed)
+    motion = motions[index]
     check_urdf(robot)
     humanoid = Humanoid(robot, posture=scene.posture)
     with Simulation(humanoid, renderer=renderer) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)
-        sensor = task.perception(scene)
-        motions = task.motions(scene, [np.random.default_rng(s) for s in streams], wrong, choice_rng)
-        bar = _Progress(f"teach {task.name}", sum(len(m.times) for m in motions), progress)
-        recorded, truths = [], []
-        try:
-            for k, motion in enumerate(motions):
-                name = f"demo-{k + 1:02d}"
-                sensed, truth = _record(task, simulation, scene, sensor, camera, motion, lambda: bar.advance(k + 1, demos))
-                recorded.append(Demonstration(name, motion.times, task.track(sensed, name), task.feature_names))
-                truths.append(Demonstration(name, motion.times, truth, task.truth_columns))
-        finally:
-            bar.close()
+        sensed, truth = _record(task, simulation, scene, task.perception(scene), camera, motion, advance)
         renderer_used = simulation.renderer
-    for truth in truths:
-        atomic_write(out / TRUTH_FOLDER / f"{truth.name}.csv", demonstration_text(truth, "csv"))
+    name = f"demo-{index + 1:02d}"
     k = camera.intrinsics
+    recording = {"robot": humanoid.name,
+                 "camera": {"frame": camera.frame, "renderer": renderer_used, "width": k.width, "height": k.height,
+                            "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "near_m": k.near, "far_m": k.far}}
+    return Recorded(Demonstration(name, motion.times, task.track(sensed, name), task.feature_names),
+                    Demonstration(name, motion.times, truth, task.truth_columns), motion.incorrect,
+                    motion.duration, recording)
+
+
+def save_taught(task: SimulatedTask | str, recorded: Sequence[Recorded], *, seed: int, out: str | Path) -> Path:
+    """Write the recorded demonstrations (in their order) as a taught set into ``out`` (see the module's
+    description); return ``out``."""
+    task = get_task(task) if isinstance(task, str) else task
+    out = Path(out)
+    for item in recorded:
+        atomic_write(out / TRUTH_FOLDER / f"{item.truth.name}.csv", demonstration_text(item.truth, "csv"))
+    recording = recorded[0].recording
     metadata = {
         "task": task.name,
         "features": list(task.feature_names),
         "units": {name: UNITS[name] for name in task.feature_names},
         "rate_hz": RATE_HZ,
-        "demonstrations": [{"name": d.name, "incorrect": m.incorrect, "duration_s": round(m.duration, 3)}
-                           for d, m in zip(recorded, motions)],
+        "demonstrations": [{"name": item.demonstration.name, "incorrect": item.incorrect,
+                            "duration_s": round(item.duration, 3)} for item in recorded],
         "seed": seed,
-        "robot": humanoid.name,
-        "camera": {"frame": camera.frame, "renderer": renderer_used, "width": k.width, "height": k.height,
-                   "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "near_m": k.near, "far_m": k.far},
-        "frame": f"robot base ({humanoid.name}'s base link: x forward, y left, z up)",
+        "robot": recording["robot"],
+        "camera": recording["camera"],
+        "frame": f"robot base ({recording['robot']}'s base link: x forward, y left, z up)",
         "physics": {"time_step_s": TIME_STEP},
         "truth": {"folder": TRUTH_FOLDER, "columns": ["time", *task.truth_columns]},
     }
-    save_demonstrations(DemonstrationSet(tuple(recorded), metadata, "lab"), out, file_format="lab", metadata=metadata)
+    demonstrations = DemonstrationSet(tuple(item.demonstration for item in recorded), metadata, "lab")
+    save_demonstrations(demonstrations, out, file_format="lab", metadata=metadata)
     return out
+
+
+def _motions(task: SimulatedTask, scene, demos: int, incorrect: int, seed: int) -> tuple[set[int], list[Motion]]:
+    """Which demonstrations are done wrong, and every demonstration's scripted motion: all follow from the seed."""
+    choice, *streams = np.random.SeedSequence(seed).spawn(demos + 1)
+    choice_rng = np.random.default_rng(choice)
+    wrong = {int(k) for k in choice_rng.choice(demos, size=incorrect, replace=False)}
+    return wrong, task.motions(scene, [np.random.default_rng(s) for s in streams], wrong, choice_rng)
 
 
 def _record(task: SimulatedTask, simulation: Simulation, scene, sensor, camera: Camera, motion: Motion,
@@ -176,6 +243,4 @@ def _record(task: SimulatedTask, simulation: Simulation, scene, sensor, camera: 
         sensed.append(sensor.sense(camera.capture()))
         truth.append(task.truth(simulation, scene, state))
         advance()
-    for name in list(motion.paths):
-        simulation.put_down(name)
     return np.array(sensed), np.array(truth)

@@ -213,12 +213,10 @@ def test_an_interrupted_run_never_leaves_the_earlier_report_beside_its_files(tmp
         (folder / "motion.csv").write_text("time\n")
     before = tree(out)
 
-    def interrupted(*args, out, **kwargs):
-        Path(out).mkdir(parents=True)
-        (Path(out) / "demo-01.csv").write_text("0 0 0\n")
+    def interrupted(engine, *args, **kwargs):  # Ctrl-C while the workers record the demonstrations
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("robots.teach.teach", interrupted)
+    monkeypatch.setattr("cgda.runner.steps.teach_on", interrupted)
     status, _, error = run(["run", path, "--out", out, "--quiet"], capsys)
     assert status == 130 and error == "cgda run: interrupted\n"
     assert tree(out) == before  # the earlier run, untouched: no new file beside its report

@@ -161,6 +161,21 @@ def import_ray():
     return ray
 
 
+def check_engine(name: str, workers: int | None, address: str | None) -> int:
+    """The number of workers (every core if None), once the options are known to work together: raised
+    before any work starts (an unknown engine, Ray not installed, ``address`` without Ray, ``workers`` < 1)."""
+    if name not in ENGINES:
+        raise UnknownChoiceError("engine", name, ENGINES)
+    if name == "local" and address is not None:
+        raise SettingsError("--address is for --engine ray")
+    if name == "ray":
+        import_ray()
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if workers < 1:
+        raise SettingsError(f"--workers must be at least 1, not {workers}")
+    return workers
+
+
 def make_engine(name: str, workers: int, *, plugins: Sequence[str] = (), search: Sequence[str] = (),
                 address: str | None = None) -> Engine:
     """The engine called ``name`` (one of :data:`ENGINES`)."""

@@ -23,6 +23,7 @@ The output folder holds::
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from cgda._io import assembled_folder, atomic_write, check_output_folder, read_json_object, resumed_folder
@@ -32,6 +33,7 @@ from cgda.execution import ONLINE_STRATEGIES
 from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_selection_block, plot_trajectories
 from cgda.runner.cache import Cache
 from cgda.runner.config import config_text
+from cgda.runner.engines import Engine, check_engine, make_engine
 from cgda.runner.steps import SAMPLE_PERIOD, Cell, Stored, perturbation_settings, run_cell
 from cgda.tasks import get_task
 
@@ -49,7 +51,8 @@ def _write_block_figures(out: Path, demonstrations: DemonstrationSet, incorrect:
 
 
 def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resume: bool = False,
-                   cache: str | Path | None = None) -> dict:
+                   cache: str | Path | None = None, engine: str = "local", workers: int | None = None,
+                   address: str | None = None) -> dict:
     """Run one experiment into ``out`` and return its report (also written to ``out/report.json``).
 
     The folder is assembled aside and moved into place when the run completes (:func:`assembled_folder`):
@@ -64,12 +67,18 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     results were stored already). With ``resume``, the run continues in its folder's cache, and an
     interrupted execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a
     cache to use instead of the one in the run folder (to share results between runs).
+
+    The demonstrations are recorded in parallel, one job each (one simulation each) on the engine ``engine``
+    (:func:`cgda.runner.engines.make_engine`: ``workers`` processes, every core by default but no more than
+    there are demonstrations; Ray at ``address``); the taught set is the same on any engine.
     """
+    workers = check_engine(engine, workers, address)
     check_output_folder(out, "the run folder")
     if resume:
         _check_taught(config, resumed_folder(out) / "demonstrations")
     with assembled_folder(out, resume=resume, keep_partial=True, option="the run folder") as folder:
-        return _run_into(config, folder, progress, resume, None if cache is None else Path(cache))
+        return _run_into(config, folder, progress, resume, None if cache is None else Path(cache),
+                         lambda: make_engine(engine, min(workers, config["teach"]["demos"]), address=address))
 
 
 def _check_taught(config: dict, folder: Path) -> None:
@@ -90,7 +99,8 @@ def _check_taught(config: dict, folder: Path) -> None:
                             f"{', '.join(changed)}; run without --resume, or into another folder")
 
 
-def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path | None) -> dict:
+def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path | None,
+              teach_engine: Callable[[], Engine]) -> dict:
     """The steps (:func:`cgda.runner.steps.run_cell`, over the cache), then the run folder from their results."""
     atomic_write(out / "config.toml", config_text(config))
     checkpoint = out / "checkpoint.pkl"
@@ -112,7 +122,7 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
             _say("verify: replaying the best motion in PyBullet, sensed by the head camera", progress)
 
     keys, timing, cached = run_cell(Cell(config, verify="camera"), cache, progress=progress, checkpoint=checkpoint,
-                                    resume=resume, done=done)
+                                    resume=resume, done=done, teach_engine=teach_engine)
     demonstrations = stored.taught(keys["teach"])
     if config["demonstrations"]["from"] is None:
         # A resumed run finds its demonstrations as they were: only files that differ are written again.

@@ -25,10 +25,11 @@ from __future__ import annotations
 import heapq
 import itertools
 import json
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures import FIRST_COMPLETED, Future, as_completed, wait
 from dataclasses import dataclass, field
 from functools import lru_cache
 from hashlib import sha256
@@ -43,6 +44,7 @@ from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
 from cgda.execution import ONLINE_STRATEGIES, ExecutionResult, execute, execute_online
 from cgda.generalization import GoalTrajectory, generalize
+from cgda.progress import ProgressLine
 from cgda.report import json_text, png_image
 from cgda.runner.cache import Cache, Files, folder_files, step_key
 from cgda.runner.engines import Engine
@@ -50,8 +52,9 @@ from cgda.selection import dmf
 from cgda.tasks import get_task
 
 STEPS = ("teach", "select", "generalize", "execute", "verify")
-# Raised when a step's code changes what it computes, so that older results are not taken for new ones.
-VERSIONS = {"teach": 1, "select": 1, "generalize": 1, "execute": 1, "verify": 1}
+# Raised when a step's code changes what it computes, so that older results are not taken for new ones
+# (teach 2: each demonstration recorded in a world of its own).
+VERSIONS = {"teach": 2, "select": 1, "generalize": 1, "execute": 1, "verify": 1}
 VERIFY_MODES = ("kinematic", "camera")
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
@@ -63,13 +66,45 @@ SELECT_KEYS = ("demonstration_selection", "feature_selection", "normalization", 
 
 
 def teach_step(task: str, seed: int, settings: Mapping, progress: bool = False) -> Files:
-    """Record the taught set; its files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``."""
+    """Record the taught set here, one demonstration after the other (a sweep's worker: its taught sets are
+    the parallel jobs); its files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``."""
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch) / "taught"
         get_task(task).teach(demos=settings["demos"], incorrect=settings["incorrect"], seed=seed, out=folder,
                              progress=progress, width=settings["width"], height=settings["height"],
                              robot=settings["robot"])
         return folder_files(folder)
+
+
+def teach_demonstration(task: str, seed: int, settings: Mapping, index: int) -> object:
+    """Demonstration ``index`` (from 0) of :func:`teach_step`'s taught set, recorded on its own (one job)."""
+    return get_task(task).record_demonstration(index, demos=settings["demos"], incorrect=settings["incorrect"],
+                                               seed=seed, width=settings["width"], height=settings["height"],
+                                               robot=settings["robot"])
+
+
+def teach_on(engine: Engine, task: str, seed: int, settings: Mapping, progress: bool = False) -> Files:
+    """:func:`teach_step`'s files, its demonstrations recorded as jobs on ``engine`` (one simulation each),
+    with a progress line of the demonstrations recorded."""
+    demos = settings["demos"]
+    jobs = {engine.submit(teach_demonstration, task, seed, dict(settings), index): index for index in range(demos)}
+    recorded: list[object] = [None] * demos
+    line = ProgressLine(progress, sys.stderr)
+    start = time.monotonic()
+    try:
+        for done, job in enumerate(as_completed(jobs), 1):
+            ok, value, _ = job.result()
+            if not ok:
+                raise RuntimeError(f"teach: demo-{jobs[job] + 1:02d}: {value}")
+            recorded[jobs[job]] = value
+            elapsed = time.monotonic() - start
+            line.show(f"teach {task}: {done}/{demos} demonstrations recorded ({engine.workers} {engine.name} "
+                      f"workers), {elapsed:.0f} s, about {elapsed / done * (demos - done):.0f} s left",
+                      final=done == demos)
+    finally:
+        line.end()
+    with tempfile.TemporaryDirectory() as scratch:
+        return folder_files(get_task(task).save_taught(recorded, seed=seed, out=Path(scratch) / "taught"))
 
 
 def recorded_step(settings: Mapping) -> Files:
@@ -357,13 +392,15 @@ def plan(step: str, cell: Cell, keys: Mapping[str, str], stored: Stored, n_jobs:
 
 
 def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Path | None = None,
-             resume: bool = False, done: Callable[[str, str, bool], None] = lambda step, key, cached: None
-             ) -> tuple[dict, dict, list]:
-    """Run one cell's steps here, in order, each only where its key is not stored yet (``cgda run``).
+             resume: bool = False, done: Callable[[str, str, bool], None] = lambda step, key, cached: None,
+             teach_engine: Callable[[], Engine] | None = None) -> tuple[dict, dict, list]:
+    """Run one cell's steps, in order, each only where its key is not stored yet (``cgda run``).
 
-    The steps' own progress is shown (teaching's frames, the search's generations); the execution keeps
-    ``checkpoint``, from which ``resume`` continues an interrupted one. ``done(step, key, cached)`` is
-    called after each step.
+    The steps run here, but for teaching with ``teach_engine`` (which makes the engine, only if there is
+    teaching to do): its demonstrations are then recorded as jobs on that engine (:func:`teach_on`). The
+    steps' own progress is shown (teaching's demonstrations or frames, the search's generations); the
+    execution keeps ``checkpoint``, from which ``resume`` continues an interrupted one.
+    ``done(step, key, cached)`` is called after each step.
 
     Returns
     -------
@@ -387,7 +424,11 @@ def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Pat
             cached.append(step)
         else:
             function, *args = job()
-            files = function(*args, **(extra.get(step, {}) if function is not recorded_step else {}))
+            if function is teach_step and teach_engine is not None:
+                with teach_engine() as engine:
+                    files = teach_on(engine, *args, progress=progress)
+            else:
+                files = function(*args, **(extra.get(step, {}) if function is not recorded_step else {}))
             cache.put(step, key, {**files, "step.json": json_text({"seconds": time.perf_counter() - start}).encode()})
         keys[step] = key
         timing[step] = time.perf_counter() - start

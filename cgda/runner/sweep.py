@@ -32,12 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cgda._io import atomic_write
-from cgda.errors import CGDAError, InputError, SettingsError, UnknownChoiceError
+from cgda.errors import CGDAError, InputError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
 from cgda.runner.cache import Cache, canonical
 from cgda.runner.config import DEFAULTS, MAX_SEED, check, load_config, read_toml
-from cgda.runner.engines import ENGINES, import_ray, make_engine
+from cgda.runner.engines import check_engine, make_engine
 from cgda.runner.scores import discard_scores
 from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline
 
@@ -312,13 +312,7 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, engine: str = "local", wo
     The counts: ``cells`` (all), ``resumed`` (already in results.jsonl), ``run``, ``failed``, and per
     step ``requested`` (by the cells run), ``computed``, ``cached`` (found stored).
     """
-    if engine not in ENGINES:
-        raise UnknownChoiceError("engine", engine, ENGINES)
-    if engine == "ray":
-        import_ray()
-    workers = (os.cpu_count() or 1) if workers is None else workers
-    if workers < 1:
-        raise SettingsError(f"--workers must be at least 1, not {workers}")
+    workers = check_engine(engine, workers, address)
     out = Path(out)
     previous = prepare_output(sweep, out, resume)
     finished = {cell_id(r["settings"], r["seed"]) for r in previous}

@@ -165,6 +165,18 @@ class SimulatedTask(Task):
         return teach(self, demos=demos, incorrect=incorrect, seed=seed, out=out, progress=progress, width=width,
                      height=height, renderer=renderer, robot=robot or self.default_robot)
 
+    def record_demonstration(self, index: int, *, demos: int, incorrect: int, seed: int, width: int = 640,
+                             height: int = 480, renderer: str = "auto", robot: str | None = None):
+        from robots.teach import record_demonstration
+
+        return record_demonstration(self, index, demos=demos, incorrect=incorrect, seed=seed, width=width,
+                                    height=height, renderer=renderer, robot=robot or self.default_robot)
+
+    def save_taught(self, recorded, *, seed: int, out: str | Path) -> Path:
+        from robots.teach import save_taught
+
+        return save_taught(self, recorded, seed=seed, out=out)
+
     def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
                      robot: str | None = None, perturbation: Perturbation | None = None):
         from robots.environments import environments
