@@ -1,11 +1,12 @@
 """Sweep throughput: cells per minute with 1 and 2 workers (the scaling efficiency), the local engine against
 Ray, on the same sweep in the same run.
 
-The sweep: the block task taught at 160 x 120 (6 demonstrations, 1 incorrect), seeds 0 and 1, a grid of
-three normalizations x two CMA-ES step sizes x three populations (36 cells, most with an execution of their
-own, 4000 evaluations each). The taught sets are made once, before any timing (teaching is the same work
-on every engine); each timed run starts from a cache holding only them, so it selects, generalizes,
-executes and verifies every cell afresh.
+The sweep: the block task taught at 160 x 120 (6 demonstrations, 1 incorrect), seeds 0 and 1, a grid of four
+CMA-ES step sizes x four populations: 32 cells per seed, 64 in all, each with an execution of its own (4000
+evaluations) and its kinematic verification; the cells of a seed share its selection and goal, as a sweep's
+cells do. What is timed is the cells' work: the taught sets, the same work on every engine and recorded once
+per (task, seed, teaching) whatever the grid, are made before any timing (not timed), and each timed run
+starts from a cache holding only them.
 
 Timed, each from its own fresh cache:
 
@@ -14,9 +15,12 @@ Timed, each from its own fresh cache:
 - **ray x 2**: Ray tasks on a local Ray of 2 CPUs, started before the timer (as a cluster would be running
   already; its start-up is printed apart); Ray's overhead is its time over local x 2's.
 
-The worker processes' start-up (importing cgda, loading the robot's model, numba's cached code) is inside
-every timing, as a user of the sweep pays it. Goal: local x 2 >= 1.8 x local x 1; Ray's overhead <= 10 %.
-The machine is shared: take the best of ``--repeat`` runs.
+A worker's start-up (spawning it, importing cgda and robots, loading the robot's model) is inside every
+timing, as a user of the sweep pays it; it is measured apart and printed, to show it does not dominate.
+Beside the wall-clock times: the CPU seconds per cell, of the workers (and Ray's own processes) and of this
+process, so that a loaded machine's lack of cores can be told from work that parallel runs add. Goal: local
+x 2 >= 1.8 x local x 1; Ray's overhead <= 10 %. The machine is shared: the load average is printed with each
+run; take the best of ``--repeat`` runs.
 
     .venv/bin/python benchmarks/bench_sweep.py [--repeat 1] [--workers 2]
 """
@@ -25,40 +29,56 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from cgda.runner.sweep import load_sweep, run_sweep
+from cgda.runner.engines import LocalEngine
+from cgda.runner.sweep import load_sweep, run_sweep, sweep_text
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-
-SWEEP = f"""
-base = "{(EXPERIMENTS / 'block_moving.toml').as_posix()}"
-[teach]
-demos = 6
-incorrect = 1
-width = 160
-height = 120
-[sweep]
-seeds = [0, 1]
-[sweep.grid]
-"select.normalization" = ["none", "minmax", "whole-experiment"]
-"execute.sigma0" = [0.25, 0.35]
-"execute.population" = [12, 16, 20]
-"""
+TASK, SEEDS = "block-moving", [0, 1]
+TEACH = {"teach": {"demos": 6, "incorrect": 1, "width": 160, "height": 120}}
+GRID = {"execute.sigma0": [0.2, 0.25, 0.3, 0.35], "execute.population": [12, 16, 20, 24]}
 
 
-def timed_sweep(folder: Path, taught: Path, name: str, engine: str, workers: int) -> tuple[float, dict]:
-    """Seconds for the whole sweep from a cache of only the taught sets, and its counts."""
+def children_cpu() -> float:
+    """CPU seconds of this process's finished children and theirs (the workers, Ray's processes)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed_sweep(folder: Path, taught: Path, name: str, engine: str, workers: int) -> dict:
+    """The whole sweep from a cache of only the taught sets: wall seconds, CPU seconds (workers, here), counts."""
     cache = folder / name / "cache"
     shutil.copytree(taught, cache / "teach")
     sweep = load_sweep(folder / "sweep.toml")
-    start = time.perf_counter()
+    load = os.getloadavg()[0]
+    workers_cpu, here_cpu, start = children_cpu(), time.process_time(), time.perf_counter()
     counts = run_sweep(sweep, folder / name / "out", engine=engine, workers=workers, cache=cache, progress=False)
-    return time.perf_counter() - start, counts
+    seconds = time.perf_counter() - start
+    return {"seconds": seconds, "here_cpu": time.process_time() - here_cpu, "workers_cpu": children_cpu() - workers_cpu,
+            "counts": counts, "load": (load, os.getloadavg()[0])}
+
+
+def worker_start_up() -> float:
+    """Seconds from a new worker's spawn to the end of its first job: cgda and robots imported, the robot's
+    model loaded (what every worker does once per seed before its first execution)."""
+    start = time.perf_counter()
+    with LocalEngine(1) as engine:
+        ok, value, _ = engine.submit(_load_environments, TASK, SEEDS[0]).result()
+    if not ok:
+        raise RuntimeError(value)
+    return time.perf_counter() - start
+
+
+def _load_environments(task: str, seed: int) -> None:
+    from cgda.runner.steps import _environments
+
+    _environments(task, seed, "talos")
 
 
 def main() -> int:
@@ -70,39 +90,53 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        (folder / "sweep.toml").write_text(SWEEP)
+        base = EXPERIMENTS / "block_moving.toml"
+        (folder / "sweep.toml").write_text(sweep_text(base, seeds=SEEDS, sections=TEACH, grid=GRID))
+        # The same teaching without the grid: one cell per seed, whose taught sets the sweep's cells share.
+        (folder / "teach.toml").write_text(sweep_text(base, seeds=SEEDS, sections=TEACH))
         print("teaching the sweep's taught sets once (not timed) ...", file=sys.stderr)
-        counts = run_sweep(load_sweep(folder / "sweep.toml"), folder / "teach", workers=args.workers,
-                           progress=False)
+        run_sweep(load_sweep(folder / "teach.toml"), folder / "teach", workers=args.workers, progress=False)
         taught = folder / "teach" / "cache" / "teach"
-        cells, executions = counts["cells"], counts["computed"]["execute"]
-        print(f"sweep: {cells} cells; {executions} distinct executions; {counts['computed']['teach']} taught sets")
-        runs: dict[str, list[float]] = {"local x 1": [], f"local x {args.workers}": [], f"ray x {args.workers}": []}
+        cells = len(load_sweep(folder / "sweep.toml").cells())
+        print(f"sweep: {cells} cells, {len(SEEDS)} taught sets")
+        print(f"a worker's start-up: {worker_start_up():.1f} s (inside every timing, once per worker)")
+        names = ["local x 1", f"local x {args.workers}", f"ray x {args.workers}"]
+        runs: dict[str, list[dict]] = {name: [] for name in names}
         for attempt in range(args.repeat):
-            seconds, _ = timed_sweep(folder, taught, f"local1-{attempt}", "local", 1)
-            runs["local x 1"].append(seconds)
-            seconds, _ = timed_sweep(folder, taught, f"local{args.workers}-{attempt}", "local", args.workers)
-            runs[f"local x {args.workers}"].append(seconds)
+            runs[names[0]].append(timed_sweep(folder, taught, f"local1-{attempt}", "local", 1))
+            runs[names[1]].append(timed_sweep(folder, taught, f"local{args.workers}-{attempt}", "local",
+                                              args.workers))
             start = time.perf_counter()
             ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
             started = time.perf_counter() - start
             try:
-                seconds, _ = timed_sweep(folder, taught, f"ray-{attempt}", "ray", args.workers)
+                # Ray's processes are reaped at its shutdown: their CPU time counts once it is done.
+                before = children_cpu()
+                run = timed_sweep(folder, taught, f"ray-{attempt}", "ray", args.workers)
             finally:
                 ray.shutdown()
-            runs[f"ray x {args.workers}"].append(seconds)
+            run["workers_cpu"] = children_cpu() - before
+            runs[names[2]].append(run)
             print(f"  (ray start-up {started:.1f} s, not timed)", file=sys.stderr)
-    best = {name: min(times) for name, times in runs.items()}
+    for name, attempts in runs.items():  # each run did every cell's own work, and no teaching
+        for run in attempts:
+            computed = run["counts"]["computed"]
+            if run["counts"]["failed"] or computed["execute"] != cells or computed["teach"] != 0:
+                raise SystemExit(f"{name}: {run['counts']}: not the sweep measured")
+    best = {name: min(attempts, key=lambda run: run["seconds"]) for name, attempts in runs.items()}
     # On a shared machine the others' load decides much: say what it was.
     print(f"load average over the last 15 minutes: {os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
-    anchor = best["local x 1"]
-    print(f"{'engine':<12} {'seconds':>8} {'cells/min':>10} {'vs local x 1':>13}")
-    for name, seconds in best.items():
-        print(f"{name:<12} {seconds:8.1f} {60 * cells / seconds:10.1f} {anchor / seconds:12.2f}x")
-    parallel = best[f"local x {args.workers}"]
+    anchor = best[names[0]]["seconds"]
+    print(f"{'engine':<12} {'seconds':>8} {'cells/min':>10} {'vs local x 1':>13} {'CPU s/cell: workers':>20} "
+          f"{'here':>5} {'load (1 min) at start, end':>28}")
+    for name, run in best.items():
+        print(f"{name:<12} {run['seconds']:8.1f} {60 * cells / run['seconds']:10.1f} {anchor / run['seconds']:12.2f}x "
+              f"{run['workers_cpu'] / cells:20.2f} {run['here_cpu'] / cells:5.2f} "
+              f"{run['load'][0]:20.1f}, {run['load'][1]:.1f}")
+    parallel = best[names[1]]["seconds"]
     print(f"scaling: local x {args.workers} is {anchor / parallel:.2f}x local x 1 "
           f"(efficiency {anchor / parallel / args.workers:.0%}; goal >= 1.8x for 2 workers)")
-    print(f"ray overhead: {best[f'ray x {args.workers}'] / parallel - 1:+.1%} against local x {args.workers} "
+    print(f"ray overhead: {best[names[2]]['seconds'] / parallel - 1:+.1%} against local x {args.workers} "
           "(goal <= 10 %)")
     return 0
 

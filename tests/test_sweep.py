@@ -16,29 +16,17 @@ from pathlib import Path
 import pytest
 
 from cgda.cli import main
-from cgda.runner.sweep import load_sweep, read_results, run_sweep
+from cgda.runner.sweep import load_sweep, read_results, run_sweep, sweep_text
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 # Small: 5 demonstrations (1 incorrect) at 120 x 90, a short search; two seeds.
-SMALL = f"""
-base = "{(EXPERIMENTS / 'block_moving.toml').as_posix()}"
-[teach]
-demos = 5
-incorrect = 1
-width = 120
-height = 90
-[execute]
-population = 8
-max_evaluations = 160
-[sweep]
-seeds = [0, 1]
-"""
-GRID = """
-[sweep.grid]
-"select.normalization" = ["none", "standardize"]
-"select.reduction" = ["rows", "none"]
-"""
+SMALL_SWEEP = {"base": EXPERIMENTS / "block_moving.toml", "seeds": [0, 1],
+               "sections": {"teach": {"demos": 5, "incorrect": 1, "width": 120, "height": 90},
+                            "execute": {"population": 8, "max_evaluations": 160}}}
+SMALL = sweep_text(**SMALL_SWEEP)
+GRID = {"select.normalization": ["none", "standardize"], "select.reduction": ["rows", "none"]}
+SMALL_GRID = sweep_text(**SMALL_SWEEP, grid=GRID)
 
 
 def sweep_file(folder: Path, text: str, name: str = "sweep.toml") -> Path:
@@ -93,7 +81,7 @@ def test_a_bad_sweep_file_is_one_line_and_exit_2(registered, tmp_path, capsys, t
 
 
 def test_bad_engine_options_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
-    path = sweep_file(tmp_path, SMALL + GRID)
+    path = sweep_file(tmp_path, SMALL_GRID)
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exit_:
         main(["sweep", str(path), "--engine", "spark", "--out", str(out)])
@@ -116,7 +104,8 @@ def test_a_combination_that_cannot_work_is_that_cells_error(tmp_path):
 
 
 def test_the_grid_is_a_cross_product_with_seeds_fastest(tmp_path):
-    sweep = load_sweep(sweep_file(tmp_path, SMALL + GRID + '"execute.sigma0" = [0.2, 0.4]\n'))
+    grid = {**GRID, "execute.sigma0": [0.2, 0.4]}
+    sweep = load_sweep(sweep_file(tmp_path, sweep_text(**SMALL_SWEEP, grid=grid)))
     cells = sweep.cells()
     assert len(cells) == 2 * 2 * 2 * 2
     assert [(s["select.normalization"], s["select.reduction"], s["execute.sigma0"], seed) for s, seed, _ in cells[:3]] \
@@ -149,7 +138,7 @@ def taught_cache(taught: Path, folder: Path) -> Path:
 @pytest.mark.slow
 def test_both_engines_give_the_same_results(taught, tmp_path):
     ray = pytest.importorskip("ray", reason='Ray is an optional extra: pip install -e ".[ray]"')
-    path = sweep_file(tmp_path, SMALL + GRID)
+    path = sweep_file(tmp_path, SMALL_GRID)
     local = run_sweep(load_sweep(path), tmp_path / "local", workers=2, cache=taught_cache(taught, tmp_path / "l"),
                       progress=False)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -174,7 +163,7 @@ def test_both_engines_give_the_same_results(taught, tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_sweep_resumes_to_the_same_results(taught, tmp_path):
-    path = sweep_file(tmp_path, SMALL + GRID)
+    path = sweep_file(tmp_path, SMALL_GRID)
     whole = tmp_path / "whole"
     assert main(["sweep", str(path), "--out", str(whole), "--cache", str(taught_cache(taught, whole)), "--quiet",
                  "--workers", "2"]) == 0
@@ -222,8 +211,8 @@ def drop_top(scores, embedding, alpha):
 def test_a_plugin_stage_runs_in_the_workers(registered, taught, tmp_path, monkeypatch):
     folder = tmp_path / "mine"
     sweep_file(folder, PLUGIN, "my_stages.py")
-    path = sweep_file(folder, SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nplugins = ["my_stages"]')
-                      + '[sweep.grid]\n"select.filter" = ["zscore", "drop-top"]\n')
+    path = sweep_file(folder, sweep_text(**SMALL_SWEEP, plugins=["my_stages"],
+                                         grid={"select.filter": ["zscore", "drop-top"]}))
     marks = tmp_path / "marks.txt"
     monkeypatch.setenv("CGDA_TEST_MARKS", str(marks))
     counts = run_sweep(load_sweep(path), tmp_path / "out", workers=2, cache=taught_cache(taught, tmp_path),

@@ -422,22 +422,28 @@ def override(config: dict, section: str, key: str, value: object) -> dict:
     return changed
 
 
-def _toml_value(value: object) -> str:
+def toml_value(value: object) -> str:
+    """A checked value (bool, str, number or list of them) as TOML."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list):
-        return "[" + ", ".join(map(_toml_value, value)) + "]"
+        return "[" + ", ".join(map(toml_value, value)) + "]"
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(f"{value!r} has no place in a checked configuration")
     return repr(value)
+
+
+def _toml_key(key: str) -> str:
+    """A key as TOML: bare where it may be, quoted otherwise (a sweep's grid keys, ``"select.alpha"``)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(key)
 
 
 def config_text(config: Mapping[str, Mapping]) -> str:
     """The configuration as TOML; keys without a value (None) are left out, so they keep their defaults."""
     parts = []
     for section, values in config.items():
-        lines = [f"{key} = {_toml_value(value)}" for key, value in values.items() if value is not None]
+        lines = [f"{_toml_key(key)} = {toml_value(value)}" for key, value in values.items() if value is not None]
         parts.append(f"[{section}]\n" + "".join(line + "\n" for line in lines))
     return "\n".join(parts)

@@ -36,7 +36,7 @@ from cgda.errors import CGDAError, InputError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
 from cgda.runner.cache import Cache, canonical
-from cgda.runner.config import DEFAULTS, MAX_SEED, check, load_config, read_toml
+from cgda.runner.config import DEFAULTS, MAX_SEED, check, config_text, load_config, read_toml, toml_value
 from cgda.runner.engines import check_engine, make_engine
 from cgda.runner.scores import discard_scores
 from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline
@@ -84,6 +84,17 @@ class Sweep:
         """What decides the sweep's results, as JSON: a resumed sweep must match it."""
         return {"base": self.base, "grid": self.grid, "seeds": list(self.seeds), "verify": self.verify,
                 "plugins": list(self.plugins)}
+
+
+def sweep_text(base: str | os.PathLike, *, seeds: Sequence[int], grid: Mapping[str, Sequence] | None = None,
+               sections: Mapping[str, Mapping] | None = None, **sweep: object) -> str:
+    """A sweep file's text, as :func:`load_sweep` reads it: ``base`` (the base experiment's path), ``sections``
+    ({section: {key: value}}) overriding the base's keys, and the [sweep] table: ``seeds``, ``grid``
+    ({"section.key": [values]}) and its other keys (``verify``, ``plugins``)."""
+    tables = {**(sections or {}), "sweep": {"seeds": list(seeds), **sweep}}
+    if grid:
+        tables["sweep.grid"] = {key: list(values) for key, values in grid.items()}
+    return f"base = {toml_value(Path(base).as_posix())}\n\n" + config_text(tables)
 
 
 def cell_id(settings: Mapping, seed: int) -> str:
