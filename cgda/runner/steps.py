@@ -54,7 +54,7 @@ from cgda.tasks import get_task
 STEPS = ("teach", "select", "generalize", "execute", "verify")
 # Raised when a step's code changes what it computes, so that older results are not taken for new ones
 # (teach 2: each demonstration recorded in a world of its own).
-VERSIONS = {"teach": 2, "select": 1, "generalize": 1, "execute": 1, "verify": 1}
+VERSIONS = {"teach": 2, "select": 1, "generalize": 1, "execute": 2, "verify": 1}
 VERIFY_MODES = ("kinematic", "camera")
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
@@ -139,7 +139,8 @@ def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
                             "the selection kept no features")
     if settings["method"] == "lab":
         goal = generalize(kept, "lab", n_intervals=settings["n_intervals"],
-                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"])
+                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"],
+                          demonstrated_ends=settings["demonstrated_ends"])
     else:
         goal = generalize(kept, settings["method"], n_points=settings["n_points"])
     return {"goal.json": _saved(goal.save, "goal.json")}
