@@ -84,7 +84,7 @@ def _select(args: argparse.Namespace) -> int:
         raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
     if args.normalization == "physical" and args.limits is None:
         raise SettingsError("--normalization physical needs --limits FILE")
-    from cgda.config import check_options
+    from cgda.runner.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
     refuse_overlap({"--out": args.out, "--json": args.json_path},
@@ -267,7 +267,7 @@ def _add_teach(commands) -> None:
 
 
 def _teach(args: argparse.Namespace) -> int:
-    from cgda.config import check_options
+    from cgda.runner.config import check_options
 
     settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
                                        "width": args.width, "height": args.height, "robot": args.robot})
@@ -294,14 +294,24 @@ def _add_run(commands) -> None:
                         help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl")
     parser.add_argument("--cache", type=Path,
                         help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)")
+    _add_engine_options(parser, "the demonstrations are recorded in parallel, one job each")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     _add_plugin_option(parser)
     parser.set_defaults(run=_run)
 
 
+def _add_engine_options(parser: argparse.ArgumentParser, what: str) -> None:
+    from cgda.runner.engines import ENGINES
+
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help=f"{what}: local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
+
+
 def _run(args: argparse.Namespace) -> int:
     from cgda._io import refuse_overlap
-    from cgda.config import load_config
+    from cgda.runner.config import load_config
 
     config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
@@ -311,9 +321,10 @@ def _run(args: argparse.Namespace) -> int:
                    {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
-    from cgda.experiment import run_experiment  # after the checks: they need none of what it imports
+    from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
 
-    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache)
+    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache,
+                            engine=args.engine, workers=args.workers, address=args.address)
     execution = report["execution"]
     outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
                         if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))
@@ -324,17 +335,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _add_sweep(commands) -> None:
-    from cgda.runner.engines import ENGINES
-
     parser = commands.add_parser("sweep", help="many selection settings x many seeds, each run end to end and "
                                                "scored against the task's ground truth",
                                  description="Run every cell of a sweep file's grid, cached so that no work is "
                                              "done twice, on a local process pool or a Ray cluster.")
     parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
-    parser.add_argument("--engine", choices=ENGINES, default="local",
-                        help="local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
-    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
-    parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
+    _add_engine_options(parser, "the cells' steps run as jobs")
     parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
     parser.add_argument("--cache", type=Path, help="the step cache, to share between sweeps (default: OUT/cache)")
     parser.add_argument("--resume", action="store_true", help="compute only the cells missing from OUT/results.jsonl")
