@@ -103,8 +103,5 @@ def test_cgda_run_paints_the_whole_wall_as_the_camera_sees_it(tmp_path, strategy
     report = run_experiment(config, tmp_path / strategy, progress=False)
     execution = report["execution"]
     assert execution["evaluations"] < BUDGET
-    # The camera sees exactly what the simulated brush painted.
-    assert execution["final_painted_percent"] == execution["true_final_painted_percent"]
-    if execution["true_final_painted_percent"] < 100.0:
-        pytest.xfail(f"issue 7 is open: paint under physics paints {execution['true_final_painted_percent']} % "
-                     f"with {strategy}, not yet the whole wall (the hand's front meets the wall)")
+    # The whole wall, as the simulated brush painted it and as the camera sees it.
+    assert execution["true_final_painted_percent"] == execution["final_painted_percent"] == 100.0

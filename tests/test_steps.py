@@ -169,7 +169,6 @@ def test_paint_from_the_labs_recordings(icra2018, tmp_path):
     config = override(config, "demonstrations", "from", str(icra2018 / "paint" / "paintSquaresOnScreen"))
     for key, value in (("width", 160), ("height", 120)):
         config = override(config, "verify", key, value)
-    config = override(config, "execute", "max_evaluations", 300)
     path = tmp_path / "paint_from_lab.toml"
     path.write_text(config_text(config))
     out = tmp_path / "run"
@@ -183,9 +182,6 @@ def test_paint_from_the_labs_recordings(icra2018, tmp_path):
     assert goal.source_demonstrations == ("reduced-data-1", "reduced-data-3")
     assert (goal.n_points, goal.values[0, 0], goal.values[-1, 0]) == (11, 0.0, 100.0)
     execution = report["execution"]
-    assert execution["evaluations"] <= 300
-    # The camera sees exactly what the simulated brush painted.
-    assert execution["final_painted_percent"] == execution["true_final_painted_percent"]
-    if execution["true_final_painted_percent"] < 75.0:
-        pytest.xfail(f"issue 7 is open: paint under physics paints {execution['true_final_painted_percent']} % "
-                     "here, not yet most of the wall (the hand's front meets the wall)")
+    assert execution["evaluations"] < 1000
+    # The whole wall, as the simulated brush painted it and as the camera sees it.
+    assert execution["true_final_painted_percent"] == execution["final_painted_percent"] == 100.0
