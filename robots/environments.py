@@ -370,11 +370,11 @@ class SensedEnvironment:
         simulation, _ = self._world()
         arm = self.setup.arm_trajectories(np.atleast_2d(segment))
         perceived = []
-        step = self.setup.humanoid.speed * FRAME_PERIOD
+        turn = self.setup.humanoid.speed * FRAME_PERIOD  # (n_arm,) [rad] the most a joint turns in a frame
         for planned in arm:
             # The controller never asks a joint for more than its velocity limit: the command goes as far towards
             # the plan as that allows, exactly as the prediction's arm does (speed_limited).
-            target = self._commanded + np.clip(planned - self._commanded, -step, step)
+            target = self._commanded + np.clip(planned - self._commanded, -turn, turn)
             velocity = (target - self._commanded) / FRAME_PERIOD
             self._frames += 1
             if self.perturbation is not None and self._frames == self.perturbation.frame:

@@ -98,9 +98,15 @@ def against_wall(path: np.ndarray, plane_x: float, y: tuple[float, float], z: tu
     array, shape (..., 3) [m]
     """
     path = np.array(path, dtype=float)
-    in_front = ((path[..., 1] >= y[0]) & (path[..., 1] <= y[1]) & (path[..., 2] >= z[0]) & (path[..., 2] <= z[1]))
-    path[..., 0] = np.where(in_front, np.minimum(path[..., 0], plane_x - radius), path[..., 0])
+    path[..., 0] = np.where(in_front(path, y, z), np.minimum(path[..., 0], plane_x - radius), path[..., 0])
     return path
+
+
+def in_front(points: np.ndarray, y: tuple[float, float], z: tuple[float, float]) -> np.ndarray:
+    """Which points (..., 3) [m] face the wall rectangle ``y[0] <= y <= y[1]``, ``z[0] <= z <= z[1]`` (bool,
+    shape (...))."""
+    points = np.asarray(points, dtype=float)
+    return (points[..., 1] >= y[0]) & (points[..., 1] <= y[1]) & (points[..., 2] >= z[0]) & (points[..., 2] <= z[1])
 
 
 def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float,

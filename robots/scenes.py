@@ -64,6 +64,11 @@ class PaintWall:
         """(n_rows, n_columns)."""
         return len(self.z), len(self.y)
 
+    def spans(self, margin: float = 0.0) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The (y, z) spans [m] the squares cover, widened by ``margin`` [m] on every side."""
+        edge = 0.5 * self.square + margin
+        return (min(self.y) - edge, max(self.y) + edge), (min(self.z) - edge, max(self.z) + edge)
+
     def corners(self, square: int, inset: float = 0.0) -> np.ndarray:
         """The four corners of one square, shape (4, 3) [m], shrunk towards its centre by ``inset`` [m]."""
         centre = self.centres[square]
@@ -180,8 +185,7 @@ class PaintScene:
     @property
     def board(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """The (y, z) spans [m] of the board, whose front is the wall's plane."""
-        wall, edge = self.wall, 0.5 * self.wall.square + self.board_margin
-        return (min(wall.y) - edge, max(wall.y) + edge), (min(wall.z) - edge, max(wall.z) + edge)
+        return self.wall.spans(self.board_margin)
 
     def build(self, simulation: Simulation) -> None:
         """Add the floor, the board and the unpainted squares on it ("square-00" ...), static, and the brush

@@ -27,7 +27,7 @@ import numpy as np
 
 from cgda.errors import SettingsError
 from robots.environments import reach
-from robots.features import PAINT_FEATURES, against_wall, painted_squares
+from robots.features import PAINT_FEATURES, against_wall, in_front, painted_squares
 from robots.perception import WallPerception, hold_last_seen
 from robots.scenes import TALOS_WALL, PaintScene
 from robots.tasks.base import Perturbation, SimulatedTask
@@ -162,11 +162,8 @@ class Paint(SimulatedTask):
         arm = np.tile(arm_start, (len(poses), 1))
         arm[:, evolved] = poses
         brush = humanoid.hand_positions(arm)
-        wall, half = scene.wall, 0.5 * scene.wall.square
-        surface = wall.x - scene.brush_radius
-        on = ((brush[:, 1] >= min(wall.y) - half) & (brush[:, 1] <= max(wall.y) + half)
-              & (brush[:, 2] >= min(wall.z) - half) & (brush[:, 2] <= max(wall.z) + half)
-              & (brush[:, 0] >= surface) & (brush[:, 0] <= surface + BOX_DEPTH))
+        surface = scene.wall.x - scene.brush_radius
+        on = in_front(brush, *scene.wall.spans()) & (brush[:, 0] >= surface) & (brush[:, 0] <= surface + BOX_DEPTH)
         return (np.maximum(lower, poses[on].min(axis=0) - BOX_PAD),
                 np.minimum(upper, poses[on].max(axis=0) + BOX_PAD))
 
@@ -215,8 +212,7 @@ def stuck_against(path: np.ndarray, y: tuple[float, float], z: tuple[float, floa
     path = np.asarray(path, dtype=float)
     if hand_front is None:
         return path
-    facing = (path[..., 1] >= y[0]) & (path[..., 1] <= y[1]) & (path[..., 2] >= z[0]) & (path[..., 2] <= z[1])
-    free = ~(facing & (hand_front > plane - CLEARANCE))
+    free = ~(in_front(path, y, z) & (hand_front > plane - CLEARANCE))
     free[..., 0] = True  # where the motion starts is where the arm is
     steps = np.arange(path.shape[-2])
     last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
