@@ -12,8 +12,9 @@ Timed, each from its own fresh cache:
 
 - **local x 1**: the default engine with one worker process (the anchor);
 - **local x 2**: two worker processes; the scaling efficiency is its speed-up over local x 1, divided by 2;
-- **ray x 2**: Ray tasks on a local Ray of 2 CPUs, started before the timer (as a cluster would be running
-  already; its start-up is printed apart); Ray's overhead is its time over local x 2's.
+- **ray x 2**: Ray tasks on a local Ray of 2 CPUs, started as ``cgda sweep --engine ray`` starts one
+  (:func:`~cgda.runner.engines.start_local_ray`: its workers at this process's priority) before the timer, as a
+  cluster would be running already (its start-up is printed apart); Ray's overhead is its time over local x 2's.
 
 A worker's start-up (spawning it, importing cgda and robots, loading the robot's model) is inside every
 timing, as a user of the sweep pays it; it is measured apart and printed, to show it does not dominate.
@@ -36,7 +37,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cgda.runner.engines import LocalEngine
+from cgda.runner.engines import LocalEngine, start_local_ray
 from cgda.runner.sweep import load_sweep, run_sweep, sweep_text
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
@@ -88,7 +89,7 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=1, help="runs of each configuration; the best counts")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    import ray
+    import ray  # the extra: pip install -e ".[ray]"
 
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
@@ -109,7 +110,7 @@ def main() -> int:
             runs[names[1]].append(timed_sweep(folder, taught, f"local{args.workers}-{attempt}", "local",
                                               args.workers))
             start = time.perf_counter()
-            ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
+            start_local_ray(args.workers)  # as `cgda sweep --engine ray` starts one without an address
             started = time.perf_counter() - start
             try:
                 # Ray's processes are reaped at its shutdown: their CPU time counts once it is done.

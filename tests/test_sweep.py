@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from cgda.cli import main
+from cgda.runner.engines import RayEngine
 from cgda.runner.sweep import load_sweep, read_results, run_sweep, sweep_text
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
@@ -141,12 +142,10 @@ def test_both_engines_give_the_same_results(taught, tmp_path):
     path = sweep_file(tmp_path, SMALL_GRID)
     local = run_sweep(load_sweep(path), tmp_path / "local", workers=2, cache=taught_cache(taught, tmp_path / "l"),
                       progress=False)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        remote = run_sweep(load_sweep(path), tmp_path / "ray", engine="ray", workers=2,
-                           cache=taught_cache(taught, tmp_path / "r"), progress=False)
-    finally:
-        ray.shutdown()
+    # No address: the engine starts a local Ray of 2 CPUs for the sweep, and stops it after.
+    remote = run_sweep(load_sweep(path), tmp_path / "ray", engine="ray", workers=2,
+                       cache=taught_cache(taught, tmp_path / "r"), progress=False)
+    assert not ray.is_initialized()
     assert local["computed"] == remote["computed"] and local["failed"] == remote["failed"] == 0
     # Every cell taught from the cache; the cells share what they have in common.
     assert local["computed"]["teach"] == 0 and local["computed"]["select"] == 8
@@ -159,6 +158,15 @@ def test_both_engines_give_the_same_results(taught, tmp_path):
         degenerate = record["settings"] == {"select.normalization": "standardize", "select.reduction": "rows"}
         assert record["demonstrations"]["degenerate"] is degenerate
         assert (record["demonstrations"]["discarded"] == []) or not degenerate
+
+
+@pytest.mark.slow
+def test_a_ray_started_for_a_sweep_runs_its_jobs_at_this_process_priority():
+    # Ray's default puts its workers 15 below everything else on the machine (the local engine's workers are not).
+    pytest.importorskip("ray", reason='Ray is an optional extra: pip install -e ".[ray]"')
+    with RayEngine(1) as engine:
+        ok, niceness, _ = engine.submit(os.nice, 0).result()
+    assert ok and niceness == os.nice(0)
 
 
 @pytest.mark.slow

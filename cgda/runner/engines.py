@@ -27,6 +27,12 @@ from cgda.plugins import load_plugins
 
 ENGINES = ("local", "ray")
 RAY_MISSING = 'Ray is not installed; install the extra: pip install -e ".[ray]"'
+# How a Ray of our own starts. Ray runs its workers at niceness +15, below its own processes and everything else
+# on the machine: on a cluster's nodes, there for Ray alone, that keeps its control plane responsive; on the
+# machine a sweep runs on it, every job yielded to whatever else ran (bench_sweep, 2 cores, under load: jobs took
+# 1.5-1.7 times as long as in the local engine's workers). A Ray of ours runs its workers as the local engine's
+# run: at this process's priority.
+LOCAL_RAY = {"include_dashboard": False, "log_to_driver": False, "_system_config": {"worker_niceness": 0}}
 
 Outcome = tuple[bool, object, float]
 
@@ -128,7 +134,7 @@ class RayEngine(Engine):
             if address:
                 ray.init(address=address, log_to_driver=False)
             else:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+                start_local_ray(workers)
         self._ray = ray
         self._submitted: list = []
         self._job = ray.remote(num_cpus=1, max_retries=0)(run_job)
@@ -153,6 +159,11 @@ def import_ray():
     except ImportError:
         raise SettingsError(RAY_MISSING) from None
     return ray
+
+
+def start_local_ray(workers: int) -> None:
+    """Start a Ray on this machine of ``workers`` CPUs, as :class:`RayEngine` does without an address."""
+    import_ray().init(num_cpus=workers, **LOCAL_RAY)
 
 
 def check_engine(name: str, workers: int | None, address: str | None) -> int:

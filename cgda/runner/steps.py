@@ -95,6 +95,10 @@ class Parts:
     names: tuple[str, ...]
     progress: Callable[[int, int], str]
 
+    def error(self, index: int, message: object) -> str:
+        """Job ``index``'s one-line error as the step's: the job named, then its own line."""
+        return f"{self.names[index]}: {message}"
+
 
 def teach_parts(task: str, seed: int, settings: Mapping) -> Parts:
     """Teaching as one job per demonstration (each records in a world of its own, one simulation)."""
@@ -120,7 +124,7 @@ def run_parts(parts: Parts, engine: Engine | None, progress: bool = False) -> Fi
             outcomes = ((jobs[job], job.result()) for job in as_completed(jobs))
         for done, (index, (ok, value, _)) in enumerate(outcomes, 1):
             if not ok:
-                raise RuntimeError(f"{parts.names[index]}: {value}")
+                raise RuntimeError(parts.error(index, value))
             values[index] = value
             elapsed = time.monotonic() - start
             line.show(f"{parts.progress(done, total)}{where}, {elapsed:.0f} s, about "
@@ -526,7 +530,7 @@ class Pipeline:
                 except Exception as error:  # the parts' values do not go together: this step fails
                     ok, value = False, f"{type(error).__name__}: {error}"
             else:
-                value = f"{parts.names[part]}: {value}"
+                value = parts.error(part, value)
             del self._parts[(step, key)]
         if ok:
             self.cache.put(step, key, {**value, "step.json": json_text({"seconds": seconds}).encode()})
