@@ -49,9 +49,30 @@ GRID = {"execute.sigma0": [round(0.125 + 0.025 * i, 3) for i in range(16)], "exe
 
 
 def children_cpu() -> float:
-    """CPU seconds of this process's finished children and theirs (the workers, Ray's processes)."""
+    """CPU seconds of this process's descendants: those finished and reaped (the local engine's workers, at its
+    pool's end) and those still running (Ray's processes and workers, which are reaped by Ray's own)."""
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+    return usage.ru_utime + usage.ru_stime + sum(_running_descendants_cpu().values())
+
+
+def _running_descendants_cpu() -> dict[int, float]:
+    """CPU seconds of each running descendant of this process, by pid, from /proc (Linux)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parents, cpu = {}, {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):  # not a process, or gone meanwhile
+            continue
+        parents[int(entry.name)] = int(fields[1])
+        cpu[int(entry.name)] = (int(fields[11]) + int(fields[12])) / tick
+    ours, found = set(), {os.getpid()}
+    while found:  # the children of those found last, until there are none
+        ours |= found
+        found = {pid for pid, parent in parents.items() if parent in found and pid not in ours}
+    return {pid: cpu[pid] for pid in ours - {os.getpid()}}
 
 
 def timed_sweep(folder: Path, taught: Path, name: str, engine: str, workers: int) -> dict:
@@ -113,12 +134,9 @@ def main() -> int:
             start_local_ray(args.workers)  # as `cgda sweep --engine ray` starts one without an address
             started = time.perf_counter() - start
             try:
-                # Ray's processes are reaped at its shutdown: their CPU time counts once it is done.
-                before = children_cpu()
                 run = timed_sweep(folder, taught, f"ray-{attempt}", "ray", args.workers)
             finally:
                 ray.shutdown()
-            run["workers_cpu"] = children_cpu() - before
             runs[names[2]].append(run)
             print(f"  (ray start-up {started:.1f} s, not timed)", file=sys.stderr)
     for name, attempts in runs.items():  # each run did every cell's own work, and no teaching
