@@ -111,6 +111,8 @@ BAD_CONFIGS = [
      "[execute] max_evaluations: 40 is less than 81 (5 stages of one generation of 16"),
     ("[execute]\ntarget_fitness = -1.0\n", "[execute] target_fitness: -1.0 is too small"),
     ("[execute]\nrestart_after = 0\n", "[execute] restart_after: 0 is too small (valid: an integer >= 1"),
+    ('[execute]\nstrategy = "oet"\nfinal_evaluations = 1000\n',
+     "[execute] final_evaluations: 1000 must leave a generation of 16 to every waypoint (valid: from 16 to 936)"),
     ('[execute]\ngoal_points = "all"\n', "[execute] goal_points: 'all' is not an integer"),
     ("[verify]\nheight = 8\n", "[verify] height: 8 is too small (valid: an integer from 16 to 4096)"),
     ("[teach\n", "not valid TOML"),

@@ -222,12 +222,12 @@ class PatchModel:
 
     feature_names = ("lit",)
 
-    def __init__(self, start: np.ndarray, lit: bool):
+    def __init__(self, start: np.ndarray, lit: bool, radius: float = PATCH_RADIUS):
         self.joint_lower, self.joint_upper, self.start = LOWER, UPPER, np.asarray(start, dtype=float)
-        self.lit = lit
+        self.lit, self.radius = lit, radius  # [m]
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
-        near = np.linalg.norm(hand(trajectories) - PATCH, axis=-1) <= PATCH_RADIUS
+        near = np.linalg.norm(hand(trajectories) - PATCH, axis=-1) <= self.radius
         return 100.0 * (np.logical_or.accumulate(near, axis=-1) | self.lit)[..., None]
 
 
@@ -236,16 +236,16 @@ class PatchWorld(ReachWorld):
 
     feature_names = PatchModel.feature_names
 
-    def __init__(self):
+    def __init__(self, radius: float = PATCH_RADIUS):
         super().__init__(MARKER)
-        self.world["joints"], self.lit = CORNER.copy(), False
+        self.world["joints"], self.lit, self.radius = CORNER.copy(), False, radius
 
     def perceive(self) -> np.ndarray:
-        self.lit |= bool(np.linalg.norm(hand(self.world["joints"]) - PATCH) <= PATCH_RADIUS)
+        self.lit |= bool(np.linalg.norm(hand(self.world["joints"]) - PATCH) <= self.radius)
         return np.array([100.0 * self.lit])
 
     def model(self) -> PatchModel:
-        return PatchModel(self.world["joints"], self.lit)
+        return PatchModel(self.world["joints"], self.lit, self.radius)
 
 
 def test_on_a_plateau_a_stalled_waypoint_search_restarts_elsewhere_in_the_box():
@@ -259,3 +259,26 @@ def test_on_a_plateau_a_stalled_waypoint_search_restarts_elsewhere_in_the_box():
         found[restart_after] = world.perceive()[0]
     # From the corner, the search's small steps never leave the plateau; restarted from points drawn over the box, it finds it.
     assert found == {None: 0.0, 2: 100.0}
+
+
+def test_the_last_waypoint_keeps_final_evaluations_to_find_what_is_left():
+    # Nothing to do until the last segment, which must reach the patch: only the last waypoint's search can.
+    goal = np.repeat([[0.0], [100.0]], [2 * STEPS + 1, STEPS], axis=0)
+    settings = {**SETTINGS, "population": 6, "max_evaluations": 300, "sigma0": 0.05, "restart_after": 2}
+    found = {None: [], 240: []}
+    for final, lit in found.items():
+        for seed in range(8):
+            world = PatchWorld(radius=0.05)
+            result = execute_online(world, goal, ("lit",), final_evaluations=final, **{**settings, "seed": seed})
+            lit.append(world.perceive()[0] == 100.0)
+            spent = [record.evaluations for record in result.waypoint_log]
+            assert result.evaluations == sum(spent) <= 300
+        # The others share what is not kept (30 each, cumulative); the last has the rest.
+        assert spent == ([96, 102, 102] if final is None else [30, 30, 240]), final
+    # With an equal share (some 100) the last waypoint's restarts miss the patch on 3 seeds of 8; with 240, on none.
+    assert sum(found[None]) == 5 and all(found[240])
+    for bad in (5, 289, 300):
+        with pytest.raises(SettingsError, match="final_evaluations"):
+            execute_online(PatchWorld(), goal, ("lit",), final_evaluations=bad, **settings)
+    with pytest.raises(SettingsError, match="not both"):
+        execute_online(PatchWorld(), goal, ("lit",), final_evaluations=240, stage_evaluations=30, **settings)

@@ -20,9 +20,16 @@ point held as long. Without it, the DTW weighs the place where the segment ends 
 landing 2 cm beside the red block cost the fitness less than 1 % (seed 3 of the perturbed block experiment
 landed 19 mm off; with it, 4 mm). ``final_rest=0`` is the plain fitness.
 
-The budget is shared across waypoints as in IET (``stage_evaluations``, cumulative). A checkpoint is written
-after every waypoint, with the world's state (:meth:`~cgda.execution.environment.OnlineEnvironment.save_state`);
-resuming puts the world back and goes on with the next waypoint, to the uninterrupted run's result.
+The budget is shared across waypoints as in IET (``stage_evaluations``, cumulative); the last waypoint has
+whatever remains, and ``final_evaluations`` keeps that many for it, the others sharing the rest. Only the last
+waypoint's search can make up for what the ones before left undone, and that may take many candidates: where no
+candidate changes the perceived features (no candidate paints another square) they all tie, and after a
+perturbation the DTW to the goal seldom comes back under the fitness target, so every waypoint spends its whole
+share. With 3 squares wiped, the last waypoint's 70 evaluations often missed the last square left (issue 9).
+
+A checkpoint is written after every waypoint, with the world's state
+(:meth:`~cgda.execution.environment.OnlineEnvironment.save_state`); resuming puts the world back and goes on with
+the next waypoint, to the uninterrupted run's result.
 """
 
 from __future__ import annotations
@@ -200,6 +207,20 @@ class _OnlineRun:
         )
 
 
+def _stage_share(max_evaluations: int, stage_evaluations: int | None, final_evaluations: int | None,
+                 population: int, n_waypoints: int) -> int | None:
+    """Each waypoint's share of the budget but the last's (cumulative), checked; ``final_evaluations`` kept."""
+    if final_evaluations is None or n_waypoints == 1:
+        return checked_budget(max_evaluations, stage_evaluations, population, n_waypoints)
+    if stage_evaluations is not None:
+        raise SettingsError("give stage_evaluations or final_evaluations, not both")
+    if not population <= final_evaluations <= max_evaluations - population * (n_waypoints - 1):
+        raise SettingsError(f"final_evaluations must leave a generation ({population}) to every waypoint: "
+                            f"between {population} and {max_evaluations - population * (n_waypoints - 1)}, "
+                            f"not {final_evaluations}")
+    return (max_evaluations - final_evaluations) // (n_waypoints - 1)
+
+
 def execute_online(
     env: OnlineEnvironment,
     goal_values: np.ndarray,
@@ -213,6 +234,7 @@ def execute_online(
     stage_evaluations: int | None = None,
     target_fitness: float | None = None,
     restart_after: int | None = None,
+    final_evaluations: int | None = None,
     seed: int = 0,
     progress: bool = True,
     checkpoint: str | os.PathLike | None = None,
@@ -228,6 +250,8 @@ def execute_online(
     ``restart_after``: a waypoint's search that has not improved for this many generations restarts from a
     point drawn evenly over the search box (:meth:`~cgda.execution.search.StageSearch.restart`), within the same budgets;
     None: never.
+    ``final_evaluations``: evaluations kept for the last waypoint; the other waypoints' share is then
+    ``stage_evaluations`` = (max_evaluations - final_evaluations) // (n_waypoints - 1). None: an equal share.
 
     Returns
     -------
@@ -247,14 +271,15 @@ def execute_online(
     population = checked_population(population, lower.shape[0])
     if restart_after is not None and restart_after < 1:
         raise SettingsError(f"restart_after must be >= 1 generation, not {restart_after}")
-    stage_evaluations = checked_budget(max_evaluations, stage_evaluations, population, n_waypoints)
+    stage_evaluations = _stage_share(max_evaluations, stage_evaluations, final_evaluations, population, n_waypoints)
     final_rest = steps_per_segment if final_rest is None else final_rest
     if final_rest < 0:
         raise SettingsError(f"final_rest must be >= 0, not {final_rest}")
     settings = {"strategy": "oet", "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
                 "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,
                 "stage_evaluations": stage_evaluations, "target_fitness": target_fitness,
-                "restart_after": restart_after, "seed": seed, "metric": "l1", "final_rest": final_rest}
+                "restart_after": restart_after, "final_evaluations": final_evaluations, "seed": seed, "metric": "l1",
+                "final_rest": final_rest}
     saved = Checkpoint(None if checkpoint is None else Path(checkpoint), _CHECKPOINT_FORMAT, settings,
                        goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES)
     run = _OnlineRun(env, goal_values, names, columns, settings, saved, progress)

@@ -224,6 +224,8 @@ class ExecuteSection(Section):
     target_fitness: float | None = number(None, at_least=0)
     # OET: a waypoint's search that has not improved for this many generations restarts from a point drawn over the box.
     restart_after: int | None = integer(None, 1)
+    # OET: evaluations kept for the last waypoint's search; the other waypoints share the rest.
+    final_evaluations: int | None = integer(None, 1)
     goal_points: int | None = integer(None, 2)
     robot: str = Field("talos", description="the humanoid that executes (talos, icub, romeo)")
 
@@ -239,6 +241,11 @@ class ExecuteSection(Section):
             per = "" if stages == 1 else f" ({stages} stages of one generation of {self.population}, and one rollout)"
             raise problem(f"max_evaluations: {self.max_evaluations} is less than {need}{per} "
                           f"(valid: >= {need}, or a smaller population or fewer waypoints)")
+        if self.final_evaluations is not None and self.strategy == "oet" and stages > 1:
+            most = self.max_evaluations - (stages - 1) * self.population  # a generation for every other waypoint
+            if not self.population <= self.final_evaluations <= most:
+                raise problem(f"final_evaluations: {self.final_evaluations} must leave a generation of "
+                              f"{self.population} to every waypoint (valid: from {self.population} to {most})")
         return self
 
 

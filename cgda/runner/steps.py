@@ -185,7 +185,7 @@ def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, 
     search.update(seed=seed, progress=progress, checkpoint=checkpoint, resume=resume)
     files: dict[str, bytes] = {}
     if settings["strategy"] in ONLINE_STRATEGIES:
-        search["restart_after"] = settings["restart_after"]
+        search.update(restart_after=settings["restart_after"], final_evaluations=settings["final_evaluations"])
         _, sensed = _environments(task, seed, settings["robot"], world["width"], world["height"],
                                   _hashable(world["perturbation"]))
         with sensed:
