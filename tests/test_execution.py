@@ -347,7 +347,7 @@ def test_a_restarted_search_keeps_its_best_and_draws_a_stream_of_its_own():
         search.generation(flat)
     assert search.stalled == 2  # the first generation set the best; the next two tied with it
     best = search.best_genes.copy()
-    search.restart(np.full(3, 0.5), 0.2, seed=4, stage=2)
+    search.restart(0.2, seed=4, stage=2, mean=np.full(3, 0.5))
     assert (search.restarts, search.stalled, search.best_fitness) == (1, 0, 0.0)
     np.testing.assert_array_equal(search.best_genes, best)
     np.testing.assert_allclose(search.optimizer.mean, 0.5)
@@ -355,3 +355,18 @@ def test_a_restarted_search_keeps_its_best_and_draws_a_stream_of_its_own():
     first, again = _Normal(4, 2), _Normal(4, 2, restart=1)
     np.testing.assert_array_equal(search.optimizer.opts["randn"](5, 3), again(5, 3))
     assert not np.array_equal(_Normal(4, 2, restart=1)(5, 3), first(5, 3))
+
+
+def test_a_restart_without_a_mean_starts_from_a_point_drawn_over_the_box_the_same_every_time():
+    means = []
+    for _ in range(2):
+        search = StageSearch.start(np.full(3, 0.1), 0.2, 6, seed=4, stage=2)
+        search.restart(0.2, seed=4, stage=2)
+        first = search.optimizer.mean.copy()
+        search.restart(0.2, seed=4, stage=2)
+        means.append((first, search.optimizer.mean.copy()))
+    np.testing.assert_array_equal(means[0], means[1])
+    first, second = means[0]
+    assert not np.allclose(first, second)  # each restart from a point of its own
+    for mean in (first, second):
+        assert np.all((mean >= 0.0) & (mean <= 1.0)) and not np.allclose(mean, 0.1)

@@ -141,9 +141,8 @@ class _OnlineRun:
                 break
             if s["restart_after"] is not None and search.stalled >= s["restart_after"]:
                 # Stuck (on a plateau, say, where no candidate paints another square): afresh from a point drawn
-                # evenly over the box (its own stream: reproducible), as the squares left may lie in any corner of it.
-                draw = np.random.default_rng([s["seed"], state.waypoint, search.restarts])
-                search.restart(draw.uniform(0.0, 1.0, mean.shape), s["sigma0"], s["seed"], state.waypoint)
+                # evenly over the box, as the squares left may lie in any corner of it.
+                search.restart(s["sigma0"], s["seed"], state.waypoint)
             search.generation(evaluate)
             state.history.append((state.evaluations, search.best_fitness, state.waypoint))
             self.display.show(self._line(search.best_fitness))

@@ -142,9 +142,12 @@ class StageSearch:
             self.best_genes, self.best_features = genes[best], features[best]
             self.stalled = 0
 
-    def restart(self, mean: np.ndarray, sigma0: float, seed: int, stage: int) -> None:
-        """Start CMA-ES afresh from ``mean`` (N,) in [0, 1] with step ``sigma0`` and the same population, on the
-        stage's next restart stream; the best candidate so far stays the best."""
+    def restart(self, sigma0: float, seed: int, stage: int, mean: np.ndarray | None = None) -> None:
+        """Start CMA-ES afresh with step ``sigma0`` and the same population, on the stage's next restart stream,
+        from ``mean`` (N,) in [0, 1] or, without one, from a point drawn evenly over the box (from a stream of the
+        stage and the restart: reproducible); the best candidate so far stays the best."""
+        if mean is None:
+            mean = np.random.default_rng([seed, stage, self.restarts]).uniform(0.0, 1.0, self.optimizer.N)
         self.restarts += 1
         self.optimizer = new_optimizer(mean, sigma0, self.population, seed, stage, self.restarts)
         self.stalled = 0

@@ -27,12 +27,6 @@ from cgda.plugins import load_plugins
 
 ENGINES = ("local", "ray")
 RAY_MISSING = 'Ray is not installed; install the extra: pip install -e ".[ray]"'
-# How a Ray of our own starts. Ray runs its workers at niceness +15, below its own processes and everything else
-# on the machine: on a cluster's nodes, there for Ray alone, that keeps its control plane responsive; on the
-# machine a sweep runs on it, every job yielded to whatever else ran (bench_sweep, 2 cores, under load: jobs took
-# 1.5-1.7 times as long as in the local engine's workers). A Ray of ours runs its workers as the local engine's
-# run: at this process's priority.
-LOCAL_RAY = {"include_dashboard": False, "log_to_driver": False, "_system_config": {"worker_niceness": 0}}
 
 Outcome = tuple[bool, object, float]
 
@@ -163,7 +157,13 @@ def import_ray():
 
 def start_local_ray(workers: int) -> None:
     """Start a Ray on this machine of ``workers`` CPUs, as :class:`RayEngine` does without an address."""
-    import_ray().init(num_cpus=workers, **LOCAL_RAY)
+    # Ray runs its workers at niceness +15, below its own processes and everything else on the machine: on a
+    # cluster's nodes, there for Ray alone, that keeps its control plane responsive; on the machine a sweep runs
+    # on, every job yielded to whatever else ran (bench_sweep, 2 cores, under load: jobs took 1.5-1.7 times as
+    # long as in the local engine's workers). A Ray of ours runs its workers as the local engine's run: at this
+    # process's priority. (A new dict at every start: ray.init adds keys of its own to it.)
+    import_ray().init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                      _system_config={"worker_niceness": 0})
 
 
 def check_engine(name: str, workers: int | None, address: str | None) -> int:
