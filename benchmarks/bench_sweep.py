@@ -19,11 +19,14 @@ Timed, each from its own fresh cache:
 A worker's start-up (spawning it, importing cgda and robots, loading the robot's model) is inside every
 timing, as a user of the sweep pays it; it is measured apart and printed, to show it does not dominate.
 Beside the wall-clock times: the CPU seconds per cell, of the workers (and Ray's own processes) and of this
-process, so that a loaded machine's lack of cores can be told from work that parallel runs add. Goal: local
-x 2 >= 1.8 x local x 1; Ray's overhead <= 10 %. The machine is shared: the load average is printed with each
-run; take the best of ``--repeat`` runs.
+process, so that a loaded machine's lack of cores can be told from work that parallel runs add.
 
-    .venv/bin/python benchmarks/bench_sweep.py [--repeat 1] [--workers 2]
+The machine is shared and its speed drifts by about 15 % from one minute to the next, as much as the goals'
+margins: the three configurations are timed in ``--repeat`` rounds, in an order turned by one each round, and
+the ratios are taken within a round (runs minutes apart) and then their median over the rounds. Goal: local
+x 2 >= 1.8 x local x 1; Ray's overhead <= 10 %.
+
+    .venv/bin/python benchmarks/bench_sweep.py [--repeat 3] [--workers 2]
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import argparse
 import os
 import resource
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -107,59 +111,81 @@ def _load_environments(task: str, seed: int) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeat", type=int, default=1, help="runs of each configuration; the best counts")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds of the three runs; the ratios' median counts")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     import ray  # the extra: pip install -e ".[ray]"
 
+    names = ["local x 1", f"local x {args.workers}", f"ray x {args.workers}"]
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        base = EXPERIMENTS / "block_moving.toml"
-        (folder / "sweep.toml").write_text(sweep_text(base, seeds=SEEDS, sections=TEACH, grid=GRID))
-        # The same teaching without the grid: one cell per seed, whose taught sets the sweep's cells share.
-        (folder / "teach.toml").write_text(sweep_text(base, seeds=SEEDS, sections=TEACH))
-        print("teaching the sweep's taught sets once (not timed) ...", file=sys.stderr)
-        run_sweep(load_sweep(folder / "teach.toml"), folder / "teach", workers=args.workers, progress=False)
-        taught = folder / "teach" / "cache" / "teach"
-        cells = len(load_sweep(folder / "sweep.toml").cells())
+        taught, cells = taught_sets(folder, args.workers)
         print(f"sweep: {cells} cells, {len(SEEDS)} taught sets")
         print(f"a worker's start-up: {worker_start_up():.1f} s (inside every timing, once per worker)")
-        names = ["local x 1", f"local x {args.workers}", f"ray x {args.workers}"]
-        runs: dict[str, list[dict]] = {name: [] for name in names}
+        rounds = []
         for attempt in range(args.repeat):
-            runs[names[0]].append(timed_sweep(folder, taught, f"local1-{attempt}", "local", 1))
-            runs[names[1]].append(timed_sweep(folder, taught, f"local{args.workers}-{attempt}", "local",
-                                              args.workers))
-            start = time.perf_counter()
-            start_local_ray(args.workers)  # as `cgda sweep --engine ray` starts one without an address
-            started = time.perf_counter() - start
-            try:
-                run = timed_sweep(folder, taught, f"ray-{attempt}", "ray", args.workers)
-            finally:
-                ray.shutdown()
-            runs[names[2]].append(run)
-            print(f"  (ray start-up {started:.1f} s, not timed)", file=sys.stderr)
-    for name, attempts in runs.items():  # each run did every cell's own work, and no teaching
-        for run in attempts:
+            order = names[attempt % 3:] + names[:attempt % 3]
+            rounds.append({name: timed_run(folder, taught, name, attempt, args.workers) for name in order})
+    for one in rounds:
+        for name, run in one.items():  # each run did every cell's own work, and no teaching
             computed = run["counts"]["computed"]
             if run["counts"]["failed"] or computed["execute"] != cells or computed["teach"] != 0:
                 raise SystemExit(f"{name}: {run['counts']}: not the sweep measured")
-    best = {name: min(attempts, key=lambda run: run["seconds"]) for name, attempts in runs.items()}
+    report(rounds, names, cells, args.workers)
+    return 0
+
+
+def taught_sets(folder: Path, workers: int) -> tuple[Path, int]:
+    """Write the sweep file and teach its taught sets once (not timed): their folder, and the sweep's cells."""
+    base = EXPERIMENTS / "block_moving.toml"
+    (folder / "sweep.toml").write_text(sweep_text(base, seeds=SEEDS, sections=TEACH, grid=GRID))
+    # The same teaching without the grid: one cell per seed, whose taught sets the sweep's cells share.
+    (folder / "teach.toml").write_text(sweep_text(base, seeds=SEEDS, sections=TEACH))
+    print("teaching the sweep's taught sets once (not timed) ...", file=sys.stderr)
+    run_sweep(load_sweep(folder / "teach.toml"), folder / "teach", workers=workers, progress=False)
+    return folder / "teach" / "cache" / "teach", len(load_sweep(folder / "sweep.toml").cells())
+
+
+def timed_run(folder: Path, taught: Path, name: str, attempt: int, workers: int) -> dict:
+    """One configuration's timed sweep: the local engine with the name's workers, or a local Ray started first
+    as ``cgda sweep --engine ray`` starts one without an address (its start-up not timed, as a cluster's)."""
+    label = f"{name.replace(' x ', '')}-{attempt}"
+    if not name.startswith("ray"):
+        return timed_sweep(folder, taught, label, "local", int(name.split(" x ")[1]))
+    import ray
+
+    start = time.perf_counter()
+    start_local_ray(workers)
+    print(f"  (ray start-up {time.perf_counter() - start:.1f} s, not timed)", file=sys.stderr)
+    try:
+        return timed_sweep(folder, taught, label, "ray", workers)
+    finally:
+        ray.shutdown()
+
+
+def report(rounds: list[dict[str, dict]], names: list[str], cells: int, workers: int) -> None:
+    """Each round's times and ratios, then the medians over the rounds (the ratios' medians are the figures)."""
     # On a shared machine the others' load decides much: say what it was.
     print(f"load average over the last 15 minutes: {os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
-    anchor = best[names[0]]["seconds"]
-    print(f"{'engine':<12} {'seconds':>8} {'cells/min':>10} {'vs local x 1':>13} {'CPU s/cell: workers':>20} "
-          f"{'here':>5} {'load (1 min) at start, end':>28}")
-    for name, run in best.items():
-        print(f"{name:<12} {run['seconds']:8.1f} {60 * cells / run['seconds']:10.1f} {anchor / run['seconds']:12.2f}x "
-              f"{run['workers_cpu'] / cells:20.2f} {run['here_cpu'] / cells:5.2f} "
-              f"{run['load'][0]:20.1f}, {run['load'][1]:.1f}")
-    parallel = best[names[1]]["seconds"]
-    print(f"scaling: local x {args.workers} is {anchor / parallel:.2f}x local x 1 "
-          f"(efficiency {anchor / parallel / args.workers:.0%}; goal >= 1.8x for 2 workers)")
-    print(f"ray overhead: {best[names[2]]['seconds'] / parallel - 1:+.1%} against local x {args.workers} "
-          "(goal <= 10 %)")
-    return 0
+    print(f"{'round':<6} {'engine':<12} {'seconds':>8} {'cells/min':>10} {'CPU s/cell: workers':>20} {'here':>5} "
+          f"{'load (1 min) at start, end':>28}")
+    scaling, overhead = [], []
+    for number, one in enumerate(rounds, 1):
+        for name in one:  # in the order they ran
+            run = one[name]
+            print(f"{number:<6} {name:<12} {run['seconds']:8.1f} {60 * cells / run['seconds']:10.1f} "
+                  f"{run['workers_cpu'] / cells:20.2f} {run['here_cpu'] / cells:5.2f} "
+                  f"{run['load'][0]:20.1f}, {run['load'][1]:.1f}")
+        seconds = [one[name]["seconds"] for name in names]
+        scaling.append(seconds[0] / seconds[1])
+        overhead.append(seconds[2] / seconds[1] - 1)
+        print(f"{'':<6} scaling {scaling[-1]:.2f}x, ray overhead {overhead[-1]:+.1%}")
+    for name in names:
+        print(f"median {name:<12} {statistics.median(one[name]['seconds'] for one in rounds):8.1f} s")
+    print(f"scaling: local x {workers} is {statistics.median(scaling):.2f}x local x 1, the median of "
+          f"{len(rounds)} rounds (efficiency {statistics.median(scaling) / workers:.0%}; goal >= 1.8x for 2 workers)")
+    print(f"ray overhead: {statistics.median(overhead):+.1%} against local x {workers}, the median of "
+          f"{len(rounds)} rounds (goal <= 10 %)")
 
 
 if __name__ == "__main__":
