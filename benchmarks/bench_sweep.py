@@ -21,6 +21,12 @@ timing, as a user of the sweep pays it; it is measured apart and printed, to sho
 Beside the wall-clock times: the CPU seconds per cell, of the workers (and Ray's own processes) and of this
 process, so that a loaded machine's lack of cores can be told from work that parallel runs add.
 
+**The machine's own scaling** is measured beside them, as the ceiling any engine can reach here: the same
+CPU-bound work as a cell's (block-moving searches of the sweep's settings, against a goal of the task's
+features), run by one process, then by two at once, in processes started and loaded before the timer; its
+speed-up is what the cores give when both are busy (on a VM they share caches and memory, and often a
+core's clock), with no engine, start-up or cache in it.
+
 The machine is shared and its speed drifts by about 15 % from one minute to the next, as much as the goals'
 margins: the three configurations are timed in ``--repeat`` rounds, in an order turned by one each round, and
 the ratios are taken within a round (runs minutes apart) and then their median over the rounds. Goal: local
@@ -32,6 +38,7 @@ x 2 >= 1.8 x local x 1; Ray's overhead <= 10 %.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import resource
 import shutil
@@ -41,6 +48,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from cgda.runner.engines import LocalEngine, start_local_ray
 from cgda.runner.sweep import load_sweep, run_sweep, sweep_text
 
@@ -49,6 +58,8 @@ TASK, SEEDS = "block-moving", [0, 1]
 TEACH = {"teach": {"demos": 6, "incorrect": 1, "width": 160, "height": 120}}
 # 128 cells of about 0.35 CPU s: long enough (a minute on one worker) that a worker's start-up and the machine's
 # noise are a few per cent of a timing, not the tenth they were at 64 cells.
+# The machine's own scaling: this many searches a process (about a second each), alone and two at once.
+SEARCHES = 8
 GRID = {"execute.sigma0": [round(0.125 + 0.025 * i, 3) for i in range(16)], "execute.population": [12, 16, 20, 24]}
 
 
@@ -103,10 +114,61 @@ def worker_start_up() -> float:
     return time.perf_counter() - start
 
 
-def _load_environments(task: str, seed: int) -> None:
+def machine_scaling(workers: int, searches: int) -> float:
+    """The speed-up of ``workers`` processes each doing ``searches`` searches at once over one process doing
+    them: the machine's own ceiling for a sweep's scaling (see the module's docstring)."""
+    context = multiprocessing.get_context("spawn")
+    alone, together = (_searches_at_once(context, count, searches) for count in (1, workers))
+    return workers * alone / together
+
+
+def _searches_at_once(context, processes: int, searches: int) -> float:
+    """Wall seconds for ``processes`` processes, loaded and waiting on a barrier, to do ``searches`` each."""
+    barrier, results = context.Barrier(processes + 1), context.Queue()
+    started = [context.Process(target=_searches, args=(barrier, results, searches, index))
+               for index in range(processes)]
+    for process in started:
+        process.start()
+    barrier.wait()  # every process has loaded the robot and made its goal
+    start = time.perf_counter()
+    for _ in started:
+        results.get()
+    seconds = time.perf_counter() - start
+    for process in started:
+        process.join()
+    return seconds
+
+
+def _searches(barrier, results, searches: int, index: int) -> None:
+    """``searches`` block-moving searches of the sweep's cells (its step sizes and populations in turn), after
+    the barrier; then a word on ``results``."""
+    from threadpoolctl import threadpool_limits
+
+    from cgda.execution import execute
+    from cgda.runner.config import load_config
+
+    settings = load_config(EXPERIMENTS / "block_moving.toml")["execute"]
+    environment = _load_environments(TASK, SEEDS[0])
+    rng = np.random.default_rng(index)
+    n_steps = settings["n_waypoints"] * settings["steps_per_segment"]
+    # A goal the arm can reach: the features of a straight motion from the start to a point in the joints' box.
+    target = rng.uniform(environment.joint_lower, environment.joint_upper)
+    motion = environment.start + np.linspace(0.0, 1.0, n_steps)[:, None] * (target - environment.start)
+    goal = environment.rollout(motion[None])[0]
+    options = {key: settings[key] for key in ("n_waypoints", "steps_per_segment", "max_evaluations")}
+    sigmas, populations = GRID["execute.sigma0"], GRID["execute.population"]
+    with threadpool_limits(1):  # as the engines' workers run
+        barrier.wait()
+        for search in range(searches):  # the grid's cells, in turn
+            execute(environment, goal, environment.feature_names, seed=search, progress=False, **options,
+                    sigma0=sigmas[search % len(sigmas)], population=populations[search % len(populations)])
+    results.put(index)
+
+
+def _load_environments(task: str, seed: int):
     from cgda.runner.steps import _environments
 
-    _environments(task, seed, "talos")
+    return _environments(task, seed, "talos")[0]
 
 
 def main() -> int:
@@ -122,16 +184,17 @@ def main() -> int:
         taught, cells = taught_sets(folder, args.workers)
         print(f"sweep: {cells} cells, {len(SEEDS)} taught sets")
         print(f"a worker's start-up: {worker_start_up():.1f} s (inside every timing, once per worker)")
-        rounds = []
+        rounds, ceilings = [], []
         for attempt in range(args.repeat):
             order = names[attempt % 3:] + names[:attempt % 3]
             rounds.append({name: timed_run(folder, taught, name, attempt, args.workers) for name in order})
+            ceilings.append(machine_scaling(args.workers, SEARCHES))
     for one in rounds:
         for name, run in one.items():  # each run did every cell's own work, and no teaching
             computed = run["counts"]["computed"]
             if run["counts"]["failed"] or computed["execute"] != cells or computed["teach"] != 0:
                 raise SystemExit(f"{name}: {run['counts']}: not the sweep measured")
-    report(rounds, names, cells, args.workers)
+    report(rounds, ceilings, names, cells, args.workers)
     return 0
 
 
@@ -163,8 +226,9 @@ def timed_run(folder: Path, taught: Path, name: str, attempt: int, workers: int)
         ray.shutdown()
 
 
-def report(rounds: list[dict[str, dict]], names: list[str], cells: int, workers: int) -> None:
-    """Each round's times and ratios, then the medians over the rounds (the ratios' medians are the figures)."""
+def report(rounds: list[dict[str, dict]], ceilings: list[float], names: list[str], cells: int, workers: int) -> None:
+    """Each round's times and ratios, then the medians over the rounds (the ratios' medians are the figures);
+    ``ceilings``: each round's machine scaling."""
     # On a shared machine the others' load decides much: say what it was.
     print(f"load average over the last 15 minutes: {os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
     print(f"{'round':<6} {'engine':<12} {'seconds':>8} {'cells/min':>10} {'CPU s/cell: workers':>20} {'here':>5} "
@@ -179,11 +243,15 @@ def report(rounds: list[dict[str, dict]], names: list[str], cells: int, workers:
         seconds = [one[name]["seconds"] for name in names]
         scaling.append(seconds[0] / seconds[1])
         overhead.append(seconds[2] / seconds[1] - 1)
-        print(f"{'':<6} scaling {scaling[-1]:.2f}x, ray overhead {overhead[-1]:+.1%}")
+        print(f"{'':<6} scaling {scaling[-1]:.2f}x (the machine's own {ceilings[number - 1]:.2f}x), "
+              f"ray overhead {overhead[-1]:+.1%}")
     for name in names:
         print(f"median {name:<12} {statistics.median(one[name]['seconds'] for one in rounds):8.1f} s")
     print(f"scaling: local x {workers} is {statistics.median(scaling):.2f}x local x 1, the median of "
           f"{len(rounds)} rounds (efficiency {statistics.median(scaling) / workers:.0%}; goal >= 1.8x for 2 workers)")
+    print(f"the machine's own scaling: {statistics.median(ceilings):.2f}x ({workers} processes doing the cells' "
+          f"searches at once, against one); the sweep reaches "
+          f"{statistics.median(s / c for s, c in zip(scaling, ceilings)):.0%} of it")
     print(f"ray overhead: {statistics.median(overhead):+.1%} against local x {workers}, the median of "
           f"{len(rounds)} rounds (goal <= 10 %)")
 
