@@ -108,7 +108,7 @@ BAD_CONFIGS = [
     ("[execute]\nmax_evaluations = 0\n", "[execute] max_evaluations: 0 is too small"),
     ("[execute]\nmax_evaluations = 10\n", "[execute] max_evaluations: 10 is less than 16"),
     ('[execute]\nstrategy = "iet"\nmax_evaluations = 40\n',
-     "[execute] max_evaluations: 40 is less than 81 (5 stages of one generation of 16"),
+     "[execute] max_evaluations: 40 is less than 80, 5 stages of one generation of 16 (valid: >= 80"),
     ("[execute]\ntarget_fitness = -1.0\n", "[execute] target_fitness: -1.0 is too small"),
     ("[execute]\nrestart_after = 0\n", "[execute] restart_after: 0 is too small (valid: an integer >= 1"),
     ('[execute]\nstrategy = "oet"\nfinal_evaluations = 1000\n',

@@ -314,12 +314,14 @@ def test_unknown_strategy_and_feature_list_the_valid_ones(arm, goal):
 
 
 def test_settings_that_cannot_work_are_refused(arm, goal):
-    with pytest.raises(SettingsError, match="less than 10: one generation of 10$"):
+    with pytest.raises(SettingsError, match="max_evaluations: 9 is less than 10, one generation of 10 \\(valid: >= 10"):
         _run(arm, goal[:, :2], max_evaluations=9)
-    with pytest.raises(SettingsError, match="less than 8: one generation of 7 and the completed motion's"):
+    with pytest.raises(SettingsError, match="less than 8, one generation of 7 and the completed motion's"):
         _run(arm, goal[:, :2], strategy="iet", max_evaluations=7, stage_evaluations=7)
-    with pytest.raises(SettingsError, match="stage_evaluations=2 is less than one generation \\(7\\)"):
+    with pytest.raises(SettingsError, match="max_evaluations: 8 is less than 21, 3 stages of one generation of 7"):
         _run(arm, goal[:, :2], strategy="iet", max_evaluations=8)
+    with pytest.raises(SettingsError, match="stage_evaluations: 6 is less than one generation of 7 \\(valid: >= 7\\)"):
+        _run(arm, goal[:, :2], strategy="iet", max_evaluations=100, stage_evaluations=6)
     smallest = _run(arm, goal[:, :2], strategy="iet", max_evaluations=8, stage_evaluations=7)
     assert smallest.evaluations == 8 and smallest.best_waypoints.shape == (3, 3)
     with pytest.raises(SettingsError, match="resume needs a checkpoint"):

@@ -169,7 +169,7 @@ def test_the_budget_is_shared_across_waypoints_and_never_exceeded(goal):
     assert result.evaluations <= 300
     assert [record.stop_reason for record in result.waypoint_log[:2]] == ["stage budget", "stage budget"]
     assert all(record.evaluations <= 100 for record in result.waypoint_log[:2])
-    with pytest.raises(SettingsError, match="stage_evaluations=3 is less than one generation"):
+    with pytest.raises(SettingsError, match="max_evaluations: 10 is less than 30, 3 stages of one generation of 10"):
         execute_online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 10})
 
 

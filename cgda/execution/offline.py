@@ -269,7 +269,7 @@ def execute(
     # Every stage evolves as many genes as the first, so they all have its population.
     population = checked_population(population, stages[0].count * limits[0].shape[0])
     # A run of several stages keeps one evaluation to sense its completed motion if it stops early.
-    stage_evaluations = checked_budget(max_evaluations, stage_evaluations, population, len(stages),
+    stage_evaluations = checked_budget(max_evaluations, population, len(stages), stage_evaluations=stage_evaluations,
                                        reserve=1 if len(stages) > 1 else 0)
     settings = {"strategy": strategy, "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
                 "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,

@@ -206,20 +206,6 @@ class _OnlineRun:
         )
 
 
-def _stage_share(max_evaluations: int, stage_evaluations: int | None, final_evaluations: int | None,
-                 population: int, n_waypoints: int) -> int | None:
-    """Each waypoint's share of the budget but the last's (cumulative), checked; ``final_evaluations`` kept."""
-    if final_evaluations is None or n_waypoints == 1:
-        return checked_budget(max_evaluations, stage_evaluations, population, n_waypoints)
-    if stage_evaluations is not None:
-        raise SettingsError("give stage_evaluations or final_evaluations, not both")
-    if not population <= final_evaluations <= max_evaluations - population * (n_waypoints - 1):
-        raise SettingsError(f"final_evaluations must leave a generation ({population}) to every waypoint: "
-                            f"between {population} and {max_evaluations - population * (n_waypoints - 1)}, "
-                            f"not {final_evaluations}")
-    return (max_evaluations - final_evaluations) // (n_waypoints - 1)
-
-
 def execute_online(
     env: OnlineEnvironment,
     goal_values: np.ndarray,
@@ -270,7 +256,8 @@ def execute_online(
     population = checked_population(population, lower.shape[0])
     if restart_after is not None and restart_after < 1:
         raise SettingsError(f"restart_after must be >= 1 generation, not {restart_after}")
-    stage_evaluations = _stage_share(max_evaluations, stage_evaluations, final_evaluations, population, n_waypoints)
+    stage_evaluations = checked_budget(max_evaluations, population, n_waypoints, stage_evaluations=stage_evaluations,
+                                       final_evaluations=final_evaluations)
     final_rest = steps_per_segment if final_rest is None else final_rest
     if final_rest < 0:
         raise SettingsError(f"final_rest must be >= 0, not {final_rest}")

@@ -81,20 +81,37 @@ def checked_population(population: int | None, n_genes: int) -> int:
     return population if population is not None else new_optimizer(np.full(n_genes, 0.5), 0.3, None, 0, 0).popsize
 
 
-def checked_budget(max_evaluations: int, stage_evaluations: int | None, population: int, n_stages: int, *,
-                   reserve: int = 0) -> int | None:
-    """The stage budget (None for a single stage; by default an equal share), after checking that it fits.
+def checked_budget(max_evaluations: int, population: int, n_stages: int, *, stage_evaluations: int | None = None,
+                   final_evaluations: int | None = None, reserve: int = 0) -> int | None:
+    """Each stage's share of the budget (None for a single stage), after checking that it fits.
 
-    The whole budget must hold a generation and ``reserve`` more evaluations, every stage's share a generation.
+    The whole budget must hold a generation and ``reserve`` more evaluations, and every stage's share a
+    generation. The share is ``stage_evaluations``; or, with ``final_evaluations`` kept for the last stage, an
+    equal share of the rest; or by default an equal share of the whole. The one rule of the budgets: the
+    configuration's schema asks it too, so that a config file fails at load as the API would fail later.
     """
     minimum = population + reserve
     if max_evaluations < minimum:
-        raise SettingsError(f"max_evaluations={max_evaluations} is less than {minimum}: one generation of "
-                            f"{population}" + (" and the completed motion's rollout" if minimum > population else ""))
+        raise SettingsError(f"max_evaluations: {max_evaluations} is less than {minimum}, one generation of "
+                            f"{population}" + (" and the completed motion's rollout" if reserve else "") +
+                            f" (valid: >= {minimum}, or a smaller population)")
     if n_stages == 1:
         return None
+    if final_evaluations is not None:
+        if stage_evaluations is not None:
+            raise SettingsError("give stage_evaluations or final_evaluations, not both")
+        most = max_evaluations - (n_stages - 1) * population  # a generation for every other stage
+        if not population <= final_evaluations <= most:
+            raise SettingsError(f"final_evaluations: {final_evaluations} must leave a generation of {population} "
+                                f"to every waypoint (valid: from {population} to {most})")
+        return (max_evaluations - final_evaluations) // (n_stages - 1)
     if stage_evaluations is None:
-        stage_evaluations = max_evaluations // n_stages
+        if max_evaluations < n_stages * population:
+            raise SettingsError(f"max_evaluations: {max_evaluations} is less than {n_stages * population}, "
+                                f"{n_stages} stages of one generation of {population} (valid: >= "
+                                f"{n_stages * population}, or a smaller population or fewer waypoints)")
+        return max_evaluations // n_stages
     if stage_evaluations < population:
-        raise SettingsError(f"stage_evaluations={stage_evaluations} is less than one generation ({population})")
+        raise SettingsError(f"stage_evaluations: {stage_evaluations} is less than one generation of {population} "
+                            f"(valid: >= {population})")
     return stage_evaluations

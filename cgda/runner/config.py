@@ -232,20 +232,16 @@ class ExecuteSection(Section):
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:
         from cgda.execution import STRATEGIES
+        from cgda.execution.problem import checked_budget
 
         stages = len(STRATEGIES[self.strategy](self.n_waypoints, 2))
-        # A multi-stage run splits its budget evenly; each stage needs one generation (and IET one
-        # more rollout, of the completed motion; OET drives what it has).
-        need = self.population if stages == 1 else stages * self.population + (self.strategy == "iet")
-        if self.max_evaluations < need:
-            per = "" if stages == 1 else f" ({stages} stages of one generation of {self.population}, and one rollout)"
-            raise problem(f"max_evaluations: {self.max_evaluations} is less than {need}{per} "
-                          f"(valid: >= {need}, or a smaller population or fewer waypoints)")
-        if self.final_evaluations is not None and self.strategy == "oet" and stages > 1:
-            most = self.max_evaluations - (stages - 1) * self.population  # a generation for every other waypoint
-            if not self.population <= self.final_evaluations <= most:
-                raise problem(f"final_evaluations: {self.final_evaluations} must leave a generation of "
-                              f"{self.population} to every waypoint (valid: from {self.population} to {most})")
+        # The execution's own rule, asked at load. IET's reserved rollout is left out: with an equal share it
+        # never binds (stages x a generation is more than one generation and one rollout).
+        final = self.final_evaluations if self.strategy == "oet" else None
+        try:
+            checked_budget(self.max_evaluations, self.population, stages, final_evaluations=final)
+        except SettingsError as error:
+            raise problem(str(error)) from None
         return self
 
 
