@@ -26,14 +26,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cma
 import numpy as np
-from cma.transformations import BoxConstraintsLinQuadTransformation
 
 from cgda._io import atomic_write
 from cgda.dtw import dtw_costs_to
 from cgda.errors import InputError
+
+if TYPE_CHECKING:
+    import cma
+    from cma.transformations import BoxConstraintsLinQuadTransformation
 
 # cma's ``bounds`` option caps every coordinate's standard deviation at this fraction of its range.
 _MAX_STD = 1.0 / 3.0
@@ -72,6 +75,10 @@ def new_optimizer(mean: np.ndarray, sigma0: float, population: int | None, seed:
                   stage: int, restart: int = 0) -> cma.CMAEvolutionStrategy:
     """An unbounded CMA-ES from ``mean`` (N,) in [0, 1] with step ``sigma0``; None population: cma's default;
     ``restart`` > 0: the stage's restart of that number (another random stream)."""
+    # Imported here, not with this module: cma imports scipy.stats and matplotlib (3 s), which the processes
+    # that import cgda to teach or select, and never search, would pay for nothing.
+    import cma
+
     options = {"randn": _Normal(seed, stage, restart), "seed": np.nan, "maxstd": _MAX_STD,
                # Budget and target are the caller's to enforce; the tests on equal fitness values are off.
                "maxiter": np.inf, "maxfevals": np.inf, "tolfun": 0.0, "tolfunhist": 0.0,
@@ -110,6 +117,8 @@ class StageSearch:
     @classmethod
     def start(cls, mean: np.ndarray, sigma0: float, population: int | None, seed: int,
               stage: int) -> StageSearch:
+        from cma.transformations import BoxConstraintsLinQuadTransformation
+
         return cls(new_optimizer(mean, sigma0, population, seed, stage),
                    BoxConstraintsLinQuadTransformation([[0.0, 1.0]]))
 
