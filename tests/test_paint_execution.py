@@ -91,16 +91,22 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
     np.testing.assert_array_equal(paint_env.rollout(result.best_trajectory[None])[0], result.best_features)
 
 
+@pytest.fixture(scope="module")
+def paint_cache(tmp_path_factory) -> Path:
+    """One cache for both strategies' runs: the second reuses the first's taught set, selection and goal."""
+    return tmp_path_factory.mktemp("paint-cache")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["fte", "iet"])
-def test_cgda_run_paints_the_whole_wall_as_the_camera_sees_it(tmp_path, strategy):
+def test_cgda_run_paints_the_whole_wall_as_the_camera_sees_it(tmp_path, paint_cache, strategy):
     from cgda.runner.experiment import run_experiment
 
     config = copy.deepcopy(CONFIG)
     config["execute"]["strategy"] = strategy
     for section in ("teach", "verify"):
         config[section]["width"], config[section]["height"] = 320, 240
-    report = run_experiment(config, tmp_path / strategy, progress=False)
+    report = run_experiment(config, tmp_path / strategy, progress=False, cache=paint_cache)
     execution = report["execution"]
     assert execution["evaluations"] < BUDGET
     # The whole wall, as the simulated brush painted it and as the camera sees it.

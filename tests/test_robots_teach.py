@@ -10,6 +10,8 @@ import pytest
 
 from cgda.demonstrations import load_demonstrations
 from cgda.errors import CGDAError
+from cgda.runner.engines import LocalEngine
+from cgda.runner.steps import run_parts, teach_parts
 from cgda.selection import dmf
 from robots.features import BLOCK_FEATURES, painted_percentage
 from robots.scenes import BlockScene, PaintScene
@@ -75,8 +77,17 @@ def test_paint_demonstrations_visit_every_square_unless_incorrect():
 
 @pytest.fixture(scope="module")
 def taught_blocks(tmp_path_factory):
-    """The paper's set: 10 demonstrations, 2 incorrect, seed 0, at 640 x 480."""
-    return teach("block-moving", seed=0, out=tmp_path_factory.mktemp("blocks"), progress=False)
+    """The paper's set: 10 demonstrations, 2 incorrect, seed 0, at 640 x 480, recorded on two workers as
+    ``cgda run`` records them: the files :func:`teach` writes in one process (tests/test_parallel_teaching.py),
+    in half the time."""
+    out = tmp_path_factory.mktemp("blocks")
+    settings = {"demos": 10, "incorrect": 2, "width": 640, "height": 480, "robot": "talos"}
+    with LocalEngine(2) as engine:
+        files = run_parts(teach_parts("block-moving", 0, settings), engine)
+    for name, content in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(content)
+    return out
 
 
 @pytest.mark.slow
