@@ -79,7 +79,7 @@ def test_paint_demonstrations_visit_every_square_unless_incorrect():
 def taught_blocks(tmp_path_factory):
     """The paper's set: 10 demonstrations, 2 incorrect, seed 0, at 640 x 480, recorded on two workers as
     ``cgda run`` records them: the files :func:`teach` writes in one process (tests/test_parallel_teaching.py),
-    in half the time."""
+    sooner (129 s against 167 s here)."""
     out = tmp_path_factory.mktemp("blocks")
     settings = {"demos": 10, "incorrect": 2, "width": 640, "height": 480, "robot": "talos"}
     with LocalEngine(2) as engine:
