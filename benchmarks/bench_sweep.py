@@ -27,7 +27,7 @@ features), run by one process, then by two at once, in processes started and loa
 speed-up is what the cores give when both are busy (on a VM they share caches and memory, and often a
 core's clock), with no engine, start-up or cache in it.
 
-The machine is shared and its speed drifts by about 15 % from one minute to the next, as much as the goals'
+The machine is shared and its speed drifts by 15 % and more from one minute to the next, more than the goals'
 margins: the three configurations are timed in ``--repeat`` rounds, in an order turned by one each round, and
 the ratios are taken within a round (runs minutes apart) and then their median over the rounds. Goal: local
 x 2 >= 1.8 x local x 1; Ray's overhead <= 10 %.
@@ -50,14 +50,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cgda.runner.engines import LocalEngine, start_local_ray
+from cgda.runner.engines import LocalEngine, import_ray, start_local_ray
 from cgda.runner.sweep import load_sweep, run_sweep, sweep_text
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 TASK, SEEDS = "block-moving", [0, 1]
 TEACH = {"teach": {"demos": 6, "incorrect": 1, "width": 160, "height": 120}}
-# 128 cells of about 0.35 CPU s: long enough (a minute on one worker) that a worker's start-up and the machine's
-# noise are a few per cent of a timing, not the tenth they were at 64 cells.
+# 128 cells of about 1 CPU s: long enough (two minutes on one worker) that a worker's start-up is a few per cent
+# of a timing, not the tenth it was at 64 cells.
 # The machine's own scaling: this many searches a process (about a second each), alone and two at once.
 SEARCHES = 8
 GRID = {"execute.sigma0": [round(0.125 + 0.025 * i, 3) for i in range(16)], "execute.population": [12, 16, 20, 24]}
@@ -176,9 +176,11 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="rounds of the three runs; the ratios' median counts")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    import ray  # the extra: pip install -e ".[ray]"
-
-    names = ["local x 1", f"local x {args.workers}", f"ray x {args.workers}"]
+    import_ray()  # the extra (pip install -e ".[ray]"), or a line saying so, before anything is taught
+    # Each configuration: its name, engine and workers; the first is the anchor.
+    configurations = [("local x 1", "local", 1), (f"local x {args.workers}", "local", args.workers),
+                      (f"ray x {args.workers}", "ray", args.workers)]
+    names = [name for name, _, _ in configurations]
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
         taught, cells = taught_sets(folder, args.workers)
@@ -186,8 +188,9 @@ def main() -> int:
         print(f"a worker's start-up: {worker_start_up():.1f} s (inside every timing, once per worker)")
         rounds, ceilings = [], []
         for attempt in range(args.repeat):
-            order = names[attempt % 3:] + names[:attempt % 3]
-            rounds.append({name: timed_run(folder, taught, name, attempt, args.workers) for name in order})
+            turn = attempt % len(configurations)
+            rounds.append({name: timed_run(folder, taught, f"{engine}{workers}-{attempt}", engine, workers)
+                           for name, engine, workers in configurations[turn:] + configurations[:turn]})
             ceilings.append(machine_scaling(args.workers, SEARCHES))
     for one in rounds:
         for name, run in one.items():  # each run did every cell's own work, and no teaching
@@ -209,19 +212,17 @@ def taught_sets(folder: Path, workers: int) -> tuple[Path, int]:
     return folder / "teach" / "cache" / "teach", len(load_sweep(folder / "sweep.toml").cells())
 
 
-def timed_run(folder: Path, taught: Path, name: str, attempt: int, workers: int) -> dict:
-    """One configuration's timed sweep: the local engine with the name's workers, or a local Ray started first
+def timed_run(folder: Path, taught: Path, label: str, engine: str, workers: int) -> dict:
+    """One configuration's timed sweep (in ``folder / label``): the local engine, or a local Ray started first
     as ``cgda sweep --engine ray`` starts one without an address (its start-up not timed, as a cluster's)."""
-    label = f"{name.replace(' x ', '')}-{attempt}"
-    if not name.startswith("ray"):
-        return timed_sweep(folder, taught, label, "local", int(name.split(" x ")[1]))
-    import ray
-
+    if engine == "local":
+        return timed_sweep(folder, taught, label, engine, workers)
+    ray = import_ray()
     start = time.perf_counter()
     start_local_ray(workers)
     print(f"  (ray start-up {time.perf_counter() - start:.1f} s, not timed)", file=sys.stderr)
     try:
-        return timed_sweep(folder, taught, label, "ray", workers)
+        return timed_sweep(folder, taught, label, engine, workers)
     finally:
         ray.shutdown()
 
@@ -235,8 +236,7 @@ def report(rounds: list[dict[str, dict]], ceilings: list[float], names: list[str
           f"{'load (1 min) at start, end':>28}")
     scaling, overhead = [], []
     for number, one in enumerate(rounds, 1):
-        for name in one:  # in the order they ran
-            run = one[name]
+        for name, run in one.items():  # in the order they ran
             print(f"{number:<6} {name:<12} {run['seconds']:8.1f} {60 * cells / run['seconds']:10.1f} "
                   f"{run['workers_cpu'] / cells:20.2f} {run['here_cpu'] / cells:5.2f} "
                   f"{run['load'][0]:20.1f}, {run['load'][1]:.1f}")
