@@ -262,6 +262,7 @@ def _add_teach(commands) -> None:
     parser.add_argument("--width", type=int, help="camera image width [px] (640)")
     parser.add_argument("--height", type=int, help="camera image height [px] (480)")
     parser.add_argument("--robot", help="the humanoid whose head camera watches (talos)")
+    _add_engine_options(parser, "the demonstrations are recorded in parallel, one job each")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_teach)
 
@@ -273,11 +274,17 @@ def _teach(args: argparse.Namespace) -> int:
                                        "width": args.width, "height": args.height, "robot": args.robot})
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
-    from cgda.tasks import get_task
+    from cgda.runner.cache import write_files
+    from cgda.runner.engines import check_engine, make_engine
+    from cgda.runner.steps import run_parts, teach_parts
 
+    workers = check_engine(args.engine, args.workers, args.address)
     check_output_folder(args.out)
-    with assembled_folder(args.out) as folder:
-        get_task(settings.pop("task")).teach(**settings, seed=seed, out=folder, progress=not args.quiet)
+    parts = teach_parts(settings.pop("task"), seed, settings)
+    # No more workers than demonstrations: each one is a job (a world of its own), the same on any engine.
+    with make_engine(args.engine, min(workers, settings["demos"]), address=args.address) as engine, \
+            assembled_folder(args.out) as folder:
+        write_files(folder, run_parts(parts, engine, progress=not args.quiet))
     print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 

@@ -1,4 +1,4 @@
-"""`cgda run` and `cgda sweep` teach their demonstrations in parallel: each one is recorded in a world of its
+"""`cgda teach`, `cgda run` and `cgda sweep` teach their demonstrations in parallel: each one is recorded in a world of its
 own, so it is the same recorded alone, among the others, or in another process (a small set at a low
 resolution); a sweep's taught set is one job per demonstration on its workers; the engine's options are
 checked before anything is written."""
@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from cgda._io import OUTPUT_MARK
 from cgda.cli import main
 from cgda.demonstrations import demonstration_text
 from cgda.runner.engines import LocalEngine
@@ -55,15 +56,26 @@ def test_teaching_on_two_workers_gives_the_files_of_one_process(taught_here, cap
     assert "3/3 demonstrations recorded (2 local workers)" in capsys.readouterr().err
 
 
-def test_bad_engine_options_of_cgda_run_are_one_line_before_anything_is_written(tmp_path, capsys, monkeypatch):
-    out = tmp_path / "run"
-    experiment = str(EXPERIMENTS / "block_moving.toml")
+@pytest.mark.slow
+def test_cgda_teach_on_two_workers_writes_the_files_of_one_process(taught_here, tmp_path, capsys):
+    out = tmp_path / "taught"
+    assert main(["teach", TASK, "--seed", str(SEED), "--demos", "3", "--incorrect", "1", "--width", "64",
+                 "--height", "48", "--workers", "2", "--out", str(out)]) == 0
+    written = folder_files(out)
+    assert written.pop(OUTPUT_MARK) and written == taught_here  # the files, and the mark of a folder cgda made
+    assert "3/3 demonstrations recorded (2 local workers)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["run", "teach"])
+def test_bad_engine_options_are_one_line_before_anything_is_written(command, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    source = [str(EXPERIMENTS / "block_moving.toml")] if command == "run" else [TASK]
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
     for options, expected in ((["--engine", "ray"], 'Ray is not installed; install the extra: pip install -e ".[ray]"'),
                               (["--workers", "0"], "--workers must be at least 1, not 0"),
                               (["--address", "10.0.0.1:6379"], "--address is for --engine ray")):
-        assert main(["run", experiment, "--out", str(out), *options]) == 2
-        assert capsys.readouterr().err == f"cgda run: error: {expected}\n"
+        assert main([command, *source, "--out", str(out), *options]) == 2
+        assert capsys.readouterr().err == f"cgda {command}: error: {expected}\n"
         assert not out.exists()
 
 

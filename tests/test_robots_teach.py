@@ -10,6 +10,7 @@ import pytest
 
 from cgda.demonstrations import load_demonstrations
 from cgda.errors import CGDAError
+from cgda.runner.cache import write_files
 from cgda.runner.engines import LocalEngine
 from cgda.runner.steps import run_parts, teach_parts
 from cgda.selection import dmf
@@ -84,9 +85,7 @@ def taught_blocks(tmp_path_factory):
     settings = {"demos": 10, "incorrect": 2, "width": 640, "height": 480, "robot": "talos"}
     with LocalEngine(2) as engine:
         files = run_parts(teach_parts("block-moving", 0, settings), engine)
-    for name, content in files.items():
-        (out / name).parent.mkdir(parents=True, exist_ok=True)
-        (out / name).write_bytes(content)
+    write_files(out, files)
     return out
 
 

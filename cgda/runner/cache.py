@@ -54,10 +54,7 @@ class Cache:
         final.parent.mkdir(parents=True, exist_ok=True)
         scratch = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{key[:8]}.", suffix=".part"))
         try:
-            for name, content in files.items():
-                target = scratch / name
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(content)
+            write_files(scratch, files)
             scratch.chmod(0o755)
             os.rename(scratch, final)
         except OSError:
@@ -79,3 +76,11 @@ def folder_files(folder: str | os.PathLike) -> dict[str, bytes]:
     folder = Path(folder)
     return {path.relative_to(folder).as_posix(): path.read_bytes()
             for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+def write_files(folder: str | os.PathLike, files: Files) -> None:
+    """Write ``files`` ({path relative to ``folder``: content}) under ``folder``: :func:`folder_files` undone."""
+    for name, content in files.items():
+        target = Path(folder) / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(content)
