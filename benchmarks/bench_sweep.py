@@ -56,9 +56,9 @@ from cgda.runner.sweep import load_sweep, run_sweep, sweep_text
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 TASK, SEEDS = "block-moving", [0, 1]
 TEACH = {"teach": {"demos": 6, "incorrect": 1, "width": 160, "height": 120}}
-# 128 cells of about 1 CPU s: long enough (two minutes on one worker) that a worker's start-up is a few per cent
-# of a timing, not the tenth it was at 64 cells.
-# The machine's own scaling: this many searches a process (about a second each), alone and two at once.
+# 128 cells of 0.2-0.5 CPU s (about 1 s on the slower machine they were sized on, where one worker took two
+# minutes and a worker's start-up was a few per cent of a timing; on a machine twice as fast it is near a tenth).
+# The machine's own scaling: this many searches a process (0.2-1 s each), alone and two at once.
 SEARCHES = 8
 GRID = {"execute.sigma0": [round(0.125 + 0.025 * i, 3) for i in range(16)], "execute.population": [12, 16, 20, 24]}
 

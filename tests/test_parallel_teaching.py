@@ -1,6 +1,6 @@
-"""`cgda teach`, `cgda run` and `cgda sweep` teach their demonstrations in parallel: each one is recorded in a world of its
-own, so it is the same recorded alone, among the others, or in another process (a small set at a low
-resolution); a sweep's taught set is one job per demonstration on its workers; the engine's options are
+"""`cgda teach`, `cgda run` and `cgda sweep` teach their demonstrations in parallel: each one is recorded in a
+world of its own, so it is the same recorded alone, among the others, or in another process (a small set at a
+low resolution); a sweep's taught set is one job per demonstration on its workers; the engine's options are
 checked before anything is written."""
 
 from __future__ import annotations
