@@ -57,7 +57,8 @@ EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 TASK, SEEDS = "block-moving", [0, 1]
 TEACH = {"teach": {"demos": 6, "incorrect": 1, "width": 160, "height": 120}}
 # 128 cells of 0.2-0.5 CPU s (about 1 s on the slower machine they were sized on, where one worker took two
-# minutes and a worker's start-up was a few per cent of a timing; on a machine twice as fast it is near a tenth).
+# minutes and a worker's start-up was a few per cent of a timing; twice as fast, 3-4 s of start-up is a tenth to a
+# fifth of a 2-worker timing).
 # The machine's own scaling: this many searches a process (0.2-1 s each), alone and two at once.
 SEARCHES = 8
 GRID = {"execute.sigma0": [round(0.125 + 0.025 * i, 3) for i in range(16)], "execute.population": [12, 16, 20, 24]}
