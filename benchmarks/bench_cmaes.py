@@ -25,11 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_time
 
 from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
 from cgda.execution.search import StageSearch
 from robots.environments import KinematicEnvironment, task_setup
-from timing import best_time
 
 N_WAYPOINTS, STEPS_PER_SEGMENT, EVALUATIONS, GOAL_POINTS = 3, 10, 4000, 20  # experiments/block_moving.toml
 
@@ -52,8 +52,10 @@ def main() -> None:
 
     reference = env.rollout(trajectories(1))[0]
     goal = reference[np.linspace(0, reference.shape[0] - 1, GOAL_POINTS).round().astype(int)]
-    print(f"block moving: {J} joints x {N_WAYPOINTS} waypoints, {N_WAYPOINTS * STEPS_PER_SEGMENT + 1} samples "
-          f"per motion, {len(setup.feature_names)} features, goal of {GOAL_POINTS} points, {EVALUATIONS} evaluations")
+    print(
+        f"block moving: {J} joints x {N_WAYPOINTS} waypoints, {N_WAYPOINTS * STEPS_PER_SEGMENT + 1} samples "
+        f"per motion, {len(setup.feature_names)} features, goal of {GOAL_POINTS} points, {EVALUATIONS} evaluations"
+    )
     print(f"  {'population':>10}  {'what':34} {'evaluations/s':>14} {'of the anchor':>14}")
     with tempfile.TemporaryDirectory() as folder:
         for population in args.population:
@@ -61,7 +63,8 @@ def main() -> None:
             population_fitness(env.rollout(batch), goal)  # load numba's cache outside the timing
             generations = EVALUATIONS // population
             anchor = EVALUATIONS / best_time(
-                lambda: [population_fitness(env.rollout(batch), goal) for _ in range(generations)], args.repeat, clock)
+                lambda: [population_fitness(env.rollout(batch), goal) for _ in range(generations)], args.repeat, clock
+            )
             print(f"  {population:10d}  {'inner loop (anchor)':34} {anchor:14,.0f} {'1.00':>14}")
 
             def optimizer_alone() -> None:
@@ -72,10 +75,19 @@ def main() -> None:
             rate = EVALUATIONS / best_time(optimizer_alone, args.repeat, clock)
             print(f"  {population:10d}  {'cma ask + tell alone':34} {rate:14,.0f} {rate / anchor:14.2f}")
             for checkpoint in (None, Path(folder) / "checkpoint.pkl"):
+
                 def search() -> None:
-                    execute(env, goal, setup.feature_names, n_waypoints=N_WAYPOINTS,
-                            steps_per_segment=STEPS_PER_SEGMENT, population=population,
-                            max_evaluations=EVALUATIONS, progress=False, checkpoint=checkpoint)
+                    execute(
+                        env,
+                        goal,
+                        setup.feature_names,
+                        n_waypoints=N_WAYPOINTS,
+                        steps_per_segment=STEPS_PER_SEGMENT,
+                        population=population,
+                        max_evaluations=EVALUATIONS,
+                        progress=False,
+                        checkpoint=checkpoint,
+                    )
 
                 rate = EVALUATIONS / best_time(search, args.repeat, clock)
                 what = "execute FTE" + (", with its checkpoint" if checkpoint else "")

@@ -77,8 +77,10 @@ def run(name: str, series: list[np.ndarray], repeat: int, n_check: int) -> None:
     ours_cpu = best_time(lambda: distance_matrix(series), repeat, clock=time.process_time)
     matrix = distance_matrix(series)
     error = check_against_reference(series, matrix, n_check)
-    print(f"\n{name}: {len(series)} series, {series[0].shape[1]}-D, lengths {lengths.min()}..{lengths.max()}, "
-          f"{cells / 1e6:.1f} M cells; max |ours - reference| = {error:.1e} over {n_check} pairs")
+    print(
+        f"\n{name}: {len(series)} series, {series[0].shape[1]}-D, lengths {lengths.min()}..{lengths.max()}, "
+        f"{cells / 1e6:.1f} M cells; max |ours - reference| = {error:.1e} over {n_check} pairs"
+    )
     print(f"  {'cgda':14s} {ours * 1e3:9.1f} ms {ours / cells * 1e9:7.2f} ns/cell, CPU {ours_cpu * 1e3:9.1f} ms")
     for anchor, function in anchors(series).items():
         theirs = function()
@@ -89,8 +91,10 @@ def run(name: str, series: list[np.ndarray], repeat: int, n_check: int) -> None:
             first, second = np.triu_indices(len(series), k=1)
             unnormalized = matrix[first, second] * (lengths[first] + lengths[second])
             same = f", max relative difference of the values {np.max(np.abs(theirs[first, second] / unnormalized - 1)):.1e}"
-        print(f"  {anchor:14s} {elapsed * 1e3:9.1f} ms {elapsed / cells * 1e9:7.2f} ns/cell, CPU {elapsed_cpu * 1e3:9.1f} "
-              f"ms; {anchor}/cgda = {elapsed / ours:5.2f}x wall, {elapsed_cpu / ours_cpu:5.2f}x CPU{same}")
+        print(
+            f"  {anchor:14s} {elapsed * 1e3:9.1f} ms {elapsed / cells * 1e9:7.2f} ns/cell, CPU {elapsed_cpu * 1e3:9.1f} "
+            f"ms; {anchor}/cgda = {elapsed / ours:5.2f}x wall, {elapsed_cpu / ours_cpu:5.2f}x CPU{same}"
+        )
 
 
 def main() -> None:

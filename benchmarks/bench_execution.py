@@ -35,15 +35,21 @@ import time
 
 import numpy as np
 import pinocchio as pin
+from timing import best_time
 
 from cgda.errors import SettingsError
 from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
 from cgda.tasks import task_names
-from robots.environments import (FRAME_PERIOD, KinematicEnvironment, SensedEnvironment, TaskSetup, speed_limited,
-                                 task_setup)
+from robots.environments import (
+    FRAME_PERIOD,
+    KinematicEnvironment,
+    SensedEnvironment,
+    TaskSetup,
+    speed_limited,
+    task_setup,
+)
 from robots.features import UNITS
 from robots.simulation import Simulation, quiet
-from timing import best_time
 
 N_WAYPOINTS = 5
 STEPS_PER_SEGMENT = 10
@@ -143,8 +149,10 @@ def agreement(setup: TaskSetup, methods: dict, batches: tuple[int, ...], unit: s
             error = float(np.abs(methods[name](trajectories) - features).max())
             within = error < TOLERANCE[unit]
             agree &= within
-            print(f"  {batch:5d}  max |{name} - ours| = {error:.1e} {unit}"
-                  + ("" if within else f"  EXCEEDS the tolerance of {TOLERANCE[unit]:.0e} {unit}"))
+            print(
+                f"  {batch:5d}  max |{name} - ours| = {error:.1e} {unit}"
+                + ("" if within else f"  EXCEEDS the tolerance of {TOLERANCE[unit]:.0e} {unit}")
+            )
     return agree
 
 
@@ -158,8 +166,10 @@ def run(task: str, batches: tuple[int, ...], repeat: int, sensed: bool) -> bool:
     pinocchio, pybullet = PinocchioLoop(setup), PyBulletStep(setup)
     methods = {OURS: ours.rollout, "pinocchio-loop": pinocchio.rollout, "pybullet-step": pybullet.rollout}
     n_features = len(setup.feature_names)
-    print(f"\n{task}: {n_features} feature{'s' * (n_features > 1)} [{unit}], {setup.start.shape[0]} joints, "
-          f"{N_WAYPOINTS * STEPS_PER_SEGMENT + 1} samples per motion, goal of {goal.shape[0]} points")
+    print(
+        f"\n{task}: {n_features} feature{'s' * (n_features > 1)} [{unit}], {setup.start.shape[0]} joints, "
+        f"{N_WAYPOINTS * STEPS_PER_SEGMENT + 1} samples per motion, goal of {goal.shape[0]} points"
+    )
     if not agreement(setup, methods, batches, unit):
         pybullet.close()
         return False
@@ -185,20 +195,33 @@ def run(task: str, batches: tuple[int, ...], repeat: int, sensed: bool) -> bool:
     if sensed:
         trajectory = candidate_trajectories(setup, 1, seed=0)[0]
         renderer, seconds, truth_error = sensed_seconds(setup, trajectory, goal)
-        print(f"  {1:5d}  {'pybullet-sensed':16} {1 / seconds:14.2f} {seconds * 1e6:14,.0f} "
-              f"{ours_rate[POPULATION] * seconds:11,.0f}x   ({renderer}, 320x240, {seconds:.2f} s; "
-              f"max |simulated truth - ours| = {truth_error:.3g} {unit})")
+        print(
+            f"  {1:5d}  {'pybullet-sensed':16} {1 / seconds:14.2f} {seconds * 1e6:14,.0f} "
+            f"{ours_rate[POPULATION] * seconds:11,.0f}x   ({renderer}, 320x240, {seconds:.2f} s; "
+            f"max |simulated truth - ours| = {truth_error:.3g} {unit})"
+        )
+
     def search():
-        return execute(ours, goal, setup.feature_names, n_waypoints=N_WAYPOINTS, steps_per_segment=STEPS_PER_SEGMENT,
-                       population=POPULATION, max_evaluations=EXECUTE_EVALUATIONS, progress=False)
+        return execute(
+            ours,
+            goal,
+            setup.feature_names,
+            n_waypoints=N_WAYPOINTS,
+            steps_per_segment=STEPS_PER_SEGMENT,
+            population=POPULATION,
+            max_evaluations=EXECUTE_EVALUATIONS,
+            progress=False,
+        )
 
     # The first run warms cma up outside the timing; the timed runs repeat its result (same seed).
     result = search()
     elapsed = best_time(search, repeat)
-    print(f"  execute FTE, population {POPULATION}: {result.evaluations} evaluations in {elapsed:.3f} s = "
-          f"{result.evaluations / elapsed:,.0f} evaluations/s end to end ({result.stop_reason}, best fitness "
-          f"{result.best_fitness:.3g}); the inner loop alone is "
-          f"{100 * result.evaluations / ours_rate[POPULATION] / elapsed:.0f} % of that time")
+    print(
+        f"  execute FTE, population {POPULATION}: {result.evaluations} evaluations in {elapsed:.3f} s = "
+        f"{result.evaluations / elapsed:,.0f} evaluations/s end to end ({result.stop_reason}, best fitness "
+        f"{result.best_fitness:.3g}); the inner loop alone is "
+        f"{100 * result.evaluations / ours_rate[POPULATION] / elapsed:.0f} % of that time"
+    )
     return True
 
 

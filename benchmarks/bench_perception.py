@@ -52,8 +52,10 @@ def main() -> None:
     for renderer in ("egl", "tiny"):
         for width, height in ((640, 480), (320, 240)):
             render, perceive, total = bench(renderer, width, height, frames)
-            print(f"{renderer:8} {width:>4}x{height:<4} {render:10.1f} {perceive:12.1f} {total:9.1f} "
-                  f"{total / ANCHOR_MS:8.2f}")
+            print(
+                f"{renderer:8} {width:>4}x{height:<4} {render:10.1f} {perceive:12.1f} {total:9.1f} "
+                f"{total / ANCHOR_MS:8.2f}"
+            )
 
 
 if __name__ == "__main__":

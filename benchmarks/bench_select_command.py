@@ -58,8 +58,14 @@ def main() -> None:
     series = random_walks(50, 1000, 1)
     with tempfile.TemporaryDirectory() as scratch:
         folder, out = Path(scratch) / "demos", Path(scratch) / "s.json"
-        save_demonstrations(DemonstrationSet(tuple(Demonstration(f"demo-{k + 1:02d}", np.arange(1000) * 0.04, s,
-                                                                 ("f1",)) for k, s in enumerate(series))), folder)
+        save_demonstrations(
+            DemonstrationSet(
+                tuple(
+                    Demonstration(f"demo-{k + 1:02d}", np.arange(1000) * 0.04, s, ("f1",)) for k, s in enumerate(series)
+                )
+            ),
+            folder,
+        )
         command = [sys.executable, "-m", "cgda.cli", "select", str(folder), "--json", str(out)]
         subprocess.run(command, check=True, capture_output=True)  # numba's cache filled outside the timing
         walls, cpus = [], []
@@ -72,14 +78,19 @@ def main() -> None:
     flat = [np.ascontiguousarray(s[:, 0]) for s in series]
     matrix = dtw.distance_matrix_fast(flat, parallel=True, inner_dist="euclidean")
     anchor = best_time(lambda: dtw.distance_matrix_fast(flat, parallel=True, inner_dist="euclidean"), args.repeat)
-    anchor_cpu = best_time(lambda: dtw.distance_matrix_fast(flat, parallel=True, inner_dist="euclidean"),
-                           args.repeat, clock=time.process_time)
+    anchor_cpu = best_time(
+        lambda: dtw.distance_matrix_fast(flat, parallel=True, inner_dist="euclidean"),
+        args.repeat,
+        clock=time.process_time,
+    )
     full = np.triu(np.where(np.isfinite(matrix), matrix, 0.0), k=1)
     expected = ((full + full.T) / 2000.0).sum(axis=1)
     whole, whole_cpu = min(walls), min(cpus)
     print(f"scores from dtaidistance's distances: max relative difference {np.max(np.abs(scores / expected - 1)):.1e}")
-    print(f"cgda select, the whole command on 50 x 1000: {whole:.3f} s wall, {whole_cpu:.3f} s CPU; "
-          f"dtaidistance's distance matrix alone: {anchor:.3f} s wall, {anchor_cpu:.3f} s CPU")
+    print(
+        f"cgda select, the whole command on 50 x 1000: {whole:.3f} s wall, {whole_cpu:.3f} s CPU; "
+        f"dtaidistance's distance matrix alone: {anchor:.3f} s wall, {anchor_cpu:.3f} s CPU"
+    )
     print(f"dtaidistance / cgda select = {anchor / whole:.2f}x wall, {anchor_cpu / whole_cpu:.2f}x CPU")
     print(f"load average after: {load()}")
 

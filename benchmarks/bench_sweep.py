@@ -100,8 +100,13 @@ def timed_sweep(folder: Path, taught: Path, name: str, engine: str, workers: int
     workers_cpu, here_cpu, start = children_cpu(), time.process_time(), time.perf_counter()
     counts = run_sweep(sweep, folder / name / "out", engine=engine, workers=workers, cache=cache, progress=False)
     seconds = time.perf_counter() - start
-    return {"seconds": seconds, "here_cpu": time.process_time() - here_cpu, "workers_cpu": children_cpu() - workers_cpu,
-            "counts": counts, "load": (load, os.getloadavg()[0])}
+    return {
+        "seconds": seconds,
+        "here_cpu": time.process_time() - here_cpu,
+        "workers_cpu": children_cpu() - workers_cpu,
+        "counts": counts,
+        "load": (load, os.getloadavg()[0]),
+    }
 
 
 def worker_start_up() -> float:
@@ -126,8 +131,9 @@ def machine_scaling(workers: int, searches: int) -> float:
 def _searches_at_once(context, processes: int, searches: int) -> float:
     """Wall seconds for ``processes`` processes, loaded and waiting on a barrier, to do ``searches`` each."""
     barrier, results = context.Barrier(processes + 1), context.Queue()
-    started = [context.Process(target=_searches, args=(barrier, results, searches, index))
-               for index in range(processes)]
+    started = [
+        context.Process(target=_searches, args=(barrier, results, searches, index)) for index in range(processes)
+    ]
     for process in started:
         process.start()
     barrier.wait()  # every process has loaded the robot and made its goal
@@ -161,8 +167,16 @@ def _searches(barrier, results, searches: int, index: int) -> None:
     with threadpool_limits(1):  # as the engines' workers run
         barrier.wait()
         for search in range(searches):  # the grid's cells, in turn
-            execute(environment, goal, environment.feature_names, seed=search, progress=False, **options,
-                    sigma0=sigmas[search % len(sigmas)], population=populations[search % len(populations)])
+            execute(
+                environment,
+                goal,
+                environment.feature_names,
+                seed=search,
+                progress=False,
+                **options,
+                sigma0=sigmas[search % len(sigmas)],
+                population=populations[search % len(populations)],
+            )
     results.put(index)
 
 
@@ -179,8 +193,11 @@ def main() -> int:
     args = parser.parse_args()
     import_ray()  # the extra (pip install -e ".[ray]"), or a line saying so, before anything is taught
     # Each configuration: its name, engine and workers; the first is the anchor.
-    configurations = [("local x 1", "local", 1), (f"local x {args.workers}", "local", args.workers),
-                      (f"ray x {args.workers}", "ray", args.workers)]
+    configurations = [
+        ("local x 1", "local", 1),
+        (f"local x {args.workers}", "local", args.workers),
+        (f"ray x {args.workers}", "ray", args.workers),
+    ]
     names = [name for name, _, _ in configurations]
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
@@ -190,8 +207,12 @@ def main() -> int:
         rounds, ceilings = [], []
         for attempt in range(args.repeat):
             turn = attempt % len(configurations)
-            rounds.append({name: timed_run(folder, taught, f"{engine}{workers}-{attempt}", engine, workers)
-                           for name, engine, workers in configurations[turn:] + configurations[:turn]})
+            rounds.append(
+                {
+                    name: timed_run(folder, taught, f"{engine}{workers}-{attempt}", engine, workers)
+                    for name, engine, workers in configurations[turn:] + configurations[:turn]
+                }
+            )
             ceilings.append(machine_scaling(args.workers, SEARCHES))
     for one in rounds:
         for name, run in one.items():  # each run did every cell's own work, and no teaching
@@ -233,28 +254,40 @@ def report(rounds: list[dict[str, dict]], ceilings: list[float], names: list[str
     ``ceilings``: each round's machine scaling."""
     # On a shared machine the others' load decides much: say what it was.
     print(f"load average over the last 15 minutes: {os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
-    print(f"{'round':<6} {'engine':<12} {'seconds':>8} {'cells/min':>10} {'CPU s/cell: workers':>20} {'here':>5} "
-          f"{'load (1 min) at start, end':>28}")
+    print(
+        f"{'round':<6} {'engine':<12} {'seconds':>8} {'cells/min':>10} {'CPU s/cell: workers':>20} {'here':>5} "
+        f"{'load (1 min) at start, end':>28}"
+    )
     scaling, overhead = [], []
     for number, one in enumerate(rounds, 1):
         for name, run in one.items():  # in the order they ran
-            print(f"{number:<6} {name:<12} {run['seconds']:8.1f} {60 * cells / run['seconds']:10.1f} "
-                  f"{run['workers_cpu'] / cells:20.2f} {run['here_cpu'] / cells:5.2f} "
-                  f"{run['load'][0]:20.1f}, {run['load'][1]:.1f}")
+            print(
+                f"{number:<6} {name:<12} {run['seconds']:8.1f} {60 * cells / run['seconds']:10.1f} "
+                f"{run['workers_cpu'] / cells:20.2f} {run['here_cpu'] / cells:5.2f} "
+                f"{run['load'][0]:20.1f}, {run['load'][1]:.1f}"
+            )
         seconds = [one[name]["seconds"] for name in names]
         scaling.append(seconds[0] / seconds[1])
         overhead.append(seconds[2] / seconds[1] - 1)
-        print(f"{'':<6} scaling {scaling[-1]:.2f}x (the machine's own {ceilings[number - 1]:.2f}x), "
-              f"ray overhead {overhead[-1]:+.1%}")
+        print(
+            f"{'':<6} scaling {scaling[-1]:.2f}x (the machine's own {ceilings[number - 1]:.2f}x), "
+            f"ray overhead {overhead[-1]:+.1%}"
+        )
     for name in names:
         print(f"median {name:<12} {statistics.median(one[name]['seconds'] for one in rounds):8.1f} s")
-    print(f"scaling: local x {workers} is {statistics.median(scaling):.2f}x local x 1, the median of "
-          f"{len(rounds)} rounds (efficiency {statistics.median(scaling) / workers:.0%}; goal >= 1.8x for 2 workers)")
-    print(f"the machine's own scaling: {statistics.median(ceilings):.2f}x ({workers} processes doing the cells' "
-          f"searches at once, against one); the sweep reaches "
-          f"{statistics.median(s / c for s, c in zip(scaling, ceilings)):.0%} of it")
-    print(f"ray overhead: {statistics.median(overhead):+.1%} against local x {workers}, the median of "
-          f"{len(rounds)} rounds (goal <= 10 %)")
+    print(
+        f"scaling: local x {workers} is {statistics.median(scaling):.2f}x local x 1, the median of "
+        f"{len(rounds)} rounds (efficiency {statistics.median(scaling) / workers:.0%}; goal >= 1.8x for 2 workers)"
+    )
+    print(
+        f"the machine's own scaling: {statistics.median(ceilings):.2f}x ({workers} processes doing the cells' "
+        f"searches at once, against one); the sweep reaches "
+        f"{statistics.median(s / c for s, c in zip(scaling, ceilings)):.0%} of it"
+    )
+    print(
+        f"ray overhead: {statistics.median(overhead):+.1%} against local x {workers}, the median of "
+        f"{len(rounds)} rounds (goal <= 10 %)"
+    )
 
 
 if __name__ == "__main__":

@@ -49,8 +49,7 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> None:
     target = Path(os.path.realpath(path))
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(target)
-    descriptor, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.",
-                                             suffix=_PART)
+    descriptor, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=_PART)
     try:
         with os.fdopen(descriptor, "wb") as stream:
             stream.write(payload)
@@ -71,7 +70,7 @@ def remove_stale_temporaries(path: Path) -> None:
     """Remove the temporary files that writes of ``path`` left when their process was killed (SIGKILL)."""
     prefix = f".{path.name}."
     for temporary in path.parent.glob(f"{glob.escape(prefix)}*{_PART}"):
-        pid = temporary.name[len(prefix):].split(".", 1)[0]
+        pid = temporary.name[len(prefix) :].split(".", 1)[0]
         if pid.isdigit() and not _alive(int(pid)):
             with contextlib.suppress(OSError):
                 temporary.unlink()
@@ -108,8 +107,9 @@ def refuse_overlap(outputs: Mapping[str, object], inputs: Mapping[str, object]) 
             read = Path(os.path.realpath(given))
             if written == read or written.is_relative_to(read) or read.is_relative_to(written):
                 how = "is" if written == read else "is inside" if written.is_relative_to(read) else "holds"
-                raise SettingsError(f"{label} {output} {how} {name} {given}, which is never written to; "
-                                    "choose another place")
+                raise SettingsError(
+                    f"{label} {output} {how} {name} {given}, which is never written to; choose another place"
+                )
 
 
 # A folder cgda assembled holds this file; an existing output folder without it is not cgda's to replace.
@@ -126,8 +126,10 @@ def check_output_folder(out: str | os.PathLike, option: str = "--out") -> None:
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise SettingsError(f"{option} {out} exists and is not a folder")
     if out.is_dir() and not (out / OUTPUT_MARK).exists() and any(out.iterdir()):
-        raise SettingsError(f"{option} {out} holds files that cgda did not write; choose a new or empty folder "
-                            "(cgda replaces an output folder whole)")
+        raise SettingsError(
+            f"{option} {out} holds files that cgda did not write; choose a new or empty folder "
+            "(cgda replaces an output folder whole)"
+        )
     if Path(os.path.realpath(out)).parent == Path(os.path.realpath(out)):
         raise SettingsError(f"{option} {out} is a root folder; choose a new or empty folder")
 
@@ -144,8 +146,9 @@ def resumed_folder(out: str | os.PathLike) -> Path:
 
 
 @contextlib.contextmanager
-def assembled_folder(out: str | os.PathLike, *, resume: bool = False, keep_partial: bool = False,
-                     option: str = "--out") -> Iterator[Path]:
+def assembled_folder(
+    out: str | os.PathLike, *, resume: bool = False, keep_partial: bool = False, option: str = "--out"
+) -> Iterator[Path]:
     """A folder in which to build ``out``, moved into place whole when the block ends without an error.
 
     The folder is ``.<name>.partial`` beside ``out``. Until the move, ``out`` keeps what it held (an earlier

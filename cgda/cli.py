@@ -28,8 +28,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
-                        help="import MODULE first, for the stages it registers (repeatable)")
+    parser.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import MODULE first, for the stages it registers (repeatable)",
+    )
 
 
 def _plugins_named(argv: Sequence[str]) -> list[str]:
@@ -40,8 +45,11 @@ def _plugins_named(argv: Sequence[str]) -> list[str]:
 
 
 def _add_select(commands) -> None:
-    parser = commands.add_parser("select", help="DMF: keep the consistent demonstrations and relevant features",
-                                 description="Dissimilarity Mapping Filtering on a folder of demonstrations.")
+    parser = commands.add_parser(
+        "select",
+        help="DMF: keep the consistent demonstrations and relevant features",
+        description="Dissimilarity Mapping Filtering on a folder of demonstrations.",
+    )
     parser.add_argument("path", type=Path, help="folder of demonstration files, or one .npz archive")
     parser.add_argument("--normalization", choices=list(NORMALIZATIONS), default="none")
     parser.add_argument("--limits", type=Path, help='JSON {"feature": [lo, hi], ...} for --normalization physical')
@@ -87,17 +95,29 @@ def _select(args: argparse.Namespace) -> int:
     from cgda.runner.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
-    refuse_overlap({"--out": args.out, "--json": args.json_path},
-                   {"the input folder": _input_folder(args.path), "the limits file": args.limits})
+    refuse_overlap(
+        {"--out": args.out, "--json": args.json_path},
+        {"the input folder": _input_folder(args.path), "the limits file": args.limits},
+    )
     if args.out is not None:
         check_output_folder(args.out)
-    demonstrations = load_demonstrations(args.path, time_column=args.time_column,
-                                         first_feature_column=args.first_feature_column)
-    result = dmf(demonstrations, demonstration_selection=not args.no_demonstration_selection,
-                 feature_selection=not args.no_feature_selection, normalization=args.normalization,
-                 reduction=args.reduction, dissimilarity=args.dissimilarity, mapping=args.mapping,
-                 filter=args.filter, alpha=args.alpha, limits=_read_limits(args.limits), band=args.band,
-                 n_jobs=args.n_jobs)
+    demonstrations = load_demonstrations(
+        args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
+    )
+    result = dmf(
+        demonstrations,
+        demonstration_selection=not args.no_demonstration_selection,
+        feature_selection=not args.no_feature_selection,
+        normalization=args.normalization,
+        reduction=args.reduction,
+        dissimilarity=args.dissimilarity,
+        mapping=args.mapping,
+        filter=args.filter,
+        alpha=args.alpha,
+        limits=_read_limits(args.limits),
+        band=args.band,
+        n_jobs=args.n_jobs,
+    )
     for warning in result.warnings:
         print(f"cgda select: warning: {warning}", file=sys.stderr)
     text = json_text(result.to_dict())
@@ -116,30 +136,44 @@ def _select(args: argparse.Namespace) -> int:
 def _summary(result) -> None:
     for selection in (result.demonstrations, result.features):
         if selection is not None:
-            print(f"{selection.kind}: kept {len(selection.kept)} of {len(selection.names)}; discarded: "
-                  f"{', '.join(selection.discarded) or 'none'}")
+            print(
+                f"{selection.kind}: kept {len(selection.kept)} of {len(selection.names)}; discarded: "
+                f"{', '.join(selection.discarded) or 'none'}"
+            )
 
 
 def _add_columns(parser) -> None:
     parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
-    parser.add_argument("--first-feature-column", type=int, default=2,
-                        help="headerless files: the first feature column (2)")
+    parser.add_argument(
+        "--first-feature-column", type=int, default=2, help="headerless files: the first feature column (2)"
+    )
 
 
 def _add_generalize(commands) -> None:
-    parser = commands.add_parser("generalize", help="average a folder of demonstrations into a goal",
-                                 description="Generalize demonstrations into a goal trajectory (normalized time, "
-                                             "then the features).")
+    parser = commands.add_parser(
+        "generalize",
+        help="average a folder of demonstrations into a goal",
+        description="Generalize demonstrations into a goal trajectory (normalized time, then the features).",
+    )
     parser.add_argument("path", type=Path, help="folder of demonstration files, or one .npz archive")
     parser.add_argument("--method", choices=("lab", "dba"), default="lab")
     points = parser.add_mutually_exclusive_group()
     points.add_argument("--intervals", type=int, help="K goal points (dba: resampled to K)")
-    points.add_argument("--interval-seconds", type=float,
-                        help="lab: K from the durations, one point per T seconds (10, the lab's paint)")
-    parser.add_argument("--lab-compatible", action="store_true",
-                        help="lab: exactly xgnitive's cgda-generalization.py (leaves out each last sample)")
-    parser.add_argument("--demonstrated-ends", action="store_true",
-                        help="lab: start and end at the demonstrations' mean first and last samples")
+    points.add_argument(
+        "--interval-seconds",
+        type=float,
+        help="lab: K from the durations, one point per T seconds (10, the lab's paint)",
+    )
+    parser.add_argument(
+        "--lab-compatible",
+        action="store_true",
+        help="lab: exactly xgnitive's cgda-generalization.py (leaves out each last sample)",
+    )
+    parser.add_argument(
+        "--demonstrated-ends",
+        action="store_true",
+        help="lab: start and end at the demonstrations' mean first and last samples",
+    )
     parser.add_argument("--features", help="comma-separated features to keep, in this order")
     _add_columns(parser)
     parser.add_argument("--out", type=Path, required=True, help="GOAL.csv or GOAL.json")
@@ -157,35 +191,53 @@ def _generalize(args: argparse.Namespace) -> int:
     from cgda._io import refuse_overlap
 
     refuse_overlap({"--out": args.out}, {"the input folder": _input_folder(args.path)})
-    demonstrations = load_demonstrations(args.path, time_column=args.time_column,
-                                         first_feature_column=args.first_feature_column)
+    demonstrations = load_demonstrations(
+        args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
+    )
     if args.features:
         demonstrations = demonstrations.select_features([name.strip() for name in args.features.split(",")])
     if args.method == "lab":
-        options: dict = {"n_intervals": args.intervals, "lab_compatible": args.lab_compatible,
-                         "demonstrated_ends": args.demonstrated_ends}
+        options: dict = {
+            "n_intervals": args.intervals,
+            "lab_compatible": args.lab_compatible,
+            "demonstrated_ends": args.demonstrated_ends,
+        }
         if args.interval_seconds is not None:
             options["interval_seconds"] = args.interval_seconds
     else:
         options = {"n_points": args.intervals}
     goal = generalize(demonstrations, args.method, **options)
     goal.save(args.out)
-    print(f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
-          f"demonstrations written to {args.out}")
+    print(
+        f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
+        f"demonstrations written to {args.out}"
+    )
     return 0
 
 
 def _add_recognize(commands) -> None:
-    parser = commands.add_parser("recognize", help="which known action a demonstration shows",
-                                 description="Recognize the action of a demonstration (or of each one in a "
-                                             "folder) by DTW to each action's goal.")
+    parser = commands.add_parser(
+        "recognize",
+        help="which known action a demonstration shows",
+        description="Recognize the action of a demonstration (or of each one in a "
+        "folder) by DTW to each action's goal.",
+    )
     parser.add_argument("query", type=Path, help="a demonstration file, or a folder of them")
-    parser.add_argument("--action", action="append", required=True, metavar="NAME=PATH",
-                        help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
-                             "each action. All are compared over the features DMF keeps for every taught one")
+    parser.add_argument(
+        "--action",
+        action="append",
+        required=True,
+        metavar="NAME=PATH",
+        help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
+        "each action. All are compared over the features DMF keeps for every taught one",
+    )
     parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
-    parser.add_argument("--normalization", choices=list(NORMALIZATIONS), default="standardize",
-                        help="DMF's normalization when it chooses the features (standardize)")
+    parser.add_argument(
+        "--normalization",
+        choices=list(NORMALIZATIONS),
+        default="standardize",
+        help="DMF's normalization when it chooses the features (standardize)",
+    )
     _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the recognitions as JSON to FILE ('-': stdout)")
     parser.set_defaults(run=_recognize)
@@ -211,8 +263,9 @@ def _action_library(args: argparse.Namespace) -> dict:
         if _is_goal_file(path):
             goals[name] = GoalTrajectory.load(path)
         else:
-            taught[name] = load_demonstrations(path, time_column=args.time_column,
-                                               first_feature_column=args.first_feature_column)
+            taught[name] = load_demonstrations(
+                path, time_column=args.time_column, first_feature_column=args.first_feature_column
+            )
     library = dmf_library(taught, goals, normalization=args.normalization, n_intervals=args.intervals)
     # In the order given.
     return {given.partition("=")[0]: library[given.partition("=")[0]] for given in args.action}
@@ -225,17 +278,24 @@ def _recognize(args: argparse.Namespace) -> int:
     from cgda.report import json_text
 
     # A goal file is read alone; a folder (or a demonstration file) with what lies beside it.
-    actions = {f"the action {name!r}": Path(path) if _is_goal_file(Path(path)) else _input_folder(Path(path))
-               for name, _, path in (given.partition("=") for given in args.action) if path}
+    actions = {
+        f"the action {name!r}": Path(path) if _is_goal_file(Path(path)) else _input_folder(Path(path))
+        for name, _, path in (given.partition("=") for given in args.action)
+        if path
+    }
     refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
     library = _action_library(args)
-    queries = load_demonstrations(args.query, time_column=args.time_column,
-                                  first_feature_column=args.first_feature_column)
+    queries = load_demonstrations(
+        args.query, time_column=args.time_column, first_feature_column=args.first_feature_column
+    )
     recognitions = [(query.name, recognize(query, library)) for query in queries]
-    document = {"actions": {name: {"features": list(goal.feature_names), "points": goal.n_points}
-                            for name, goal in library.items()},
-                "cost": "DTW, Euclidean local cost, not normalized, over the features DMF keeps for every action",
-                "queries": [{"name": name, "action": r.action, "costs": r.costs} for name, r in recognitions]}
+    document = {
+        "actions": {
+            name: {"features": list(goal.feature_names), "points": goal.n_points} for name, goal in library.items()
+        },
+        "cost": "DTW, Euclidean local cost, not normalized, over the features DMF keeps for every action",
+        "queries": [{"name": name, "action": r.action, "costs": r.costs} for name, r in recognitions],
+    }
     if args.json_path == "-":
         sys.stdout.write(json_text(document))
         return 0
@@ -248,11 +308,13 @@ def _recognize(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def _add_teach(commands) -> None:
-    parser = commands.add_parser("teach", help="record demonstrations through the humanoid's head camera",
-                                 description="A scripted teacher performs the task in simulation; the head "
-                                             "camera records its features every 40 ms.")
+    parser = commands.add_parser(
+        "teach",
+        help="record demonstrations through the humanoid's head camera",
+        description="A scripted teacher performs the task in simulation; the head "
+        "camera records its features every 40 ms.",
+    )
     # Defaults (None here) come from the experiment schema's [teach] section, the one source of them.
     parser.add_argument("task", help="a registered task, for example block-moving or paint")
     parser.add_argument("--demos", type=int, help="number of demonstrations (10)")
@@ -270,8 +332,17 @@ def _add_teach(commands) -> None:
 def _teach(args: argparse.Namespace) -> int:
     from cgda.runner.config import check_options
 
-    settings = check_options("teach", {"task": args.task, "demos": args.demos, "incorrect": args.incorrect,
-                                       "width": args.width, "height": args.height, "robot": args.robot})
+    settings = check_options(
+        "teach",
+        {
+            "task": args.task,
+            "demos": args.demos,
+            "incorrect": args.incorrect,
+            "width": args.width,
+            "height": args.height,
+            "robot": args.robot,
+        },
+    )
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
     from cgda.runner.cache import write_files
@@ -282,25 +353,33 @@ def _teach(args: argparse.Namespace) -> int:
     check_output_folder(args.out)
     parts = teach_parts(settings.pop("task"), seed, settings)
     # No more workers than demonstrations: each one is a job (a world of its own), the same on any engine.
-    with make_engine(args.engine, min(workers, settings["demos"]), address=args.address) as engine, \
-            assembled_folder(args.out) as folder:
+    with (
+        make_engine(args.engine, min(workers, settings["demos"]), address=args.address) as engine,
+        assembled_folder(args.out) as folder,
+    ):
         write_files(folder, run_parts(parts, engine, progress=not args.quiet))
     print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 
 
 def _add_run(commands) -> None:
-    parser = commands.add_parser("run", help="a whole experiment: teach, select, generalize, execute, verify",
-                                 description="Run the experiment a TOML configuration describes; options "
-                                             "override the file.")
+    parser = commands.add_parser(
+        "run",
+        help="a whole experiment: teach, select, generalize, execute, verify",
+        description="Run the experiment a TOML configuration describes; options override the file.",
+    )
     parser.add_argument("config", type=Path, help="experiment configuration, e.g. experiments/block_moving.toml")
     parser.add_argument("--seed", type=int)
     parser.add_argument("--strategy", help="an execution strategy: fte, iet or oet (online)")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
-    parser.add_argument("--resume", action="store_true",
-                        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl")
-    parser.add_argument("--cache", type=Path,
-                        help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl",
+    )
+    parser.add_argument(
+        "--cache", type=Path, help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)"
+    )
     _add_engine_options(parser, "the demonstrations are recorded in parallel, one job each")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     _add_plugin_option(parser)
@@ -310,8 +389,12 @@ def _add_run(commands) -> None:
 def _add_engine_options(parser: argparse.ArgumentParser, what: str) -> None:
     from cgda.runner.engines import ENGINES
 
-    parser.add_argument("--engine", choices=ENGINES, default="local",
-                        help=f"{what}: local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="local",
+        help=f"{what}: local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')",
+    )
     parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
     parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
 
@@ -324,28 +407,45 @@ def _run(args: argparse.Namespace) -> int:
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
     recorded = config["demonstrations"]["from"]
-    refuse_overlap({"the run folder": out},
-                   {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))})
+    refuse_overlap(
+        {"the run folder": out},
+        {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))},
+    )
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": args.config})
     from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
 
-    report = run_experiment(config, out, progress=not args.quiet, resume=args.resume, cache=args.cache,
-                            engine=args.engine, workers=args.workers, address=args.address)
+    report = run_experiment(
+        config,
+        out,
+        progress=not args.quiet,
+        resume=args.resume,
+        cache=args.cache,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+    )
     execution = report["execution"]
-    outcome = ", ".join(f"{key} {value:.4g}" for key, value in execution.items()
-                        if isinstance(value, float) and key not in ("best_fitness", "perceived_error"))
-    print(f"{name}: {execution['strategy'].upper()} {execution['evaluations']} evaluations, best fitness "
-          f"{execution['best_fitness']:.4g}, perceived error {execution['perceived_error']:.4g}; {outcome}")
+    outcome = ", ".join(
+        f"{key} {value:.4g}"
+        for key, value in execution.items()
+        if isinstance(value, float) and key not in ("best_fitness", "perceived_error")
+    )
+    print(
+        f"{name}: {execution['strategy'].upper()} {execution['evaluations']} evaluations, best fitness "
+        f"{execution['best_fitness']:.4g}, perceived error {execution['perceived_error']:.4g}; {outcome}"
+    )
     print(f"results in {out}")
     return 0
 
 
 def _add_sweep(commands) -> None:
-    parser = commands.add_parser("sweep", help="many selection settings x many seeds, each run end to end and "
-                                               "scored against the task's ground truth",
-                                 description="Run every cell of a sweep file's grid, cached so that no work is "
-                                             "done twice, on a local process pool or a Ray cluster.")
+    parser = commands.add_parser(
+        "sweep",
+        help="many selection settings x many seeds, each run end to end and scored against the task's ground truth",
+        description="Run every cell of a sweep file's grid, cached so that no work is "
+        "done twice, on a local process pool or a Ray cluster.",
+    )
     parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
     _add_engine_options(parser, "the cells' steps run as jobs")
     parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
@@ -362,19 +462,31 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(args.sweep)
     out = args.out or Path("sweeps") / args.sweep.stem
-    counts = run_sweep(sweep, out, engine=args.engine, workers=args.workers, address=args.address,
-                       resume=args.resume, cache=args.cache, progress=not args.quiet)
+    counts = run_sweep(
+        sweep,
+        out,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+        resume=args.resume,
+        cache=args.cache,
+        progress=not args.quiet,
+    )
     write_reports(out, counts)
     computed = ", ".join(f"{step} {n}" for step, n in counts["computed"].items())
-    print(f"{counts['cells']} cells ({counts['resumed']} from an earlier run, {counts['failed']} failed); "
-          f"computed: {computed}")
+    print(
+        f"{counts['cells']} cells ({counts['resumed']} from an earlier run, {counts['failed']} failed); "
+        f"computed: {computed}"
+    )
     print(f"results in {out}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="cgda", description="Continuous Goal-Directed Actions: teach, select, generalize, "
-                                              "execute and verify a robot action.")
+    parser = _Parser(
+        prog="cgda",
+        description="Continuous Goal-Directed Actions: teach, select, generalize, execute and verify a robot action.",
+    )
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_select(commands)
     _add_generalize(commands)
@@ -430,8 +542,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as error:
         if os.environ.get("CGDA_DEBUG"):
             raise
-        return _fail(f"{prefix}: internal error (a bug in cgda; CGDA_DEBUG=1 shows where): "
-                     f"{type(error).__name__}: {error}".splitlines()[0], EXIT_BUG)
+        return _fail(
+            f"{prefix}: internal error (a bug in cgda; CGDA_DEBUG=1 shows where): "
+            f"{type(error).__name__}: {error}".splitlines()[0],
+            EXIT_BUG,
+        )
     finally:
         if in_main_thread:
             signal.signal(signal.SIGTERM, previous)

@@ -215,7 +215,9 @@ def _demonstration_files(folder: Path) -> list[Path]:
         entries = list(folder.iterdir())
     except OSError as error:
         raise InputError(folder, error.strerror or str(error)) from None
-    files = sorted((p for p in entries if p.suffix.lower() in DEMONSTRATION_SUFFIXES), key=lambda p: natural_key(p.name))
+    files = sorted(
+        (p for p in entries if p.suffix.lower() in DEMONSTRATION_SUFFIXES), key=lambda p: natural_key(p.name)
+    )
     if not files:
         raise InputError(folder, f"no demonstration files ({', '.join(DEMONSTRATION_SUFFIXES)}) in this folder")
     seen: dict[str, Path] = {}
@@ -248,17 +250,18 @@ def _check_unique(path: object, names: Sequence[str], kind: str) -> None:
         seen.add(name)
 
 
-def _load_file(
-    path: Path, metadata: dict, time_column: int, first_feature_column: int
-) -> tuple[Demonstration, str]:
+def _load_file(path: Path, metadata: dict, time_column: int, first_feature_column: int) -> tuple[Demonstration, str]:
     if path.suffix.lower() == ".npz":
         return _load_npz(path), "npz"
     header, rows, lines = _read_table(path)
     if header is None:
         n_columns = rows.shape[1]
         if max(time_column, first_feature_column) >= n_columns:
-            raise InputError(path, f"{n_columns} columns: no time column {time_column} or feature column "
-                                   f"{first_feature_column}", lines[0])
+            raise InputError(
+                path,
+                f"{n_columns} columns: no time column {time_column} or feature column {first_feature_column}",
+                lines[0],
+            )
         feature_columns = [c for c in range(first_feature_column, n_columns) if c != time_column]
         names = metadata.get("features") or [f"f{k + 1}" for k in range(len(feature_columns))]
         if len(names) != len(feature_columns):
@@ -447,9 +450,7 @@ def demonstration_text(demonstration: Demonstration, file_format: str) -> str:
     """A demonstration as the text of a ``lab`` or ``csv`` file (numbers round-trip exactly)."""
     rows = zip(demonstration.times.tolist(), demonstration.values.tolist())
     if file_format == "lab":
-        return "".join(
-            f"{k} {_number(t)} {' '.join(map(_number, row))}\n" for k, (t, row) in enumerate(rows)
-        )
+        return "".join(f"{k} {_number(t)} {' '.join(map(_number, row))}\n" for k, (t, row) in enumerate(rows))
     if file_format == "csv":
         header = ",".join(("time",) + demonstration.feature_names) + "\n"
         return header + "".join(f"{_number(t)},{','.join(map(_number, row))}\n" for t, row in rows)
@@ -465,7 +466,10 @@ def _npz_bytes(arrays: dict) -> bytes:
 
 
 def save_demonstrations(
-    demonstrations: DemonstrationSet, folder: str | os.PathLike, *, file_format: str | None = None,
+    demonstrations: DemonstrationSet,
+    folder: str | os.PathLike,
+    *,
+    file_format: str | None = None,
     metadata: dict | None = None,
 ) -> list[Path]:
     """Write one file per demonstration into ``folder``, plus ``demonstrations.json``.
@@ -490,8 +494,16 @@ def save_demonstrations(
     for demonstration in demonstrations:
         if file_format == "npz":
             path = folder / f"{demonstration.name}.npz"
-            atomic_write(path, _npz_bytes({"times": demonstration.times, "values": demonstration.values,
-                                           "feature_names": np.array(demonstration.feature_names)}))
+            atomic_write(
+                path,
+                _npz_bytes(
+                    {
+                        "times": demonstration.times,
+                        "values": demonstration.values,
+                        "feature_names": np.array(demonstration.feature_names),
+                    }
+                ),
+            )
         else:
             path = folder / f"{demonstration.name}.csv"
             atomic_write(path, demonstration_text(demonstration, file_format))
@@ -509,8 +521,11 @@ def save_demonstrations(
 
 def save_archive(demonstrations: DemonstrationSet, path: str | os.PathLike) -> Path:
     """Write a whole set into one ``.npz`` archive that :func:`load_demonstrations` reads back."""
-    arrays = {"names": np.array(demonstrations.names), "feature_names": np.array(demonstrations.feature_names),
-              "metadata": np.array(json.dumps(demonstrations.metadata))}
+    arrays = {
+        "names": np.array(demonstrations.names),
+        "feature_names": np.array(demonstrations.feature_names),
+        "metadata": np.array(json.dumps(demonstrations.metadata)),
+    }
     for k, demonstration in enumerate(demonstrations):
         arrays[f"times_{k}"] = demonstration.times
         arrays[f"values_{k}"] = demonstration.values

@@ -161,7 +161,7 @@ def _accumulated_diagonals(a, b, metric):
     b_r = np.ascontiguousarray(b[::-1].T)
     # Diagonals indexed by row + 1: index 0 is row -1, the border (inf, but for the origin D[-1, -1] = 0).
     before = np.full(P + 1, inf)  # diagonal s - 2
-    last = np.full(P + 1, inf)    # diagonal s - 1
+    last = np.full(P + 1, inf)  # diagonal s - 1
     current = np.full(P + 1, inf)
     before[0] = 0.0
     cost = np.empty(P)
@@ -171,7 +171,7 @@ def _accumulated_diagonals(a, b, metric):
         c = cost[:n]
         c[:] = 0.0
         for k in range(a_t.shape[0]):
-            x, y = a_t[k, lo:lo + n], b_r[k, lo + offset:lo + offset + n]
+            x, y = a_t[k, lo : lo + n], b_r[k, lo + offset : lo + offset + n]
             if metric == 0:
                 for t in range(n):
                     c[t] += abs(x[t] - y[t])
@@ -183,8 +183,8 @@ def _accumulated_diagonals(a, b, metric):
             for t in range(n):
                 c[t] = np.sqrt(c[t])
         # D[i, j] = cost + min(D[i-1, j-1], D[i-1, j], D[i, j-1]): rows i - 1 and i of the two diagonals before.
-        diagonal, up, left = before[lo:lo + n], last[lo:lo + n], last[lo + 1:lo + 1 + n]
-        out = current[lo + 1:lo + 1 + n]
+        diagonal, up, left = before[lo : lo + n], last[lo : lo + n], last[lo + 1 : lo + 1 + n]
+        out = current[lo + 1 : lo + 1 + n]
         for t in range(n):
             m = diagonal[t]
             if up[t] < m:
@@ -236,8 +236,8 @@ def _accumulated(a, b, band, metric):
 def _pairwise(flat, offsets, first, second, band, metric, normalize, out):
     for k in prange(first.shape[0]):
         i, j = first[k], second[k]
-        a = flat[offsets[i]:offsets[i + 1]]
-        b = flat[offsets[j]:offsets[j + 1]]
+        a = flat[offsets[i] : offsets[i + 1]]
+        b = flat[offsets[j] : offsets[j + 1]]
         cost = _accumulated(a, b, band, metric)
         if normalize:
             cost /= a.shape[0] + b.shape[0]
@@ -267,8 +267,9 @@ def _band_code(band: int | None) -> int:
     return int(band)
 
 
-def dtw_cost(a: np.ndarray, b: np.ndarray, *, band: int | None = None, metric: str = "l1",
-             normalize: bool = True) -> float:
+def dtw_cost(
+    a: np.ndarray, b: np.ndarray, *, band: int | None = None, metric: str = "l1", normalize: bool = True
+) -> float:
     """DTW cost between two series.
 
     Parameters
@@ -315,8 +316,14 @@ def dtw_costs_to(batch: np.ndarray, b: np.ndarray, *, metric: str = "l1", normal
     return out / (batch.shape[1] + b.shape[0]) if normalize else out
 
 
-def distance_matrix(series: Sequence[np.ndarray], *, band: int | None = None, metric: str = "l1",
-                    normalize: bool = True, n_jobs: int = -1) -> np.ndarray:
+def distance_matrix(
+    series: Sequence[np.ndarray],
+    *,
+    band: int | None = None,
+    metric: str = "l1",
+    normalize: bool = True,
+    n_jobs: int = -1,
+) -> np.ndarray:
     """Symmetric DTW distance matrix of series of different lengths.
 
     Each unordered pair is computed once, in parallel over pairs.
@@ -348,8 +355,11 @@ def distance_matrix(series: Sequence[np.ndarray], *, band: int | None = None, me
     order = np.argsort(-work, kind="stable")
     first, second = first[order].astype(np.int64), second[order].astype(np.int64)
     costs = np.empty(first.shape[0])
-    threads = numba.config.NUMBA_NUM_THREADS if n_jobs in (-1, None) else max(1, min(int(n_jobs),
-                                                                                      numba.config.NUMBA_NUM_THREADS))
+    threads = (
+        numba.config.NUMBA_NUM_THREADS
+        if n_jobs in (-1, None)
+        else max(1, min(int(n_jobs), numba.config.NUMBA_NUM_THREADS))
+    )
     previous = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:

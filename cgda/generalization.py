@@ -100,20 +100,28 @@ class GoalTrajectory:
         """
         if n_points < 2:
             raise SettingsError(f"resampling needs at least 2 points, not {n_points}")
-        interpolant = RBFInterpolator(self.times[:, None], self.values, kernel="multiquadric",
-                                      epsilon=float(self.n_points), degree=0)
+        interpolant = RBFInterpolator(
+            self.times[:, None], self.values, kernel="multiquadric", epsilon=float(self.n_points), degree=0
+        )
         return interpolant(np.linspace(0.0, 1.0, n_points)[:, None])
 
     def resampled(self, n_points: int) -> GoalTrajectory:
         """The same goal with :meth:`resample`'s ``n_points`` points at ``linspace(0, 1, n_points)``."""
-        return GoalTrajectory(self.feature_names, np.linspace(0.0, 1.0, n_points), self.resample(n_points),
-                              self.method, self.source_demonstrations, {**self.details, "resampled_to": n_points})
+        return GoalTrajectory(
+            self.feature_names,
+            np.linspace(0.0, 1.0, n_points),
+            self.resample(n_points),
+            self.method,
+            self.source_demonstrations,
+            {**self.details, "resampled_to": n_points},
+        )
 
     def select_features(self, names: Sequence[str]) -> GoalTrajectory:
         """The same goal with only the named features, in that order."""
         columns = [_feature_index(self.feature_names, name) for name in names]
-        return GoalTrajectory(tuple(names), self.times, self.values[:, columns], self.method,
-                              self.source_demonstrations, self.details)
+        return GoalTrajectory(
+            tuple(names), self.times, self.values[:, columns], self.method, self.source_demonstrations, self.details
+        )
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the goal whole or not at all; the suffix chooses the format.
@@ -124,14 +132,19 @@ class GoalTrajectory:
         """
         path = Path(path)
         if path.suffix.lower() == ".json":
-            document = {"format": GOAL_FORMAT, "method": self.method, "feature_names": list(self.feature_names),
-                        "source_demonstrations": list(self.source_demonstrations), "details": self.details,
-                        "times": self.times.tolist(), "values": self.values.tolist()}
+            document = {
+                "format": GOAL_FORMAT,
+                "method": self.method,
+                "feature_names": list(self.feature_names),
+                "source_demonstrations": list(self.source_demonstrations),
+                "details": self.details,
+                "times": self.times.tolist(),
+                "values": self.values.tolist(),
+            }
             atomic_write(path, json.dumps(document, indent=1) + "\n")
         elif path.suffix.lower() == ".csv":
             header = ",".join(("time",) + self.feature_names) + "\n"
-            rows = (",".join(map(repr, [t, *row])) + "\n" for t, row in zip(self.times.tolist(),
-                                                                          self.values.tolist()))
+            rows = (",".join(map(repr, [t, *row])) + "\n" for t, row in zip(self.times.tolist(), self.values.tolist()))
             atomic_write(path, header + "".join(rows))
         else:
             raise SettingsError(f"cannot write a goal to {path.name!r}; valid suffixes: {', '.join(GOAL_SUFFIXES)}")
@@ -169,7 +182,7 @@ def _load_json_goal(path: Path) -> GoalTrajectory:
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise InputError(path, f"not valid JSON ({error})") from None
     if not isinstance(document, dict) or document.get("format") != GOAL_FORMAT:
-        raise InputError(path, f"not a goal trajectory (expected a JSON object with \"format\": \"{GOAL_FORMAT}\")")
+        raise InputError(path, f'not a goal trajectory (expected a JSON object with "format": "{GOAL_FORMAT}")')
     missing = {"method", "feature_names", "times", "values"} - document.keys()
     if missing:
         raise InputError(path, f"missing entries: {', '.join(sorted(missing))}")
@@ -219,8 +232,9 @@ def lab_interval_count(durations: Sequence[float], interval_seconds: float) -> i
     return max(2, int(whole_seconds // interval_seconds))
 
 
-def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int, *,
-                   lab_compatible: bool = False) -> np.ndarray:
+def interval_means(
+    times: np.ndarray, values: np.ndarray, n_intervals: int, *, lab_compatible: bool = False
+) -> np.ndarray:
     """Mean of the samples in each of K equal intervals of normalized time.
 
     Interval k is ``[k/K, (k+1)/K)``, except the last, ``[(K-1)/K, 1]``, which also holds t = 1: every sample
@@ -262,8 +276,10 @@ def interval_means(times: np.ndarray, values: np.ndarray, n_intervals: int, *,
     empty = np.flatnonzero(counts == 0)
     if empty.size:
         k = int(empty[0])
-        raise SettingsError(f"interval {k} of {n_intervals} (normalized time {edges[k]:.4g} to {edges[k + 1]:.4g}) "
-                            f"holds no sample of any demonstration; use fewer intervals")
+        raise SettingsError(
+            f"interval {k} of {n_intervals} (normalized time {edges[k]:.4g} to {edges[k + 1]:.4g}) "
+            f"holds no sample of any demonstration; use fewer intervals"
+        )
     sums = np.zeros((n_intervals, values.shape[1]))
     # Summed in sample order, demonstration after demonstration, as the lab's loops summed.
     np.add.at(sums, index, values)
@@ -277,9 +293,14 @@ def normalized_times(demonstration: Demonstration) -> np.ndarray:
     return (demonstration.times - demonstration.times[0]) / demonstration.duration
 
 
-def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *, n_intervals: int | None = None,
-                   interval_seconds: float = 10.0, lab_compatible: bool = False,
-                   demonstrated_ends: bool = False) -> GoalTrajectory:
+def generalize_lab(
+    demonstrations: DemonstrationSet | Sequence[Demonstration],
+    *,
+    n_intervals: int | None = None,
+    interval_seconds: float = 10.0,
+    lab_compatible: bool = False,
+    demonstrated_ends: bool = False,
+) -> GoalTrajectory:
     """The lab's generalization: interval means of the pooled, time-normalized samples.
 
     Every sample counts once, so a longer (more densely sampled) demonstration weighs more in a centre,
@@ -313,8 +334,10 @@ def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *
     """
     demonstrations = _as_demonstrations(demonstrations)
     if lab_compatible and demonstrated_ends:
-        raise SettingsError("demonstrated_ends adds points that xgnitive's script does not make; lab_compatible "
-                            "reproduces that script: choose one")
+        raise SettingsError(
+            "demonstrated_ends adds points that xgnitive's script does not make; lab_compatible "
+            "reproduces that script: choose one"
+        )
     details: dict = {}
     if n_intervals is None:
         n_intervals = lab_interval_count([d.duration for d in demonstrations], interval_seconds)
@@ -330,10 +353,21 @@ def generalize_lab(demonstrations: DemonstrationSet | Sequence[Demonstration], *
     if demonstrated_ends:
         details["demonstrated_ends"] = True
         goal_times = np.concatenate([[0.0], (np.arange(n_intervals) + 0.5) / n_intervals, [1.0]])
-        centres = np.vstack([np.mean([d.values[0] for d in demonstrations], axis=0), centres,
-                             np.mean([d.values[-1] for d in demonstrations], axis=0)])
-    return GoalTrajectory(demonstrations[0].feature_names, goal_times, centres, "lab",
-                          tuple(d.name for d in demonstrations), {"n_intervals": n_intervals, **details})
+        centres = np.vstack(
+            [
+                np.mean([d.values[0] for d in demonstrations], axis=0),
+                centres,
+                np.mean([d.values[-1] for d in demonstrations], axis=0),
+            ]
+        )
+    return GoalTrajectory(
+        demonstrations[0].feature_names,
+        goal_times,
+        centres,
+        "lab",
+        tuple(d.name for d in demonstrations),
+        {"n_intervals": n_intervals, **details},
+    )
 
 
 # ---------------------------------------------------------------------------------------------- DBA
@@ -368,8 +402,9 @@ def _aligned_means(series: Sequence[np.ndarray], paths: Sequence[np.ndarray], n_
     return sums / counts[:, None]
 
 
-def dba(series: Sequence[np.ndarray], initial: np.ndarray, *, n_iterations: int = 10,
-        metric: str = "l1") -> tuple[np.ndarray, np.ndarray]:
+def dba(
+    series: Sequence[np.ndarray], initial: np.ndarray, *, n_iterations: int = 10, metric: str = "l1"
+) -> tuple[np.ndarray, np.ndarray]:
     """DTW barycenter averaging of series of different lengths.
 
     Each iteration aligns every series to the current average (:func:`cgda.dtw.dtw_path`) and moves each
@@ -415,8 +450,14 @@ def dba(series: Sequence[np.ndarray], initial: np.ndarray, *, n_iterations: int 
     return average, np.array(costs)
 
 
-def generalize_dba(demonstrations: DemonstrationSet | Sequence[Demonstration], *, n_points: int | None = None,
-                   n_iterations: int = 10, metric: str = "l1", init: str = "medoid") -> GoalTrajectory:
+def generalize_dba(
+    demonstrations: DemonstrationSet | Sequence[Demonstration],
+    *,
+    n_points: int | None = None,
+    n_iterations: int = 10,
+    metric: str = "l1",
+    init: str = "medoid",
+) -> GoalTrajectory:
     """Generalize by DTW barycenter averaging (:func:`dba`).
 
     Parameters
@@ -449,10 +490,16 @@ def generalize_dba(demonstrations: DemonstrationSet | Sequence[Demonstration], *
     else:
         raise UnknownChoiceError("DBA start", init, ["medoid", *names])
     average, costs = dba(series, series[start], n_iterations=n_iterations, metric=metric)
-    details = {"n_iterations": n_iterations, "metric": metric, "init": init, "start": names[start],
-               "costs": costs.tolist()}
-    goal = GoalTrajectory(demonstrations[0].feature_names, np.linspace(0.0, 1.0, average.shape[0]), average,
-                          "dba", tuple(names), details)
+    details = {
+        "n_iterations": n_iterations,
+        "metric": metric,
+        "init": init,
+        "start": names[start],
+        "costs": costs.tolist(),
+    }
+    goal = GoalTrajectory(
+        demonstrations[0].feature_names, np.linspace(0.0, 1.0, average.shape[0]), average, "dba", tuple(names), details
+    )
     return goal if n_points is None else goal.resampled(n_points)
 
 
@@ -461,8 +508,9 @@ def generalize_dba(demonstrations: DemonstrationSet | Sequence[Demonstration], *
 GENERALIZERS: dict[str, Callable[..., GoalTrajectory]] = {"lab": generalize_lab, "dba": generalize_dba}
 
 
-def generalize(demonstrations: DemonstrationSet | Sequence[Demonstration], method: str = "lab",
-               **options: object) -> GoalTrajectory:
+def generalize(
+    demonstrations: DemonstrationSet | Sequence[Demonstration], method: str = "lab", **options: object
+) -> GoalTrajectory:
     """Generalize with the method of this name (a key of :data:`GENERALIZERS`) and its keyword options."""
     if method not in GENERALIZERS:
         raise UnknownChoiceError("generalization method", method, GENERALIZERS)
@@ -470,8 +518,9 @@ def generalize(demonstrations: DemonstrationSet | Sequence[Demonstration], metho
     valid = [p.name for p in inspect.signature(generalizer).parameters.values() if p.kind is p.KEYWORD_ONLY]
     unknown = sorted(set(options) - set(valid))
     if unknown:
-        raise SettingsError(f"unknown option {unknown[0]!r} for generalization method {method!r}; "
-                            f"valid: {', '.join(valid)}")
+        raise SettingsError(
+            f"unknown option {unknown[0]!r} for generalization method {method!r}; valid: {', '.join(valid)}"
+        )
     return generalizer(demonstrations, **options)
 
 
@@ -482,6 +531,9 @@ def _as_demonstrations(demonstrations: DemonstrationSet | Sequence[Demonstration
     first = demonstrations[0]
     for demonstration in demonstrations[1:]:
         if demonstration.feature_names != first.feature_names:
-            raise InputError(demonstration.name, f"features ({', '.join(demonstration.feature_names)}) differ "
-                                                 f"from those of {first.name} ({', '.join(first.feature_names)})")
+            raise InputError(
+                demonstration.name,
+                f"features ({', '.join(demonstration.feature_names)}) differ "
+                f"from those of {first.name} ({', '.join(first.feature_names)})",
+            )
     return demonstrations

@@ -47,8 +47,13 @@ class Recognition:
     n_points: int | None = None
 
 
-def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, GoalTrajectory] | None = None, *,
-                normalization: str = "standardize", **generalization: object) -> dict[str, GoalTrajectory]:
+def dmf_library(
+    actions: Mapping[str, DemonstrationSet],
+    goals: Mapping[str, GoalTrajectory] | None = None,
+    *,
+    normalization: str = "standardize",
+    **generalization: object,
+) -> dict[str, GoalTrajectory]:
     """A library compared over the features DMF keeps for every action.
 
     DMF's feature selector (as ``cgda select --no-demonstration-selection --normalization standardize``) runs
@@ -84,16 +89,19 @@ def dmf_library(actions: Mapping[str, DemonstrationSet], goals: Mapping[str, Goa
     kept = {}
     for action, demonstrations in actions.items():
         if len(demonstrations) < 2:
-            raise SettingsError(f"action {action!r}: choosing features needs at least 2 demonstrations, "
-                                f"not {len(demonstrations)}")
+            raise SettingsError(
+                f"action {action!r}: choosing features needs at least 2 demonstrations, not {len(demonstrations)}"
+            )
         kept[action] = set(select_features(demonstrations, normalization=normalization).kept)
     kept.update({action: set(goal.feature_names) for action, goal in goals.items()})
     first = next(iter(actions.values())).feature_names if actions else next(iter(goals.values())).feature_names
     common = [name for name in first if all(name in names for names in kept.values())]
     if not common:
         raise SettingsError("the actions keep no feature in common; recognize with their goals instead")
-    library = {action: generalize(demonstrations.select_features(common), "lab", **generalization)
-               for action, demonstrations in actions.items()}
+    library = {
+        action: generalize(demonstrations.select_features(common), "lab", **generalization)
+        for action, demonstrations in actions.items()
+    }
     library.update({action: goal.select_features(common) for action, goal in goals.items()})
     return library
 
@@ -114,18 +122,23 @@ def _query_values(query: Demonstration | np.ndarray, action: str, goal: GoalTraj
     if isinstance(query, Demonstration):
         missing = [name for name in goal.feature_names if name not in query.feature_names]
         if missing:
-            raise SettingsError(f"action {action!r} uses feature {missing[0]!r}, which {query.name} lacks; "
-                                f"its features: {', '.join(query.feature_names)}")
+            raise SettingsError(
+                f"action {action!r} uses feature {missing[0]!r}, which {query.name} lacks; "
+                f"its features: {', '.join(query.feature_names)}"
+            )
         return query.select_features(goal.feature_names).values
     if query.shape[1] != len(goal.feature_names):
-        raise SettingsError(f"the query array has {query.shape[1]} features but action {action!r} uses "
-                            f"{len(goal.feature_names)} ({', '.join(goal.feature_names)}); pass a Demonstration "
-                            f"to match features by name")
+        raise SettingsError(
+            f"the query array has {query.shape[1]} features but action {action!r} uses "
+            f"{len(goal.feature_names)} ({', '.join(goal.feature_names)}); pass a Demonstration "
+            f"to match features by name"
+        )
     return query
 
 
-def recognize(query: Demonstration | np.ndarray, library: Mapping[str, GoalTrajectory], *,
-              n_points: int | None = None) -> Recognition:
+def recognize(
+    query: Demonstration | np.ndarray, library: Mapping[str, GoalTrajectory], *, n_points: int | None = None
+) -> Recognition:
     """The action of ``library`` whose goal is nearest to ``query`` by :func:`recognition_cost`.
 
     Parameters

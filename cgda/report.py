@@ -53,33 +53,49 @@ def new_figure(width: float = 7.0, height: float = 3.6):
 
 def plot_zscores(selection: Selection, title: str | None = None) -> bytes:
     """Bar chart of the z-scores with the alpha line, discarded bars in red (the paper's Figs. 7 to 9)."""
-    return _zscore_chart(selection.kind, selection.names, selection.zscores, selection.discard, selection.settings,
-                         title)
+    return _zscore_chart(
+        selection.kind, selection.names, selection.zscores, selection.discard, selection.settings, title
+    )
 
 
 def plot_selection_block(kind: str, block: Mapping, settings: Mapping) -> bytes:
     """:func:`plot_zscores` of one block of the ``cgda select`` JSON (``kind``: its key) and its settings."""
     discarded = set(block["discarded"])
-    return _zscore_chart(kind, block["names"], np.array(block["zscores"]),
-                         np.array([name in discarded for name in block["names"]]), settings)
+    return _zscore_chart(
+        kind,
+        block["names"],
+        np.array(block["zscores"]),
+        np.array([name in discarded for name in block["names"]]),
+        settings,
+    )
 
 
-def _zscore_chart(kind: str, names: Sequence[str], zscores: np.ndarray, discard: np.ndarray, settings: Mapping,
-                  title: str | None = None) -> bytes:
+def _zscore_chart(
+    kind: str,
+    names: Sequence[str],
+    zscores: np.ndarray,
+    discard: np.ndarray,
+    settings: Mapping,
+    title: str | None = None,
+) -> bytes:
     figure, axes = new_figure(max(5.0, 0.55 * len(names) + 2.0))
     colours = np.where(discard, "tab:red", "tab:blue")
     axes.bar(range(len(names)), zscores, color=colours)
     axes.set_xticks(range(len(names)), names, rotation=45, ha="right")
     if settings["filter"] != "dbscan":
-        axes.axhline(settings["alpha"], color="black", linestyle="--", linewidth=1,
-                     label=f"alpha = {settings['alpha']:g}")
+        axes.axhline(
+            settings["alpha"], color="black", linestyle="--", linewidth=1, label=f"alpha = {settings['alpha']:g}"
+        )
         axes.legend(loc="upper left")
     axes.axhline(0.0, color="grey", linewidth=0.5)
     axes.set_ylabel("z-score")
     heading = {"demonstrations": "Demonstration", "features": "Feature"}[kind]
-    axes.set_title(title or f"{heading} selection ({settings['normalization']}"
-                   + (f", {settings['reduction']}" if kind == "demonstrations" and "reduction" in settings else "")
-                   + ")")
+    axes.set_title(
+        title
+        or f"{heading} selection ({settings['normalization']}"
+        + (f", {settings['reduction']}" if kind == "demonstrations" and "reduction" in settings else "")
+        + ")"
+    )
     return figure_bytes(figure)
 
 
@@ -101,8 +117,9 @@ def write_selection(result: DMFResult, out: str | os.PathLike) -> list[Path]:
     return written
 
 
-def plot_trajectories(demonstrations: DemonstrationSet, feature_names: Sequence[str], title: str,
-                      highlight: Sequence[str] = ()) -> bytes:
+def plot_trajectories(
+    demonstrations: DemonstrationSet, feature_names: Sequence[str], title: str, highlight: Sequence[str] = ()
+) -> bytes:
     """One panel per feature, one line per demonstration over its own time (the paper's Figs. 5 and 6).
 
     Demonstrations named in ``highlight`` (for example the incorrect ones) are drawn thick and labelled.
@@ -114,8 +131,13 @@ def plot_trajectories(demonstrations: DemonstrationSet, feature_names: Sequence[
         marked = demonstration.name in highlight
         times = demonstration.times - demonstration.times[0]
         for panel, column in zip(panels, columns):
-            panel.plot(times, demonstration.values[:, column], linewidth=2.2 if marked else 0.9,
-                       label=demonstration.name if marked else None, alpha=1.0 if marked else 0.7)
+            panel.plot(
+                times,
+                demonstration.values[:, column],
+                linewidth=2.2 if marked else 0.9,
+                label=demonstration.name if marked else None,
+                alpha=1.0 if marked else 0.7,
+            )
     for panel, name in zip(panels, feature_names):
         panel.set_ylabel(name)
     if highlight:
@@ -125,8 +147,12 @@ def plot_trajectories(demonstrations: DemonstrationSet, feature_names: Sequence[
     return figure_bytes(figure)
 
 
-def plot_goal_comparison(feature_names: Sequence[str], goal: np.ndarray, curves: Mapping[str, np.ndarray],
-                         marks: Mapping[str, float] | None = None) -> bytes:
+def plot_goal_comparison(
+    feature_names: Sequence[str],
+    goal: np.ndarray,
+    curves: Mapping[str, np.ndarray],
+    marks: Mapping[str, float] | None = None,
+) -> bytes:
     """Each goal feature against other trajectories of it over normalized time.
 
     Parameters

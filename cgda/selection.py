@@ -14,8 +14,7 @@ import numpy as np
 from cgda._io import read_only
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
-from cgda.stages import (DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS, check_limits,
-                         choose)
+from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS, check_limits, choose
 
 
 @dataclass(frozen=True)
@@ -77,13 +76,21 @@ class Selection:
         """One line for a degenerate selection, None otherwise."""
         if not self.degenerate:
             return None
-        return (f"{self.kind}: the scores carry no information (all equal to within rounding, "
-                f"{self.settings['normalization']} normalization); nothing discarded")
+        return (
+            f"{self.kind}: the scores carry no information (all equal to within rounding, "
+            f"{self.settings['normalization']} normalization); nothing discarded"
+        )
 
     def to_dict(self) -> dict:
         """The block of the ``cgda select`` JSON contract."""
-        return {"names": list(self.names), "scores": self.scores.tolist(), "zscores": self.zscores.tolist(),
-                "kept": list(self.kept), "discarded": list(self.discarded), "degenerate": self.degenerate}
+        return {
+            "names": list(self.names),
+            "scores": self.scores.tolist(),
+            "zscores": self.zscores.tolist(),
+            "kept": list(self.kept),
+            "discarded": list(self.discarded),
+            "degenerate": self.degenerate,
+        }
 
 
 @dataclass(frozen=True)
@@ -120,16 +127,27 @@ class DMFResult:
         return out
 
 
-def _settings(normalization: str, dissimilarity: str, mapping: str, filter: str, alpha: float,
-              band: int | None, **extra: object) -> dict:
-    for registry, kind, name in ((NORMALIZATIONS, "normalization", normalization),
-                                 (DISSIMILARITIES, "dissimilarity", dissimilarity),
-                                 (MAPPINGS, "mapping", mapping), (FILTERS, "filter", filter)):
+def _settings(
+    normalization: str, dissimilarity: str, mapping: str, filter: str, alpha: float, band: int | None, **extra: object
+) -> dict:
+    for registry, kind, name in (
+        (NORMALIZATIONS, "normalization", normalization),
+        (DISSIMILARITIES, "dissimilarity", dissimilarity),
+        (MAPPINGS, "mapping", mapping),
+        (FILTERS, "filter", filter),
+    ):
         choose(registry, kind, name)
     if not np.isfinite(alpha):
         raise SettingsError(f"alpha must be a finite number, not {alpha}")
-    return {"normalization": normalization, **extra, "filter": filter, "alpha": float(alpha),
-            "dissimilarity": dissimilarity, "mapping": mapping, "band": band}
+    return {
+        "normalization": normalization,
+        **extra,
+        "filter": filter,
+        "alpha": float(alpha),
+        "dissimilarity": dissimilarity,
+        "mapping": mapping,
+        "band": band,
+    }
 
 
 # Scores that differ by less than this fraction of the largest score the data could give differ by rounding
@@ -146,8 +164,9 @@ def uninformative(scores: np.ndarray, bound: float) -> bool:
     return bool(np.ptp(scores) <= ROUNDING * bound)
 
 
-def _filtered(filter: str, scores: np.ndarray, embedding: np.ndarray | None, alpha: float,
-              bound: float) -> tuple[np.ndarray, np.ndarray, bool]:
+def _filtered(
+    filter: str, scores: np.ndarray, embedding: np.ndarray | None, alpha: float, bound: float
+) -> tuple[np.ndarray, np.ndarray, bool]:
     """z-scores (n,), discard (n,) and whether the scores were degenerate (then nothing is discarded)."""
     # An embedding (MDS) can tell points apart whose scores (distances from its centre) are equal.
     if uninformative(scores, bound) and (embedding is None or uninformative(embedding.ravel(), bound)):
@@ -156,16 +175,25 @@ def _filtered(filter: str, scores: np.ndarray, embedding: np.ndarray | None, alp
     return z, discard, False
 
 
-def _normalized(demonstrations: DemonstrationSet, normalization: str,
-                limits: Mapping[str, Sequence[float]] | None) -> list[np.ndarray]:
+def _normalized(
+    demonstrations: DemonstrationSet, normalization: str, limits: Mapping[str, Sequence[float]] | None
+) -> list[np.ndarray]:
     limit_array = None if limits is None else check_limits(limits, demonstrations.feature_names)
     return choose(NORMALIZATIONS, "normalization", normalization)(demonstrations.values, limit_array)
 
 
 def select_demonstrations(
-    demonstrations: DemonstrationSet, *, normalization: str = "none", reduction: str = "columns",
-    dissimilarity: str = "dtw", mapping: str = "sum", filter: str = "zscore", alpha: float = 0.5,
-    limits: Mapping[str, Sequence[float]] | None = None, band: int | None = None, n_jobs: int = -1,
+    demonstrations: DemonstrationSet,
+    *,
+    normalization: str = "none",
+    reduction: str = "columns",
+    dissimilarity: str = "dtw",
+    mapping: str = "sum",
+    filter: str = "zscore",
+    alpha: float = 0.5,
+    limits: Mapping[str, Sequence[float]] | None = None,
+    band: int | None = None,
+    n_jobs: int = -1,
 ) -> Selection:
     """DMF as a demonstration selector: discard the demonstrations unlike the others.
 
@@ -183,14 +211,22 @@ def select_demonstrations(
     # bounds: a sum over n terms of magnitude m can be off by rounding of n * m, even where it cancels to 0.
     magnitude = max(float(np.abs(reduce(np.abs(v))).max()) for v in normalized)
     z, discard, degenerate = _filtered(filter, scores, embedding, alpha, len(demonstrations) * magnitude)
-    return Selection("demonstrations", demonstrations.names, matrix, scores, z, discard, settings, embedding,
-                     degenerate)
+    return Selection(
+        "demonstrations", demonstrations.names, matrix, scores, z, discard, settings, embedding, degenerate
+    )
 
 
 def select_features(
-    demonstrations: DemonstrationSet, *, normalization: str = "none", dissimilarity: str = "dtw",
-    mapping: str = "sum", filter: str = "zscore", alpha: float = 0.5,
-    limits: Mapping[str, Sequence[float]] | None = None, band: int | None = None, n_jobs: int = -1,
+    demonstrations: DemonstrationSet,
+    *,
+    normalization: str = "none",
+    dissimilarity: str = "dtw",
+    mapping: str = "sum",
+    filter: str = "zscore",
+    alpha: float = 0.5,
+    limits: Mapping[str, Sequence[float]] | None = None,
+    band: int | None = None,
+    n_jobs: int = -1,
     matrices: np.ndarray | None = None,
 ) -> Selection:
     """DMF as a feature selector: discard the features that vary most between demonstrations.
@@ -201,18 +237,25 @@ def select_features(
     """
     settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band)
     if mapping != "sum":
-        raise SettingsError(f"feature selection maps each feature's matrix by its sum; mapping {mapping!r} "
-                            "applies to demonstration selection only")
+        raise SettingsError(
+            f"feature selection maps each feature's matrix by its sum; mapping {mapping!r} "
+            "applies to demonstration selection only"
+        )
     normalized = _normalized(demonstrations, normalization, limits)
     if matrices is None:
         dissimilar = DISSIMILARITIES[dissimilarity]
-        matrices = np.stack([dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
-                             for f in range(len(demonstrations.feature_names))])
+        matrices = np.stack(
+            [
+                dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
+                for f in range(len(demonstrations.feature_names))
+            ]
+        )
     scores = matrices.sum(axis=(1, 2))
     magnitude = max(float(np.abs(v).max()) for v in normalized)
     z, discard, degenerate = _filtered(filter, scores, None, alpha, len(demonstrations) ** 2 * magnitude)
-    return Selection("features", demonstrations.feature_names, matrices, scores, z, discard, settings,
-                     degenerate=degenerate)
+    return Selection(
+        "features", demonstrations.feature_names, matrices, scores, z, discard, settings, degenerate=degenerate
+    )
 
 
 # Normalizations of each demonstration on its own: a demonstration's normalized values do not depend on which
@@ -220,30 +263,51 @@ def select_features(
 _PER_DEMONSTRATION = ("none", "minmax", "standardize", "physical")
 
 
-def _shared_matrix(chosen: Selection | None, demonstrations: DemonstrationSet, normalization: str,
-                   reduction: str) -> np.ndarray | None:
+def _shared_matrix(
+    chosen: Selection | None, demonstrations: DemonstrationSet, normalization: str, reduction: str
+) -> np.ndarray | None:
     """The feature selector's one matrix, shape (1, R_kept, R_kept), when demonstration selection computed it.
 
     With a single feature, a per-demonstration normalization and a reduction that leaves one column as it is,
     demonstration selection compared exactly the series feature selection compares: the kept rows and columns
     of its matrix are that matrix, and computing it again would double the command's DTW work.
     """
-    if (chosen is None or len(demonstrations.feature_names) != 1 or normalization not in _PER_DEMONSTRATION
-            or reduction not in ("columns", "none")):
+    if (
+        chosen is None
+        or len(demonstrations.feature_names) != 1
+        or normalization not in _PER_DEMONSTRATION
+        or reduction not in ("columns", "none")
+    ):
         return None
     kept = np.array(chosen.kept_indices)
     return chosen.distance_matrices[np.ix_(kept, kept)][None]
 
 
 def dmf(
-    demonstrations: DemonstrationSet, *, demonstration_selection: bool = True, feature_selection: bool = True,
-    normalization: str = "none", reduction: str = "columns", dissimilarity: str = "dtw", mapping: str = "sum",
-    filter: str = "zscore", alpha: float = 0.5, limits: Mapping[str, Sequence[float]] | None = None,
-    band: int | None = None, n_jobs: int = -1,
+    demonstrations: DemonstrationSet,
+    *,
+    demonstration_selection: bool = True,
+    feature_selection: bool = True,
+    normalization: str = "none",
+    reduction: str = "columns",
+    dissimilarity: str = "dtw",
+    mapping: str = "sum",
+    filter: str = "zscore",
+    alpha: float = 0.5,
+    limits: Mapping[str, Sequence[float]] | None = None,
+    band: int | None = None,
+    n_jobs: int = -1,
 ) -> DMFResult:
     """Demonstration selection on all demonstrations, then feature selection on the raw data of the kept ones."""
-    common = dict(normalization=normalization, dissimilarity=dissimilarity, filter=filter, alpha=alpha,
-                  limits=limits, band=band, n_jobs=n_jobs)
+    common = dict(
+        normalization=normalization,
+        dissimilarity=dissimilarity,
+        filter=filter,
+        alpha=alpha,
+        limits=limits,
+        band=band,
+        n_jobs=n_jobs,
+    )
     settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band, reduction=reduction)
     choose(REDUCTIONS, "reduction", reduction)
     chosen_demonstrations = None
@@ -251,13 +315,19 @@ def dmf(
     # Overflow in huge values is not silent: _usable refuses a result that is not finite.
     with np.errstate(all="ignore"):
         if demonstration_selection:
-            chosen_demonstrations = _usable(select_demonstrations(demonstrations, reduction=reduction,
-                                                                  mapping=mapping, **common))
+            chosen_demonstrations = _usable(
+                select_demonstrations(demonstrations, reduction=reduction, mapping=mapping, **common)
+            )
             kept = demonstrations.subset(chosen_demonstrations.kept_indices)
         chosen_features = None
         if feature_selection:
-            chosen_features = _usable(select_features(kept, **common, matrices=_shared_matrix(
-                chosen_demonstrations, demonstrations, normalization, reduction)))
+            chosen_features = _usable(
+                select_features(
+                    kept,
+                    **common,
+                    matrices=_shared_matrix(chosen_demonstrations, demonstrations, normalization, reduction),
+                )
+            )
             kept = kept.select_features(chosen_features.kept)
     return DMFResult(chosen_demonstrations, chosen_features, kept, settings)
 
@@ -266,10 +336,14 @@ def _usable(selection: Selection) -> Selection:
     """The selection, unless its numbers overflowed or it discarded everything (nothing would be left)."""
     numbers = (selection.distance_matrices, selection.scores, selection.zscores)
     if not all(np.all(np.isfinite(array)) for array in numbers):
-        raise SettingsError(f"the {selection.kind} selection overflowed: the values are too large for its sums "
-                            "of distances; rescale them (smaller units) and select again")
+        raise SettingsError(
+            f"the {selection.kind} selection overflowed: the values are too large for its sums "
+            "of distances; rescale them (smaller units) and select again"
+        )
     if not selection.kept:
         settings = selection.settings
-        raise SettingsError(f"the {selection.kind} selection ({settings['filter']}, alpha {settings['alpha']:g}) "
-                            f"discarded every one of the {len(selection.names)} {selection.kind}; nothing is left")
+        raise SettingsError(
+            f"the {selection.kind} selection ({settings['filter']}, alpha {settings['alpha']:g}) "
+            f"discarded every one of the {len(selection.names)} {selection.kind}; nothing is left"
+        )
     return selection

@@ -94,7 +94,9 @@ def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[
     array = np.empty((2, len(feature_names)))
     for k, name in enumerate(feature_names):
         pair = limits[name]
-        numbers = isinstance(pair, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)
+        numbers = isinstance(pair, (list, tuple)) and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair
+        )
         if not numbers or len(pair) != 2 or not all(np.isfinite(pair)):
             raise SettingsError(f"limits of {name!r} must be two finite numbers [lo, hi], not {pair!r}")
         if pair[1] <= pair[0]:

@@ -54,8 +54,19 @@ class Task(ABC):
         """Whether a verification's ``outcome`` (the dict in the report's ``execution``) achieved the task."""
 
     @abstractmethod
-    def teach(self, *, demos: int, incorrect: int, seed: int, out: str | Path, progress: bool = True,
-              width: int = 640, height: int = 480, renderer: str = "auto", robot: str | None = None) -> Path:
+    def teach(
+        self,
+        *,
+        demos: int,
+        incorrect: int,
+        seed: int,
+        out: str | Path,
+        progress: bool = True,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        robot: str | None = None,
+    ) -> Path:
         """Record ``demos`` demonstrations (``incorrect`` of them done wrong) into the folder ``out``, one after
         the other in this process; return it. The files are those of :meth:`save_taught` over every
         :meth:`record_demonstration`.
@@ -64,8 +75,18 @@ class Task(ABC):
         """
 
     @abstractmethod
-    def record_demonstration(self, index: int, *, demos: int, incorrect: int, seed: int, width: int = 640,
-                             height: int = 480, renderer: str = "auto", robot: str | None = None) -> object:
+    def record_demonstration(
+        self,
+        index: int,
+        *,
+        demos: int,
+        incorrect: int,
+        seed: int,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        robot: str | None = None,
+    ) -> object:
         """Demonstration ``index`` (from 0) of the set :meth:`teach` records with these arguments, recorded on
         its own: a function of the arguments only (not of the other demonstrations), so that the runner may
         record a set's demonstrations in parallel processes. The result (picklable) goes to :meth:`save_taught`.
@@ -77,8 +98,16 @@ class Task(ABC):
         its set, into the folder ``out``; return it."""
 
     @abstractmethod
-    def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
-                     robot: str | None = None, perturbation: Mapping | None = None) -> tuple[object, object]:
+    def environments(
+        self,
+        *,
+        seed: int = 0,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        robot: str | None = None,
+        perturbation: Mapping | None = None,
+    ) -> tuple[object, object]:
         """The kinematic environment (the search's inner loop) and the sensed one (verification).
 
         Both implement :class:`cgda.execution.Environment` on the same start and search space; the sensed one

@@ -63,8 +63,15 @@ class ActionTeacher:
         left, within 0.4 rad (23 degrees) of straight left.
     """
 
-    def __init__(self, scene: BlockScene, *, rate_hz: float = RATE_HZ, tremor: float = 0.001,
-                 placement: float = 0.002, sides: tuple[float, float] = (0.5 * np.pi - 0.4, 0.5 * np.pi + 0.4)):
+    def __init__(
+        self,
+        scene: BlockScene,
+        *,
+        rate_hz: float = RATE_HZ,
+        tremor: float = 0.001,
+        placement: float = 0.002,
+        sides: tuple[float, float] = (0.5 * np.pi - 0.4, 0.5 * np.pi + 0.4),
+    ):
         self.scene, self.rate_hz, self.tremor, self.placement, self.sides = scene, rate_hz, tremor, placement, sides
         self._onto = BlockTeacher(scene, rate_hz=rate_hz, tremor=tremor, placement=placement)
         half = 0.5 * scene.block_size
@@ -158,8 +165,15 @@ class ActionTeacher:
         return not np.any(np.all(gap < -1e-3, axis=1))
 
 
-def record(action: str, rng: np.random.Generator, camera: Camera, *, teacher: ActionTeacher, name: str,
-           side: float | None = None) -> Demonstration:
+def record(
+    action: str,
+    rng: np.random.Generator,
+    camera: Camera,
+    *,
+    teacher: ActionTeacher,
+    name: str,
+    side: float | None = None,
+) -> Demonstration:
     """One demonstration of ``action``, sensed through ``camera`` every 40 ms as :mod:`robots.teach` does.
 
     Parameters
@@ -191,8 +205,14 @@ def record(action: str, rng: np.random.Generator, camera: Camera, *, teacher: Ac
     return Demonstration(name, motion.times, tracked_block_features(np.array(frames), name), BLOCK_FEATURES)
 
 
-def record_actions(seeds: Mapping[str, Iterable[int]], *, teacher: ActionTeacher | None = None, width: int = 320,
-                   height: int = 240, renderer: str = "auto") -> dict[str, list[Demonstration]]:
+def record_actions(
+    seeds: Mapping[str, Iterable[int]],
+    *,
+    teacher: ActionTeacher | None = None,
+    width: int = 320,
+    height: int = 240,
+    renderer: str = "auto",
+) -> dict[str, list[Demonstration]]:
     """Demonstrations of several actions, one per seed, recorded in one simulated world.
 
     Parameters
@@ -219,6 +239,16 @@ def record_actions(seeds: Mapping[str, Iterable[int]], *, teacher: ActionTeacher
     with Simulation(Humanoid("talos", posture=scene.posture), renderer=renderer) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)
-        return {action: [record(action, np.random.default_rng([ACTIONS.index(action), seed]), camera,
-                                teacher=teacher, name=f"{action}-{seed}") for seed in action_seeds]
-                for action, action_seeds in seeds.items()}
+        return {
+            action: [
+                record(
+                    action,
+                    np.random.default_rng([ACTIONS.index(action), seed]),
+                    camera,
+                    teacher=teacher,
+                    name=f"{action}-{seed}",
+                )
+                for seed in action_seeds
+            ]
+            for action, action_seeds in seeds.items()
+        }

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cgda.errors import SettingsError
+
 # pybullet is imported where its start-up banner is silenced.
 from robots.simulation import Simulation, pybullet, quiet
 
@@ -57,8 +58,14 @@ class Intrinsics:
     far: float = FAR
 
     @classmethod
-    def from_fov(cls, width: int = 640, height: int = 480, horizontal_fov: float = TALOS_HORIZONTAL_FOV,
-                 near: float = NEAR, far: float = FAR) -> Intrinsics:
+    def from_fov(
+        cls,
+        width: int = 640,
+        height: int = 480,
+        horizontal_fov: float = TALOS_HORIZONTAL_FOV,
+        near: float = NEAR,
+        far: float = FAR,
+    ) -> Intrinsics:
         """Square pixels, principal point at the image centre, ``horizontal_fov`` [rad] across the width."""
         if width < 1 or height < 1:
             raise SettingsError(f"image size {width} x {height}: both must be >= 1")
@@ -79,12 +86,14 @@ class Intrinsics:
         image rows counted from the top as PyBullet returns them.
         """
         w, h, n, f = self.width, self.height, self.near, self.far
-        return np.array([
-            [2.0 * self.fx / w, 0.0, (w - 2.0 * self.cx - 1.0) / w, 0.0],
-            [0.0, 2.0 * self.fy / h, (2.0 * self.cy + 1.0 - h) / h, 0.0],
-            [0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n)],
-            [0.0, 0.0, -1.0, 0.0],
-        ])
+        return np.array(
+            [
+                [2.0 * self.fx / w, 0.0, (w - 2.0 * self.cx - 1.0) / w, 0.0],
+                [0.0, 2.0 * self.fy / h, (2.0 * self.cy + 1.0 - h) / h, 0.0],
+                [0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n)],
+                [0.0, 0.0, -1.0, 0.0],
+            ]
+        )
 
 
 # OpenGL's eye frame (x right, y up, looking along -z) seen from the optical frame.
@@ -104,8 +113,9 @@ def depth_from_buffer(buffer: np.ndarray, near: float, far: float) -> np.ndarray
     return depth
 
 
-def back_project(depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray,
-                 mask: np.ndarray | None = None) -> np.ndarray:
+def back_project(
+    depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray, mask: np.ndarray | None = None
+) -> np.ndarray:
     """3-D points seen at the pixels of a mask, in the world (base) frame.
 
     Parameters
@@ -126,8 +136,9 @@ def back_project(depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray,
     return back_project_pixels(depth, intrinsics, pose, rows, columns)
 
 
-def back_project_pixels(depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray, rows: np.ndarray,
-                        columns: np.ndarray) -> np.ndarray:
+def back_project_pixels(
+    depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray, rows: np.ndarray, columns: np.ndarray
+) -> np.ndarray:
     """3-D points seen at pixels (rows v and columns u, shapes (n,)), in the world frame, shape (m, 3) [m].
 
     Pixels without depth are skipped, so m <= n.
@@ -135,8 +146,9 @@ def back_project_pixels(depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndar
     z = depth[rows, columns]
     seen = np.isfinite(z)
     rows, columns, z = rows[seen], columns[seen], z[seen]
-    camera = np.stack([(columns - intrinsics.cx) / intrinsics.fx * z, (rows - intrinsics.cy) / intrinsics.fy * z, z],
-                      axis=1)
+    camera = np.stack(
+        [(columns - intrinsics.cx) / intrinsics.fx * z, (rows - intrinsics.cy) / intrinsics.fy * z, z], axis=1
+    )
     return camera @ pose[:3, :3].T + pose[:3, 3]
 
 
@@ -158,8 +170,9 @@ def project(points: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray) -> tup
     camera = (np.asarray(points, dtype=float) - pose[:3, 3]) @ pose[:3, :3]
     z = camera[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        pixels = np.stack([intrinsics.fx * camera[:, 0] / z + intrinsics.cx,
-                           intrinsics.fy * camera[:, 1] / z + intrinsics.cy], axis=1)
+        pixels = np.stack(
+            [intrinsics.fx * camera[:, 0] / z + intrinsics.cx, intrinsics.fy * camera[:, 1] / z + intrinsics.cy], axis=1
+        )
     return pixels, z
 
 
@@ -211,17 +224,27 @@ class Camera:
         Robot links hidden by culling.
     """
 
-    def __init__(self, simulation: Simulation, *, width: int = 640, height: int = 480,
-                 horizontal_fov: float = TALOS_HORIZONTAL_FOV, near: float = NEAR, far: float = FAR,
-                 cull: bool = True, frame: str | None = None):
+    def __init__(
+        self,
+        simulation: Simulation,
+        *,
+        width: int = 640,
+        height: int = 480,
+        horizontal_fov: float = TALOS_HORIZONTAL_FOV,
+        near: float = NEAR,
+        far: float = FAR,
+        cull: bool = True,
+        frame: str | None = None,
+    ):
         self.simulation = simulation
         self.frame = frame or simulation.humanoid.camera_frame
         if self.frame not in simulation.links:
             raise SettingsError(f"the robot has no frame {self.frame!r} to attach a camera to")
         self.intrinsics = Intrinsics.from_fov(width, height, horizontal_fov, near, far)
         self._projection = self.intrinsics.gl_projection().T.ravel().tolist()
-        self._renderer = (pybullet.ER_BULLET_HARDWARE_OPENGL if simulation.renderer == "egl"
-                          else pybullet.ER_TINY_RENDERER)
+        self._renderer = (
+            pybullet.ER_BULLET_HARDWARE_OPENGL if simulation.renderer == "egl" else pybullet.ER_TINY_RENDERER
+        )
         self.hidden_links = self._cull() if cull else ()
         self._captures = 0
 
@@ -239,8 +262,16 @@ class Camera:
         # The EGL plugin prints its OpenGL vendor during its first two renders.
         with quiet() if self._captures < 2 else contextlib.nullcontext():
             _, _, rgba, depth_buffer, _ = pybullet.getCameraImage(
-                width, height, view, self._projection, renderer=self._renderer, shadow=0, lightSpecularCoeff=0.0,
-                flags=pybullet.ER_NO_SEGMENTATION_MASK, physicsClientId=self.simulation.client)
+                width,
+                height,
+                view,
+                self._projection,
+                renderer=self._renderer,
+                shadow=0,
+                lightSpecularCoeff=0.0,
+                flags=pybullet.ER_NO_SEGMENTATION_MASK,
+                physicsClientId=self.simulation.client,
+            )
         self._captures += 1
         rgb = np.ascontiguousarray(np.reshape(rgba, (height, width, 4))[:, :, :3], dtype=np.uint8)
         depth = depth_from_buffer(np.reshape(depth_buffer, (height, width)), self.intrinsics.near, self.intrinsics.far)
@@ -258,15 +289,19 @@ class Camera:
             if np.any(high - low <= 0.0):
                 continue  # no collision shape to bound the visual: keep it
             low, high = low - margin, high + margin
-            corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1])
-                                for z in (low[2], high[2])])
+            corners = np.array(
+                [[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])]
+            )
             X, Y, Z = ((corners - pose[:3, 3]) @ pose[:3, :3]).T
             # Each frustum side plane passes through the optical centre; a box is out if all corners are beyond one.
-            outside = (np.all(Z < k.near) or np.all(Z > k.far)
-                       or np.all(k.fx * X + (k.cx + 0.5) * Z < 0.0)
-                       or np.all(k.fx * X - (k.width - 0.5 - k.cx) * Z > 0.0)
-                       or np.all(k.fy * Y + (k.cy + 0.5) * Z < 0.0)
-                       or np.all(k.fy * Y - (k.height - 0.5 - k.cy) * Z > 0.0))
+            outside = (
+                np.all(Z < k.near)
+                or np.all(Z > k.far)
+                or np.all(k.fx * X + (k.cx + 0.5) * Z < 0.0)
+                or np.all(k.fx * X - (k.width - 0.5 - k.cx) * Z > 0.0)
+                or np.all(k.fy * Y + (k.cy + 0.5) * Z < 0.0)
+                or np.all(k.fy * Y - (k.height - 0.5 - k.cy) * Z > 0.0)
+            )
             if outside:
                 sim.set_link_visible(link, False)
                 hidden.append(link)

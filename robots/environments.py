@@ -44,8 +44,15 @@ SETTLE_SECONDS = 2.0  # [s] at most, for what the robot let go of to come to res
 WITHDRAW_SECONDS = 1.0  # [s] the arm's move to its withdrawn pose
 
 
-def reach(humanoid: Humanoid, target: np.ndarray, q0: np.ndarray, joints: np.ndarray, *,
-          iterations: int = 200, tolerance: float = 1e-5) -> np.ndarray:
+def reach(
+    humanoid: Humanoid,
+    target: np.ndarray,
+    q0: np.ndarray,
+    joints: np.ndarray,
+    *,
+    iterations: int = 200,
+    tolerance: float = 1e-5,
+) -> np.ndarray:
     """Arm angles that put the grasp point at ``target``, by damped least squares from ``q0``.
 
     Parameters
@@ -75,8 +82,9 @@ def reach(humanoid: Humanoid, target: np.ndarray, q0: np.ndarray, joints: np.nda
         q[joints] = np.clip(q[joints] + delta, lower, upper)
     residual = float(np.linalg.norm(target - humanoid.hand_positions(q)))
     if residual > 1e-3:
-        raise SettingsError(f"the {humanoid.name} arm cannot reach {np.round(target, 3).tolist()} "
-                            f"(residual {residual * 1000:.1f} mm)")
+        raise SettingsError(
+            f"the {humanoid.name} arm cannot reach {np.round(target, 3).tolist()} (residual {residual * 1000:.1f} mm)"
+        )
     return q
 
 
@@ -143,8 +151,9 @@ class TaskSetup:
 
     def features_from_poses(self, poses: np.ndarray) -> np.ndarray:
         """The kinematic prediction from grasp-frame poses (..., n_steps, 4, 4): features (..., n_steps, F)."""
-        return self.task.kinematic_features(self.scene, poses[..., :3, 3],
-                                            (poses, self.hand_points, self.humanoid.hand_poses(self.arm_start)))
+        return self.task.kinematic_features(
+            self.scene, poses[..., :3, 3], (poses, self.hand_points, self.humanoid.hand_poses(self.arm_start))
+        )
 
 
 def speed_limited(arm: np.ndarray, step: np.ndarray) -> np.ndarray:
@@ -192,13 +201,29 @@ def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = S
     evolved = np.array(task.evolved_joints)
     seed_pose, held_start, withdrawn = task.start(humanoid, scene, seed)
     arm_start = reach(humanoid, np.asarray(held_start, dtype=float), seed_pose, evolved)
-    lower, upper = task.search_box(humanoid, scene, arm_start, evolved,
-                                   np.maximum(humanoid.lower[evolved], arm_start[evolved] - span),
-                                   np.minimum(humanoid.upper[evolved], arm_start[evolved] + span))
-    return TaskSetup(task, humanoid, scene, tuple(task.feature_names),
-                     tuple(humanoid.arm_joint_names[k] for k in evolved), lower, upper, arm_start[evolved].copy(),
-                     arm_start, np.asarray(held_start, float), evolved,
-                     arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float), hand_hull(humanoid))
+    lower, upper = task.search_box(
+        humanoid,
+        scene,
+        arm_start,
+        evolved,
+        np.maximum(humanoid.lower[evolved], arm_start[evolved] - span),
+        np.minimum(humanoid.upper[evolved], arm_start[evolved] + span),
+    )
+    return TaskSetup(
+        task,
+        humanoid,
+        scene,
+        tuple(task.feature_names),
+        tuple(humanoid.arm_joint_names[k] for k in evolved),
+        lower,
+        upper,
+        arm_start[evolved].copy(),
+        arm_start,
+        np.asarray(held_start, float),
+        evolved,
+        arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float),
+        hand_hull(humanoid),
+    )
 
 
 class KinematicEnvironment:
@@ -286,8 +311,15 @@ class SensedEnvironment:
     The simulator is started on first use and reused; :meth:`close` ends it.
     """
 
-    def __init__(self, setup: TaskSetup, *, width: int = 640, height: int = 480, renderer: str = "auto",
-                 perturbation: Perturbation | None = None):
+    def __init__(
+        self,
+        setup: TaskSetup,
+        *,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        perturbation: Perturbation | None = None,
+    ):
         self.setup = setup
         self.perturbation = perturbation
         self.perturbed: dict | None = None  # what the perturbation did, once it happened in this run
@@ -378,13 +410,15 @@ class SensedEnvironment:
             velocity = (target - self._commanded) / FRAME_PERIOD
             self._frames += 1
             if self.perturbation is not None and self._frames == self.perturbation.frame:
-                self.perturbed = self.setup.task.perturb(simulation, self.setup.scene, self._task_state,
-                                                         self.perturbation)
+                self.perturbed = self.setup.task.perturb(
+                    simulation, self.setup.scene, self._task_state, self.perturbation
+                )
             # The controller streams the reference at the physics' rate (a straight line from the last target to
             # this one, at the velocity that leads there), so that the motors track it closely instead of
             # chasing a target 40 ms ahead.
-            steps = (int(round(self._frames * FRAME_PERIOD / TIME_STEP))
-                     - int(round((self._frames - 1) * FRAME_PERIOD / TIME_STEP)))
+            steps = int(round(self._frames * FRAME_PERIOD / TIME_STEP)) - int(
+                round((self._frames - 1) * FRAME_PERIOD / TIME_STEP)
+            )
             for k in range(1, steps + 1):
                 simulation.command_arm(self._commanded + (target - self._commanded) * (k / steps), velocity)
                 self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
@@ -397,10 +431,17 @@ class SensedEnvironment:
     def save_state(self) -> SimulatorState:
         """A snapshot of the world and of this run's sensing, to go back to with :meth:`restore_state`."""
         simulation, _ = self._world()
-        return SimulatorState(simulation.save_state(), simulation.held,
-                              {key: np.copy(value) for key, value in self._task_state.items()},
-                              tuple(self._sensed), simulation.time, self._frames, dict(simulation.contacts),
-                              self._tracking_error, self._commanded.copy())
+        return SimulatorState(
+            simulation.save_state(),
+            simulation.held,
+            {key: np.copy(value) for key, value in self._task_state.items()},
+            tuple(self._sensed),
+            simulation.time,
+            self._frames,
+            dict(simulation.contacts),
+            self._tracking_error,
+            self._commanded.copy(),
+        )
 
     def restore_state(self, state: SimulatorState) -> None:
         """Return to a :meth:`save_state` snapshot (holding what was held then)."""
@@ -455,12 +496,25 @@ class SensedEnvironment:
         self._sensed.append(self._sensor.sense(look))
         looked = task.track(np.array(self._sensed), "the last look")[-1]
         predicted = setup.predict(setup.arm_trajectories(trajectory))
-        physics = {"time_step": TIME_STEP, "tracking_error_rad": tracking_error,
-                   "contacts": [{"bodies": list(pair), "first_s": first}
-                                for pair, first in sorted(simulation.contacts.items(), key=lambda item: item[1])],
-                   "settled": settled, "simulated_s": round(simulation.time, 6)}
-        return Verification(self.feature_names, predicted, np.array(truth), np.array(perceived),
-                            task.outcome(looked, self.truth(), predicted[-1]), physics, look.rgb)
+        physics = {
+            "time_step": TIME_STEP,
+            "tracking_error_rad": tracking_error,
+            "contacts": [
+                {"bodies": list(pair), "first_s": first}
+                for pair, first in sorted(simulation.contacts.items(), key=lambda item: item[1])
+            ],
+            "settled": settled,
+            "simulated_s": round(simulation.time, 6),
+        }
+        return Verification(
+            self.feature_names,
+            predicted,
+            np.array(truth),
+            np.array(perceived),
+            task.outcome(looked, self.truth(), predicted[-1]),
+            physics,
+            look.rgb,
+        )
 
     def _finish(self, simulation: Simulation, target: np.ndarray) -> None:
         """Hold the whole arm's ``target`` (n_arm_joints,) until the arm is on it, for FINISH_SECONDS at most."""
@@ -478,7 +532,7 @@ class SensedEnvironment:
             start = simulation.arm()
             for k in range(1, steps + 1):
                 s = k / steps
-                simulation.command_arm(start + (end - start) * s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
+                simulation.command_arm(start + (end - start) * s**3 * (10.0 - 15.0 * s + 6.0 * s * s))
                 self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
         self._finish(simulation, poses[-1])
 
@@ -503,9 +557,16 @@ class SensedEnvironment:
         return np.stack([self.verify(trajectory).perceived for trajectory in np.asarray(trajectories)])
 
 
-def environments(task, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
-                 robot: str | None = None, perturbation: Mapping | None = None
-                 ) -> tuple[KinematicEnvironment, SensedEnvironment]:
+def environments(
+    task,
+    *,
+    seed: int = 0,
+    width: int = 640,
+    height: int = 480,
+    renderer: str = "auto",
+    robot: str | None = None,
+    perturbation: Mapping | None = None,
+) -> tuple[KinematicEnvironment, SensedEnvironment]:
     """The kinematic and the sensed environment of ``task`` (a task or its name), on one shared setup.
 
     ``perturbation`` (``frame``, ``seed`` and the task's ``[perturb]`` settings) changes the sensed world at that
@@ -517,5 +578,6 @@ def environments(task, *, seed: int = 0, width: int = 640, height: int = 480, re
     if perturbation is not None:
         settings = dict(perturbation)
         perturbation = Perturbation(int(settings.pop("frame")), settings, int(settings.pop("seed", seed)))
-    return KinematicEnvironment(setup), SensedEnvironment(setup, width=width, height=height, renderer=renderer,
-                                                          perturbation=perturbation)
+    return KinematicEnvironment(setup), SensedEnvironment(
+        setup, width=width, height=height, renderer=renderer, perturbation=perturbation
+    )

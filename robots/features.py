@@ -10,8 +10,21 @@ from __future__ import annotations
 import numpy as np
 
 #: The DMF paper's 13 block-moving features, in its order (red is block 1, green block 2).
-BLOCK_FEATURES = ("x1", "y1", "z1", "x2", "y2", "z2", "x1-x2", "y1-y2", "z1-z2",
-                  "|x1-x2|", "|y1-y2|", "|z1-z2|", "distance")
+BLOCK_FEATURES = (
+    "x1",
+    "y1",
+    "z1",
+    "x2",
+    "y2",
+    "z2",
+    "x1-x2",
+    "y1-y2",
+    "z1-z2",
+    "|x1-x2|",
+    "|y1-y2|",
+    "|z1-z2|",
+    "distance",
+)
 #: The paint task's one feature: the percentage of the wall painted.
 PAINT_FEATURES = ("painted",)
 UNITS = {**{name: "m" for name in BLOCK_FEATURES}, "painted": "%"}
@@ -37,8 +50,13 @@ def block_features(red: np.ndarray, green: np.ndarray) -> np.ndarray:
     return np.concatenate([red, green, difference, np.abs(difference), distance], axis=-1)
 
 
-def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touching: float | None = None,
-                    pressing: np.ndarray | None = None) -> np.ndarray:
+def painted_squares(
+    path: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    touching: float | None = None,
+    pressing: np.ndarray | None = None,
+) -> np.ndarray:
     """Which squares are painted at each step, as the held object sweeps along a path.
 
     The object moves continuously, in a straight line from each sample to the next: a square is painted at
@@ -80,8 +98,9 @@ def painted_squares(path: np.ndarray, centres: np.ndarray, radius: float, touchi
     return np.logical_or.accumulate(np.concatenate([first, swept], axis=-2), axis=-2)
 
 
-def against_wall(path: np.ndarray, plane_x: float, y: tuple[float, float], z: tuple[float, float],
-                 radius: float) -> np.ndarray:
+def against_wall(
+    path: np.ndarray, plane_x: float, y: tuple[float, float], z: tuple[float, float], radius: float
+) -> np.ndarray:
     """Where a held ball of ``radius`` is when the hand would push it into a wall: on the wall's surface.
 
     The wall is the rectangle ``y[0] <= y <= y[1]``, ``z[0] <= z <= z[1]`` of the plane ``x = plane_x``, facing
@@ -109,7 +128,12 @@ def in_front(points: np.ndarray, y: tuple[float, float], z: tuple[float, float])
     return (points[..., 1] >= y[0]) & (points[..., 1] <= y[1]) & (points[..., 2] >= z[0]) & (points[..., 2] <= z[1])
 
 
-def painted_percentage(path: np.ndarray, centres: np.ndarray, radius: float,
-                       touching: float | None = None, pressing: np.ndarray | None = None) -> np.ndarray:
+def painted_percentage(
+    path: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    touching: float | None = None,
+    pressing: np.ndarray | None = None,
+) -> np.ndarray:
     """Percentage of the wall painted at each step, shape (..., n_steps) [%] (see :func:`painted_squares`)."""
     return 100.0 * painted_squares(path, centres, radius, touching, pressing).mean(axis=-1)

@@ -98,9 +98,18 @@ MODELS: dict[str, ModelSpec] = {
         reference="half_sitting",
         arms={
             side: ArmSpec(
-                joints=tuple(f"{side[0]}_{name}" for name in (
-                    "shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_prosup", "wrist_pitch",
-                    "wrist_yaw")),
+                joints=tuple(
+                    f"{side[0]}_{name}"
+                    for name in (
+                        "shoulder_pitch",
+                        "shoulder_roll",
+                        "shoulder_yaw",
+                        "elbow",
+                        "wrist_prosup",
+                        "wrist_pitch",
+                        "wrist_yaw",
+                    )
+                ),
                 hand_frame=f"{side[0]}_hand",
                 grasp_offset=(0.0, 0.0, 0.0),
             )
@@ -115,8 +124,18 @@ MODELS: dict[str, ModelSpec] = {
         reference="half_sitting",
         arms={
             side: ArmSpec(
-                joints=tuple(f"{side[0].upper()}{name}" for name in (
-                    "ShoulderPitch", "ShoulderYaw", "ElbowRoll", "ElbowYaw", "WristRoll", "WristYaw", "WristPitch")),
+                joints=tuple(
+                    f"{side[0].upper()}{name}"
+                    for name in (
+                        "ShoulderPitch",
+                        "ShoulderYaw",
+                        "ElbowRoll",
+                        "ElbowYaw",
+                        "WristRoll",
+                        "WristYaw",
+                        "WristPitch",
+                    )
+                ),
                 hand_frame=f"{side[0]}_wrist",
                 grasp_offset=(0.0, 0.0, 0.0),
             )
@@ -244,8 +263,14 @@ class Humanoid:
         The posture, with the arm at its reference angles too.
     """
 
-    def __init__(self, model: str = "talos", *, arm: str = "right", posture: Mapping[str, float] | None = None,
-                 reach: float = 0.0):
+    def __init__(
+        self,
+        model: str = "talos",
+        *,
+        arm: str = "right",
+        posture: Mapping[str, float] | None = None,
+        reach: float = 0.0,
+    ):
         if model not in MODELS:
             raise UnknownChoiceError("robot model", model, MODELS)
         spec = MODELS[model]
@@ -350,7 +375,11 @@ class Humanoid:
         grasp = hand.placement * pin.SE3(np.eye(3), self.grasp_offset)
         placements = [model.jointPlacements[j].homogeneous for j in ids[1:]] + [grasp.homogeneous]
         axes = np.array([_joint_axis(model.joints[j]) for j in ids])
-        return np.array(base.homogeneous), np.ascontiguousarray(placements), axes / np.linalg.norm(axes, axis=1)[:, None]
+        return (
+            np.array(base.homogeneous),
+            np.ascontiguousarray(placements),
+            axes / np.linalg.norm(axes, axis=1)[:, None],
+        )
 
     def hand_poses(self, arm_q: np.ndarray) -> np.ndarray:
         """Batch forward kinematics: poses of the grasp point in the base frame.
@@ -386,12 +415,17 @@ class Humanoid:
 def _times(a, b):
     """The product of 3 x 3 matrices ``a`` and ``b``, each a 9-tuple row by row: element (r, c) is
     ``a[r, 0] * b[0, c] + a[r, 1] * b[1, c] + a[r, 2] * b[2, c]``, summed in that order."""
-    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
-            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
-            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
-            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
-            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
-            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
+    return (
+        a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
+        a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+        a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+        a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+        a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+        a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+        a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
+        a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+        a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -402,8 +436,17 @@ def _chain_poses(q, base, placements, axes, out):
     # at rest): the same angle gives the same values, without the cost of computing them.
     angles, sines, cosines = np.full(n_joints, np.nan), np.empty(n_joints), np.empty(n_joints)
     for i in range(q.shape[0]):
-        rotation = (base[0, 0], base[0, 1], base[0, 2], base[1, 0], base[1, 1], base[1, 2],
-                    base[2, 0], base[2, 1], base[2, 2])
+        rotation = (
+            base[0, 0],
+            base[0, 1],
+            base[0, 2],
+            base[1, 0],
+            base[1, 1],
+            base[1, 2],
+            base[2, 0],
+            base[2, 1],
+            base[2, 2],
+        )
         p0, p1, p2 = base[0, 3], base[1, 3], base[2, 3]
         for k in range(n_joints):
             angle = q[i, k]
@@ -413,17 +456,39 @@ def _chain_poses(q, base, placements, axes, out):
             # Rodrigues: exp([axis] q) = I + sin q [axis] + (1 - cos q) [axis]^2.
             x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
             v = 1.0 - c
-            rotation = _times(rotation, (c + x * x * v, x * y * v - z * s, x * z * v + y * s,
-                                         y * x * v + z * s, c + y * y * v, y * z * v - x * s,
-                                         z * x * v - y * s, z * y * v + x * s, c + z * z * v))
+            rotation = _times(
+                rotation,
+                (
+                    c + x * x * v,
+                    x * y * v - z * s,
+                    x * z * v + y * s,
+                    y * x * v + z * s,
+                    c + y * y * v,
+                    y * z * v - x * s,
+                    z * x * v - y * s,
+                    z * y * v + x * s,
+                    c + z * z * v,
+                ),
+            )
             # Then the fixed placement to the next joint (or to the grasp point).
             placement = placements[k]
             p0 += rotation[0] * placement[0, 3] + rotation[1] * placement[1, 3] + rotation[2] * placement[2, 3]
             p1 += rotation[3] * placement[0, 3] + rotation[4] * placement[1, 3] + rotation[5] * placement[2, 3]
             p2 += rotation[6] * placement[0, 3] + rotation[7] * placement[1, 3] + rotation[8] * placement[2, 3]
-            rotation = _times(rotation, (placement[0, 0], placement[0, 1], placement[0, 2], placement[1, 0],
-                                         placement[1, 1], placement[1, 2], placement[2, 0], placement[2, 1],
-                                         placement[2, 2]))
+            rotation = _times(
+                rotation,
+                (
+                    placement[0, 0],
+                    placement[0, 1],
+                    placement[0, 2],
+                    placement[1, 0],
+                    placement[1, 1],
+                    placement[1, 2],
+                    placement[2, 0],
+                    placement[2, 1],
+                    placement[2, 2],
+                ),
+            )
         for r in range(3):
             out[i, r, 0], out[i, r, 1], out[i, r, 2] = rotation[3 * r], rotation[3 * r + 1], rotation[3 * r + 2]
         out[i, 0, 3], out[i, 1, 3], out[i, 2, 3] = p0, p1, p2

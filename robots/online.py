@@ -77,8 +77,9 @@ class OnlineWorld:
     def rebased_goal(self, goal_values: np.ndarray, goal_feature_names) -> np.ndarray:
         """The goal (K, F) as it reads in the world perceived now: the task moves what it places in the world
         with what was seen moved since the start (:meth:`robots.tasks.base.SimulatedTask.rebased_goal`)."""
-        return self.sensed.setup.task.rebased_goal(goal_values, tuple(goal_feature_names), self.feature_names,
-                                                   self.perceived[0], self.perceived[-1])
+        return self.sensed.setup.task.rebased_goal(
+            goal_values, tuple(goal_feature_names), self.feature_names, self.perceived[0], self.perceived[-1]
+        )
 
     def drive(self, segment: np.ndarray) -> np.ndarray:
         """Drive the arm through ``segment`` (n, J) [rad], a sample per 40 ms; the perceived features (n, F)."""
@@ -105,8 +106,13 @@ class OnlineWorld:
                 physics = stream.read()
         finally:
             os.unlink(path)
-        state = WorldState(physics, dataclasses.replace(snapshot, bullet=-1), tuple(self.perceived),
-                           tuple(self.truth), self.sensed.perturbed)
+        state = WorldState(
+            physics,
+            dataclasses.replace(snapshot, bullet=-1),
+            tuple(self.perceived),
+            tuple(self.truth),
+            self.sensed.perturbed,
+        )
         self.restore_state(state)
         return state
 

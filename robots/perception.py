@@ -99,8 +99,16 @@ def block_blobs(mask: np.ndarray, min_pixels: int | None) -> tuple[np.ndarray, n
     return rows + top, columns + left
 
 
-def cube_centre(points: np.ndarray, size: float, viewpoint: np.ndarray, footprint: float, quantile: float = 0.01,
-                tolerance: float = 0.001, cut_off: np.ndarray | None = None, yaw: float = 0.0) -> np.ndarray:
+def cube_centre(
+    points: np.ndarray,
+    size: float,
+    viewpoint: np.ndarray,
+    footprint: float,
+    quantile: float = 0.01,
+    tolerance: float = 0.001,
+    cut_off: np.ndarray | None = None,
+    yaw: float = 0.0,
+) -> np.ndarray:
     """Centre of a cube, square to the table and turned ``yaw`` about the vertical, from points on its visible faces.
 
     In the cube's own frame (turned ``yaw``), visible points can only be fewer than the cube's surface, never
@@ -232,16 +240,18 @@ NEARER_SLOPE = 3.0
 NEARER = 0.005
 
 
-def cut_off_pixels(depth: np.ndarray, mask: np.ndarray, rows: np.ndarray, columns: np.ndarray,
-                   footprint: float) -> np.ndarray:
+def cut_off_pixels(
+    depth: np.ndarray, mask: np.ndarray, rows: np.ndarray, columns: np.ndarray, footprint: float
+) -> np.ndarray:
     """Which of a block's pixels (``rows``, ``columns``, shapes (n,)) lie within :data:`CUT_OFF_REACH` pixels of
     one outside ``mask`` (height, width) whose ``depth`` (height, width) [m] is nearer the camera by
     :data:`NEARER_SLOPE` x that reach x ``footprint`` [m per pixel] (at least :data:`NEARER`): where the view of
     the block is cut off by something in front of it. Bool, shape (n,)."""
     outside = np.where(mask | ~np.isfinite(depth), np.inf, depth).astype(np.float32)
     side = 2 * CUT_OFF_REACH + 1
-    nearest = cv2.erode(outside, np.ones((side, side), np.uint8), borderType=cv2.BORDER_CONSTANT,
-                        borderValue=np.inf)  # the least depth around each pixel, outside the mask
+    nearest = cv2.erode(
+        outside, np.ones((side, side), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=np.inf
+    )  # the least depth around each pixel, outside the mask
     gap = max(NEARER, NEARER_SLOPE * CUT_OFF_REACH * footprint)
     return nearest[rows, columns] < depth[rows, columns] - gap
 
@@ -289,8 +299,14 @@ class BlockPerception:
             return None
         low, high = np.asarray(self.workspace[0]), np.asarray(self.workspace[1])
         half = 0.5 * self.block_size
-        corners = np.array([[x, y, z] for x in (low[0] - half, high[0] + half) for y in (low[1] - half, high[1] + half)
-                            for z in (low[2], high[2] + half)])
+        corners = np.array(
+            [
+                [x, y, z]
+                for x in (low[0] - half, high[0] + half)
+                for y in (low[1] - half, high[1] + half)
+                for z in (low[2], high[2] + half)
+            ]
+        )
         pixels, depth = project(corners, frame.intrinsics, frame.pose)
         if np.any(depth <= 0.0):
             return None
@@ -321,8 +337,16 @@ class BlockPerception:
                 continue
             if self.robot_in_view:
                 cut_off = cut_off_pixels(depth, mask, rows[seen], columns[seen], footprint)
-                centres.append(cube_centre(points, self.block_size, frame.pose[:3, 3], footprint, cut_off=cut_off,
-                                           yaw=square_yaw(points, self.block_size)))
+                centres.append(
+                    cube_centre(
+                        points,
+                        self.block_size,
+                        frame.pose[:3, 3],
+                        footprint,
+                        cut_off=cut_off,
+                        yaw=square_yaw(points, self.block_size),
+                    )
+                )
             else:
                 centres.append(cube_centre(points, self.block_size, frame.pose[:3, 3], footprint))
         return centres[0], centres[1]
@@ -345,8 +369,9 @@ class WallPerception:
         neighbours [-].
     """
 
-    def __init__(self, wall: PaintWall, *, painted: ColourRange = BLUE, unpainted: ColourRange = WHITE,
-                 inset: float = 0.2):
+    def __init__(
+        self, wall: PaintWall, *, painted: ColourRange = BLUE, unpainted: ColourRange = WHITE, inset: float = 0.2
+    ):
         self.wall, self.painted, self.unpainted, self.inset = wall, painted, unpainted, inset
         self._masks_for: tuple | None = None
         self._pixels: list[tuple[np.ndarray, np.ndarray]] = []
@@ -371,8 +396,12 @@ class WallPerception:
         """Which squares look painted, bool of shape (n_squares,)."""
         hsv = to_hsv(frame.rgb)
         painted, unpainted = self.painted.mask(hsv), self.unpainted.mask(hsv)
-        return np.array([painted[rows, columns].sum() > unpainted[rows, columns].sum()
-                         for rows, columns in self._square_pixels(frame)])
+        return np.array(
+            [
+                painted[rows, columns].sum() > unpainted[rows, columns].sum()
+                for rows, columns in self._square_pixels(frame)
+            ]
+        )
 
     def percentage(self, frame: Frame) -> float:
         """Percentage of the wall painted [%]."""

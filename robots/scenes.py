@@ -77,9 +77,13 @@ class PaintWall:
 
     def scaled(self, scale: float, shift: tuple[float, float, float]) -> PaintWall:
         """The wall with every length multiplied by ``scale`` about the robot's origin, then moved by ``shift``."""
-        return PaintWall(x=scale * self.x + shift[0], y=tuple(scale * y + shift[1] for y in self.y),
-                         z=tuple(scale * z + shift[2] for z in self.z), square=scale * self.square,
-                         radius=scale * self.radius)
+        return PaintWall(
+            x=scale * self.x + shift[0],
+            y=tuple(scale * y + shift[1] for y in self.y),
+            z=tuple(scale * z + shift[2] for z in self.z),
+            square=scale * self.square,
+            radius=scale * self.radius,
+        )
 
 
 #: The lab's simulated wall in TEO's frame (CGDA.md): squares of 0.2 m centred on x = 0.6 m,
@@ -116,16 +120,17 @@ class BlockScene:
     """
 
     name: str = "block-moving"
-    posture: dict = field(default_factory=lambda: {"torso_2_joint": 0.3, "head_1_joint": 0.785,
-                                                   "head_2_joint": -0.3})
+    posture: dict = field(default_factory=lambda: {"torso_2_joint": 0.3, "head_1_joint": 0.785, "head_2_joint": -0.3})
     table_top: float = -0.12
     table_centre: tuple[float, float] = (0.62, -0.15)
     table_size: tuple[float, float] = (0.64, 1.0)
     table_thickness: float = 0.04
     block_size: float = 0.05
     red_home: tuple[float, float] = (0.53, -0.19)
-    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = ((0.38, -0.40, -0.12),
-                                                                                (0.68, 0.02, 0.10))
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = (
+        (0.38, -0.40, -0.12),
+        (0.68, 0.02, 0.10),
+    )
 
     @property
     def rest_height(self) -> float:
@@ -142,11 +147,16 @@ class BlockScene:
         on the red one at its home)."""
         half = 0.5 * self.block_size
         simulation.add_box("floor", (2.5, 2.5, 0.01), (0.5, 0.0, FLOOR - 0.01), FLOOR_GREY)
-        simulation.add_box("table", (0.5 * self.table_size[0], 0.5 * self.table_size[1], 0.5 * self.table_thickness),
-                           (*self.table_centre, self.table_top - 0.5 * self.table_thickness), TABLE_GREY)
+        simulation.add_box(
+            "table",
+            (0.5 * self.table_size[0], 0.5 * self.table_size[1], 0.5 * self.table_thickness),
+            (*self.table_centre, self.table_top - 0.5 * self.table_thickness),
+            TABLE_GREY,
+        )
         simulation.add_box("red", (half, half, half), self.red_start, RED, mass=BLOCK_MASS)
-        simulation.add_box("green", (half, half, half), self.red_start + [0.0, 0.0, self.block_size], GREEN,
-                           mass=BLOCK_MASS)
+        simulation.add_box(
+            "green", (half, half, half), self.red_start + [0.0, 0.0, self.block_size], GREEN, mass=BLOCK_MASS
+        )
 
 
 @dataclass(frozen=True)
@@ -193,16 +203,29 @@ class PaintScene:
         simulation.add_box("floor", (2.5, 2.5, 0.01), (0.5, 0.0, FLOOR - 0.01), FLOOR_GREY)
         (y0, y1), (z0, z1) = self.board
         # The board's front is a millimetre behind the squares', so that what the brush touches there is a square.
-        simulation.add_box("board", (0.5 * self.thickness, 0.5 * (y1 - y0), 0.5 * (z1 - z0)),
-                           (self.wall.x + 0.001 + 0.5 * self.thickness, 0.5 * (y0 + y1), 0.5 * (z0 + z1)),
-                           BOARD_BROWN)
+        simulation.add_box(
+            "board",
+            (0.5 * self.thickness, 0.5 * (y1 - y0), 0.5 * (z1 - z0)),
+            (self.wall.x + 0.001 + 0.5 * self.thickness, 0.5 * (y0 + y1), 0.5 * (z0 + z1)),
+            BOARD_BROWN,
+        )
         half = 0.5 * self.wall.square
         for square, centre in enumerate(self.wall.centres):
             # The squares touch; each is a thin box whose front face is the wall's plane.
-            simulation.add_box(self.square_name(square), (0.5 * self.thickness, half, half),
-                               centre + [0.5 * self.thickness, 0.0, 0.0], WALL_WHITE)
-        simulation.add_sphere("brush", self.brush_radius, self.wall.centres.mean(axis=0) - [0.15, 0.0, 0.0],
-                              BRUSH_GREY, mass=BRUSH_MASS, friction=BRUSH_FRICTION)
+            simulation.add_box(
+                self.square_name(square),
+                (0.5 * self.thickness, half, half),
+                centre + [0.5 * self.thickness, 0.0, 0.0],
+                WALL_WHITE,
+            )
+        simulation.add_sphere(
+            "brush",
+            self.brush_radius,
+            self.wall.centres.mean(axis=0) - [0.15, 0.0, 0.0],
+            BRUSH_GREY,
+            mass=BRUSH_MASS,
+            friction=BRUSH_FRICTION,
+        )
 
     def show_painted(self, simulation: Simulation, painted: np.ndarray) -> None:
         """Colour the squares: ``painted`` (n_squares,) bool, True for blue."""
@@ -211,4 +234,3 @@ class PaintScene:
 
 
 SCENES = {"block-moving": BlockScene, "paint": PaintScene}
-

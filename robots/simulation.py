@@ -120,8 +120,7 @@ class Simulation:
             # The EGL plugin only renders bodies created after it is loaded.
             self.renderer = self._load_renderer(renderer)
             with quiet():
-                self.robot = pybullet.loadURDF(str(humanoid.urdf_path), useFixedBase=True,
-                                               physicsClientId=self.client)
+                self.robot = pybullet.loadURDF(str(humanoid.urdf_path), useFixedBase=True, physicsClientId=self.client)
         except BaseException:
             with quiet():
                 pybullet.disconnect(self.client)
@@ -149,9 +148,12 @@ class Simulation:
         client = self.client
         pybullet.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client)
         pybullet.setTimeStep(TIME_STEP, physicsClientId=client)
-        self._motorized = [index for index in range(len(self.parents))
-                           if pybullet.getJointInfo(self.robot, index, physicsClientId=client)[2]
-                           in (pybullet.JOINT_REVOLUTE, pybullet.JOINT_PRISMATIC)]
+        self._motorized = [
+            index
+            for index in range(len(self.parents))
+            if pybullet.getJointInfo(self.robot, index, physicsClientId=client)[2]
+            in (pybullet.JOINT_REVOLUTE, pybullet.JOINT_PRISMATIC)
+        ]
         info = [pybullet.getJointInfo(self.robot, index, physicsClientId=client) for index in self._motorized]
         # A URDF without an effort or velocity limit (0) gets a generous one rather than a locked joint.
         self._effort = {index: (joint[10] if joint[10] > 0 else 100.0) for index, joint in zip(self._motorized, info)}
@@ -189,9 +191,16 @@ class Simulation:
             self._drive(index, pybullet.getJointState(self.robot, index, physicsClientId=self.client)[0])
 
     def _drive(self, index: int, angle: float, velocity: float = 0.0) -> None:
-        pybullet.setJointMotorControl2(self.robot, index, pybullet.POSITION_CONTROL, targetPosition=float(angle),
-                                       targetVelocity=float(velocity), force=self._effort[index],
-                                       maxVelocity=self._speed[index], physicsClientId=self.client)
+        pybullet.setJointMotorControl2(
+            self.robot,
+            index,
+            pybullet.POSITION_CONTROL,
+            targetPosition=float(angle),
+            targetVelocity=float(velocity),
+            force=self._effort[index],
+            maxVelocity=self._speed[index],
+            physicsClientId=self.client,
+        )
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -275,8 +284,9 @@ class Simulation:
 
     def arm(self) -> np.ndarray:
         """The arm's joint angles, shape (n_joints,) [rad]."""
-        return np.array([pybullet.getJointState(self.robot, index, physicsClientId=self.client)[0]
-                         for index in self._arm])
+        return np.array(
+            [pybullet.getJointState(self.robot, index, physicsClientId=self.client)[0] for index in self._arm]
+        )
 
     def link_pose(self, link: str) -> np.ndarray:
         """Pose of a robot link in the base frame, shape (4, 4)."""
@@ -286,8 +296,7 @@ class Simulation:
         if index == -1:
             position, quaternion = pybullet.getBasePositionAndOrientation(self.robot, physicsClientId=self.client)
         else:
-            state = pybullet.getLinkState(self.robot, index, computeForwardKinematics=True,
-                                          physicsClientId=self.client)
+            state = pybullet.getLinkState(self.robot, index, computeForwardKinematics=True, physicsClientId=self.client)
             position, quaternion = state[4], state[5]
         return pose_matrix(position, quaternion)
 
@@ -305,8 +314,9 @@ class Simulation:
             count, vertices = pybullet.getMeshData(self.robot, link, physicsClientId=self.client)
             if count:
                 # Collision mesh vertices come in the link's centre-of-mass frame.
-                state = pybullet.getLinkState(self.robot, link, computeForwardKinematics=True,
-                                              physicsClientId=self.client)
+                state = pybullet.getLinkState(
+                    self.robot, link, computeForwardKinematics=True, physicsClientId=self.client
+                )
                 points.append(np.c_[np.array(vertices), np.ones(count)] @ (to_grasp @ pose_matrix(*state[:2])).T)
         cloud = np.vstack(points)[:, :3]
         return cloud[ConvexHull(cloud).vertices]
@@ -328,30 +338,58 @@ class Simulation:
 
     # ------------------------------------------------------------------ objects
 
-    def add_box(self, name: str, half_extents: Sequence[float], position: Sequence[float],
-                rgba: Sequence[float], *, specular: Sequence[float] = (0.0, 0.0, 0.0), mass: float = 0.0,
-                friction: float = 0.6) -> int:
+    def add_box(
+        self,
+        name: str,
+        half_extents: Sequence[float],
+        position: Sequence[float],
+        rgba: Sequence[float],
+        *,
+        specular: Sequence[float] = (0.0, 0.0, 0.0),
+        mass: float = 0.0,
+        friction: float = 0.6,
+    ) -> int:
         """Add a box (visual and collision shape), axis-aligned, centred at ``position`` [m].
 
         ``mass`` [kg] 0 makes it static. ``specular`` defaults to matte: highlights would wash out the colours
         the camera segments.
         """
-        visual = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba),
-                                            specularColor=list(specular), physicsClientId=self.client)
-        collision = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=list(half_extents),
-                                                  physicsClientId=self.client)
+        visual = pybullet.createVisualShape(
+            pybullet.GEOM_BOX,
+            halfExtents=list(half_extents),
+            rgbaColor=list(rgba),
+            specularColor=list(specular),
+            physicsClientId=self.client,
+        )
+        collision = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=list(half_extents), physicsClientId=self.client
+        )
         return self._add(name, mass, collision, visual, position, friction)
 
-    def add_sphere(self, name: str, radius: float, position: Sequence[float], rgba: Sequence[float], *,
-                   mass: float = 0.0, friction: float = 0.6) -> int:
+    def add_sphere(
+        self,
+        name: str,
+        radius: float,
+        position: Sequence[float],
+        rgba: Sequence[float],
+        *,
+        mass: float = 0.0,
+        friction: float = 0.6,
+    ) -> int:
         """Add a sphere of ``radius`` [m] centred at ``position`` [m] (static if ``mass`` [kg] is 0)."""
-        visual = pybullet.createVisualShape(pybullet.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba),
-                                            specularColor=[0.0, 0.0, 0.0], physicsClientId=self.client)
+        visual = pybullet.createVisualShape(
+            pybullet.GEOM_SPHERE,
+            radius=radius,
+            rgbaColor=list(rgba),
+            specularColor=[0.0, 0.0, 0.0],
+            physicsClientId=self.client,
+        )
         collision = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius, physicsClientId=self.client)
         return self._add(name, mass, collision, visual, position, friction)
 
-    def _add(self, name: str, mass: float, collision: int, visual: int, position: Sequence[float],
-             friction: float) -> int:
+    def _add(
+        self, name: str, mass: float, collision: int, visual: int, position: Sequence[float], friction: float
+    ) -> int:
         if name in self.bodies:
             raise SettingsError(f"an object named {name!r} exists already")
         body = pybullet.createMultiBody(mass, collision, visual, list(position), physicsClientId=self.client)
@@ -370,8 +408,9 @@ class Simulation:
         """Move an object (keeping its orientation) so that its centre is at ``position`` [m]."""
         body = self._body(name)
         _, quaternion = pybullet.getBasePositionAndOrientation(body, physicsClientId=self.client)
-        pybullet.resetBasePositionAndOrientation(body, list(map(float, position)), quaternion,
-                                                 physicsClientId=self.client)
+        pybullet.resetBasePositionAndOrientation(
+            body, list(map(float, position)), quaternion, physicsClientId=self.client
+        )
         pybullet.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
 
     def set_pose(self, name: str | int, pose: np.ndarray) -> None:
@@ -393,8 +432,9 @@ class Simulation:
 
     def set_link_visible(self, link: int, visible: bool) -> None:
         """Show or hide one robot link (hidden links are fully transparent, which the renderers skip)."""
-        shapes = [shape for shape in pybullet.getVisualShapeData(self.robot, physicsClientId=self.client)
-                  if shape[1] == link]
+        shapes = [
+            shape for shape in pybullet.getVisualShapeData(self.robot, physicsClientId=self.client) if shape[1] == link
+        ]
         for index, shape in enumerate(shapes):
             rgba = list(shape[7][:3]) + [1.0 if visible else 0.0]
             pybullet.changeVisualShape(self.robot, link, shapeIndex=index, rgbaColor=rgba, physicsClientId=self.client)
@@ -417,9 +457,19 @@ class Simulation:
         state = pybullet.getLinkState(self.robot, hand, computeForwardKinematics=True, physicsClientId=self.client)
         in_link = np.linalg.inv(pose_matrix(state[0], state[1])) @ pose
         position, quaternion = pose_parts(in_link)
-        constraint = pybullet.createConstraint(self.robot, hand, body, -1, pybullet.JOINT_FIXED, [0.0, 0.0, 0.0],
-                                               position, [0.0, 0.0, 0.0], quaternion, [0.0, 0.0, 0.0, 1.0],
-                                               physicsClientId=self.client)
+        constraint = pybullet.createConstraint(
+            self.robot,
+            hand,
+            body,
+            -1,
+            pybullet.JOINT_FIXED,
+            [0.0, 0.0, 0.0],
+            position,
+            [0.0, 0.0, 0.0],
+            quaternion,
+            [0.0, 0.0, 0.0, 1.0],
+            physicsClientId=self.client,
+        )
         pybullet.changeConstraint(constraint, maxForce=force, physicsClientId=self.client)
         self._held = (body, constraint)
 
@@ -446,10 +496,20 @@ class Simulation:
         if body not in self._carried:
             _, quaternion = pybullet.getBasePositionAndOrientation(body, physicsClientId=self.client)
             self._carried[body] = pybullet.createConstraint(
-                body, -1, -1, -1, pybullet.JOINT_FIXED, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], list(position),
-                childFrameOrientation=quaternion, physicsClientId=self.client)
-        pybullet.changeConstraint(self._carried[body], jointChildPivot=list(map(float, position)), maxForce=force,
-                                  physicsClientId=self.client)
+                body,
+                -1,
+                -1,
+                -1,
+                pybullet.JOINT_FIXED,
+                [0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0],
+                list(position),
+                childFrameOrientation=quaternion,
+                physicsClientId=self.client,
+            )
+        pybullet.changeConstraint(
+            self._carried[body], jointChildPivot=list(map(float, position)), maxForce=force, physicsClientId=self.client
+        )
 
     def put_down(self, name: str) -> None:
         """The person's hand lets go of the object (if it held it)."""
@@ -460,5 +520,7 @@ class Simulation:
     def touches(self, name: str, others: Sequence[str], distance: float = 0.0) -> bool:
         """Whether the last step found object ``name`` within ``distance`` [m] of touching any of ``others``."""
         bodies = {self._body(other) for other in others}
-        return any(contact[2] in bodies and contact[8] <= distance
-                   for contact in pybullet.getContactPoints(bodyA=self._body(name), physicsClientId=self.client))
+        return any(
+            contact[2] in bodies and contact[8] <= distance
+            for contact in pybullet.getContactPoints(bodyA=self._body(name), physicsClientId=self.client)
+        )

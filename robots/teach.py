@@ -28,8 +28,14 @@ from pathlib import Path
 import numpy as np
 
 from cgda._io import atomic_write
-from cgda.demonstrations import (DEMONSTRATION_SUFFIXES, METADATA_FILE, Demonstration, DemonstrationSet,
-                                 demonstration_text, save_demonstrations)
+from cgda.demonstrations import (
+    DEMONSTRATION_SUFFIXES,
+    METADATA_FILE,
+    Demonstration,
+    DemonstrationSet,
+    demonstration_text,
+    save_demonstrations,
+)
 from cgda.errors import SettingsError
 from cgda.progress import ProgressLine
 from cgda.tasks import get_task
@@ -57,8 +63,11 @@ class _Progress:
         width = 30
         filled = int(width * self.done / self.total)
         rate = self.done / max(time.monotonic() - self._start, 1e-9)
-        self._line.show(f"{self.label}: demo {demo}/{n_demos} [{'#' * filled}{'.' * (width - filled)}] "
-                        f"{self.done}/{self.total} frames, {rate:.0f} fps", final=self.done == self.total)
+        self._line.show(
+            f"{self.label}: demo {demo}/{n_demos} [{'#' * filled}{'.' * (width - filled)}] "
+            f"{self.done}/{self.total} frames, {rate:.0f} fps",
+            final=self.done == self.total,
+        )
 
     def close(self) -> None:
         self._line.end()
@@ -75,16 +84,28 @@ def _validate(demos: int, incorrect: int, width: int, height: int, out: Path) ->
         raise SettingsError(f"{out}: exists and is not a folder")
     if out.is_dir():
         ours = {f"demo-{k:02d}.csv" for k in range(1, demos + 1)} | {METADATA_FILE}
-        stale = sorted(p.name for p in out.iterdir()
-                       if p.is_file() and p.suffix.lower() in DEMONSTRATION_SUFFIXES and p.name not in ours)
+        stale = sorted(
+            p.name
+            for p in out.iterdir()
+            if p.is_file() and p.suffix.lower() in DEMONSTRATION_SUFFIXES and p.name not in ours
+        )
         if stale:
-            raise SettingsError(f"{out}: holds other demonstration files ({', '.join(stale[:3])}); "
-                                "use an empty folder")
+            raise SettingsError(f"{out}: holds other demonstration files ({', '.join(stale[:3])}); use an empty folder")
 
 
-def teach(task: SimulatedTask | str, *, demos: int = 10, incorrect: int = 2, seed: int = 0, out: str | Path,
-          progress: bool = True, width: int = 640, height: int = 480, renderer: str = "auto",
-          robot: str = "talos") -> Path:
+def teach(
+    task: SimulatedTask | str,
+    *,
+    demos: int = 10,
+    incorrect: int = 2,
+    seed: int = 0,
+    out: str | Path,
+    progress: bool = True,
+    width: int = 640,
+    height: int = 480,
+    renderer: str = "auto",
+    robot: str = "talos",
+) -> Path:
     """Record ``demos`` demonstrations of ``task`` through the humanoid's head camera, one after the other
     in this process (each in a world of its own: :func:`record_demonstration`), and save them.
 
@@ -125,10 +146,21 @@ def teach(task: SimulatedTask | str, *, demos: int = 10, incorrect: int = 2, see
     frames = sum(len(m.times) for m in _motions(task, task.scene(), demos, incorrect, seed)[1])
     bar = _Progress(f"teach {task.name}", frames, progress)
     try:
-        recorded = [record_demonstration(task, k, demos=demos, incorrect=incorrect, seed=seed, width=width,
-                                         height=height, renderer=renderer, robot=robot,
-                                         advance=lambda k=k: bar.advance(k + 1, demos))
-                    for k in range(demos)]
+        recorded = [
+            record_demonstration(
+                task,
+                k,
+                demos=demos,
+                incorrect=incorrect,
+                seed=seed,
+                width=width,
+                height=height,
+                renderer=renderer,
+                robot=robot,
+                advance=lambda k=k: bar.advance(k + 1, demos),
+            )
+            for k in range(demos)
+        ]
     finally:
         bar.close()
     return save_taught(task, recorded, seed=seed, out=out)
@@ -160,9 +192,19 @@ class Recorded:
     recording: dict
 
 
-def record_demonstration(task: SimulatedTask | str, index: int, *, demos: int, incorrect: int, seed: int,
-                         width: int = 640, height: int = 480, renderer: str = "auto", robot: str = "talos",
-                         advance: Callable[[], None] = lambda: None) -> Recorded:
+def record_demonstration(
+    task: SimulatedTask | str,
+    index: int,
+    *,
+    demos: int,
+    incorrect: int,
+    seed: int,
+    width: int = 640,
+    height: int = 480,
+    renderer: str = "auto",
+    robot: str = "talos",
+    advance: Callable[[], None] = lambda: None,
+) -> Recorded:
     """Demonstration ``index`` (from 0) of a taught set of ``demos``, recorded in a world of its own.
 
     A new simulation is built for it, so that nothing of another demonstration (a block left where it fell,
@@ -185,12 +227,28 @@ def record_demonstration(task: SimulatedTask | str, index: int, *, demos: int, i
         renderer_used = simulation.renderer
     name = f"demo-{index + 1:02d}"
     k = camera.intrinsics
-    recording = {"robot": humanoid.name,
-                 "camera": {"frame": camera.frame, "renderer": renderer_used, "width": k.width, "height": k.height,
-                            "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "near_m": k.near, "far_m": k.far}}
-    return Recorded(Demonstration(name, motion.times, task.track(sensed, name), task.feature_names),
-                    Demonstration(name, motion.times, truth, task.truth_columns), motion.incorrect,
-                    motion.duration, recording)
+    recording = {
+        "robot": humanoid.name,
+        "camera": {
+            "frame": camera.frame,
+            "renderer": renderer_used,
+            "width": k.width,
+            "height": k.height,
+            "fx": k.fx,
+            "fy": k.fy,
+            "cx": k.cx,
+            "cy": k.cy,
+            "near_m": k.near,
+            "far_m": k.far,
+        },
+    }
+    return Recorded(
+        Demonstration(name, motion.times, task.track(sensed, name), task.feature_names),
+        Demonstration(name, motion.times, truth, task.truth_columns),
+        motion.incorrect,
+        motion.duration,
+        recording,
+    )
 
 
 def save_taught(task: SimulatedTask | str, recorded: Sequence[Recorded], *, seed: int, out: str | Path) -> Path:
@@ -206,8 +264,10 @@ def save_taught(task: SimulatedTask | str, recorded: Sequence[Recorded], *, seed
         "features": list(task.feature_names),
         "units": {name: UNITS[name] for name in task.feature_names},
         "rate_hz": RATE_HZ,
-        "demonstrations": [{"name": item.demonstration.name, "incorrect": item.incorrect,
-                            "duration_s": round(item.duration, 3)} for item in recorded],
+        "demonstrations": [
+            {"name": item.demonstration.name, "incorrect": item.incorrect, "duration_s": round(item.duration, 3)}
+            for item in recorded
+        ],
         "seed": seed,
         "robot": recording["robot"],
         "camera": recording["camera"],
@@ -228,8 +288,9 @@ def _motions(task: SimulatedTask, scene, demos: int, incorrect: int, seed: int) 
     return wrong, task.motions(scene, [np.random.default_rng(s) for s in streams], wrong, choice_rng)
 
 
-def _record(task: SimulatedTask, simulation: Simulation, scene, sensor, camera: Camera, motion: Motion,
-            advance) -> tuple[np.ndarray, np.ndarray]:
+def _record(
+    task: SimulatedTask, simulation: Simulation, scene, sensor, camera: Camera, motion: Motion, advance
+) -> tuple[np.ndarray, np.ndarray]:
     """One demonstration: the raw measurements (n_steps, R) of each frame and the truth (n_steps, T) at it."""
     state: dict = {}
     task.reset_world(simulation, scene)
@@ -238,8 +299,7 @@ def _record(task: SimulatedTask, simulation: Simulation, scene, sensor, camera: 
         task.show(simulation, scene, motion, step)
         if step > 0:
             previous = motion.times[step - 1]
-            task.advance(simulation, scene, state,
-                         int(round(time_s / TIME_STEP)) - int(round(previous / TIME_STEP)))
+            task.advance(simulation, scene, state, int(round(time_s / TIME_STEP)) - int(round(previous / TIME_STEP)))
         sensed.append(sensor.sense(camera.capture()))
         truth.append(task.truth(simulation, scene, state))
         advance()

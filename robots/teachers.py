@@ -23,7 +23,7 @@ RATE_HZ = 25.0  # the lab's 40 ms perception loop
 def minimum_jerk(s: np.ndarray) -> np.ndarray:
     """The minimum-jerk blend 10 s^3 - 15 s^4 + 6 s^5 of normalized time s (clipped to [0, 1]), same shape."""
     s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
 def minimum_jerk_path(start: np.ndarray, end: np.ndarray, times: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -93,8 +93,7 @@ class BlockTeacher:
         Standard deviation of where a person puts a block down, and of the red block's home [m].
     """
 
-    def __init__(self, scene: BlockScene, *, rate_hz: float = RATE_HZ, tremor: float = 0.001,
-                 placement: float = 0.002):
+    def __init__(self, scene: BlockScene, *, rate_hz: float = RATE_HZ, tremor: float = 0.001, placement: float = 0.002):
         self.scene, self.rate_hz, self.tremor, self.placement = scene, rate_hz, tremor, placement
         self._low = np.array(scene.workspace[0])
         self._high = np.array(scene.workspace[1])
@@ -117,8 +116,11 @@ class BlockTeacher:
             side, +x); random if None.
         """
         for _ in range(1000):
-            motion = (self._incorrect(rng) if incorrect else
-                      self._correct(rng, rng.uniform(-np.pi, np.pi) if side is None else side))
+            motion = (
+                self._incorrect(rng)
+                if incorrect
+                else self._correct(rng, rng.uniform(-np.pi, np.pi) if side is None else side)
+            )
             if self._plausible(motion):
                 return motion
         raise RuntimeError("no collision-free block demonstration found in 1000 draws; the workspace is too small")
@@ -246,7 +248,7 @@ class PaintTeacher:
         contact = wall.centres - [self.scene.brush_radius - 0.01, 0.0, 0.0]
         order = self.order(rng)
         if incorrect:
-            order = order[:rng.integers(4, 11)]
+            order = order[: rng.integers(4, 11)]
         home = wall.centres.mean(axis=0) - [0.15, 0.0, 0.0]
         per_square = rng.uniform(0.5, 1.1)
         waypoints, durations = [home], []

@@ -17,9 +17,17 @@ from cgda.errors import InputError
 
 def ramps(n_demos=4, scale=1.0):
     t = np.linspace(0, 1, 20)
-    return DemonstrationSet(tuple(
-        Demonstration(f"demo-{r + 1}", t, scale * np.column_stack([t * (1 + r / 10), np.cos(t) + r / 7, t * t]),
-                      ("a", "b", "c")) for r in range(n_demos)))
+    return DemonstrationSet(
+        tuple(
+            Demonstration(
+                f"demo-{r + 1}",
+                t,
+                scale * np.column_stack([t * (1 + r / 10), np.cos(t) + r / 7, t * t]),
+                ("a", "b", "c"),
+            )
+            for r in range(n_demos)
+        )
+    )
 
 
 def select(argv, capsys):
@@ -40,13 +48,16 @@ def refused(argv, capsys, fragment):
 CSV = "time,a,b\n0,1,2\n1,2,3\n"
 
 
-@pytest.mark.parametrize("text, fragment", [
-    ("time,a,a\n0,1,2\n1,2,3\n", "demo-1.csv:1: column 'a' appears twice"),
-    ("time,Time,a\n0,1,2\n1,2,3\n", "demo-1.csv:1: the header has 2 'time' columns"),
-    ("id,time,id,a\n0,0,1,2\n1,1,2,3\n", "the header has 2 'id' columns"),
-    ("time,a,b\n0,1,2\n1,2+1j,3\n", "demo-1.csv:3: column 1: not a number: '2+1j'"),
-    ("time\n0\n1\n", "demo-1.csv: no feature columns"),
-])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("time,a,a\n0,1,2\n1,2,3\n", "demo-1.csv:1: column 'a' appears twice"),
+        ("time,Time,a\n0,1,2\n1,2,3\n", "demo-1.csv:1: the header has 2 'time' columns"),
+        ("id,time,id,a\n0,0,1,2\n1,1,2,3\n", "the header has 2 'id' columns"),
+        ("time,a,b\n0,1,2\n1,2+1j,3\n", "demo-1.csv:3: column 1: not a number: '2+1j'"),
+        ("time\n0\n1\n", "demo-1.csv: no feature columns"),
+    ],
+)
 def test_bad_headers_and_cells(tmp_path, capsys, text, fragment):
     (tmp_path / "demo-1.csv").write_text(text)
     (tmp_path / "demo-2.csv").write_text(CSV)
@@ -80,8 +91,11 @@ def test_duplicate_names_in_an_archive(tmp_path, capsys):
 
 def test_complex_boolean_and_text_arrays_are_refused(tmp_path, capsys):
     t = np.linspace(0, 1, 5)
-    for values, kind in ((np.ones((5, 2)) * (1 + 2j), "complex128"), (np.ones((5, 2), bool), "bool"),
-                         (np.full((5, 2), "1.0"), "<U3")):
+    for values, kind in (
+        (np.ones((5, 2)) * (1 + 2j), "complex128"),
+        (np.ones((5, 2), bool), "bool"),
+        (np.full((5, 2), "1.0"), "<U3"),
+    ):
         np.savez(tmp_path / "demo-1.npz", times=t, values=values, feature_names=np.array(["a", "b"]))
         refused([tmp_path / "demo-1.npz"], capsys, f"demo-1.npz: 'values' holds {kind} values, not real numbers")
 
@@ -90,7 +104,7 @@ def test_complex_boolean_and_text_arrays_are_refused(tmp_path, capsys):
 def test_truncated_archives(tmp_path, capsys, cut):
     path = save_archive(ramps(), tmp_path / "set.npz")
     data = path.read_bytes()
-    path.write_bytes(data[:int(cut * len(data)) if isinstance(cut, float) else cut])
+    path.write_bytes(data[: int(cut * len(data)) if isinstance(cut, float) else cut])
     refused([path], capsys, "set.npz: not a readable .npz archive")
 
 
@@ -133,8 +147,22 @@ def test_a_selection_that_discards_everything_is_refused(tmp_path, capsys):
     # DBSCAN (eps 1.5 after scaling) finds no cluster in two points of an MDS embedding: both are noise.
     save_demonstrations(ramps(2), tmp_path / "in", file_format="csv")
     out = tmp_path / "out"
-    refused([tmp_path / "in", "--filter", "dbscan", "--mapping", "mds", "--no-feature-selection", "--out", out,
-             "--json", tmp_path / "s.json"], capsys, "discarded every one of the 2 demonstrations")
+    refused(
+        [
+            tmp_path / "in",
+            "--filter",
+            "dbscan",
+            "--mapping",
+            "mds",
+            "--no-feature-selection",
+            "--out",
+            out,
+            "--json",
+            tmp_path / "s.json",
+        ],
+        capsys,
+        "discarded every one of the 2 demonstrations",
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
 
 
@@ -146,12 +174,21 @@ def test_a_byte_order_mark_is_accepted(tmp_path, capsys):
     assert status == 0 and json.loads(out)["features"]["names"] == ["a", "b"]
 
 
-@pytest.mark.parametrize("make, fragment", [
-    (lambda folder: (folder / "demo-9.csv").symlink_to(folder / "gone.csv"), "demo-9.csv: a link that leads nowhere"),
-    (lambda folder: (folder / "demo-9.csv").symlink_to(folder / "demo-9.csv"), "demo-9.csv: a link that leads nowhere"),
-    (lambda folder: os.mkfifo(folder / "demo-9.csv"), "demo-9.csv: not a regular file or folder"),
-    (lambda folder: (folder / "demo-9.csv").mkdir(), "demo-9.csv: not a regular file or folder"),
-])
+@pytest.mark.parametrize(
+    "make, fragment",
+    [
+        (
+            lambda folder: (folder / "demo-9.csv").symlink_to(folder / "gone.csv"),
+            "demo-9.csv: a link that leads nowhere",
+        ),
+        (
+            lambda folder: (folder / "demo-9.csv").symlink_to(folder / "demo-9.csv"),
+            "demo-9.csv: a link that leads nowhere",
+        ),
+        (lambda folder: os.mkfifo(folder / "demo-9.csv"), "demo-9.csv: not a regular file or folder"),
+        (lambda folder: (folder / "demo-9.csv").mkdir(), "demo-9.csv: not a regular file or folder"),
+    ],
+)
 def test_links_to_nothing_and_non_files_are_named_not_skipped(tmp_path, capsys, make, fragment):
     save_demonstrations(ramps(), tmp_path, file_format="csv")
     make(tmp_path)
@@ -167,16 +204,22 @@ def test_limits_that_are_not_numbers(tmp_path, capsys):
     save_demonstrations(ramps(), tmp_path / "in", file_format="csv")
     limits = tmp_path / "limits.json"
     limits.write_text(json.dumps({"a": "xy", "b": [0, 1], "c": [0, 1]}))
-    refused([tmp_path / "in", "--normalization", "physical", "--limits", limits], capsys,
-            "limits of 'a' must be two finite numbers")
+    refused(
+        [tmp_path / "in", "--normalization", "physical", "--limits", limits],
+        capsys,
+        "limits of 'a' must be two finite numbers",
+    )
 
 
-@pytest.mark.parametrize("argv, fragment", [
-    (["--alpha", "-1"], "--alpha: -1.0 is too small (valid: a finite number > 0)"),
-    (["--alpha", "nan"], "--alpha: nan is not a finite number"),
-    (["--band", "-2"], "--band: -2 is too small"),
-    (["--time-column", "-1"], "must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--alpha", "-1"], "--alpha: -1.0 is too small (valid: a finite number > 0)"),
+        (["--alpha", "nan"], "--alpha: nan is not a finite number"),
+        (["--band", "-2"], "--band: -2 is too small"),
+        (["--time-column", "-1"], "must be >= 0"),
+    ],
+)
 def test_bad_select_options(tmp_path, capsys, argv, fragment):
     save_demonstrations(ramps(), tmp_path, file_format="csv")
     refused([tmp_path, *argv], capsys, fragment)

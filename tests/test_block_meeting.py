@@ -15,8 +15,7 @@ import pytest
 
 from robots.environments import task_setup
 from robots.scenes import BlockScene
-from robots.tasks.block_moving import (HAND_CLEARANCE, HULL_MARGIN, PRESSED, SLIDE, TABLE_MARGIN,
-                                       blocks_meeting)
+from robots.tasks.block_moving import HAND_CLEARANCE, HULL_MARGIN, PRESSED, SLIDE, TABLE_MARGIN, blocks_meeting
 
 
 def _push(r: list, dx: float, dy: float, reach_x: float, reach_y: float) -> None:
@@ -36,8 +35,10 @@ def reference_meeting(grasp, poses, hull, start, red_start, size, rest, table_to
         r = [float(v) for v in red_start]
         for k in range(grasp.shape[1]):
             pose = poses[i, k].tolist()
-            corners = [[pose[a][3] + pose[a][0] * h0 + pose[a][1] * h1 + pose[a][2] * h2 for a in range(3)]
-                       for h0, h1, h2 in hull]
+            corners = [
+                [pose[a][3] + pose[a][0] * h0 + pose[a][1] * h1 + pose[a][2] * h2 for a in range(3)]
+                for h0, h1, h2 in hull
+            ]
             depth = max([0.0] + [table_top + TABLE_MARGIN - corner[2] for corner in corners])
             events["hull near the table"] += depth > 0.0
             for corner in corners:
@@ -53,11 +54,11 @@ def reference_meeting(grasp, poses, hull, start, red_start, size, rest, table_to
                 events["pressed"] += 1
             d = [g[a] - r[a] for a in range(3)]
             px, py, pz = (size - abs(v) for v in d)
-            lowest = half * sum(abs(pose[2][0] * start[j][0] + pose[2][1] * start[j][1] + pose[2][2] * start[j][2])
-                                for j in range(3))
+            lowest = half * sum(
+                abs(pose[2][0] * start[j][0] + pose[2][1] * start[j][1] + pose[2][2] * start[j][2]) for j in range(3)
+            )
             off = lowest - half
-            from_above = (px > 0.0 and py > 0.0 and pz + off > 0.0 and d[2] > 0.0 and pz + off <= px
-                          and pz + off <= py)
+            from_above = px > 0.0 and py > 0.0 and pz + off > 0.0 and d[2] > 0.0 and pz + off <= px and pz + off <= py
             if from_above:
                 g[2] += off if d[2] >= size else -off
                 events["on the red block"] += 1
@@ -97,10 +98,12 @@ def _wandering_hand(rng: np.random.Generator, scene: BlockScene, n: int, n_steps
 
 def _agree(grasp, poses, hull, start, scene: BlockScene) -> Counter:
     events = Counter()
-    expected = reference_meeting(grasp, poses, hull, start, scene.red_start, scene.block_size, scene.rest_height,
-                                 scene.table_top, events)
-    red, green = blocks_meeting(grasp, scene.red_start, scene.block_size, scene.rest_height, scene.table_top,
-                                (poses, hull, start))
+    expected = reference_meeting(
+        grasp, poses, hull, start, scene.red_start, scene.block_size, scene.rest_height, scene.table_top, events
+    )
+    red, green = blocks_meeting(
+        grasp, scene.red_start, scene.block_size, scene.rest_height, scene.table_top, (poses, hull, start)
+    )
     np.testing.assert_array_equal(red, expected[0])
     np.testing.assert_array_equal(green, expected[1])
     return events
@@ -111,8 +114,13 @@ def test_the_prediction_is_the_slow_one_bit_for_bit_on_random_hands(seed):
     scene = BlockScene()
     events = _agree(*_wandering_hand(np.random.default_rng(seed), scene, 40, 31), scene)
     # Every rule of the prediction was exercised, not only the hull's shortcut past the block.
-    for event in ("hull near the table", "pushed by the hull", "pressed", "on the red block",
-                  "pushed by the green block"):
+    for event in (
+        "hull near the table",
+        "pushed by the hull",
+        "pressed",
+        "on the red block",
+        "pushed by the green block",
+    ):
         assert events[event] >= 5, (event, events)
 
 
@@ -123,8 +131,9 @@ def test_the_prediction_is_the_slow_one_bit_for_bit_on_the_robot_s_motions():
     trajectories = setup.start + np.linspace(0.0, 1.0, 31)[:, None] * (trajectories - setup.start)
     arm = setup.arm_trajectories(trajectories)
     poses = setup.humanoid.hand_poses(arm.reshape(-1, arm.shape[-1])).reshape(arm.shape[:-1] + (4, 4))
-    events = _agree(poses[..., :3, 3], poses, setup.hand_points, setup.humanoid.hand_poses(setup.arm_start),
-                    setup.scene)
+    events = _agree(
+        poses[..., :3, 3], poses, setup.hand_points, setup.humanoid.hand_poses(setup.arm_start), setup.scene
+    )
     assert events["pushed by the hull"] > 0 and events["hull near the table"] > 0, events
 
 
@@ -132,8 +141,17 @@ def test_without_a_hand_the_cube_stays_square_and_only_the_blocks_meet():
     scene = BlockScene()
     grasp, poses, _, _ = _wandering_hand(np.random.default_rng(5), scene, 20, 31)
     square = np.broadcast_to(np.eye(4), poses.shape).copy()
-    expected = reference_meeting(grasp, square, np.zeros((0, 3)), np.eye(4), scene.red_start, scene.block_size,
-                                 scene.rest_height, scene.table_top, Counter())
+    expected = reference_meeting(
+        grasp,
+        square,
+        np.zeros((0, 3)),
+        np.eye(4),
+        scene.red_start,
+        scene.block_size,
+        scene.rest_height,
+        scene.table_top,
+        Counter(),
+    )
     red, green = blocks_meeting(grasp, scene.red_start, scene.block_size, scene.rest_height, scene.table_top)
     np.testing.assert_array_equal(red, expected[0])
     np.testing.assert_array_equal(green, expected[1])

@@ -9,7 +9,7 @@ import pytest
 
 from robots.camera import Camera, back_project_pixels
 from robots.humanoid import Humanoid
-from robots.perception import (BlockPerception, block_blobs, cube_centre, cut_off_pixels, square_yaw, to_hsv)
+from robots.perception import BlockPerception, block_blobs, cube_centre, cut_off_pixels, square_yaw, to_hsv
 from robots.scenes import BlockScene
 from robots.simulation import Simulation
 
@@ -77,8 +77,9 @@ def test_a_block_partly_hidden_under_the_held_one_is_located_or_not_seen_never_m
     assert np.isnan(located).any()
     points, cut_off, footprint = _red_points(frame, perception)
     assert cut_off.any()
-    blind = cube_centre(points, scene.block_size, frame.pose[:3, 3], footprint,
-                        yaw=square_yaw(points, scene.block_size))
+    blind = cube_centre(
+        points, scene.block_size, frame.pose[:3, 3], footprint, yaw=square_yaw(points, scene.block_size)
+    )
     assert np.linalg.norm(blind - red) > 0.03
 
 
@@ -87,8 +88,9 @@ def _cube_faces(centre: np.ndarray, size: float, yaw: float, spacing: float = 0.
     u = np.arange(-0.5 * size, 0.5 * size + 1e-12, spacing)
     a, b = (grid.ravel() for grid in np.meshgrid(u, u))
     half = np.full_like(a, 0.5 * size)
-    faces = [np.stack([a, b, half], 1)] + [np.stack(p, 1) for p in ((half, a, b), (-half, a, b), (a, half, b),
-                                                                       (a, -half, b))]
+    faces = [np.stack([a, b, half], 1)] + [
+        np.stack(p, 1) for p in ((half, a, b), (-half, a, b), (a, half, b), (a, -half, b))
+    ]
     rotation = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
     return np.concatenate(faces) @ rotation.T + centre
 

@@ -36,18 +36,26 @@ def demos(tmp_path):
 
 
 def test_contract_on_the_labs_recordings(icra2018):
-    command = [sys.executable, "-m", "cgda.cli", "select", str(icra2018 / "paint" / "jr3"),
-               "--no-demonstration-selection", "--json", "-"]
+    command = [
+        sys.executable,
+        "-m",
+        "cgda.cli",
+        "select",
+        str(icra2018 / "paint" / "jr3"),
+        "--no-demonstration-selection",
+        "--json",
+        "-",
+    ]
     completed = subprocess.run(command, capture_output=True, text=True, check=True)
     report = json.loads(completed.stdout)
     assert set(report) == {"settings", "features"}
-    assert {"normalization": "none", "reduction": "columns", "filter": "zscore", "alpha": 0.5}.items() <= \
-        report["settings"].items()
+    assert {"normalization": "none", "reduction": "columns", "filter": "zscore", "alpha": 0.5}.items() <= report[
+        "settings"
+    ].items()
     features = report["features"]
     assert features["names"] == ["f1", "f2", "f3", "f4", "f5", "f6"]
     assert features["discarded"] == ["f3"] and len(features["kept"]) == 5
-    assert [round(z, 6) for z in features["zscores"]] == [0.122732, -0.499831, 1.912995, -1.103893, 0.401923,
-                                                         -0.833926]
+    assert [round(z, 6) for z in features["zscores"]] == [0.122732, -0.499831, 1.912995, -1.103893, 0.401923, -0.833926]
     assert [round(v, 6) for v in features["scores"]][2] == 47.347618
 
 
@@ -75,15 +83,18 @@ def bad(argv, capsys):
     return status, capsys.readouterr().err
 
 
-@pytest.mark.parametrize("text, fragment", [
-    ("0 0.0 1 2 3\n1 0.1 3\n", "demo-01.csv:2: ragged row"),
-    ("0 0.0 1 2 3\n1 0.1 a 2 3\n", "demo-01.csv:2: column 2: not a number"),
-    ("0 0.0 1 2 3\n1 0.1 nan 2 3\n", "demo-01.csv:2: column 2: not a finite number"),
-    ("", "demo-01.csv: empty file"),
-    ("0 0.0 1 2 3\n", "demo-01.csv: 1 data row(s)"),
-    ("0 1.0 1 2 3\n1 0.5 1 2 3\n", "demo-01.csv:2: time goes backwards"),
-    ("0 0.0 1 2\n1 0.1 1 2\n", "demo-01.csv: 2 features, but"),
-])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("0 0.0 1 2 3\n1 0.1 3\n", "demo-01.csv:2: ragged row"),
+        ("0 0.0 1 2 3\n1 0.1 a 2 3\n", "demo-01.csv:2: column 2: not a number"),
+        ("0 0.0 1 2 3\n1 0.1 nan 2 3\n", "demo-01.csv:2: column 2: not a finite number"),
+        ("", "demo-01.csv: empty file"),
+        ("0 0.0 1 2 3\n", "demo-01.csv: 1 data row(s)"),
+        ("0 1.0 1 2 3\n1 0.5 1 2 3\n", "demo-01.csv:2: time goes backwards"),
+        ("0 0.0 1 2\n1 0.1 1 2\n", "demo-01.csv: 2 features, but"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2_and_nothing_written(demos, tmp_path, capsys, text, fragment):
     (demos / "demo-01.csv").write_text(text)
     before = digest(demos)
@@ -94,13 +105,16 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(demos, tmp_path, capsy
     assert not out.exists() and not report.exists() and digest(demos) == before
 
 
-@pytest.mark.parametrize("argv, fragment", [
-    (["--normalization", "maxmin"], "invalid choice: 'maxmin' (choose from 'none', 'minmax'"),
-    (["--reduction", "diagonal"], "invalid choice: 'diagonal'"),
-    (["--alpha", "half"], "invalid float value: 'half'"),
-    (["--colour", "red"], "unrecognized arguments: --colour red"),
-    (["--normalization", "physical"], "needs --limits"),
-])
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--normalization", "maxmin"], "invalid choice: 'maxmin' (choose from 'none', 'minmax'"),
+        (["--reduction", "diagonal"], "invalid choice: 'diagonal'"),
+        (["--alpha", "half"], "invalid float value: 'half'"),
+        (["--colour", "red"], "unrecognized arguments: --colour red"),
+        (["--normalization", "physical"], "needs --limits"),
+    ],
+)
 def test_bad_options(demos, capsys, argv, fragment):
     status, error = bad(["select", str(demos), *argv], capsys)
     assert status == 2 and error.count("\n") == 1 and fragment in error

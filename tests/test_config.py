@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import inspect
 import time
-import tomllib
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from cgda.cli import main
 from cgda.errors import InputError, SettingsError
@@ -58,11 +58,19 @@ def test_the_schema_defaults_agree_with_the_library_defaults():
     from robots.teach import teach
 
     def keywords(function):
-        return {name: p.default for name, p in inspect.signature(function).parameters.items()
-                if p.default is not inspect.Parameter.empty}
+        return {
+            name: p.default
+            for name, p in inspect.signature(function).parameters.items()
+            if p.default is not inspect.Parameter.empty
+        }
 
-    for function, section in ((teach, "teach"), (dmf, "select"), (generalize_lab, "generalize"),
-                              (execute, "execute"), (execute_online, "execute")):
+    for function, section in (
+        (teach, "teach"),
+        (dmf, "select"),
+        (generalize_lab, "generalize"),
+        (execute, "execute"),
+        (execute_online, "execute"),
+    ):
         shared = keywords(function).keys() & DEFAULTS[section].keys() - {"task", "population"}
         assert shared, section
         assert {k: keywords(function)[k] for k in shared} == {k: DEFAULTS[section][k] for k in shared}, section
@@ -88,10 +96,15 @@ BAD_CONFIGS = [
     ("[select]\nalpha = inf\n", "[select] alpha: inf is not a finite number (valid: a finite number > 0)"),
     ("[select]\nalpha = nan\n", "[select] alpha: nan is not a finite number"),
     ("[select]\nalpha = 0\n", "[select] alpha: 0 is too small"),
-    ('[select]\nnormalization = "maxmin"\n', "[select] normalization: unknown normalization 'maxmin' (valid: "
-                                             "minmax, none, physical, standardize, whole-experiment)"),
-    ('[select]\nnormalization = "physical"\nlimits = "no-such-limits.json"\n',
-     "[select] limits: 'no-such-limits.json': no such file or folder"),
+    (
+        '[select]\nnormalization = "maxmin"\n',
+        "[select] normalization: unknown normalization 'maxmin' (valid: "
+        "minmax, none, physical, standardize, whole-experiment)",
+    ),
+    (
+        '[select]\nnormalization = "physical"\nlimits = "no-such-limits.json"\n',
+        "[select] limits: 'no-such-limits.json': no such file or folder",
+    ),
     ('[select]\nfilter = "median"\n', "[select] filter: unknown filter 'median' (valid: dbscan, robust-zscore"),
     ('[select]\nmapping = "mds"\n', "[select] mapping: 'mds' applies to demonstration selection only"),
     ("[select]\ndemonstration_selection = false\nfeature_selection = false\n", "nothing to select"),
@@ -100,19 +113,25 @@ BAD_CONFIGS = [
     ("[generalize]\nn_intervals = 1\n", "[generalize] n_intervals: 1 is too small (valid: an integer >= 2"),
     ("[generalize]\ninterval_seconds = -3.0\n", "[generalize] interval_seconds: -3.0 is too small"),
     ("[generalize]\nn_points = 0\n", "[generalize] n_points: 0 is too small"),
-    ("[generalize]\nlab_compatible = true\ndemonstrated_ends = true\n",
-     "[generalize] demonstrated_ends: true adds points that the lab's script does not make"),
+    (
+        "[generalize]\nlab_compatible = true\ndemonstrated_ends = true\n",
+        "[generalize] demonstrated_ends: true adds points that the lab's script does not make",
+    ),
     ('[execute]\nstrategy = "random"\n', "[execute] strategy: unknown strategy 'random' (valid: fte, iet"),
     ("[execute]\nsigma0 = 0.0\n", "[execute] sigma0: 0.0 is too small (valid: a finite number > 0)"),
     ("[execute]\npopulation = 1\n", "[execute] population: 1 is too small (valid: an integer >= 2)"),
     ("[execute]\nmax_evaluations = 0\n", "[execute] max_evaluations: 0 is too small"),
     ("[execute]\nmax_evaluations = 10\n", "[execute] max_evaluations: 10 is less than 16"),
-    ('[execute]\nstrategy = "iet"\nmax_evaluations = 40\n',
-     "[execute] max_evaluations: 40 is less than 80, 5 stages of one generation of 16 (valid: >= 80"),
+    (
+        '[execute]\nstrategy = "iet"\nmax_evaluations = 40\n',
+        "[execute] max_evaluations: 40 is less than 80, 5 stages of one generation of 16 (valid: >= 80",
+    ),
     ("[execute]\ntarget_fitness = -1.0\n", "[execute] target_fitness: -1.0 is too small"),
     ("[execute]\nrestart_after = 0\n", "[execute] restart_after: 0 is too small (valid: an integer >= 1"),
-    ('[execute]\nstrategy = "oet"\nfinal_evaluations = 1000\n',
-     "[execute] final_evaluations: 1000 must leave a generation of 16 to every waypoint (valid: from 16 to 936)"),
+    (
+        '[execute]\nstrategy = "oet"\nfinal_evaluations = 1000\n',
+        "[execute] final_evaluations: 1000 must leave a generation of 16 to every waypoint (valid: from 16 to 936)",
+    ),
     ('[execute]\ngoal_points = "all"\n', "[execute] goal_points: 'all' is not an integer"),
     ("[verify]\nheight = 8\n", "[verify] height: 8 is too small (valid: an integer from 16 to 4096)"),
     ("[teach\n", "not valid TOML"),

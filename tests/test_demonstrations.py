@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from cgda._io import atomic_write
-from cgda.demonstrations import (Demonstration, DemonstrationSet, load_demonstrations, save_archive,
-                                 save_demonstrations)
+from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations, save_archive, save_demonstrations
 from cgda.errors import InputError
 
 
@@ -19,9 +18,14 @@ def sample_set(n_demos=3, n_features=2, seed=0):
     demonstrations = []
     for r in range(n_demos):
         n = int(rng.integers(5, 12))
-        demonstrations.append(Demonstration(f"demo-{r + 1:02d}", np.sort(rng.uniform(0, 5, n)),
-                                            rng.normal(size=(n, n_features)),
-                                            tuple(f"x{k}" for k in range(n_features))))
+        demonstrations.append(
+            Demonstration(
+                f"demo-{r + 1:02d}",
+                np.sort(rng.uniform(0, 5, n)),
+                rng.normal(size=(n, n_features)),
+                tuple(f"x{k}" for k in range(n_features)),
+            )
+        )
     return DemonstrationSet(tuple(demonstrations), {"task": "test"})
 
 
@@ -109,8 +113,12 @@ def test_empty_folder_and_missing_path(tmp_path):
 
 
 def test_npz_with_nan(tmp_path):
-    np.savez(tmp_path / "a.npz", times=np.array([0.0, 1.0]), values=np.array([[1.0], [np.nan]]),
-             feature_names=np.array(["x"]))
+    np.savez(
+        tmp_path / "a.npz",
+        times=np.array([0.0, 1.0]),
+        values=np.array([[1.0], [np.nan]]),
+        feature_names=np.array(["x"]),
+    )
     with pytest.raises(InputError, match=r"a\.npz: row 1: not a finite number"):
         load_demonstrations(tmp_path)
 

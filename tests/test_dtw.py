@@ -6,12 +6,18 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from cgda.dtw import (METRICS, _accumulated_diagonals, _accumulated_unbanded, distance_matrix, dtw_cost,
-                      dtw_costs_to, dtw_path)
-from cgda.errors import SettingsError, UnknownChoiceError
 from reference import reference_dtw
 
+from cgda.dtw import (
+    METRICS,
+    _accumulated_diagonals,
+    _accumulated_unbanded,
+    distance_matrix,
+    dtw_cost,
+    dtw_costs_to,
+    dtw_path,
+)
+from cgda.errors import SettingsError, UnknownChoiceError
 
 series_pairs = st.tuples(st.integers(1, 40), st.integers(1, 40), st.integers(1, 5), st.integers(0, 2**32 - 1))
 
@@ -47,8 +53,9 @@ def test_batch_costs_to_one_series_equal_the_reference(metric):
     batch, b = rng.normal(size=(6, 13, 3)), rng.normal(size=(9, 3))
     expected = [reference_dtw(a, b, None, metric) for a in batch]
     np.testing.assert_allclose(dtw_costs_to(batch, b, metric=metric), expected, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(dtw_costs_to(batch, b, metric=metric, normalize=False),
-                               np.array(expected) * (13 + 9), rtol=1e-12)
+    np.testing.assert_allclose(
+        dtw_costs_to(batch, b, metric=metric, normalize=False), np.array(expected) * (13 + 9), rtol=1e-12
+    )
     with pytest.raises(ValueError, match="batch must have shape"):
         dtw_costs_to(batch[..., :2], b)
 

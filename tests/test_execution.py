@@ -83,8 +83,12 @@ def _run(arm: PlanarArm, goal_values: np.ndarray, names=("x", "y"), **settings) 
 def _assert_same(a: ExecutionResult, b: ExecutionResult) -> None:
     for name in ("best_waypoints", "best_trajectory", "best_features", "history", "stages"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert (a.best_fitness, a.evaluations, a.stop_reason, a.settings) == \
-           (b.best_fitness, b.evaluations, b.stop_reason, b.settings)
+    assert (a.best_fitness, a.evaluations, a.stop_reason, a.settings) == (
+        b.best_fitness,
+        b.evaluations,
+        b.stop_reason,
+        b.settings,
+    )
 
 
 # ------------------------------------------------------------------------------------------- motion
@@ -129,8 +133,9 @@ def test_trajectory_never_leaves_the_joint_limits(arm):
 
 def test_genes_span_the_joint_range():
     lower, upper = np.array([-1.0, 0.0]), np.array([1.0, 2.0])
-    np.testing.assert_array_equal(genes_to_waypoints(np.array([0.0, 1.0, 0.5, 0.25]), lower, upper),
-                                  [[-1.0, 2.0], [0.0, 0.5]])
+    np.testing.assert_array_equal(
+        genes_to_waypoints(np.array([0.0, 1.0, 0.5, 0.25]), lower, upper), [[-1.0, 2.0], [0.0, 0.5]]
+    )
 
 
 # ------------------------------------------------------------------------------------------- search
@@ -144,8 +149,9 @@ def test_fte_reproduces_a_known_motion_s_hand_path_and_stops_on_target(arm, goal
     assert result.evaluations < 1500 and result.evaluations == result.history[-1, 0]
     np.testing.assert_allclose(result.best_features[-1], goal[-1, :2], atol=0.02)  # [m]
     # The result is self-consistent: its motion, sensed again, gives its features and fitness.
-    np.testing.assert_array_equal(result.best_trajectory,
-                                  waypoints_to_trajectory(arm.start, result.best_waypoints, STEPS))
+    np.testing.assert_array_equal(
+        result.best_trajectory, waypoints_to_trajectory(arm.start, result.best_waypoints, STEPS)
+    )
     np.testing.assert_array_equal(result.best_features, arm.rollout(result.best_trajectory[None])[0, :, :2])
     assert result.best_fitness == dtw_cost(result.best_features, goal[:, :2])
 
@@ -212,8 +218,18 @@ def test_the_population_s_bound_transformation_is_cma_s_bounds_option_bit_for_bi
         return np.abs(genes - np.linspace(-0.2, 1.2, genes.shape[1])).sum(axis=1) + np.sin(9 * genes).sum(axis=1)
 
     ours = StageSearch.start(np.full(6, 0.3), 0.4, 10, 5, 2)
-    options = {"bounds": [0.0, 1.0], "randn": _Normal(5, 2), "seed": np.nan, "popsize": 10, "tolfun": 0.0,
-               "tolfunhist": 0.0, "tolflatfitness": np.inf, "verbose": -9, "verb_disp": 0, "verb_log": 0}
+    options = {
+        "bounds": [0.0, 1.0],
+        "randn": _Normal(5, 2),
+        "seed": np.nan,
+        "popsize": 10,
+        "tolfun": 0.0,
+        "tolfunhist": 0.0,
+        "tolflatfitness": np.inf,
+        "verbose": -9,
+        "verb_disp": 0,
+        "verb_log": 0,
+    }
     theirs = cma.CMAEvolutionStrategy(np.full(6, 0.3), 0.4, options)
     for _ in range(150):
         asked = []

@@ -23,7 +23,7 @@ def small(config: dict, width: int = 320, height: int = 240) -> dict:
 
 def test_bad_config_is_one_line_and_exit_2(tmp_path, capsys):
     path = tmp_path / "c.toml"
-    path.write_text("[execute]\nstrategy = \"fte\"\nbudget = 3\n")
+    path.write_text('[execute]\nstrategy = "fte"\nbudget = 3\n')
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "[execute] unknown key 'budget'" in error
@@ -47,8 +47,17 @@ def test_block_moving_ends_with_green_on_red(tmp_path, seed, capsys):
     assert execution["green_on_red_error_m"] < 0.02, execution
     assert execution["evaluations"] <= config["execute"]["max_evaluations"]
     assert load_config(out / "config.toml")["experiment"]["seed"] == seed
-    for name in ("goal.json", "motion.csv", "selection.json", "trajectories-red.png", "trajectories-green.png",
-                 "zscores-demonstrations.png", "zscores-features.png", "goal-vs-executed.png", "fitness.png"):
+    for name in (
+        "goal.json",
+        "motion.csv",
+        "selection.json",
+        "trajectories-red.png",
+        "trajectories-green.png",
+        "zscores-demonstrations.png",
+        "zscores-features.png",
+        "goal-vs-executed.png",
+        "fitness.png",
+    ):
         assert (out / name).stat().st_size > 0, name
 
 

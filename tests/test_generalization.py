@@ -87,8 +87,10 @@ def test_lab_samples_on_interval_edges_go_up_and_t_1_goes_last() -> None:
     goal = generalize_lab([demonstration], n_intervals=2)
     np.testing.assert_array_equal(goal.values, [[1.5], [28.0 / 3.0]])
     # Many samples exactly on edges (2K steps of 1 s): the vectorized binning agrees with the comparisons.
-    edged = [Demonstration("e", np.arange(2 * 7 + 1.0), np.arange(15.0)[:, None] ** 2, ("a",)),
-             Demonstration("f", np.arange(4 * 7 + 1.0), np.arange(29.0)[:, None], ("a",))]
+    edged = [
+        Demonstration("e", np.arange(2 * 7 + 1.0), np.arange(15.0)[:, None] ** 2, ("a",)),
+        Demonstration("f", np.arange(4 * 7 + 1.0), np.arange(29.0)[:, None], ("a",)),
+    ]
     np.testing.assert_allclose(generalize_lab(edged, n_intervals=7).values, slow_lab_centres(edged, 7), rtol=1e-12)
 
 
@@ -101,15 +103,20 @@ def test_lab_of_identical_demonstrations_is_that_of_one() -> None:
     np.testing.assert_allclose(single.values, slow_lab_centres([one], 5), rtol=1e-12)
 
 
-@pytest.mark.parametrize(("durations", "interval_seconds", "expected"), [
-    ((35.2, 41.0, 28.5), 10.0, 3),  # whole seconds 36, 41, 29: mean 35.3 -> 35 // 10
-    ((35.2, 41.0, 28.5), 3.0, 11),
-    ((4.2, 5.0), 10.0, 2),  # 5 // 10 = 0, floored to a start and an end
-])
+@pytest.mark.parametrize(
+    ("durations", "interval_seconds", "expected"),
+    [
+        ((35.2, 41.0, 28.5), 10.0, 3),  # whole seconds 36, 41, 29: mean 35.3 -> 35 // 10
+        ((35.2, 41.0, 28.5), 3.0, 11),
+        ((4.2, 5.0), 10.0, 2),  # 5 // 10 = 0, floored to a start and an end
+    ],
+)
 def test_lab_default_interval_count(durations: tuple[float, ...], interval_seconds: float, expected: int) -> None:
     assert lab_interval_count(durations, interval_seconds) == expected
-    demonstrations = [Demonstration(f"d{k}", np.linspace(10.0, 10.0 + duration, 400), np.ones((400, 1)), ("a",))
-                      for k, duration in enumerate(durations)]
+    demonstrations = [
+        Demonstration(f"d{k}", np.linspace(10.0, 10.0 + duration, 400), np.ones((400, 1)), ("a",))
+        for k, duration in enumerate(durations)
+    ]
     goal = generalize_lab(demonstrations, interval_seconds=interval_seconds)
     assert goal.n_points == expected
     assert goal.details["n_intervals"] == expected
@@ -156,14 +163,18 @@ def test_dba_starts_from_the_medoid() -> None:
     demonstrations = warped_curves(5)
     sums = [sum(dtw_cost(a.values, b.values, normalize=False) for b in demonstrations) for a in demonstrations]
     assert generalize_dba(demonstrations).details["start"] == demonstrations[int(np.argmin(sums))].name
-    assert generalize_dba(demonstrations, init="curve-2", n_iterations=0).values.tolist() == \
-        demonstrations[2].values.tolist()
+    assert (
+        generalize_dba(demonstrations, init="curve-2", n_iterations=0).values.tolist()
+        == demonstrations[2].values.tolist()
+    )
 
 
 def test_dba_keeps_a_step_sharp_where_interval_means_smear_it() -> None:
     # The same 0 -> 1 step, taken early in one demonstration and late in another.
-    steps = [Demonstration(f"s{k}", np.linspace(0, 10, 100), (np.arange(100) >= at)[:, None] * 1.0, ("a",))
-             for k, at in enumerate((20, 50, 80))]
+    steps = [
+        Demonstration(f"s{k}", np.linspace(0, 10, 100), (np.arange(100) >= at)[:, None] * 1.0, ("a",))
+        for k, at in enumerate((20, 50, 80))
+    ]
     dba_values = generalize_dba(steps).values
     assert set(np.unique(dba_values)) == {0.0, 1.0}
     lab_values = generalize_lab(steps, n_intervals=10).values
@@ -251,13 +262,16 @@ def test_select_features() -> None:
         goal.select_features(["z"])
 
 
-@pytest.mark.parametrize(("times", "values"), [
-    ([0.0, 1.0], [[1.0]]),  # times and values differ in length
-    ([0.0], [[1.0]]),  # one point
-    ([0.0, 0.5, 0.5, 1.0], [[1.0]] * 4),  # not strictly increasing
-    ([0.1, 1.0], [[1.0], [2.0]]),  # not starting at 0
-    ([0.0, 1.0], [[1.0], [np.nan]]),
-])
+@pytest.mark.parametrize(
+    ("times", "values"),
+    [
+        ([0.0, 1.0], [[1.0]]),  # times and values differ in length
+        ([0.0], [[1.0]]),  # one point
+        ([0.0, 0.5, 0.5, 1.0], [[1.0]] * 4),  # not strictly increasing
+        ([0.1, 1.0], [[1.0], [2.0]]),  # not starting at 0
+        ([0.0, 1.0], [[1.0], [np.nan]]),
+    ],
+)
 def test_invalid_goals_are_refused(times: list, values: list) -> None:
     with pytest.raises(ValueError):
         GoalTrajectory(("a",), times, values, "test")
@@ -269,8 +283,12 @@ def test_json_round_trip_is_exact(tmp_path, method: str) -> None:
     loaded = GoalTrajectory.load(goal.save(tmp_path / "goal.json"))
     np.testing.assert_array_equal(loaded.times, goal.times)
     np.testing.assert_array_equal(loaded.values, goal.values)
-    assert (loaded.feature_names, loaded.method, loaded.source_demonstrations, loaded.details) == \
-        (goal.feature_names, goal.method, goal.source_demonstrations, goal.details)
+    assert (loaded.feature_names, loaded.method, loaded.source_demonstrations, loaded.details) == (
+        goal.feature_names,
+        goal.method,
+        goal.source_demonstrations,
+        goal.details,
+    )
     assert [p.name for p in tmp_path.iterdir()] == ["goal.json"]
 
 
@@ -291,25 +309,33 @@ def test_a_hand_written_csv_goal(tmp_path) -> None:
     np.testing.assert_array_equal(goal.values[:, 0], [0, 10, 40, 80, 100])
 
 
-GOOD_JSON = {"format": "cgda-goal-trajectory", "method": "lab", "feature_names": ["a"],
-             "times": [0.0, 1.0], "values": [[1.0], [2.0]]}
+GOOD_JSON = {
+    "format": "cgda-goal-trajectory",
+    "method": "lab",
+    "feature_names": ["a"],
+    "times": [0.0, 1.0],
+    "values": [[1.0], [2.0]],
+}
 
 
-@pytest.mark.parametrize(("name", "content", "problem"), [
-    ("goal.json", "{not json", "not valid JSON"),
-    ("goal.json", "[1, 2]", "not a goal trajectory"),
-    ("goal.json", json.dumps({**GOOD_JSON, "format": "cgda-selection"}), "not a goal trajectory"),
-    ("goal.json", json.dumps({k: v for k, v in GOOD_JSON.items() if k != "values"}), "missing entries: values"),
-    ("goal.json", json.dumps({**GOOD_JSON, "feature_names": "a"}), "feature_names"),
-    ("goal.json", json.dumps({**GOOD_JSON, "values": [[1.0], ["x"]]}), "table of numbers"),
-    ("goal.json", json.dumps({**GOOD_JSON, "values": [[1.0], [2.0], [3.0]]}), "do not match"),
-    ("goal.json", json.dumps({**GOOD_JSON, "times": [1.0, 0.0]}), "increase strictly"),
-    ("goal.csv", "painted,level\n0,0\n1,1\n", "no 'time' column"),
-    ("goal.csv", "0 0 1\n1 1 2\n", "header row"),
-    ("goal.csv", "time,a\n0,1\n0.5,x\n1,2\n", "not a number"),
-    ("goal.csv", "time,a\n0,1\n2,2\n", "from 0 to 1"),
-    ("goal.txt", "time,a\n0,1\n1,2\n", "valid suffixes"),
-])
+@pytest.mark.parametrize(
+    ("name", "content", "problem"),
+    [
+        ("goal.json", "{not json", "not valid JSON"),
+        ("goal.json", "[1, 2]", "not a goal trajectory"),
+        ("goal.json", json.dumps({**GOOD_JSON, "format": "cgda-selection"}), "not a goal trajectory"),
+        ("goal.json", json.dumps({k: v for k, v in GOOD_JSON.items() if k != "values"}), "missing entries: values"),
+        ("goal.json", json.dumps({**GOOD_JSON, "feature_names": "a"}), "feature_names"),
+        ("goal.json", json.dumps({**GOOD_JSON, "values": [[1.0], ["x"]]}), "table of numbers"),
+        ("goal.json", json.dumps({**GOOD_JSON, "values": [[1.0], [2.0], [3.0]]}), "do not match"),
+        ("goal.json", json.dumps({**GOOD_JSON, "times": [1.0, 0.0]}), "increase strictly"),
+        ("goal.csv", "painted,level\n0,0\n1,1\n", "no 'time' column"),
+        ("goal.csv", "0 0 1\n1 1 2\n", "header row"),
+        ("goal.csv", "time,a\n0,1\n0.5,x\n1,2\n", "not a number"),
+        ("goal.csv", "time,a\n0,1\n2,2\n", "from 0 to 1"),
+        ("goal.txt", "time,a\n0,1\n1,2\n", "valid suffixes"),
+    ],
+)
 def test_bad_goal_files_are_input_errors(tmp_path, name: str, content: str, problem: str) -> None:
     path = tmp_path / name
     path.write_text(content)
@@ -361,8 +387,9 @@ def test_lab_compatible_matches_the_scripts_rules(seed: int) -> None:
 def test_lab_compatible_leaves_out_the_last_samples() -> None:
     # Normalized times 0, 1/4, 1/2, 3/4, 1 with K = 2: the last sample (t = 1) is in no interval.
     demonstration = Demonstration("d", np.arange(5.0), np.array([[1.0], [2.0], [4.0], [8.0], [16.0]]), ("a",))
-    np.testing.assert_array_equal(generalize_lab([demonstration], n_intervals=2, lab_compatible=True).values,
-                                  [[1.5], [6.0]])
+    np.testing.assert_array_equal(
+        generalize_lab([demonstration], n_intervals=2, lab_compatible=True).values, [[1.5], [6.0]]
+    )
     # K = 10 on normalized times k/20: the lab's edge (1.0 / 10) * 3 = 0.30000000000000004 lies above 0.3, so
     # the sample at t = 0.3 stays in the interval below, where the default's edge 3 / 10 moves it up.
     edged = Demonstration("e", np.arange(21.0), np.arange(21.0)[:, None], ("a",))
@@ -380,8 +407,9 @@ def test_demonstrated_ends_add_the_mean_first_and_last_samples(seed: int) -> Non
     goal = generalize_lab(demonstrations, n_intervals=n_intervals, demonstrated_ends=True)
     centres = generalize_lab(demonstrations, n_intervals=n_intervals)
     assert goal.n_points == n_intervals + 2 and goal.details["demonstrated_ends"] is True
-    np.testing.assert_allclose(goal.times, [0.0, *[(k + 0.5) / n_intervals for k in range(n_intervals)], 1.0],
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        goal.times, [0.0, *[(k + 0.5) / n_intervals for k in range(n_intervals)], 1.0], rtol=1e-15
+    )
     np.testing.assert_array_equal(goal.values[1:-1], centres.values)
     firsts, lasts = [d.values[0] for d in demonstrations], [d.values[-1] for d in demonstrations]
     np.testing.assert_allclose(goal.values[0], np.sum(firsts, axis=0) / len(firsts), rtol=1e-12)
@@ -403,13 +431,17 @@ def test_the_paint_recordings_goal_ends_where_they_end(icra2018) -> None:
     assert dense[-1] == pytest.approx(100.0, abs=1e-9) and dense.max() <= 100.0 + 1e-9
 
 
-@pytest.mark.parametrize(("outputs", "recordings", "features", "interval_seconds"), [
-    ("percentage-painted-centers.txt", "paint/paintSquaresOnScreen", None, 10.0),
-    ("jr3-centers.txt", "iron/jr3", ("f1", "f2", "f3"), 3.0),
-    ("rightArm-centers.txt", "iron/teo/rightArm", None, 3.0),
-])
-def test_lab_compatible_reproduces_the_labs_saved_outputs(icra2018, outputs, recordings, features,
-                                                          interval_seconds) -> None:
+@pytest.mark.parametrize(
+    ("outputs", "recordings", "features", "interval_seconds"),
+    [
+        ("percentage-painted-centers.txt", "paint/paintSquaresOnScreen", None, 10.0),
+        ("jr3-centers.txt", "iron/jr3", ("f1", "f2", "f3"), 3.0),
+        ("rightArm-centers.txt", "iron/teo/rightArm", None, 3.0),
+    ],
+)
+def test_lab_compatible_reproduces_the_labs_saved_outputs(
+    icra2018, outputs, recordings, features, interval_seconds
+) -> None:
     demonstrations = load_demonstrations(icra2018 / recordings)
     if features is not None:
         demonstrations = demonstrations.select_features(features)

@@ -18,13 +18,35 @@ from cgda.cli import main
 
 CELLS = st.one_of(
     st.floats(allow_nan=False, allow_infinity=False, width=64).map(repr),
-    st.integers(-10**6, 10**6).map(str),
-    st.sampled_from(["nan", "inf", "-inf", "1e308", "-1.7e308", "1e999", "", "a", "1+2j", "0x10", "1_0",
-                     "\u0663", "time", "id", "\x00", "\ufeff1", " ", '"1"', "1e-320"]),
+    st.integers(-(10**6), 10**6).map(str),
+    st.sampled_from(
+        [
+            "nan",
+            "inf",
+            "-inf",
+            "1e308",
+            "-1.7e308",
+            "1e999",
+            "",
+            "a",
+            "1+2j",
+            "0x10",
+            "1_0",
+            "\u0663",
+            "time",
+            "id",
+            "\x00",
+            "\ufeff1",
+            " ",
+            '"1"',
+            "1e-320",
+        ]
+    ),
 )
 DELIMITERS = st.sampled_from([",", " ", "\t", ";", ", "])
-HEADERS = st.lists(st.sampled_from(["time", "Time", "id", "a", "b", "a", "\ufefftime", "", "x y", "1"]),
-                   min_size=1, max_size=5)
+HEADERS = st.lists(
+    st.sampled_from(["time", "Time", "id", "a", "b", "a", "\ufefftime", "", "x y", "1"]), min_size=1, max_size=5
+)
 
 
 @st.composite
@@ -38,8 +60,10 @@ def tables(draw) -> bytes:
         if draw(st.integers(0, 9)) == 0:
             row = draw(st.lists(CELLS, min_size=0, max_size=6))
         else:
-            row = [repr(float(k) / 4)] + [draw(CELLS) if draw(st.integers(0, 5)) == 0 else repr(draw(
-                st.floats(-1e3, 1e3))) for _ in range(n_columns - 1)]
+            row = [repr(float(k) / 4)] + [
+                draw(CELLS) if draw(st.integers(0, 5)) == 0 else repr(draw(st.floats(-1e3, 1e3)))
+                for _ in range(n_columns - 1)
+            ]
         lines.append(row)
     delimiter = draw(DELIMITERS)
     text = "".join(delimiter.join(row) + draw(st.sampled_from(["\n", "\r\n", " \n", "\n#c\n"])) for row in lines)
@@ -63,9 +87,11 @@ def archives(draw) -> bytes:
         with np.errstate(all="ignore"):
             arrays["values"] = (np.ones(shape) * scale).astype(kind)
     if draw(st.integers(0, 5)):
-        arrays["feature_names"] = draw(st.sampled_from([np.array([f"f{k}" for k in range(width)]),
-                                                        np.array(["a"] * width), np.array("a"),
-                                                        np.arange(width)]))
+        arrays["feature_names"] = draw(
+            st.sampled_from(
+                [np.array([f"f{k}" for k in range(width)]), np.array(["a"] * width), np.array("a"), np.arange(width)]
+            )
+        )
     if draw(st.integers(0, 9)) == 0:
         arrays["names"] = draw(st.sampled_from([np.array(["x", "x"]), np.array("x"), np.arange(2)]))
     buffer = io.BytesIO()
@@ -73,7 +99,7 @@ def archives(draw) -> bytes:
     data = bytearray(buffer.getvalue())
     damage = draw(st.sampled_from(["none", "cut", "flip"]))
     if damage == "cut" and data:
-        data = data[:draw(st.integers(0, len(data) - 1))]
+        data = data[: draw(st.integers(0, len(data) - 1))]
     elif damage == "flip" and data:
         at = draw(st.integers(0, len(data) - 1))
         data[at] ^= 0xFF
@@ -88,8 +114,11 @@ def nearly_good(draw) -> bytes:
     """A valid lab file written oddly: a byte order mark, CRLF, tabs, comments, huge or tiny values."""
     rows = []
     for k in range(draw(st.integers(2, 8))):
-        values = draw(st.lists(st.one_of(st.floats(-1e3, 1e3), st.sampled_from([1e300, -1e300, 5e-324, 0.0])),
-                               min_size=2, max_size=2))
+        values = draw(
+            st.lists(
+                st.one_of(st.floats(-1e3, 1e3), st.sampled_from([1e300, -1e300, 5e-324, 0.0])), min_size=2, max_size=2
+            )
+        )
         rows.append(" ".join([str(k), repr(k / 10), *map(repr, values)]))
     text = "".join(row + draw(st.sampled_from(["\n", "\r\n", "\n# note\n"])) for row in rows)
     if draw(st.booleans()):
@@ -98,11 +127,20 @@ def nearly_good(draw) -> bytes:
 
 
 SUFFIXES = st.sampled_from([".csv", ".tsv", ".dat", ".npz", ".CSV"])
-FILES = st.lists(st.one_of(st.tuples(st.just(".csv"), nearly_good()),
-                           st.tuples(SUFFIXES, st.one_of(tables(), archives(), st.binary(max_size=64)))),
-                 min_size=0, max_size=4)
-METADATA = st.one_of(st.none(), st.sampled_from([b"{}", b"[]", b"{", b'{"features": ["a", "a"]}',
-                                                 b'{"features": ["p", "q"]}', b'{"features": 3}', b"\xff"]))
+FILES = st.lists(
+    st.one_of(
+        st.tuples(st.just(".csv"), nearly_good()),
+        st.tuples(SUFFIXES, st.one_of(tables(), archives(), st.binary(max_size=64))),
+    ),
+    min_size=0,
+    max_size=4,
+)
+METADATA = st.one_of(
+    st.none(),
+    st.sampled_from(
+        [b"{}", b"[]", b"{", b'{"features": ["a", "a"]}', b'{"features": ["p", "q"]}', b'{"features": 3}', b"\xff"]
+    ),
+)
 
 
 def digest(folder: Path) -> dict:
@@ -110,10 +148,23 @@ def digest(folder: Path) -> dict:
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(files=FILES, metadata=METADATA, good=st.integers(0, 2), archive_input=st.booleans(),
-       options=st.sampled_from([[], ["--reduction", "none"], ["--normalization", "minmax"],
-                                ["--no-demonstration-selection"], ["--mapping", "mds", "--no-feature-selection"],
-                                ["--filter", "dbscan"], ["--time-column", "0", "--first-feature-column", "1"]]))
+@given(
+    files=FILES,
+    metadata=METADATA,
+    good=st.integers(0, 2),
+    archive_input=st.booleans(),
+    options=st.sampled_from(
+        [
+            [],
+            ["--reduction", "none"],
+            ["--normalization", "minmax"],
+            ["--no-demonstration-selection"],
+            ["--mapping", "mds", "--no-feature-selection"],
+            ["--filter", "dbscan"],
+            ["--time-column", "0", "--first-feature-column", "1"],
+        ]
+    ),
+)
 def test_select_on_malformed_files(files, metadata, good, archive_input, options):
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
@@ -139,8 +190,10 @@ def test_select_on_malformed_files(files, metadata, good, archive_input, options
         event(f"exit {status}")
         assert digest(folder) == before
         if status == 0:
-            report = json.loads(stdout.getvalue(), parse_constant=lambda name: (_ for _ in ()).throw(
-                AssertionError(f"{name} in the JSON")))
+            report = json.loads(
+                stdout.getvalue(),
+                parse_constant=lambda name: (_ for _ in ()).throw(AssertionError(f"{name} in the JSON")),
+            )
             # Identical good files give degenerate selections: a warning line each, nothing else.
             assert "settings" in report
             assert all(line.startswith("cgda select: warning: ") for line in error.splitlines()), error

@@ -96,8 +96,14 @@ class KilledWorld(ReachWorld):
 MARKER = hand(KNOWN_WAYPOINTS[-1])  # the known motion ends on the marker
 PUSH = np.array([0.06, -0.05])  # [m]
 PUSH_AT = 10  # of 24 samples: during the second segment
-SETTINGS = {"n_waypoints": 3, "steps_per_segment": STEPS, "population": 10, "max_evaluations": 900,
-            "seed": 1, "progress": False}
+SETTINGS = {
+    "n_waypoints": 3,
+    "steps_per_segment": STEPS,
+    "population": 10,
+    "max_evaluations": 900,
+    "seed": 1,
+    "progress": False,
+}
 
 
 @pytest.fixture(scope="module")
@@ -140,8 +146,9 @@ def test_when_the_marker_is_pushed_oet_follows_it_and_an_open_loop_plan_misses(g
     result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
     assert _miss(world) < 0.01
     # The third waypoint was planned from the marker as sensed after the push.
-    np.testing.assert_allclose(result.waypoint_log[2].sensed_features,
-                               hand(result.waypoint_log[2].sensed_joints) - (MARKER + PUSH))
+    np.testing.assert_allclose(
+        result.waypoint_log[2].sensed_features, hand(result.waypoint_log[2].sensed_joints) - (MARKER + PUSH)
+    )
     open_loop = ReachWorld(MARKER, PUSH, PUSH_AT)
     plan = execute(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
     open_loop.drive(plan.best_trajectory[1:])

@@ -104,35 +104,46 @@ def test_a_link_stays_a_link_and_its_file_is_replaced(demos, tmp_path, capsys):
 def test_a_link_to_standard_output_is_written_through(demos, tmp_path):
     link = tmp_path / "stdout"
     link.symlink_to("/proc/self/fd/1")  # as /dev/stdout is, but ours to lose
-    completed = subprocess.run([sys.executable, "-m", "cgda.cli", "select", str(demos), "--json", str(link)],
-                               capture_output=True, text=True)
+    completed = subprocess.run(
+        [sys.executable, "-m", "cgda.cli", "select", str(demos), "--json", str(link)], capture_output=True, text=True
+    )
     assert completed.returncode == 0, completed.stderr
-    assert link.is_symlink() and json.loads(completed.stdout[:completed.stdout.rindex("}") + 1])
+    assert link.is_symlink() and json.loads(completed.stdout[: completed.stdout.rindex("}") + 1])
 
 
 # ----------------------------------------------------------------------------------- inputs never written
 
 
-@pytest.mark.parametrize("option, where", [
-    ("--json", "demos/demo-01.csv"), ("--json", "demos/selection.json"), ("--json", "link/x.json"),
-    ("--out", "demos"), ("--out", "demos/selected"), ("--out", "."), ("--out", "link"),
-    ("--json", "limits.json"),
-])
+@pytest.mark.parametrize(
+    "option, where",
+    [
+        ("--json", "demos/demo-01.csv"),
+        ("--json", "demos/selection.json"),
+        ("--json", "link/x.json"),
+        ("--out", "demos"),
+        ("--out", "demos/selected"),
+        ("--out", "."),
+        ("--out", "link"),
+        ("--json", "limits.json"),
+    ],
+)
 def test_an_output_inside_or_over_an_input_is_refused(demos, tmp_path, capsys, option, where):
     (tmp_path / "link").symlink_to(demos)
     limits = tmp_path / "limits.json"
     limits.write_text(json.dumps({"a": [0, 5], "b": [-1, 5], "c": [0, 1]}))
     before = tree(tmp_path)
-    status, out, error = run(["select", demos, "--normalization", "physical", "--limits", limits, option,
-                              tmp_path / where], capsys)
+    status, out, error = run(
+        ["select", demos, "--normalization", "physical", "--limits", limits, option, tmp_path / where], capsys
+    )
     assert status == 2 and error.count("\n") == 1 and "which is never written to" in error, error
     assert tree(tmp_path) == before and out == ""
 
 
 def test_a_single_file_input_protects_its_folder(demos, tmp_path, capsys):
     before = tree(demos)
-    status, _, error = run(["select", demos / "demo-01.csv", "--no-demonstration-selection", "--json",
-                            demos / "demo-02.csv"], capsys)
+    status, _, error = run(
+        ["select", demos / "demo-01.csv", "--no-demonstration-selection", "--json", demos / "demo-02.csv"], capsys
+    )
     assert status == 2 and "is inside the input folder" in error and tree(demos) == before
 
 
@@ -140,8 +151,9 @@ def test_generalize_and_recognize_never_write_into_their_inputs(demos, tmp_path,
     before = tree(demos)
     status, _, error = run(["generalize", demos, "--out", demos / "goal.csv"], capsys)
     assert status == 2 and "--out" in error and "is inside the input folder" in error
-    status, _, error = run(["recognize", demos / "demo-01.csv", "--action", f"a={demos}", "--json",
-                            demos / "r.json"], capsys)
+    status, _, error = run(
+        ["recognize", demos / "demo-01.csv", "--action", f"a={demos}", "--json", demos / "r.json"], capsys
+    )
     assert status == 2 and "--json" in error and "is inside the query folder" in error and tree(demos) == before
     assert run(["generalize", demos, "--out", tmp_path / "goal.csv"], capsys)[0] == 0
 
@@ -173,8 +185,17 @@ def test_out_keeps_no_stale_files_of_an_earlier_selection(demos, tmp_path, capsy
     assert (out / "demo-04.csv").exists()
     assert run(["select", demos, "--out", out], capsys)[0] == 0
     names = {p.name for p in out.iterdir()}
-    assert names == {OUTPUT_MARK, "demo-01.csv", "demo-02.csv", "demo-03.csv", "demo-05.csv",
-                     "demonstrations.json", "selection.json", "zscores-demonstrations.png", "zscores-features.png"}
+    assert names == {
+        OUTPUT_MARK,
+        "demo-01.csv",
+        "demo-02.csv",
+        "demo-03.csv",
+        "demo-05.csv",
+        "demonstrations.json",
+        "selection.json",
+        "zscores-demonstrations.png",
+        "zscores-features.png",
+    }
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
@@ -246,8 +267,12 @@ def test_resume_refuses_a_taught_folder_made_with_other_settings(tmp_path, capsy
     path.write_text(config_text(config))
     out = tmp_path / "run"
     with assembled_folder(out) as folder:
-        taught = {"task": "block-moving", "seed": 0, "camera": {"width": 640, "height": 480},
-                  "demonstrations": [{"name": f"demo-{k}", "incorrect": k < 2} for k in range(8)]}
+        taught = {
+            "task": "block-moving",
+            "seed": 0,
+            "camera": {"width": 640, "height": 480},
+            "demonstrations": [{"name": f"demo-{k}", "incorrect": k < 2} for k in range(8)],
+        }
         (folder / "demonstrations").mkdir()
         (folder / "demonstrations" / "demonstrations.json").write_text(json.dumps(taught))
     before = tree(tmp_path)
@@ -262,8 +287,9 @@ def test_resume_refuses_a_taught_folder_made_with_other_settings(tmp_path, capsy
 
 def test_temporaries_of_killed_writers_are_removed_live_ones_kept(tmp_path):
     target = tmp_path / "s.json"
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     stale = tmp_path / f".s.json.{dead}.abc123.part"
     live = tmp_path / f".s.json.{os.getppid()}.def456.part"
     stale.write_text("half")
@@ -298,16 +324,21 @@ def test_unwritable_outputs_are_one_line(demos, tmp_path, capsys):
     assert status == 2 and "exists and is not a folder" in error
 
 
-@pytest.mark.parametrize("signum, status, word", [(signal.SIGINT, 130, "interrupted"),
-                                                  (signal.SIGTERM, 143, "terminated")])
+@pytest.mark.parametrize(
+    "signum, status, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
+)
 def test_signals_end_with_one_line(demos, tmp_path, signum, status, word):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)  # nobody reads it: the command waits there until the signal comes
     # A shell that starts the tests in the background ignores SIGINT for them, and children inherit that: give
     # the command the default disposition, as a terminal would.
-    process = subprocess.Popen([sys.executable, "-m", "cgda.cli", "select", str(demos), "--json", str(fifo)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    process = subprocess.Popen(
+        [sys.executable, "-m", "cgda.cli", "select", str(demos), "--json", str(fifo)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not _waits_on(process.pid, fifo):
         time.sleep(0.05)

@@ -63,8 +63,11 @@ def test_the_paint_search_starts_on_the_wall_with_nothing_painted(paint_env):
     wall = setup.scene.wall
     assert setup.joint_names == tuple(setup.humanoid.arm_joint_names[k] for k in PAINT.evolved_joints)
     assert len(setup.joint_names) == 3  # as the lab evolved three of TEO's joints
-    np.testing.assert_allclose(paint_env.grasp_path(setup.start[None])[0],
-                               wall.centres.mean(axis=0) - [setup.scene.brush_radius, 0.0, 0.0], atol=1e-3)
+    np.testing.assert_allclose(
+        paint_env.grasp_path(setup.start[None])[0],
+        wall.centres.mean(axis=0) - [setup.scene.brush_radius, 0.0, 0.0],
+        atol=1e-3,
+    )
     assert paint_env.rollout(setup.start[None, None])[0, 0, 0] == 0.0
     assert np.all(setup.joint_lower >= setup.humanoid.lower[list(PAINT.evolved_joints)])
     assert np.all(setup.joint_upper <= setup.humanoid.upper[list(PAINT.evolved_joints)])
@@ -77,10 +80,20 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
     goal = taught_goal(seed, CONFIG["teach"]["demos"])
     n_samples = settings["n_waypoints"] * settings["steps_per_segment"] + 1
     assert goal.shape == (n_samples, 1) and goal[0, 0] < 1.0 and goal[-1, 0] == 100.0
-    result = execute(paint_env, goal, ("painted",), strategy=strategy, n_waypoints=settings["n_waypoints"],
-                     steps_per_segment=settings["steps_per_segment"], population=settings["population"],
-                     sigma0=settings["sigma0"], max_evaluations=settings["max_evaluations"],
-                     target_fitness=settings["target_fitness"], seed=seed, progress=False)
+    result = execute(
+        paint_env,
+        goal,
+        ("painted",),
+        strategy=strategy,
+        n_waypoints=settings["n_waypoints"],
+        steps_per_segment=settings["steps_per_segment"],
+        population=settings["population"],
+        sigma0=settings["sigma0"],
+        max_evaluations=settings["max_evaluations"],
+        target_fitness=settings["target_fitness"],
+        seed=seed,
+        progress=False,
+    )
     assert result.evaluations < BUDGET
     # The prediction knows the physics (issue 7: the motors' velocity limits, a brush that paints only pressed
     # on the wall, a hand the wall stops, a margin on the paint radius), and still paints it all.

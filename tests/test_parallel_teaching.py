@@ -6,6 +6,7 @@ checked before anything is written."""
 from __future__ import annotations
 
 import sys
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -13,14 +14,11 @@ import pytest
 from cgda._io import OUTPUT_MARK
 from cgda.cli import main
 from cgda.demonstrations import demonstration_text
-from cgda.runner.engines import LocalEngine
-from concurrent.futures import Future, ThreadPoolExecutor
-
 from cgda.errors import CGDAError
 from cgda.runner import steps
 from cgda.runner.cache import Cache, folder_files
 from cgda.runner.config import load_config, override
-from cgda.runner.engines import Engine, run_job
+from cgda.runner.engines import Engine, LocalEngine, run_job
 from cgda.runner.steps import Cell, Pipeline, run_parts, teach_demonstration, teach_parts
 from cgda.tasks import get_task
 
@@ -59,8 +57,29 @@ def test_teaching_on_two_workers_gives_the_files_of_one_process(taught_here, cap
 @pytest.mark.slow
 def test_cgda_teach_on_two_workers_writes_the_files_of_one_process(taught_here, tmp_path, capsys):
     out = tmp_path / "taught"
-    assert main(["teach", TASK, "--seed", str(SEED), "--demos", "3", "--incorrect", "1", "--width", "64",
-                 "--height", "48", "--workers", "2", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "teach",
+                TASK,
+                "--seed",
+                str(SEED),
+                "--demos",
+                "3",
+                "--incorrect",
+                "1",
+                "--width",
+                "64",
+                "--height",
+                "48",
+                "--workers",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     written = folder_files(out)
     assert written.pop(OUTPUT_MARK) and written == taught_here  # the files, and the mark of a folder cgda made
     assert "3/3 demonstrations recorded (2 local workers)" in capsys.readouterr().err
@@ -71,9 +90,11 @@ def test_bad_engine_options_are_one_line_before_anything_is_written(command, tmp
     out = tmp_path / "out"
     source = [str(EXPERIMENTS / "block_moving.toml")] if command == "run" else [TASK]
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
-    for options, expected in ((["--engine", "ray"], 'Ray is not installed; install the extra: pip install -e ".[ray]"'),
-                              (["--workers", "0"], "--workers must be at least 1, not 0"),
-                              (["--address", "10.0.0.1:6379"], "--address is for --engine ray")):
+    for options, expected in (
+        (["--engine", "ray"], 'Ray is not installed; install the extra: pip install -e ".[ray]"'),
+        (["--workers", "0"], "--workers must be at least 1, not 0"),
+        (["--address", "10.0.0.1:6379"], "--address is for --engine ray"),
+    ):
         assert main([command, *source, "--out", str(out), *options]) == 2
         assert capsys.readouterr().err == f"cgda {command}: error: {expected}\n"
         assert not out.exists()

@@ -16,7 +16,7 @@ from cgda.plugins import PluginError, load_plugins
 from cgda.selection import dmf
 
 # A filter that discards exactly the highest-scoring item, whatever alpha says.
-PLUGIN = textwrap.dedent('''
+PLUGIN = textwrap.dedent("""
     import numpy as np
     import cgda.stages
 
@@ -24,7 +24,7 @@ PLUGIN = textwrap.dedent('''
     def drop_top(scores, embedding, alpha):
         z = cgda.stages.zscores(scores)
         return z, np.arange(len(scores)) == int(np.argmax(scores))
-''')
+""")
 
 
 def demonstration_set(outlier: int = 2):
@@ -77,8 +77,9 @@ def test_a_plugin_that_does_not_import(registered, tmp_path, monkeypatch, capsys
     assert main(["select", "demos", "--plugin", "no_such_module"]) == 2
     assert main(["select", "demos", "--plugin", "broken_stages"]) == 2
     lines = capsys.readouterr().err.splitlines()
-    assert lines == ["cgda: error: plugin 'no_such_module' does not import: ModuleNotFoundError: "
-                     "No module named 'no_such_module'",
-                     "cgda: error: plugin 'broken_stages' does not import: RuntimeError: half written"]
+    assert lines == [
+        "cgda: error: plugin 'no_such_module' does not import: ModuleNotFoundError: No module named 'no_such_module'",
+        "cgda: error: plugin 'broken_stages' does not import: RuntimeError: half written",
+    ]
     with pytest.raises(PluginError):
         load_plugins(["no_such_module"])

@@ -12,8 +12,21 @@ from cgda.errors import SettingsError
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.recognition import recognize
 
-BLOCK_FEATURES = ("x1", "y1", "z1", "x2", "y2", "z2", "x1-x2", "y1-y2", "z1-z2",
-                  "|x1-x2|", "|y1-y2|", "|z1-z2|", "distance")
+BLOCK_FEATURES = (
+    "x1",
+    "y1",
+    "z1",
+    "x2",
+    "y2",
+    "z2",
+    "x1-x2",
+    "y1-y2",
+    "z1-z2",
+    "|x1-x2|",
+    "|y1-y2|",
+    "|z1-z2|",
+    "distance",
+)
 EDGE = 0.05  # [m] of a cubic block
 ON_TABLE = EDGE / 2  # [m] height of a centroid resting on the table
 ACTIONS = ("green onto red", "green beside red", "red pushed away")
@@ -21,7 +34,7 @@ ACTIONS = ("green onto red", "green beside red", "red pushed away")
 
 def _minimum_jerk(s: np.ndarray) -> np.ndarray:
     s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s ** 2)
+    return s**3 * (10 - 15 * s + 6 * s**2)
 
 
 def block_demonstration(action: str, seed: int) -> Demonstration:
@@ -72,11 +85,14 @@ def teaching() -> dict[str, list[Demonstration]]:
     return {action: [block_demonstration(action, seed) for seed in range(4)] for action in ACTIONS}
 
 
-@pytest.mark.parametrize(("method", "options", "n_points"), [
-    ("lab", {"interval_seconds": 1.0}, None),
-    ("lab", {"interval_seconds": 1.0}, 200),
-    ("dba", {"n_iterations": 5}, None),
-])
+@pytest.mark.parametrize(
+    ("method", "options", "n_points"),
+    [
+        ("lab", {"interval_seconds": 1.0}, None),
+        ("lab", {"interval_seconds": 1.0}, 200),
+        ("dba", {"n_iterations": 5}, None),
+    ],
+)
 def test_recognizes_fresh_block_demonstrations(teaching, method: str, options: dict, n_points: int | None) -> None:
     library = {action: generalize(demonstrations, method, **options) for action, demonstrations in teaching.items()}
     for k, action in enumerate(ACTIONS):
@@ -88,8 +104,10 @@ def test_recognizes_fresh_block_demonstrations(teaching, method: str, options: d
 
 def test_costs_are_the_lab_dtw() -> None:
     rng = np.random.default_rng(0)
-    library = {"one": GoalTrajectory(("a", "b"), np.linspace(0, 1, 5), rng.normal(size=(5, 2)), "test"),
-               "two": GoalTrajectory(("a", "b"), np.linspace(0, 1, 8), rng.normal(size=(8, 2)), "test")}
+    library = {
+        "one": GoalTrajectory(("a", "b"), np.linspace(0, 1, 5), rng.normal(size=(5, 2)), "test"),
+        "two": GoalTrajectory(("a", "b"), np.linspace(0, 1, 8), rng.normal(size=(8, 2)), "test"),
+    }
     query = rng.normal(size=(30, 2))
     recognition = recognize(query, library)
     for action, goal in library.items():
@@ -101,8 +119,10 @@ def test_costs_are_the_lab_dtw() -> None:
 
 
 def test_features_are_matched_by_name(teaching) -> None:
-    library = {action: generalize(demonstrations, "lab", n_intervals=8).select_features(["z2", "distance", "x1"])
-               for action, demonstrations in teaching.items()}
+    library = {
+        action: generalize(demonstrations, "lab", n_intervals=8).select_features(["z2", "distance", "x1"])
+        for action, demonstrations in teaching.items()
+    }
     query = block_demonstration("green onto red", 7)
     shuffled = query.select_features(list(reversed(BLOCK_FEATURES)))
     narrow = query.select_features(["x1", "z2", "distance"])

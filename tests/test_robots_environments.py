@@ -76,9 +76,17 @@ def test_no_paint_motion_takes_the_brush_through_the_wall():
     rng = np.random.default_rng(2)
     waypoints = rng.uniform(setup.joint_lower, setup.joint_upper, size=(200, 4, len(setup.start)))
     wall, half = setup.scene.wall, 0.5 * setup.scene.wall.square
-    path = against_wall(KinematicEnvironment(setup).grasp_path(waypoints_to_trajectory(setup.start, waypoints, 8)),
-                        wall.x, (min(wall.y) - half, max(wall.y) + half), (min(wall.z) - half, max(wall.z) + half),
-                        setup.scene.brush_radius)
-    facing = ((path[..., 1] >= min(wall.y) - half) & (path[..., 1] <= max(wall.y) + half)
-              & (path[..., 2] >= min(wall.z) - half) & (path[..., 2] <= max(wall.z) + half))
+    path = against_wall(
+        KinematicEnvironment(setup).grasp_path(waypoints_to_trajectory(setup.start, waypoints, 8)),
+        wall.x,
+        (min(wall.y) - half, max(wall.y) + half),
+        (min(wall.z) - half, max(wall.z) + half),
+        setup.scene.brush_radius,
+    )
+    facing = (
+        (path[..., 1] >= min(wall.y) - half)
+        & (path[..., 1] <= max(wall.y) + half)
+        & (path[..., 2] >= min(wall.z) - half)
+        & (path[..., 2] <= max(wall.z) + half)
+    )
     assert facing.any() and np.all(path[..., 0][facing] <= wall.x - setup.scene.brush_radius + 1e-12)

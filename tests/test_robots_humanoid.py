@@ -28,7 +28,6 @@ def test_batch_forward_kinematics_matches_pinocchio(model):
     np.testing.assert_allclose(humanoid.hand_positions(q[None]), poses[None, :, :3, 3], atol=1e-15)
 
 
-
 def test_a_batch_whose_joints_repeat_gives_each_configuration_s_own_pose_bit_for_bit():
     # As in a search: the joints it does not evolve keep their angle, and an arm at rest repeats its samples;
     # the compiled chain reuses a repeated angle's sine and cosine, which must change nothing.
@@ -41,6 +40,7 @@ def test_a_batch_whose_joints_repeat_gives_each_configuration_s_own_pose_bit_for
         np.testing.assert_array_equal(pose, humanoid.hand_poses(configuration))
         reference = humanoid.frame_pose(humanoid.hand_frame, configuration) @ _grasp(humanoid)
         np.testing.assert_allclose(pose, reference, atol=1e-12)
+
 
 def test_posture_moves_the_arm_base_and_the_camera():
     upright, leaning = Humanoid(), Humanoid(posture={"torso_2_joint": 0.3, "head_1_joint": 0.785})

@@ -18,8 +18,7 @@ SQUARE = 100.0 / 16  # [%] one square of the paint wall
 
 
 def _world(task: str, **perturbation):
-    _, sensed = get_task(task).environments(seed=0, width=WIDTH, height=HEIGHT,
-                                            perturbation=perturbation or None)
+    _, sensed = get_task(task).environments(seed=0, width=WIDTH, height=HEIGHT, perturbation=perturbation or None)
     return sensed
 
 
@@ -42,8 +41,16 @@ def test_a_push_really_moves_the_red_block_and_the_camera_and_the_model_see_it()
 def test_a_wipe_really_unpaints_squares_and_the_model_starts_from_the_wall_as_seen():
     # A motion that paints: FTE in the kinematic model, for a wall painted steadily to 100 %.
     kinematic, _ = get_task("paint").environments(seed=0)
-    painting = execute(kinematic, np.linspace(0.0, 100.0, 6)[:, None], ("painted",), n_waypoints=4,
-                       steps_per_segment=8, population=10, max_evaluations=300, progress=False).best_trajectory
+    painting = execute(
+        kinematic,
+        np.linspace(0.0, 100.0, 6)[:, None],
+        ("painted",),
+        n_waypoints=4,
+        steps_per_segment=8,
+        population=10,
+        max_evaluations=300,
+        progress=False,
+    ).best_trajectory
     with _world("paint", frame=30, squares=2) as sensed:
         world = sensed.online()
         world.drive(painting[1:2])
@@ -95,8 +102,14 @@ def test_oet_in_the_pushed_block_world_resumed_between_waypoints_ends_as_an_unin
     kinematic, _ = task.environments(seed=0)
     reference = kinematic.rollout(waypoints_to_trajectory(kinematic.start, kinematic.start[None] + 0.2, 12)[None])
     goal, names = reference[0, ::3], kinematic.feature_names
-    settings = {"n_waypoints": 2, "steps_per_segment": 6, "population": 8, "max_evaluations": 64, "seed": 2,
-                "progress": False}
+    settings = {
+        "n_waypoints": 2,
+        "steps_per_segment": 6,
+        "population": 8,
+        "max_evaluations": 64,
+        "seed": 2,
+        "progress": False,
+    }
     push = {"frame": 5, "displacement": 0.06, "direction": None}
     with _world("block-moving", **push) as sensed:
         straight = execute_online(sensed.online(), goal, names, **settings)
@@ -126,8 +139,9 @@ def test_the_model_measures_the_held_blocks_tilt_from_where_the_hand_took_it_squ
         half = 0.5 * setup.scene.block_size
         predicted = _tilt_extent(pose, setup.humanoid.hand_poses(setup.arm_start), half)
         simulation = sensed.simulation
-        _, quaternion = pybullet.getBasePositionAndOrientation(simulation._body("green"),
-                                                               physicsClientId=simulation.client)
+        _, quaternion = pybullet.getBasePositionAndOrientation(
+            simulation._body("green"), physicsClientId=simulation.client
+        )
         true = half * np.abs(np.array(pybullet.getMatrixFromQuaternion(quaternion)).reshape(3, 3)[2]).sum()
         assert true > half + 0.005  # it is aslant
         assert abs(predicted - true) < 1e-3

@@ -42,8 +42,10 @@ def test_a_released_block_falls_to_the_table_and_settles():
         landed = simulation.position("green")
         assert abs(landed[2] - scene.rest_height) < 0.002
         np.testing.assert_allclose(landed[:2], above[:2], atol=0.01)
-        assert simulation.time < 2.0 and min(t for pair, t in simulation.contacts.items() if "green" in pair
-                                             and "table" in pair) > 0.1
+        assert (
+            simulation.time < 2.0
+            and min(t for pair, t in simulation.contacts.items() if "green" in pair and "table" in pair) > 0.1
+        )
 
 
 def test_a_motion_through_the_red_block_pushes_it():
@@ -61,8 +63,9 @@ def test_a_motion_through_the_red_block_pushes_it():
     moved_seen = verification.perceived[-1, :3] - red
     assert np.linalg.norm(moved_true[:2]) > 0.03
     np.testing.assert_allclose(moved_seen, moved_true, atol=0.01)  # the camera sees where it went
-    assert any("red" in contact["bodies"] and "green" in contact["bodies"] for contact in
-               verification.physics["contacts"])
+    assert any(
+        "red" in contact["bodies"] and "green" in contact["bodies"] for contact in verification.physics["contacts"]
+    )
     # The kinematic prediction knows the push too (robots.tasks.block_moving.blocks_meeting), roughly.
     assert np.linalg.norm(verification.predicted[-1, :3] - red) > 0.03
     assert np.linalg.norm(verification.predicted[-1, :3] - verification.truth[-1, :3]) < 0.03 + size
@@ -84,8 +87,10 @@ def test_a_brush_held_off_the_wall_paints_nothing():
     assert verification.truth.max() == 0.0 and verification.perceived.max() == 0.0
     assert verification.outcome["true_final_painted_percent"] == 0.0
     assert verification.outcome["final_painted_percent"] == 0.0
-    assert not any("brush" in contact["bodies"] and contact["first_s"] > 10 * TIME_STEP
-                   for contact in verification.physics["contacts"])
+    assert not any(
+        "brush" in contact["bodies"] and contact["first_s"] > 10 * TIME_STEP
+        for contact in verification.physics["contacts"]
+    )
 
 
 def test_a_segment_driven_again_from_a_restored_state_senses_the_same():

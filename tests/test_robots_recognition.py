@@ -28,8 +28,9 @@ WIDTH, HEIGHT = 320, 240
 def _true_demonstration(teacher: ActionTeacher, action: str, seed: int) -> Demonstration:
     """The features of the simulator's true block positions, seeded as :func:`record_actions` seeds."""
     motion = teacher.demonstrate(action, np.random.default_rng([ACTIONS.index(action), seed]))
-    return Demonstration(f"{action}-{seed}", motion.times, block_features(motion.paths["red"], motion.paths["green"]),
-                         BLOCK_FEATURES)
+    return Demonstration(
+        f"{action}-{seed}", motion.times, block_features(motion.paths["red"], motion.paths["green"]), BLOCK_FEATURES
+    )
 
 
 def _margin(recognition: Recognition, action: str) -> float:
@@ -87,10 +88,16 @@ def test_unknown_action_lists_the_valid_ones():
 
 def test_recognizes_fresh_demonstrations_from_true_positions():
     teacher = ActionTeacher(BlockScene())
-    library = {action: generalize([_true_demonstration(teacher, action, seed) for seed in LIBRARY_SEEDS], "lab",
-                                  n_intervals=N_INTERVALS) for action in ACTIONS}
-    _check_recognized(library, {action: [_true_demonstration(teacher, action, seed) for seed in range(100, 110)]
-                                for action in ACTIONS})
+    library = {
+        action: generalize(
+            [_true_demonstration(teacher, action, seed) for seed in LIBRARY_SEEDS], "lab", n_intervals=N_INTERVALS
+        )
+        for action in ACTIONS
+    }
+    _check_recognized(
+        library,
+        {action: [_true_demonstration(teacher, action, seed) for seed in range(100, 110)] for action in ACTIONS},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +123,10 @@ def test_taught_demonstrations_match_the_true_positions(taught):
 
 @pytest.mark.slow
 def test_recognizes_fresh_taught_demonstrations(taught):
-    library = {action: generalize(demonstrations[:len(LIBRARY_SEEDS)], "lab", n_intervals=N_INTERVALS)
-               for action, demonstrations in taught.items()}
-    _check_recognized(library, {action: demonstrations[len(LIBRARY_SEEDS):]
-                                for action, demonstrations in taught.items()})
+    library = {
+        action: generalize(demonstrations[: len(LIBRARY_SEEDS)], "lab", n_intervals=N_INTERVALS)
+        for action, demonstrations in taught.items()
+    }
+    _check_recognized(
+        library, {action: demonstrations[len(LIBRARY_SEEDS) :] for action, demonstrations in taught.items()}
+    )

@@ -29,8 +29,11 @@ def test_pybullet_and_pinocchio_agree_on_the_hand(block_world):
     for q in rng.uniform(humanoid.lower, humanoid.upper, size=(25, humanoid.n_joints)):
         simulation.set_arm(q)
         link = simulation.link_pose(humanoid.hand_frame)[:3, 3]
-        worst = max(worst, np.linalg.norm(link - humanoid.frame_pose(humanoid.hand_frame, q)[:3, 3]),
-                    np.linalg.norm(simulation.hand_pose()[:3, 3] - humanoid.hand_positions(q)))
+        worst = max(
+            worst,
+            np.linalg.norm(link - humanoid.frame_pose(humanoid.hand_frame, q)[:3, 3]),
+            np.linalg.norm(simulation.hand_pose()[:3, 3] - humanoid.hand_positions(q)),
+        )
     simulation.set_arm(humanoid.arm_reference)
     assert worst < 1e-3
 
@@ -48,8 +51,7 @@ def test_a_held_object_hangs_at_the_grasp_point_while_the_motors_move_the_arm():
         simulation.step(240)
         assert simulation.held == "green"
         assert np.abs(simulation.arm() - target).max() < 0.01  # the motors got there within a second
-        np.testing.assert_allclose(simulation.position("green"), humanoid.hand_positions(simulation.arm()),
-                                   atol=0.003)
+        np.testing.assert_allclose(simulation.position("green"), humanoid.hand_positions(simulation.arm()), atol=0.003)
         assert np.linalg.norm(simulation.position("green") - start) > 0.03
 
 
@@ -91,8 +93,9 @@ def test_block_workspace_is_in_view_and_in_reach():
     humanoid = Humanoid(posture=scene.posture)
     low, high = np.array(scene.workspace[0]), np.array(scene.workspace[1])
     half = 0.5 * scene.block_size
-    table = np.array([[x, y, scene.rest_height] for x in (low[0] + half, high[0] - half)
-                      for y in (low[1] + half, high[1] - half)])
+    table = np.array(
+        [[x, y, scene.rest_height] for x in (low[0] + half, high[0] - half) for y in (low[1] + half, high[1] - half)]
+    )
     pixels, depth = project(table, Intrinsics.from_fov(), humanoid.camera_pose())
     assert np.all(depth > 0) and np.all((pixels >= 0) & (pixels <= [639, 479]))
     reach = humanoid.hand_positions(np.random.default_rng(0).uniform(humanoid.lower, humanoid.upper, (200_000, 7)))

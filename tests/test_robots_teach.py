@@ -20,12 +20,15 @@ from robots.teach import teach
 from robots.teachers import BlockTeacher, PaintTeacher, minimum_jerk
 
 
-@pytest.mark.parametrize("arguments, message", [
-    (dict(task="ironing"), "valid: block-moving, paint"),
-    (dict(task="paint", demos=0), "--demos"),
-    (dict(task="paint", demos=3, incorrect=4), "--incorrect"),
-    (dict(task="paint", demos=3, incorrect=-1), "--incorrect"),
-])
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (dict(task="ironing"), "valid: block-moving, paint"),
+        (dict(task="paint", demos=0), "--demos"),
+        (dict(task="paint", demos=3, incorrect=4), "--incorrect"),
+        (dict(task="paint", demos=3, incorrect=-1), "--incorrect"),
+    ],
+)
 def test_invalid_arguments_are_settings_errors(tmp_path, arguments, message):
     with pytest.raises(CGDAError, match=message):
         teach(out=tmp_path, **arguments)
@@ -99,8 +102,16 @@ def test_taught_block_files_follow_the_lab_layout(taught_blocks):
     for demonstration, described in zip(demonstrations, metadata["demonstrations"]):
         assert demonstration.duration == pytest.approx(described["duration_s"], abs=1e-3)
         np.testing.assert_allclose(np.diff(demonstration.times), 0.04)
-    assert teach("block-moving", demos=2, incorrect=0, seed=3, out=taught_blocks.parent / "again", progress=False,
-                 width=64, height=48).is_dir()
+    assert teach(
+        "block-moving",
+        demos=2,
+        incorrect=0,
+        seed=3,
+        out=taught_blocks.parent / "again",
+        progress=False,
+        width=64,
+        height=48,
+    ).is_dir()
 
 
 @pytest.mark.slow
@@ -109,8 +120,10 @@ def test_perceived_blocks_match_the_ground_truth(taught_blocks):
     for demonstration in load_demonstrations(taught_blocks):
         truth = np.loadtxt(taught_blocks / "truth" / f"{demonstration.name}.csv", delimiter=",", skiprows=1)
         np.testing.assert_allclose(truth[:, 0], demonstration.times)
-        for perceived, true in ((demonstration.values[:, 0:3], truth[:, 1:4]),
-                                (demonstration.values[:, 3:6], truth[:, 4:7])):
+        for perceived, true in (
+            (demonstration.values[:, 0:3], truth[:, 1:4]),
+            (demonstration.values[:, 3:6], truth[:, 4:7]),
+        ):
             errors.append(np.linalg.norm(perceived - true, axis=1))
     errors = np.concatenate(errors)
     assert np.median(errors) < 0.005

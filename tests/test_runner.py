@@ -62,7 +62,12 @@ def test_physical_limits_from_the_task_or_a_file(tmp_path):
 
 def test_discard_scores():
     assert discard_scores(["d9", "d3"], ["d3", "d10"]) == {
-        "discarded": ["d9", "d3"], "expected": ["d3", "d10"], "precision": 0.5, "recall": 0.5, "right": False}
+        "discarded": ["d9", "d3"],
+        "expected": ["d3", "d10"],
+        "precision": 0.5,
+        "recall": 0.5,
+        "right": False,
+    }
     nothing = discard_scores([], ["d3"])
     assert nothing["precision"] is None and nothing["recall"] == 0.0 and not nothing["right"]
     assert discard_scores([], [])["right"] and discard_scores([], [])["recall"] is None
@@ -80,21 +85,39 @@ def test_a_line_cut_short_by_a_kill_is_dropped(tmp_path):
 
 def record(normalization: str, seed: int, success: bool, fitness: float, right: bool = True) -> dict:
     names = list(PAPER_TABLE_1["minmax"])
-    return {"settings": {"select.normalization": normalization}, "seed": seed, "error": None, "success": success,
-            "select": {"normalization": normalization, "filter": "zscore", "dissimilarity": "dtw"},
-            "demonstrations": {"right": right, "degenerate": False},
-            "features": {"right": True, "degenerate": False, "names": names,
-                         "zscores": [float(seed + k) for k in range(len(names))]},
-            "execution": {"best_fitness": fitness}, "outcome": {"predicted": {"green_on_red_error_m": 0.01}}}
+    return {
+        "settings": {"select.normalization": normalization},
+        "seed": seed,
+        "error": None,
+        "success": success,
+        "select": {"normalization": normalization, "filter": "zscore", "dissimilarity": "dtw"},
+        "demonstrations": {"right": right, "degenerate": False},
+        "features": {
+            "right": True,
+            "degenerate": False,
+            "names": names,
+            "zscores": [float(seed + k) for k in range(len(names))],
+        },
+        "execution": {"best_fitness": fitness},
+        "outcome": {"predicted": {"green_on_red_error_m": 0.01}},
+    }
 
 
 def test_the_summary_ranks_by_success_then_fitness_and_table_1_takes_one_set_per_seed():
-    records = [record("none", 0, True, 0.2), record("none", 1, False, 0.2),
-               record("minmax", 0, True, 0.3), record("minmax", 1, True, 0.3),
-               record("standardize", 0, True, 0.1), record("standardize", 1, True, 0.1, right=False)]
+    records = [
+        record("none", 0, True, 0.2),
+        record("none", 1, False, 0.2),
+        record("minmax", 0, True, 0.3),
+        record("minmax", 1, True, 0.3),
+        record("standardize", 0, True, 0.1),
+        record("standardize", 1, True, 0.1, right=False),
+    ]
     rows = ranking(records, ["select.normalization"])
-    assert [row["settings"] for row in rows] == ["normalization=standardize", "normalization=minmax",
-                                                 "normalization=none"]
+    assert [row["settings"] for row in rows] == [
+        "normalization=standardize",
+        "normalization=minmax",
+        "normalization=none",
+    ]
     assert rows[0]["success"] == 2 and rows[2]["success"] == 1 and rows[0]["demonstrations_right"] == 1
     table = table_1(records)
     assert list(table) == ["none", "minmax", "standardize"]

@@ -15,8 +15,11 @@ FIG2 = np.array([[56, 65, 9], [55, 65, 3], [57, 62, 2], [53, 60, 0], [54, 59, 1]
 
 def make_set(arrays, names=None):
     names = names or [f"f{k + 1}" for k in range(arrays[0].shape[1])]
-    return DemonstrationSet(tuple(
-        Demonstration(f"demo-{r + 1:02d}", np.arange(len(a)) * 0.04, a, tuple(names)) for r, a in enumerate(arrays)))
+    return DemonstrationSet(
+        tuple(
+            Demonstration(f"demo-{r + 1:02d}", np.arange(len(a)) * 0.04, a, tuple(names)) for r, a in enumerate(arrays)
+        )
+    )
 
 
 def test_paper_fig2_row_and_column_sums():
@@ -58,7 +61,7 @@ def test_no_spread_discards_nothing():
 def test_outlier_demonstration_and_inconsistent_feature():
     rng = np.random.default_rng(0)
     arrays = []
-    for r in range(8):
+    for _ in range(8):
         n = int(rng.integers(60, 120))
         t = np.linspace(0, 1, n)
         arrays.append(np.column_stack([t, np.sin(3 * t), rng.uniform(-5, 5) + 0 * t]) + rng.normal(0, 0.01, (n, 3)))
@@ -143,20 +146,25 @@ def test_degenerate_scores_discard_nothing():
 
 def test_degenerate_on_the_labs_left_arm(icra2018):
     # Without the check DMF discards reduced-data-2 here, on scores of about 1e-13 that rank rounding errors.
-    result = select_demonstrations(load_demonstrations(icra2018 / "paint" / "teo" / "leftArm"),
-                                   normalization="standardize", reduction="rows")
+    result = select_demonstrations(
+        load_demonstrations(icra2018 / "paint" / "teo" / "leftArm"), normalization="standardize", reduction="rows"
+    )
     assert result.scores.max() < 1e-12 and result.degenerate and result.discarded == ()
 
 
-@pytest.mark.parametrize(("normalization", "reduction"), [("none", "columns"), ("minmax", "none"),
-                                                          ("whole-experiment", "columns"), ("none", "rows")])
+@pytest.mark.parametrize(
+    ("normalization", "reduction"),
+    [("none", "columns"), ("minmax", "none"), ("whole-experiment", "columns"), ("none", "rows")],
+)
 def test_one_feature_reuses_the_demonstration_matrix_exactly(normalization, reduction):
     rng = np.random.default_rng(3)
-    demonstrations = DemonstrationSet(tuple(
-        Demonstration(f"d{k}", np.arange(n) * 0.1, rng.normal(size=(n, 1)).cumsum(axis=0) + 5 * (k == 2), ("a",))
-        for k, n in enumerate((40, 55, 47, 60, 38))))
+    demonstrations = DemonstrationSet(
+        tuple(
+            Demonstration(f"d{k}", np.arange(n) * 0.1, rng.normal(size=(n, 1)).cumsum(axis=0) + 5 * (k == 2), ("a",))
+            for k, n in enumerate((40, 55, 47, 60, 38))
+        )
+    )
     result = dmf(demonstrations, normalization=normalization, reduction=reduction)
-    alone = select_features(demonstrations.subset(result.demonstrations.kept_indices),
-                            normalization=normalization)
+    alone = select_features(demonstrations.subset(result.demonstrations.kept_indices), normalization=normalization)
     np.testing.assert_array_equal(result.features.distance_matrices, alone.distance_matrices)
     np.testing.assert_array_equal(result.features.scores, alone.scores)

@@ -24,8 +24,20 @@ EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 def test_generalize_lab_compatible_writes_the_labs_centres(icra2018, tmp_path, capsys):
     out = tmp_path / "goal.csv"
-    assert main(["generalize", str(icra2018 / "paint" / "paintSquaresOnScreen"), "--lab-compatible",
-                 "--interval-seconds", "10", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "generalize",
+                str(icra2018 / "paint" / "paintSquaresOnScreen"),
+                "--lab-compatible",
+                "--interval-seconds",
+                "10",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     goal = GoalTrajectory.load(out)
     assert out.read_text().splitlines()[0] == "time,f1"
     np.testing.assert_array_equal(goal.times, np.linspace(0.0, 1.0, 13))
@@ -36,27 +48,52 @@ def test_generalize_lab_compatible_writes_the_labs_centres(icra2018, tmp_path, c
 
 def test_generalize_picks_and_orders_features(icra2018, tmp_path):
     out = tmp_path / "goal.json"
-    assert main(["generalize", str(icra2018 / "iron" / "jr3"), "--lab-compatible", "--interval-seconds", "3",
-                 "--features", "f3,f1,f2", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "generalize",
+                str(icra2018 / "iron" / "jr3"),
+                "--lab-compatible",
+                "--interval-seconds",
+                "3",
+                "--features",
+                "f3,f1,f2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     goal = GoalTrajectory.load(out)
     assert goal.feature_names == ("f3", "f1", "f2")
     expected = np.loadtxt(LAB_OUTPUTS / "jr3-centers.txt")[:, [2, 0, 1]]
     np.testing.assert_allclose(goal.values, expected, atol=5e-7)
 
 
-@pytest.mark.parametrize(("argv", "fragment"), [
-    (["--features", "f9"], "unknown feature 'f9'"),
-    (["--method", "dba", "--lab-compatible"], "are for --method lab"),
-    (["--method", "dba", "--demonstrated-ends"], "are for --method lab"),
-    (["--lab-compatible", "--demonstrated-ends"], "choose one"),
-    (["--intervals", "3", "--interval-seconds", "2"], "not allowed with argument"),
-    (["--intervals", "500"], "holds no sample"),
-])
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["--features", "f9"], "unknown feature 'f9'"),
+        (["--method", "dba", "--lab-compatible"], "are for --method lab"),
+        (["--method", "dba", "--demonstrated-ends"], "are for --method lab"),
+        (["--lab-compatible", "--demonstrated-ends"], "choose one"),
+        (["--intervals", "3", "--interval-seconds", "2"], "not allowed with argument"),
+        (["--intervals", "500"], "holds no sample"),
+    ],
+)
 def test_generalize_bad_options_are_one_line_and_nothing_written(tmp_path, capsys, argv, fragment):
     folder = tmp_path / "demos"
-    save_demonstrations(DemonstrationSet(tuple(
-        Demonstration(f"d{k}", np.linspace(0, 2, 30), np.random.default_rng(k).normal(size=(30, 2)), ("f1", "f2"))
-        for k in range(3))), folder)
+    save_demonstrations(
+        DemonstrationSet(
+            tuple(
+                Demonstration(
+                    f"d{k}", np.linspace(0, 2, 30), np.random.default_rng(k).normal(size=(30, 2)), ("f1", "f2")
+                )
+                for k in range(3)
+            )
+        ),
+        folder,
+    )
     out = tmp_path / "goal.csv"
     with pytest.raises(SystemExit) if "not allowed" in fragment else _no_raise() as exit_info:
         status = main(["generalize", str(folder), *argv, "--out", str(out)])
@@ -81,16 +118,19 @@ class _no_raise:
 def _true(teacher: ActionTeacher, action: str, seed: int) -> Demonstration:
     """The features of the simulator's true block positions (no rendering)."""
     motion = teacher.demonstrate(action, np.random.default_rng([ACTIONS.index(action), seed]))
-    return Demonstration(f"{action}-{seed}", motion.times, block_features(motion.paths["red"], motion.paths["green"]),
-                         BLOCK_FEATURES)
+    return Demonstration(
+        f"{action}-{seed}", motion.times, block_features(motion.paths["red"], motion.paths["green"]), BLOCK_FEATURES
+    )
 
 
 def _misrecognized(teacher: ActionTeacher, libraries: int, queries: int) -> tuple[float, float, int]:
     """Misrecognition rates over all 13 features (the lab's) and over each action's DMF features."""
     wrong_all = wrong_dmf = total = 0
     for library_index in range(libraries):
-        taught = {action: DemonstrationSet(tuple(_true(teacher, action, 10 * library_index + k) for k in range(3)))
-                  for action in ACTIONS}
+        taught = {
+            action: DemonstrationSet(tuple(_true(teacher, action, 10 * library_index + k) for k in range(3)))
+            for action in ACTIONS
+        }
         every = {action: generalize(d, "lab", n_intervals=10) for action, d in taught.items()}
         kept = dmf_library(taught, n_intervals=10)
         for action in ACTIONS:
@@ -115,16 +155,22 @@ def test_recognize_command_with_folders_and_goal_files(tmp_path, capsys):
     actions = []
     for action in ACTIONS:
         folder = tmp_path / action
-        save_demonstrations(DemonstrationSet(tuple(_true(teacher, action, s) for s in range(3))), folder,
-                            metadata={"features": list(BLOCK_FEATURES)})
+        save_demonstrations(
+            DemonstrationSet(tuple(_true(teacher, action, s) for s in range(3))),
+            folder,
+            metadata={"features": list(BLOCK_FEATURES)},
+        )
         actions.append(f"{action}={folder}")
     # One action as a goal file: the same goal cgda generalize would write.
     goal = tmp_path / "onto.json"
     assert main(["generalize", str(tmp_path / ACTIONS[0]), "--intervals", "10", "--out", str(goal)]) == 0
     actions[0] = f"{ACTIONS[0]}={goal}"
     queries = tmp_path / "queries"
-    save_demonstrations(DemonstrationSet(tuple(_true(teacher, action, 100) for action in ACTIONS)), queries,
-                        metadata={"features": list(BLOCK_FEATURES)})
+    save_demonstrations(
+        DemonstrationSet(tuple(_true(teacher, action, 100) for action in ACTIONS)),
+        queries,
+        metadata={"features": list(BLOCK_FEATURES)},
+    )
     capsys.readouterr()
     report = tmp_path / "recognition.json"
     argv = ["recognize", str(queries), "--intervals", "10", "--json", str(report)]

@@ -22,9 +22,14 @@ from cgda.runner.sweep import load_sweep, read_results, run_sweep, sweep_text
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 # Small: 5 demonstrations (1 incorrect) at 120 x 90, a short search; two seeds.
-SMALL_SWEEP = {"base": EXPERIMENTS / "block_moving.toml", "seeds": [0, 1],
-               "sections": {"teach": {"demos": 5, "incorrect": 1, "width": 120, "height": 90},
-                            "execute": {"population": 8, "max_evaluations": 160}}}
+SMALL_SWEEP = {
+    "base": EXPERIMENTS / "block_moving.toml",
+    "seeds": [0, 1],
+    "sections": {
+        "teach": {"demos": 5, "incorrect": 1, "width": 120, "height": 90},
+        "execute": {"population": 8, "max_evaluations": 160},
+    },
+}
 SMALL = sweep_text(**SMALL_SWEEP)
 GRID = {"select.normalization": ["none", "standardize"], "select.reduction": ["rows", "none"]}
 SMALL_GRID = sweep_text(**SMALL_SWEEP, grid=GRID)
@@ -39,39 +44,62 @@ def sweep_file(folder: Path, text: str, name: str = "sweep.toml") -> Path:
 
 def without_timing(records: list[dict]) -> list[dict]:
     """The records in the grid's order, their timings (the one thing that differs run to run) left out."""
-    return sorted(({k: v for k, v in r.items() if k != "timing"} for r in records),
-                  key=lambda r: json.dumps([r["settings"], r["seed"]]))
+    return sorted(
+        ({k: v for k, v in r.items() if k != "timing"} for r in records),
+        key=lambda r: json.dumps([r["settings"], r["seed"]]),
+    )
 
 
 # --------------------------------------------------------------------------------- refused up front
 
 
-@pytest.mark.parametrize("text, expected", [
-    (SMALL + '[sweep.grid]\n"select.normalisation" = ["none"]\n',
-     '[sweep.grid] "select.normalisation": unknown key \'normalisation\' in [select]'),
-    (SMALL + '[sweep.grid]\n"teach.demos" = [4, 5]\n', '[sweep.grid] "teach.demos": a grid key is section.key'),
-    (SMALL + '[sweep.grid]\n"select.alpha" = []\n', '[sweep.grid] "select.alpha": the list is empty'),
-    (SMALL + '[sweep.grid]\n"select.alpha" = [0.5, "high"]\n',
-     '[sweep.grid] "select.alpha": \'high\': [select] alpha: \'high\' is not a number'),
-    (SMALL + '[sweep.grid]\n"select.filter" = ["zscore", "my-filter"]\n"select.alpha" = [0.5, 1.0]\n',
-     "[sweep.grid] \"select.filter\": 'my-filter': [select] filter: unknown filter 'my-filter' (valid: dbscan, "
-     "robust-zscore, zscore)"),
-    (SMALL + '[sweep.grid]\n"select.mapping" = ["sum", "mds"]\n',
-     "[sweep.grid] \"select.mapping\": 'mds': [select] mapping: 'mds' applies to demonstration selection only"),
-    (SMALL + '[sweep.grid]\n"execute.population" = [8, 400]\n', "[execute] max_evaluations: 160 is less than 400"),
-    (SMALL.replace("seeds = [0, 1]", "seeds = []"), "[sweep] seeds: the list is empty"),
-    (SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nplugins = ["no_such_stages"]'),
-     "[sweep] plugins: plugin 'no_such_stages' does not import: ModuleNotFoundError"),
-    (SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nverify = "eyes"'),
-     "[sweep] verify: unknown mode 'eyes' (valid: kinematic, camera)"),
-    (SMALL.replace("[sweep]", "[sweep]\nworkers = 2"), "[sweep] unknown key 'workers' (valid: seeds"),
-    (SMALL.replace("[teach]", "[teach]\nwidth = 8\n[select]\nnormalization = \"physical\"\nlimits = \"x.json\"\n"
-                   "[teach]"), "not valid TOML"),
-    ("[select]\nalpha = 1.0\n", "base: the base experiment is missing"),
-    (SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\n[select]\nlimits = "missing.json"'),
-     "[select] limits: 'missing.json': no such file or folder"),
-    (SMALL.replace("[teach]", "[teaching]"), "unknown section or key 'teaching'"),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (
+            SMALL + '[sweep.grid]\n"select.normalisation" = ["none"]\n',
+            "[sweep.grid] \"select.normalisation\": unknown key 'normalisation' in [select]",
+        ),
+        (SMALL + '[sweep.grid]\n"teach.demos" = [4, 5]\n', '[sweep.grid] "teach.demos": a grid key is section.key'),
+        (SMALL + '[sweep.grid]\n"select.alpha" = []\n', '[sweep.grid] "select.alpha": the list is empty'),
+        (
+            SMALL + '[sweep.grid]\n"select.alpha" = [0.5, "high"]\n',
+            "[sweep.grid] \"select.alpha\": 'high': [select] alpha: 'high' is not a number",
+        ),
+        (
+            SMALL + '[sweep.grid]\n"select.filter" = ["zscore", "my-filter"]\n"select.alpha" = [0.5, 1.0]\n',
+            "[sweep.grid] \"select.filter\": 'my-filter': [select] filter: unknown filter 'my-filter' (valid: dbscan, "
+            "robust-zscore, zscore)",
+        ),
+        (
+            SMALL + '[sweep.grid]\n"select.mapping" = ["sum", "mds"]\n',
+            "[sweep.grid] \"select.mapping\": 'mds': [select] mapping: 'mds' applies to demonstration selection only",
+        ),
+        (SMALL + '[sweep.grid]\n"execute.population" = [8, 400]\n', "[execute] max_evaluations: 160 is less than 400"),
+        (SMALL.replace("seeds = [0, 1]", "seeds = []"), "[sweep] seeds: the list is empty"),
+        (
+            SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nplugins = ["no_such_stages"]'),
+            "[sweep] plugins: plugin 'no_such_stages' does not import: ModuleNotFoundError",
+        ),
+        (
+            SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\nverify = "eyes"'),
+            "[sweep] verify: unknown mode 'eyes' (valid: kinematic, camera)",
+        ),
+        (SMALL.replace("[sweep]", "[sweep]\nworkers = 2"), "[sweep] unknown key 'workers' (valid: seeds"),
+        (
+            SMALL.replace(
+                "[teach]", '[teach]\nwidth = 8\n[select]\nnormalization = "physical"\nlimits = "x.json"\n[teach]'
+            ),
+            "not valid TOML",
+        ),
+        ("[select]\nalpha = 1.0\n", "base: the base experiment is missing"),
+        (
+            SMALL.replace("seeds = [0, 1]", 'seeds = [0, 1]\n[select]\nlimits = "missing.json"'),
+            "[select] limits: 'missing.json': no such file or folder",
+        ),
+        (SMALL.replace("[teach]", "[teaching]"), "unknown section or key 'teaching'"),
+    ],
+)
 def test_a_bad_sweep_file_is_one_line_and_exit_2(registered, tmp_path, capsys, text, expected):
     path = sweep_file(tmp_path, text)
     out = tmp_path / "out"
@@ -89,8 +117,9 @@ def test_bad_engine_options_are_one_line_and_exit_2(tmp_path, capsys, monkeypatc
     assert exit_.value.code == 2 and "invalid choice: 'spark' (choose from 'local', 'ray')" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
     assert main(["sweep", str(path), "--engine", "ray", "--out", str(out)]) == 2
-    assert capsys.readouterr().err == ('cgda sweep: error: Ray is not installed; install the extra: '
-                                       'pip install -e ".[ray]"\n')
+    assert capsys.readouterr().err == (
+        'cgda sweep: error: Ray is not installed; install the extra: pip install -e ".[ray]"\n'
+    )
     assert main(["sweep", str(path), "--workers", "0", "--out", str(out)]) == 2
     assert "--workers must be at least 1" in capsys.readouterr().err
     assert not out.exists()
@@ -109,8 +138,9 @@ def test_the_grid_is_a_cross_product_with_seeds_fastest(tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, sweep_text(**SMALL_SWEEP, grid=grid)))
     cells = sweep.cells()
     assert len(cells) == 2 * 2 * 2 * 2
-    assert [(s["select.normalization"], s["select.reduction"], s["execute.sigma0"], seed) for s, seed, _ in cells[:3]] \
-        == [("none", "rows", 0.2, 0), ("none", "rows", 0.2, 1), ("none", "rows", 0.4, 0)]
+    assert [
+        (s["select.normalization"], s["select.reduction"], s["execute.sigma0"], seed) for s, seed, _ in cells[:3]
+    ] == [("none", "rows", 0.2, 0), ("none", "rows", 0.2, 1), ("none", "rows", 0.4, 0)]
     settings, seed, cell = cells[-1]
     assert cell.config["select"]["normalization"] == "standardize" and cell.config["execute"]["sigma0"] == 0.4
     assert cell.config["teach"]["width"] == 120 and cell.seed == seed == 1
@@ -140,11 +170,18 @@ def taught_cache(taught: Path, folder: Path) -> Path:
 def test_both_engines_give_the_same_results(taught, tmp_path):
     ray = pytest.importorskip("ray", reason='Ray is an optional extra: pip install -e ".[ray]"')
     path = sweep_file(tmp_path, SMALL_GRID)
-    local = run_sweep(load_sweep(path), tmp_path / "local", workers=2, cache=taught_cache(taught, tmp_path / "l"),
-                      progress=False)
+    local = run_sweep(
+        load_sweep(path), tmp_path / "local", workers=2, cache=taught_cache(taught, tmp_path / "l"), progress=False
+    )
     # No address: the engine starts a local Ray of 2 CPUs for the sweep, and stops it after.
-    remote = run_sweep(load_sweep(path), tmp_path / "ray", engine="ray", workers=2,
-                       cache=taught_cache(taught, tmp_path / "r"), progress=False)
+    remote = run_sweep(
+        load_sweep(path),
+        tmp_path / "ray",
+        engine="ray",
+        workers=2,
+        cache=taught_cache(taught, tmp_path / "r"),
+        progress=False,
+    )
     assert not ray.is_initialized()
     assert local["computed"] == remote["computed"] and local["failed"] == remote["failed"] == 0
     # Every cell taught from the cache; the cells share what they have in common.
@@ -173,12 +210,38 @@ def test_a_ray_started_for_a_sweep_runs_its_jobs_at_this_process_priority():
 def test_a_killed_sweep_resumes_to_the_same_results(taught, tmp_path):
     path = sweep_file(tmp_path, SMALL_GRID)
     whole = tmp_path / "whole"
-    assert main(["sweep", str(path), "--out", str(whole), "--cache", str(taught_cache(taught, whole)), "--quiet",
-                 "--workers", "2"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                str(path),
+                "--out",
+                str(whole),
+                "--cache",
+                str(taught_cache(taught, whole)),
+                "--quiet",
+                "--workers",
+                "2",
+            ]
+        )
+        == 0
+    )
     out = tmp_path / "killed"
     cache = taught_cache(taught, out)
-    command = [sys.executable, "-m", "cgda.cli", "sweep", str(path), "--out", str(out), "--cache", str(cache),
-               "--workers", "1", "--quiet"]
+    command = [
+        sys.executable,
+        "-m",
+        "cgda.cli",
+        "sweep",
+        str(path),
+        "--out",
+        str(out),
+        "--cache",
+        str(cache),
+        "--workers",
+        "1",
+        "--quiet",
+    ]
     sweep = subprocess.Popen(command, start_new_session=True, stderr=subprocess.DEVNULL)
     results = out / "results.jsonl"
     deadline = time.monotonic() + 300
@@ -193,7 +256,7 @@ def test_a_killed_sweep_resumes_to_the_same_results(taught, tmp_path):
     counts = run_sweep(load_sweep(path), out, workers=2, cache=cache, resume=True, progress=False)
     assert counts["resumed"] == len(before) and counts["run"] == 8 - len(before)
     after = read_results(results)
-    assert after[:len(before)] == before  # what was finished is kept as it was, and not computed again
+    assert after[: len(before)] == before  # what was finished is kept as it was, and not computed again
     assert len({json.dumps([r["settings"], r["seed"]]) for r in after}) == len(after) == 8
     assert without_timing(after) == without_timing(read_results(whole / "results.jsonl"))
     for name in ("results.csv", "summary.md", "success.png", "table-1.md", "table-1.png"):
@@ -219,12 +282,14 @@ def drop_top(scores, embedding, alpha):
 def test_a_plugin_stage_runs_in_the_workers(registered, taught, tmp_path, monkeypatch):
     folder = tmp_path / "mine"
     sweep_file(folder, PLUGIN, "my_stages.py")
-    path = sweep_file(folder, sweep_text(**SMALL_SWEEP, plugins=["my_stages"],
-                                         grid={"select.filter": ["zscore", "drop-top"]}))
+    path = sweep_file(
+        folder, sweep_text(**SMALL_SWEEP, plugins=["my_stages"], grid={"select.filter": ["zscore", "drop-top"]})
+    )
     marks = tmp_path / "marks.txt"
     monkeypatch.setenv("CGDA_TEST_MARKS", str(marks))
-    counts = run_sweep(load_sweep(path), tmp_path / "out", workers=2, cache=taught_cache(taught, tmp_path),
-                       progress=False)
+    counts = run_sweep(
+        load_sweep(path), tmp_path / "out", workers=2, cache=taught_cache(taught, tmp_path), progress=False
+    )
     assert counts["failed"] == 0
     pids = {int(line) for line in marks.read_text().split()}
     assert pids and os.getpid() not in pids

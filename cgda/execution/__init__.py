@@ -21,5 +21,16 @@ from cgda.execution.online import execute_online
 from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import population_fitness
 
-__all__ = ["ONLINE_STRATEGIES", "STRATEGIES", "Environment", "ExecutionResult", "OnlineEnvironment", "WaypointRecord", "execute",
-           "execute_online", "genes_to_waypoints", "population_fitness", "waypoints_to_trajectory"]
+__all__ = [
+    "ONLINE_STRATEGIES",
+    "STRATEGIES",
+    "Environment",
+    "ExecutionResult",
+    "OnlineEnvironment",
+    "WaypointRecord",
+    "execute",
+    "execute_online",
+    "genes_to_waypoints",
+    "population_fitness",
+    "waypoints_to_trajectory",
+]

@@ -45,8 +45,9 @@ def _pchip(knots, basis, out):
                         next_velocity = 2 * before * after / (before + after)
                 low, high = min(left, right), max(left, right)
                 for u in range(s):
-                    value = (basis[0, u] * left + basis[1, u] * velocity
-                             + basis[2, u] * right + basis[3, u] * next_velocity)
+                    value = (
+                        basis[0, u] * left + basis[1, u] * velocity + basis[2, u] * right + basis[3, u] * next_velocity
+                    )
                     # Each segment is monotone between its end knots; this only removes rounding past them.
                     out[k, 1 + i * s + u, j] = min(max(value, low), high)
                 velocity = next_velocity

@@ -29,8 +29,16 @@ import numpy as np
 from cgda.errors import SettingsError, UnknownChoiceError
 from cgda.execution.environment import Environment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_motion,
-                                    checked_population, feature_columns, goal_digest, prefix_points)
+from cgda.execution.problem import (
+    checked_budget,
+    checked_goal,
+    checked_limits,
+    checked_motion,
+    checked_population,
+    feature_columns,
+    goal_digest,
+    prefix_points,
+)
 from cgda.execution.result import ExecutionResult
 from cgda.execution.search import Checkpoint, StageSearch, population_fitness
 from cgda.progress import ProgressLine
@@ -58,8 +66,11 @@ def _iet_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
 
 
 # OET (cgda.execution.online) evolves IET's stages, online: each from the world as sensed after the last.
-STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {"fte": _fte_stages, "iet": _iet_stages,
-                                                                   "oet": _iet_stages}
+STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {
+    "fte": _fte_stages,
+    "iet": _iet_stages,
+    "oet": _iet_stages,
+}
 ONLINE_STRATEGIES = frozenset({"oet"})
 
 
@@ -77,9 +88,18 @@ class _State:
 class _Planner:
     """One FTE or IET search over validated settings: :meth:`run` evolves, :meth:`result` completes."""
 
-    def __init__(self, env: Environment, goal_values: np.ndarray, columns: np.ndarray, stages: tuple[_Stage, ...],
-                 names: tuple[str, ...], settings: dict, limits: tuple[np.ndarray, ...], checkpoint: Checkpoint,
-                 progress: bool):
+    def __init__(
+        self,
+        env: Environment,
+        goal_values: np.ndarray,
+        columns: np.ndarray,
+        stages: tuple[_Stage, ...],
+        names: tuple[str, ...],
+        settings: dict,
+        limits: tuple[np.ndarray, ...],
+        checkpoint: Checkpoint,
+        progress: bool,
+    ):
         self.env, self.goal_values, self.columns, self.stages = env, goal_values, columns, stages
         self.names = names
         self.settings, self.checkpoint = settings, checkpoint
@@ -110,7 +130,7 @@ class _Planner:
         state, J = self.state, self.lower.shape[0]
         fixed = np.broadcast_to(np.reshape(state.fixed, (len(state.fixed), J)), (genes.shape[0], len(state.fixed), J))
         features = self.rollout(np.concatenate([fixed, genes_to_waypoints(genes, self.lower, self.upper)], axis=1))
-        return population_fitness(features, self.goal_values[:self.stages[state.stage].goal_points]), features
+        return population_fitness(features, self.goal_values[: self.stages[state.stage].goal_points]), features
 
     def _stop_reason(self, search: StageSearch) -> str | None:
         state, settings = self.state, self.settings
@@ -127,8 +147,10 @@ class _Planner:
 
     def _line(self, best: float) -> str:
         where = f" stage {self.state.stage + 1}/{len(self.stages)}" if len(self.stages) > 1 else ""
-        return (f"{self.settings['strategy'].upper()}{where}: {self.state.evaluations}/"
-                f"{self.settings['max_evaluations']} evaluations, best {best:.4g}")
+        return (
+            f"{self.settings['strategy'].upper()}{where}: {self.state.evaluations}/"
+            f"{self.settings['max_evaluations']} evaluations, best {best:.4g}"
+        )
 
     def run(self) -> str:
         """Evolve stage after stage from the current state; the reason the search stopped."""
@@ -269,14 +291,32 @@ def execute(
     # Every stage evolves as many genes as the first, so they all have its population.
     population = checked_population(population, stages[0].count * limits[0].shape[0])
     # A run of several stages keeps one evaluation to sense its completed motion if it stops early.
-    stage_evaluations = checked_budget(max_evaluations, population, len(stages), stage_evaluations=stage_evaluations,
-                                       reserve=1 if len(stages) > 1 else 0)
-    settings = {"strategy": strategy, "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
-                "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,
-                "stage_evaluations": stage_evaluations, "target_fitness": target_fitness, "seed": seed,
-                "metric": "l1"}
-    saved = Checkpoint(None if checkpoint is None else Path(checkpoint), _CHECKPOINT_FORMAT, settings,
-                       goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES)
+    stage_evaluations = checked_budget(
+        max_evaluations,
+        population,
+        len(stages),
+        stage_evaluations=stage_evaluations,
+        reserve=1 if len(stages) > 1 else 0,
+    )
+    settings = {
+        "strategy": strategy,
+        "n_waypoints": n_waypoints,
+        "steps_per_segment": steps_per_segment,
+        "population": population,
+        "sigma0": sigma0,
+        "max_evaluations": max_evaluations,
+        "stage_evaluations": stage_evaluations,
+        "target_fitness": target_fitness,
+        "seed": seed,
+        "metric": "l1",
+    }
+    saved = Checkpoint(
+        None if checkpoint is None else Path(checkpoint),
+        _CHECKPOINT_FORMAT,
+        settings,
+        goal_digest(goal_values, names),
+        resumable=_RESUMABLE_CHANGES,
+    )
     planner = _Planner(env, goal_values, columns, stages, names, settings, limits, saved, progress)
     if resume and saved.path.exists():
         planner.state = saved.load()

@@ -46,8 +46,16 @@ from cgda.dtw import dtw_costs_to
 from cgda.errors import SettingsError
 from cgda.execution.environment import OnlineEnvironment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.problem import (checked_budget, checked_goal, checked_limits, checked_motion,
-                                    checked_population, feature_columns, goal_digest, prefix_points)
+from cgda.execution.problem import (
+    checked_budget,
+    checked_goal,
+    checked_limits,
+    checked_motion,
+    checked_population,
+    feature_columns,
+    goal_digest,
+    prefix_points,
+)
 from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import Checkpoint, StageSearch
 from cgda.progress import ProgressLine
@@ -72,8 +80,16 @@ class _State:
 class _OnlineRun:
     """One OET execution over validated settings; :meth:`run` drives waypoint after waypoint."""
 
-    def __init__(self, env: OnlineEnvironment, goal_values: np.ndarray, names: tuple[str, ...],
-                 columns: np.ndarray, settings: dict, checkpoint: Checkpoint, progress: bool):
+    def __init__(
+        self,
+        env: OnlineEnvironment,
+        goal_values: np.ndarray,
+        names: tuple[str, ...],
+        columns: np.ndarray,
+        settings: dict,
+        checkpoint: Checkpoint,
+        progress: bool,
+    ):
         self.env, self.goal_values, self.names, self.columns = env, goal_values, names, columns
         self.settings, self.checkpoint = settings, checkpoint
         self.lower, self.upper = (np.asarray(a, dtype=float) for a in (env.joint_lower, env.joint_upper))
@@ -98,8 +114,10 @@ class _OnlineRun:
 
     def _line(self, best: float) -> str:
         s = self.settings
-        return (f"OET waypoint {self.state.waypoint + 1}/{s['n_waypoints']}: {self.state.evaluations}/"
-                f"{s['max_evaluations']} evaluations, best {best:.4g}")
+        return (
+            f"OET waypoint {self.state.waypoint + 1}/{s['n_waypoints']}: {self.state.evaluations}/"
+            f"{s['max_evaluations']} evaluations, best {best:.4g}"
+        )
 
     def _plan(self, joints: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, StageSearch, str]:
         """Evolve the next waypoint (J,) [rad] from ``joints`` in the model of the world as sensed now, towards
@@ -119,13 +137,20 @@ class _OnlineRun:
             segments = waypoints_to_trajectory(joints, genes_to_waypoints(genes, self.lower, self.upper), steps)
             predicted = np.asarray(model.rollout(segments), dtype=float)
             if predicted.shape[1:] != expected:
-                raise ValueError(f"the model's rollout returned features {predicted.shape[1:]} per motion, "
-                                 f"expected {expected}")
+                raise ValueError(
+                    f"the model's rollout returned features {predicted.shape[1:]} per motion, expected {expected}"
+                )
             state.evaluations += genes.shape[0]
             # What was perceived so far, then what the candidate would make the robot perceive next.
             segment = predicted[:, 1:, model_columns]
-            series = np.concatenate([np.broadcast_to(perceived, (genes.shape[0],) + perceived.shape), segment,
-                                     np.repeat(segment[:, -1:], rest, axis=1)], axis=1)
+            series = np.concatenate(
+                [
+                    np.broadcast_to(perceived, (genes.shape[0],) + perceived.shape),
+                    segment,
+                    np.repeat(segment[:, -1:], rest, axis=1),
+                ],
+                axis=1,
+            )
             return dtw_costs_to(series, target, metric="l1"), segment
 
         mean = np.clip((joints - self.lower) / (self.upper - self.lower), 0.0, 1.0)
@@ -134,8 +159,11 @@ class _OnlineRun:
             reason = search.stop_reason(s["target_fitness"])
             if reason is None and search.population > s["max_evaluations"] - state.evaluations:
                 reason = "budget"
-            if reason is None and not last and \
-                    state.evaluations + search.population > (state.waypoint + 1) * s["stage_evaluations"]:
+            if (
+                reason is None
+                and not last
+                and state.evaluations + search.population > (state.waypoint + 1) * s["stage_evaluations"]
+            ):
                 reason = "stage budget"
             if reason is not None:
                 break
@@ -147,8 +175,9 @@ class _OnlineRun:
             state.history.append((state.evaluations, search.best_fitness, state.waypoint))
             self.display.show(self._line(search.best_fitness))
         # With no generation (a budget spent before this waypoint), the arm holds its pose.
-        waypoint = joints if search.best_genes is None else genes_to_waypoints(search.best_genes, self.lower,
-                                                                               self.upper)[0]
+        waypoint = (
+            joints if search.best_genes is None else genes_to_waypoints(search.best_genes, self.lower, self.upper)[0]
+        )
         return waypoint, search, reason
 
     def _drive(self, joints: np.ndarray, waypoint: np.ndarray, expected: int) -> None:
@@ -177,8 +206,18 @@ class _OnlineRun:
             waypoint, search, reason = self._plan(joints, goal)
             self._drive(joints, waypoint, n_features)
             perceived_fitness = float(dtw_costs_to(np.array(state.perceived)[None], goal)[0])
-            state.log.append(WaypointRecord(joints, sensed, waypoint, state.evaluations - spent,
-                                            search.best_fitness, perceived_fitness, goal_points, reason))
+            state.log.append(
+                WaypointRecord(
+                    joints,
+                    sensed,
+                    waypoint,
+                    state.evaluations - spent,
+                    search.best_fitness,
+                    perceived_fitness,
+                    goal_points,
+                    reason,
+                )
+            )
             state.waypoint += 1
             state.world = self.env.save_state()
             self.checkpoint.save(state, force=True)
@@ -188,8 +227,10 @@ class _OnlineRun:
         state = self.state
         perceived = np.array(state.perceived)
         fitness = float(dtw_costs_to(perceived[None], self.goal_values)[0])
-        self.display.show(f"OET: {state.evaluations}/{self.settings['max_evaluations']} evaluations, "
-                          f"perceived {fitness:.4g}", final=True)
+        self.display.show(
+            f"OET: {state.evaluations}/{self.settings['max_evaluations']} evaluations, perceived {fitness:.4g}",
+            final=True,
+        )
         return ExecutionResult(
             strategy="oet",
             feature_names=self.names,
@@ -256,18 +297,38 @@ def execute_online(
     population = checked_population(population, lower.shape[0])
     if restart_after is not None and restart_after < 1:
         raise SettingsError(f"restart_after must be >= 1 generation, not {restart_after}")
-    stage_evaluations = checked_budget(max_evaluations, population, n_waypoints, stage_evaluations=stage_evaluations,
-                                       final_evaluations=final_evaluations)
+    stage_evaluations = checked_budget(
+        max_evaluations,
+        population,
+        n_waypoints,
+        stage_evaluations=stage_evaluations,
+        final_evaluations=final_evaluations,
+    )
     final_rest = steps_per_segment if final_rest is None else final_rest
     if final_rest < 0:
         raise SettingsError(f"final_rest must be >= 0, not {final_rest}")
-    settings = {"strategy": "oet", "n_waypoints": n_waypoints, "steps_per_segment": steps_per_segment,
-                "population": population, "sigma0": sigma0, "max_evaluations": max_evaluations,
-                "stage_evaluations": stage_evaluations, "target_fitness": target_fitness,
-                "restart_after": restart_after, "final_evaluations": final_evaluations, "seed": seed, "metric": "l1",
-                "final_rest": final_rest}
-    saved = Checkpoint(None if checkpoint is None else Path(checkpoint), _CHECKPOINT_FORMAT, settings,
-                       goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES)
+    settings = {
+        "strategy": "oet",
+        "n_waypoints": n_waypoints,
+        "steps_per_segment": steps_per_segment,
+        "population": population,
+        "sigma0": sigma0,
+        "max_evaluations": max_evaluations,
+        "stage_evaluations": stage_evaluations,
+        "target_fitness": target_fitness,
+        "restart_after": restart_after,
+        "final_evaluations": final_evaluations,
+        "seed": seed,
+        "metric": "l1",
+        "final_rest": final_rest,
+    }
+    saved = Checkpoint(
+        None if checkpoint is None else Path(checkpoint),
+        _CHECKPOINT_FORMAT,
+        settings,
+        goal_digest(goal_values, names),
+        resumable=_RESUMABLE_CHANGES,
+    )
     run = _OnlineRun(env, goal_values, names, columns, settings, saved, progress)
     if resume and saved.path.exists():
         run.state = saved.load()

@@ -39,8 +39,9 @@ def checked_limits(lower: np.ndarray, upper: np.ndarray, start: np.ndarray) -> t
     """Joint limits and a pose (each (J,) [rad]) as floats, or a SettingsError if they cannot work."""
     lower, upper, start = (np.asarray(a, dtype=float) for a in (lower, upper, start))
     if lower.ndim != 1 or lower.shape != upper.shape or start.shape != lower.shape:
-        raise SettingsError(f"joint_lower {lower.shape}, joint_upper {upper.shape} and start {start.shape} "
-                            "must be the same (J,)")
+        raise SettingsError(
+            f"joint_lower {lower.shape}, joint_upper {upper.shape} and start {start.shape} must be the same (J,)"
+        )
     if not np.all(upper > lower):
         raise SettingsError("every joint needs joint_upper > joint_lower")
     if np.any(start < lower - 1e-9) or np.any(start > upper + 1e-9):
@@ -81,8 +82,15 @@ def checked_population(population: int | None, n_genes: int) -> int:
     return population if population is not None else new_optimizer(np.full(n_genes, 0.5), 0.3, None, 0, 0).popsize
 
 
-def checked_budget(max_evaluations: int, population: int, n_stages: int, *, stage_evaluations: int | None = None,
-                   final_evaluations: int | None = None, reserve: int = 0) -> int | None:
+def checked_budget(
+    max_evaluations: int,
+    population: int,
+    n_stages: int,
+    *,
+    stage_evaluations: int | None = None,
+    final_evaluations: int | None = None,
+    reserve: int = 0,
+) -> int | None:
     """Each stage's share of the budget (None for a single stage), after checking that it fits.
 
     The whole budget must hold a generation and ``reserve`` more evaluations, and every stage's share a
@@ -92,9 +100,12 @@ def checked_budget(max_evaluations: int, population: int, n_stages: int, *, stag
     """
     minimum = population + reserve
     if max_evaluations < minimum:
-        raise SettingsError(f"max_evaluations: {max_evaluations} is less than {minimum}, one generation of "
-                            f"{population}" + (" and the completed motion's rollout" if reserve else "") +
-                            f" (valid: >= {minimum}, or a smaller population)")
+        raise SettingsError(
+            f"max_evaluations: {max_evaluations} is less than {minimum}, one generation of "
+            f"{population}"
+            + (" and the completed motion's rollout" if reserve else "")
+            + f" (valid: >= {minimum}, or a smaller population)"
+        )
     if n_stages == 1:
         return None
     if final_evaluations is not None:
@@ -102,16 +113,22 @@ def checked_budget(max_evaluations: int, population: int, n_stages: int, *, stag
             raise SettingsError("give stage_evaluations or final_evaluations, not both")
         most = max_evaluations - (n_stages - 1) * population  # a generation for every other stage
         if not population <= final_evaluations <= most:
-            raise SettingsError(f"final_evaluations: {final_evaluations} must leave a generation of {population} "
-                                f"to every waypoint (valid: from {population} to {most})")
+            raise SettingsError(
+                f"final_evaluations: {final_evaluations} must leave a generation of {population} "
+                f"to every waypoint (valid: from {population} to {most})"
+            )
         return (max_evaluations - final_evaluations) // (n_stages - 1)
     if stage_evaluations is None:
         if max_evaluations < n_stages * population:
-            raise SettingsError(f"max_evaluations: {max_evaluations} is less than {n_stages * population}, "
-                                f"{n_stages} stages of one generation of {population} (valid: >= "
-                                f"{n_stages * population}, or a smaller population or fewer waypoints)")
+            raise SettingsError(
+                f"max_evaluations: {max_evaluations} is less than {n_stages * population}, "
+                f"{n_stages} stages of one generation of {population} (valid: >= "
+                f"{n_stages * population}, or a smaller population or fewer waypoints)"
+            )
         return max_evaluations // n_stages
     if stage_evaluations < population:
-        raise SettingsError(f"stage_evaluations: {stage_evaluations} is less than one generation of {population} "
-                            f"(valid: >= {population})")
+        raise SettingsError(
+            f"stage_evaluations: {stage_evaluations} is less than one generation of {population} "
+            f"(valid: >= {population})"
+        )
     return stage_evaluations

@@ -49,10 +49,16 @@ class WaypointRecord:
             object.__setattr__(self, name, read_only(getattr(self, name)))
 
     def to_dict(self) -> dict:
-        return {"sensed_joints": self.sensed_joints.tolist(), "sensed_features": self.sensed_features.tolist(),
-                "waypoint": self.waypoint.tolist(), "evaluations": int(self.evaluations),
-                "fitness": float(self.fitness), "perceived_fitness": float(self.perceived_fitness),
-                "goal_points": int(self.goal_points), "stop_reason": self.stop_reason}
+        return {
+            "sensed_joints": self.sensed_joints.tolist(),
+            "sensed_features": self.sensed_features.tolist(),
+            "waypoint": self.waypoint.tolist(),
+            "evaluations": int(self.evaluations),
+            "fitness": float(self.fitness),
+            "perceived_fitness": float(self.perceived_fitness),
+            "goal_points": int(self.goal_points),
+            "stop_reason": self.stop_reason,
+        }
 
 
 @dataclass(frozen=True)

@@ -71,18 +71,29 @@ class _Normal:
         return self.generator.standard_normal(shape)
 
 
-def new_optimizer(mean: np.ndarray, sigma0: float, population: int | None, seed: int,
-                  stage: int, restart: int = 0) -> cma.CMAEvolutionStrategy:
+def new_optimizer(
+    mean: np.ndarray, sigma0: float, population: int | None, seed: int, stage: int, restart: int = 0
+) -> cma.CMAEvolutionStrategy:
     """An unbounded CMA-ES from ``mean`` (N,) in [0, 1] with step ``sigma0``; None population: cma's default;
     ``restart`` > 0: the stage's restart of that number (another random stream)."""
     # Imported here, not with this module: cma imports scipy.stats and matplotlib (3 s), which the processes
     # that import cgda to teach or select, and never search, would pay for nothing.
     import cma
 
-    options = {"randn": _Normal(seed, stage, restart), "seed": np.nan, "maxstd": _MAX_STD,
-               # Budget and target are the caller's to enforce; the tests on equal fitness values are off.
-               "maxiter": np.inf, "maxfevals": np.inf, "tolfun": 0.0, "tolfunhist": 0.0,
-               "tolflatfitness": np.inf, "verbose": -9, "verb_disp": 0, "verb_log": 0}
+    options = {
+        "randn": _Normal(seed, stage, restart),
+        "seed": np.nan,
+        "maxstd": _MAX_STD,
+        # Budget and target are the caller's to enforce; the tests on equal fitness values are off.
+        "maxiter": np.inf,
+        "maxfevals": np.inf,
+        "tolfun": 0.0,
+        "tolfunhist": 0.0,
+        "tolflatfitness": np.inf,
+        "verbose": -9,
+        "verb_disp": 0,
+        "verb_log": 0,
+    }
     if population is not None:
         options["popsize"] = population
     return cma.CMAEvolutionStrategy(mean, sigma0, options)
@@ -115,19 +126,19 @@ class StageSearch:
     restarts: int = 0
 
     @classmethod
-    def start(cls, mean: np.ndarray, sigma0: float, population: int | None, seed: int,
-              stage: int) -> StageSearch:
+    def start(cls, mean: np.ndarray, sigma0: float, population: int | None, seed: int, stage: int) -> StageSearch:
         from cma.transformations import BoxConstraintsLinQuadTransformation
 
-        return cls(new_optimizer(mean, sigma0, population, seed, stage),
-                   BoxConstraintsLinQuadTransformation([[0.0, 1.0]]))
+        return cls(
+            new_optimizer(mean, sigma0, population, seed, stage), BoxConstraintsLinQuadTransformation([[0.0, 1.0]])
+        )
 
     @property
     def population(self) -> int:
         return self.optimizer.popsize
 
     def stop_reason(self, target_fitness: float | None) -> str | None:
-        """"target", "converged: <CMA-ES criteria>", or None to go on (budgets are the caller's)."""
+        """ "target", "converged: <CMA-ES criteria>", or None to go on (budgets are the caller's)."""
         if target_fitness is not None and self.best_fitness <= target_fitness:
             return "target"
         if self.optimizer.countiter and (criteria := self.optimizer.stop()):
@@ -181,8 +192,16 @@ class Checkpoint:
         Identifies the goal.
     """
 
-    def __init__(self, path: Path | None, format: str, settings: dict, digest: str, *,
-                 resumable: tuple[str, ...] = (), interval: float = 1.0):
+    def __init__(
+        self,
+        path: Path | None,
+        format: str,
+        settings: dict,
+        digest: str,
+        *,
+        resumable: tuple[str, ...] = (),
+        interval: float = 1.0,
+    ):
         self.path, self.format, self.settings, self.digest = path, format, settings, digest
         self.resumable, self.interval = resumable, interval
         self.saved = -math.inf
@@ -192,8 +211,10 @@ class Checkpoint:
             return
         now = time.monotonic()
         if force or now - self.saved >= self.interval:
-            atomic_write(self.path, pickle.dumps({"format": self.format, "settings": self.settings,
-                                                  "goal": self.digest, "state": state}))
+            atomic_write(
+                self.path,
+                pickle.dumps({"format": self.format, "settings": self.settings, "goal": self.digest, "state": state}),
+            )
             self.saved = now
 
     def load(self) -> object:
@@ -208,8 +229,11 @@ class Checkpoint:
         if content["goal"] != self.digest:
             raise InputError(path, "the checkpoint was made for a different goal")
         saved = content["settings"]
-        changed = [f"{key}={saved.get(key)!r} (now {value!r})" for key, value in self.settings.items()
-                   if key not in self.resumable and saved.get(key) != value]
+        changed = [
+            f"{key}={saved.get(key)!r} (now {value!r})"
+            for key, value in self.settings.items()
+            if key not in self.resumable and saved.get(key) != value
+        ]
         if changed:
             raise InputError(path, f"the checkpoint was made with other settings: {', '.join(changed)}")
         return content["state"]

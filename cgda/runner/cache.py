@@ -74,8 +74,9 @@ class Cache:
 def folder_files(folder: str | os.PathLike) -> dict[str, bytes]:
     """Every file under ``folder``, by path relative to it."""
     folder = Path(folder)
-    return {path.relative_to(folder).as_posix(): path.read_bytes()
-            for path in sorted(folder.rglob("*")) if path.is_file()}
+    return {
+        path.relative_to(folder).as_posix(): path.read_bytes() for path in sorted(folder.rglob("*")) if path.is_file()
+    }
 
 
 def write_files(folder: str | os.PathLike, files: Files) -> None:

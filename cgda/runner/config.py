@@ -18,13 +18,22 @@ from __future__ import annotations
 import copy
 import math
 import re
-import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, create_model,
-                      field_validator, model_validator)
+import tomllib
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    create_model,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from cgda.errors import InputError, SettingsError
@@ -79,15 +88,21 @@ def integer(default: int | None, minimum: int, maximum: int | None = None) -> An
 
 def number(default: float | None, *, above: float | None = None, at_least: float | None = None) -> Any:
     """A finite number field, > ``above`` or >= ``at_least``; a None default makes it optional."""
-    valid = ("a finite number" + (f" > {above:g}" if above is not None else "")
-             + (f" >= {at_least:g}" if at_least is not None else ""))
+    valid = (
+        "a finite number"
+        + (f" > {above:g}" if above is not None else "")
+        + (f" >= {at_least:g}" if at_least is not None else "")
+    )
     return Field(default, gt=above, ge=at_least, description=_optional(valid, default))
 
 
 def existing_path(default: str | None) -> Any:
     """A path to a file or folder that must exist, relative to the config file's folder; checked as absolute."""
-    return Field(default, description=_optional("the path of an existing file or folder", default),
-                 json_schema_extra={"path": True})
+    return Field(
+        default,
+        description=_optional("the path of an existing file or folder", default),
+        json_schema_extra={"path": True},
+    )
 
 
 def flag(default: bool) -> Any:
@@ -138,7 +153,8 @@ class Section(BaseModel):
 
 class ExperimentSection(Section):
     name: Annotated[str, AfterValidator(_folder_name)] = Field(
-        "experiment", description="letters, digits, '.', '_', '-', not starting with '.', '_' or '-'")
+        "experiment", description="letters, digits, '.', '_', '-', not starting with '.', '_' or '-'"
+    )
     seed: int = integer(0, 0, MAX_SEED)
     # Modules imported before the rest is checked, for the stages they register (cgda.stages.register).
     plugins: list[str] = Field([], description="a list of module names")
@@ -156,8 +172,7 @@ class TeachSection(Section):
     @model_validator(mode="after")
     def _incorrect_among_demos(self) -> TeachSection:
         if self.incorrect > self.demos:
-            raise problem(f"incorrect: {self.incorrect} is more than demos = {self.demos} "
-                          f"(valid: 0 to {self.demos})")
+            raise problem(f"incorrect: {self.incorrect} is more than demos = {self.demos} (valid: 0 to {self.demos})")
         return self
 
 
@@ -177,11 +192,15 @@ class SelectSection(Section):
     @model_validator(mode="after")
     def _something_to_do(self) -> SelectSection:
         if not (self.demonstration_selection or self.feature_selection):
-            raise problem("demonstration_selection and feature_selection are both false: nothing to select "
-                          "(valid: at least one true)")
+            raise problem(
+                "demonstration_selection and feature_selection are both false: nothing to select "
+                "(valid: at least one true)"
+            )
         if self.feature_selection and self.mapping != "sum":
-            raise problem(f"mapping: {self.mapping!r} applies to demonstration selection only, and "
-                          "feature_selection is true (valid: sum, or feature_selection = false)")
+            raise problem(
+                f"mapping: {self.mapping!r} applies to demonstration selection only, and "
+                "feature_selection is true (valid: sum, or feature_selection = false)"
+            )
         return self
 
 
@@ -199,8 +218,10 @@ class GeneralizeSection(Section):
     @model_validator(mode="after")
     def _one_rule_for_the_ends(self) -> GeneralizeSection:
         if self.lab_compatible and self.demonstrated_ends:
-            raise problem("demonstrated_ends: true adds points that the lab's script does not make, and "
-                          "lab_compatible is true (valid: at most one of them true)")
+            raise problem(
+                "demonstrated_ends: true adds points that the lab's script does not make, and "
+                "lab_compatible is true (valid: at most one of them true)"
+            )
         return self
 
 
@@ -208,10 +229,15 @@ class GeneralizeSection(Section):
 # the columns as cgda select reads them; feature_names names the recorded columns as the executing task's
 # features (the lab's files carry none). A class made by create_model, because "from" is a Python keyword.
 DemonstrationsSection = create_model(
-    "DemonstrationsSection", __base__=Section,
-    **{"from": (str | None, existing_path(None)), "time_column": (int, integer(1, 0)),
-       "first_feature_column": (int, integer(2, 0)),
-       "feature_names": (list[str] | None, Field(None, min_length=1, description="a list of feature names"))})
+    "DemonstrationsSection",
+    __base__=Section,
+    **{
+        "from": (str | None, existing_path(None)),
+        "time_column": (int, integer(1, 0)),
+        "first_feature_column": (int, integer(2, 0)),
+        "feature_names": (list[str] | None, Field(None, min_length=1, description="a list of feature names")),
+    },
+)
 
 
 class ExecuteSection(Section):
@@ -279,15 +305,19 @@ class Experiment(BaseModel):
     @model_validator(mode="after")
     def _enough_demonstrations(self) -> Experiment:
         if self.select.demonstration_selection and self.teach.demos < 2:
-            raise problem(f"[teach] demos: {self.teach.demos}, but demonstration selection compares at least 2 "
-                          "(valid: demos >= 2, or [select] demonstration_selection = false)")
+            raise problem(
+                f"[teach] demos: {self.teach.demos}, but demonstration selection compares at least 2 "
+                "(valid: demos >= 2, or [select] demonstration_selection = false)"
+            )
         return self
 
 
 # Every section and key an experiment understands, with its default (None: optional, no value).
 # Read from the schema without checking it, so that importing this module imports no registry.
-DEFAULTS: dict[str, dict] = {section: {key: field.default for key, field in field.annotation.model_fields.items()}
-                             for section, field in Experiment.model_fields.items()}
+DEFAULTS: dict[str, dict] = {
+    section: {key: field.default for key, field in field.annotation.model_fields.items()}
+    for section, field in Experiment.model_fields.items()
+}
 
 
 def defaults(section: str) -> dict:
@@ -315,9 +345,15 @@ def _valid(section: str, key: str) -> str:
 
 
 _SAID = {
-    "int_type": "not an integer", "float_type": "not a number", "bool_type": "not true or false",
-    "string_type": "not a string", "finite_number": "not a finite number", "model_type": "not a table",
-    "greater_than_equal": "too small", "greater_than": "too small", "less_than_equal": "too large",
+    "int_type": "not an integer",
+    "float_type": "not a number",
+    "bool_type": "not true or false",
+    "string_type": "not a string",
+    "finite_number": "not a finite number",
+    "model_type": "not a table",
+    "greater_than_equal": "too small",
+    "greater_than": "too small",
+    "less_than_equal": "too large",
 }
 
 
@@ -343,8 +379,9 @@ def _message(error: Mapping, options: bool = False) -> str:
     return f"{where}: {problem}" + (f" (valid: {valid})" if valid else "")
 
 
-def check(config: Mapping[str, Mapping], source: object, folder: str | Path = ".",
-          given: Iterable[tuple[str, str]] = ()) -> dict:
+def check(
+    config: Mapping[str, Mapping], source: object, folder: str | Path = ".", given: Iterable[tuple[str, str]] = ()
+) -> dict:
     """The configuration with every default filled in, or an InputError naming ``source`` and the key.
 
     ``folder`` is where relative paths start (the config file's folder); ``given`` are the (section, key)
@@ -394,8 +431,12 @@ def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] 
     path = Path(path)
     loaded = read_toml(path)
     _load_plugins(path, loaded)
-    given = [(section, key) for section, values in (overrides or {}).items()
-             for key, value in values.items() if value is not None]
+    given = [
+        (section, key)
+        for section, values in (overrides or {}).items()
+        for key, value in values.items()
+        if value is not None
+    ]
     for section, key in given:
         if isinstance(loaded.get(section, {}), dict):
             loaded.setdefault(section, {})[key] = overrides[section][key]

@@ -118,8 +118,9 @@ class RayEngine(Engine):
 
     name = "ray"
 
-    def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (),
-                 address: str | None = None):
+    def __init__(
+        self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
+    ):
         super().__init__(workers, plugins, search)
         ray = import_ray()
         address = address or os.environ.get("RAY_ADDRESS")
@@ -162,8 +163,9 @@ def start_local_ray(workers: int) -> None:
     # on, every job yielded to whatever else ran (bench_sweep, 2 cores, under load: jobs took 1.5-1.7 times as
     # long as in the local engine's workers). A Ray of ours runs its workers as the local engine's run: at this
     # process's priority. (A new dict at every start: ray.init adds keys of its own to it.)
-    import_ray().init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                      _system_config={"worker_niceness": 0})
+    import_ray().init(
+        num_cpus=workers, include_dashboard=False, log_to_driver=False, _system_config={"worker_niceness": 0}
+    )
 
 
 def check_engine(name: str, workers: int | None, address: str | None) -> int:
@@ -181,8 +183,9 @@ def check_engine(name: str, workers: int | None, address: str | None) -> int:
     return workers
 
 
-def make_engine(name: str, workers: int, *, plugins: Sequence[str] = (), search: Sequence[str] = (),
-                address: str | None = None) -> Engine:
+def make_engine(
+    name: str, workers: int, *, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
+) -> Engine:
     """The engine called ``name`` (one of :data:`ENGINES`)."""
     if name == "local":
         if address is not None:

@@ -46,13 +46,25 @@ def _say(message: str, progress: bool) -> None:
 def _write_block_figures(out: Path, demonstrations: DemonstrationSet, incorrect: list[str]) -> None:
     for colour, names in (("red", ("x1", "y1", "z1")), ("green", ("x2", "y2", "z2"))):
         if set(names) <= set(demonstrations.feature_names):
-            atomic_write(out / f"trajectories-{colour}.png", plot_trajectories(
-                demonstrations, names, f"{colour.capitalize()} block centroid [m]", highlight=incorrect))
+            atomic_write(
+                out / f"trajectories-{colour}.png",
+                plot_trajectories(
+                    demonstrations, names, f"{colour.capitalize()} block centroid [m]", highlight=incorrect
+                ),
+            )
 
 
-def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resume: bool = False,
-                   cache: str | Path | None = None, engine: str = "local", workers: int | None = None,
-                   address: str | None = None) -> dict:
+def run_experiment(
+    config: dict,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = False,
+    cache: str | Path | None = None,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+) -> dict:
     """Run one experiment into ``out`` and return its report (also written to ``out/report.json``).
 
     The folder is assembled aside and moved into place when the run completes (:func:`assembled_folder`):
@@ -77,8 +89,14 @@ def run_experiment(config: dict, out: str | Path, *, progress: bool = True, resu
     if resume:
         _check_taught(config, resumed_folder(out) / "demonstrations")
     with assembled_folder(out, resume=resume, keep_partial=True, option="the run folder") as folder:
-        return _run_into(config, folder, progress, resume, None if cache is None else Path(cache),
-                         lambda: make_engine(engine, min(workers, config["teach"]["demos"]), address=address))
+        return _run_into(
+            config,
+            folder,
+            progress,
+            resume,
+            None if cache is None else Path(cache),
+            lambda: make_engine(engine, min(workers, config["teach"]["demos"]), address=address),
+        )
 
 
 def _check_taught(config: dict, folder: Path) -> None:
@@ -88,19 +106,26 @@ def _check_taught(config: dict, folder: Path) -> None:
     taught = read_json_object(folder / METADATA_FILE)
     described = taught.get("demonstrations") if isinstance(taught.get("demonstrations"), list) else []
     camera = taught.get("camera") if isinstance(taught.get("camera"), dict) else {}
-    found = {"task": taught.get("task"), "demos": len(described),
-             "incorrect": sum(bool(d.get("incorrect")) for d in described if isinstance(d, dict)),
-             "width": camera.get("width"), "height": camera.get("height")}
+    found = {
+        "task": taught.get("task"),
+        "demos": len(described),
+        "incorrect": sum(bool(d.get("incorrect")) for d in described if isinstance(d, dict)),
+        "width": camera.get("width"),
+        "height": camera.get("height"),
+    }
     wanted = {key: config["teach"][key] for key in found}
     found["seed"], wanted["seed"] = taught.get("seed"), config["experiment"]["seed"]
     changed = [f"{key} {wanted[key]!r} (taught: {found[key]!r})" for key in wanted if wanted[key] != found[key]]
     if changed:
-        raise SettingsError(f"--resume: [teach] differs from the demonstrations taught in {folder}: "
-                            f"{', '.join(changed)}; run without --resume, or into another folder")
+        raise SettingsError(
+            f"--resume: [teach] differs from the demonstrations taught in {folder}: "
+            f"{', '.join(changed)}; run without --resume, or into another folder"
+        )
 
 
-def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path | None,
-              teach_engine: Callable[[], Engine]) -> dict:
+def _run_into(
+    config: dict, out: Path, progress: bool, resume: bool, cache: Path | None, teach_engine: Callable[[], Engine]
+) -> dict:
     """The steps (:func:`cgda.runner.steps.run_cell`, over the cache), then the run folder from their results."""
     atomic_write(out / "config.toml", config_text(config))
     checkpoint = out / "checkpoint.pkl"
@@ -109,8 +134,7 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
     cache = Cache(cache or out / "cache")
     if config["demonstrations"]["from"] is None:
         taught = config["teach"]
-        _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)",
-             progress)
+        _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)", progress)
     stored = Stored(cache)
 
     def done(step: str, key: str, cached: bool) -> None:
@@ -121,8 +145,15 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
         elif step == "execute" and config["execute"]["strategy"] not in ONLINE_STRATEGIES:
             _say("verify: replaying the best motion in PyBullet, sensed by the head camera", progress)
 
-    keys, timing, cached = run_cell(Cell(config, verify="camera"), cache, progress=progress, checkpoint=checkpoint,
-                                    resume=resume, done=done, teach_engine=teach_engine)
+    keys, timing, cached = run_cell(
+        Cell(config, verify="camera"),
+        cache,
+        progress=progress,
+        checkpoint=checkpoint,
+        resume=resume,
+        done=done,
+        teach_engine=teach_engine,
+    )
     demonstrations = stored.taught(keys["teach"])
     if config["demonstrations"]["from"] is None:
         # A resumed run finds its demonstrations as they were: only files that differ are written again.
@@ -135,8 +166,9 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
     atomic_write(out / "selection.json", json_text(selection))
     for kind in ("demonstrations", "features"):
         if kind in selection:
-            atomic_write(out / f"zscores-{kind}.png", plot_selection_block(kind, selection[kind],
-                                                                          selection["settings"]))
+            atomic_write(
+                out / f"zscores-{kind}.png", plot_selection_block(kind, selection[kind], selection["settings"])
+            )
     incorrect = [d["name"] for d in demonstrations.metadata.get("demonstrations", []) if d.get("incorrect")]
     _write_block_figures(out, demonstrations, incorrect)
     goal = stored.goal(keys["generalize"])
@@ -155,11 +187,20 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
     # OET's own features are those it perceived; FTE's and IET's, the kinematic prediction they were planned in.
     curves = {} if execution.strategy in ONLINE_STRATEGIES else {"predicted (kinematics)": execution.best_features}
     perturbation = _perturbation_report(config, verified_report["perturbation"])
-    marks = {} if not (perturbation or {}).get("happened") else {
-        f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
-    atomic_write(out / "goal-vs-executed.png", plot_goal_comparison(
-        goal.feature_names, goal_values, {**curves, "simulated truth": true, "perceived (camera)": perceived},
-        marks=marks))
+    marks = (
+        {}
+        if not (perturbation or {}).get("happened")
+        else {f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
+    )
+    atomic_write(
+        out / "goal-vs-executed.png",
+        plot_goal_comparison(
+            goal.feature_names,
+            goal_values,
+            {**curves, "simulated truth": true, "perceived (camera)": perceived},
+            marks=marks,
+        ),
+    )
     atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
     atomic_write(out / "last-look.png", (verified / "last-look.png").read_bytes())
     report = {
@@ -167,13 +208,21 @@ def _run_into(config: dict, out: Path, progress: bool, resume: bool, cache: Path
         "seed": config["experiment"]["seed"],
         "selection": selection,
         "goal": {"method": goal.method, "features": list(goal.feature_names), "points": len(goal_values)},
-        "execution": {"strategy": execution.strategy, "evaluations": execution.evaluations,
-                      "best_fitness": execution.best_fitness, "stop_reason": execution.stop_reason,
-                      **{k: v for k, v in perceived_outcome.items() if k not in ("physics", "gaps")},
-                      "waypoints": [record.to_dict() for record in execution.waypoint_log]},
+        "execution": {
+            "strategy": execution.strategy,
+            "evaluations": execution.evaluations,
+            "best_fitness": execution.best_fitness,
+            "stop_reason": execution.stop_reason,
+            **{k: v for k, v in perceived_outcome.items() if k not in ("physics", "gaps")},
+            "waypoints": [record.to_dict() for record in execution.waypoint_log],
+        },
         "perturbation": perturbation,
-        "verification": {**perceived_outcome["physics"], "success": task.success(perceived_outcome),
-                         "success_criterion": task.success_criterion, "gaps": perceived_outcome["gaps"]},
+        "verification": {
+            **perceived_outcome["physics"],
+            "success": task.success(perceived_outcome),
+            "success_criterion": task.success_criterion,
+            "gaps": perceived_outcome["gaps"],
+        },
         "timing": timing,
         "cached": cached,
     }
@@ -186,8 +235,13 @@ def _perturbation_report(config: dict, done: dict | None) -> dict | None:
     planned = perturbation_settings(config)
     if planned is None:
         return None
-    return {"fraction": config["perturb"]["at"], "frame": planned["frame"],
-            "time_s": planned["frame"] * SAMPLE_PERIOD, "happened": done is not None, **(done or {})}
+    return {
+        "fraction": config["perturb"]["at"],
+        "frame": planned["frame"],
+        "time_s": planned["frame"] * SAMPLE_PERIOD,
+        "happened": done is not None,
+        **(done or {}),
+    }
 
 
 def _write_unless_same(path: Path, content: bytes) -> None:
@@ -201,8 +255,14 @@ def _summarize_selection(selection: dict, progress: bool) -> None:
         if kind in selection:
             block = selection[kind]
             if block["degenerate"]:
-                print(f"select: warning: {kind}: the scores carry no information (all equal to within rounding, "
-                      f"{selection['settings']['normalization']} normalization); nothing discarded",
-                      file=sys.stderr, flush=True)
-            _say(f"select: {kind}: kept {len(block['kept'])} of {len(block['names'])}, discarded "
-                 f"{', '.join(block['discarded']) or 'none'}", progress)
+                print(
+                    f"select: warning: {kind}: the scores carry no information (all equal to within rounding, "
+                    f"{selection['settings']['normalization']} normalization); nothing discarded",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            _say(
+                f"select: {kind}: kept {len(block['kept'])} of {len(block['names'])}, discarded "
+                f"{', '.join(block['discarded']) or 'none'}",
+                progress,
+            )

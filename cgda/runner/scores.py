@@ -16,7 +16,10 @@ def discard_scores(discarded: Iterable[str], expected: Iterable[str]) -> dict:
     """
     discarded, expected = list(discarded), list(expected)
     hits = len(set(discarded) & set(expected))
-    return {"discarded": discarded, "expected": expected,
-            "precision": hits / len(discarded) if discarded else None,
-            "recall": hits / len(expected) if expected else None,
-            "right": set(discarded) == set(expected)}
+    return {
+        "discarded": discarded,
+        "expected": expected,
+        "precision": hits / len(discarded) if discarded else None,
+        "recall": hits / len(expected) if expected else None,
+        "right": set(discarded) == set(expected),
+    }

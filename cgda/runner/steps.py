@@ -39,8 +39,13 @@ from pathlib import Path
 import numpy as np
 
 from cgda._io import read_json_object
-from cgda.demonstrations import (Demonstration, DemonstrationSet, demonstration_text, load_demonstrations,
-                                 save_demonstrations)
+from cgda.demonstrations import (
+    Demonstration,
+    DemonstrationSet,
+    demonstration_text,
+    load_demonstrations,
+    save_demonstrations,
+)
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
 from cgda.execution import ONLINE_STRATEGIES, ExecutionResult, execute, execute_online
@@ -60,8 +65,17 @@ VERSIONS = {"teach": 2, "select": 1, "generalize": 1, "execute": 3, "verify": 2}
 VERIFY_MODES = ("kinematic", "camera")
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
-SELECT_KEYS = ("demonstration_selection", "feature_selection", "normalization", "reduction", "dissimilarity",
-               "mapping", "filter", "alpha", "band")
+SELECT_KEYS = (
+    "demonstration_selection",
+    "feature_selection",
+    "normalization",
+    "reduction",
+    "dissimilarity",
+    "mapping",
+    "filter",
+    "alpha",
+    "band",
+)
 
 
 # ----------------------------------------------------------------------------------- the step functions
@@ -70,9 +84,15 @@ SELECT_KEYS = ("demonstration_selection", "feature_selection", "normalization", 
 def teach_demonstration(task: str, seed: int, settings: Mapping, index: int) -> object:
     """Demonstration ``index`` (from 0) of the taught set of (task, seed, ``[teach]`` settings), recorded in a
     world of its own: one job."""
-    return get_task(task).record_demonstration(index, demos=settings["demos"], incorrect=settings["incorrect"],
-                                               seed=seed, width=settings["width"], height=settings["height"],
-                                               robot=settings["robot"])
+    return get_task(task).record_demonstration(
+        index,
+        demos=settings["demos"],
+        incorrect=settings["incorrect"],
+        seed=seed,
+        width=settings["width"],
+        height=settings["height"],
+        robot=settings["robot"],
+    )
 
 
 def taught_files(task: str, seed: int, recorded: list) -> Files:
@@ -103,9 +123,12 @@ class Parts:
 def teach_parts(task: str, seed: int, settings: Mapping) -> Parts:
     """Teaching as one job per demonstration (each records in a world of its own, one simulation)."""
     demos = settings["demos"]
-    return Parts(tuple((teach_demonstration, task, seed, dict(settings), index) for index in range(demos)),
-                 partial(taught_files, task, seed), tuple(f"demo-{index + 1:02d}" for index in range(demos)),
-                 lambda done, total: f"teach {task}: {done}/{total} demonstrations recorded")
+    return Parts(
+        tuple((teach_demonstration, task, seed, dict(settings), index) for index in range(demos)),
+        partial(taught_files, task, seed),
+        tuple(f"demo-{index + 1:02d}" for index in range(demos)),
+        lambda done, total: f"teach {task}: {done}/{total} demonstrations recorded",
+    )
 
 
 def run_parts(parts: Parts, engine: Engine | None, progress: bool = False) -> Files:
@@ -127,8 +150,11 @@ def run_parts(parts: Parts, engine: Engine | None, progress: bool = False) -> Fi
                 raise RuntimeError(parts.error(index, value))
             values[index] = value
             elapsed = time.monotonic() - start
-            line.show(f"{parts.progress(done, total)}{where}, {elapsed:.0f} s, about "
-                      f"{elapsed / done * (total - done):.0f} s left", final=done == total)
+            line.show(
+                f"{parts.progress(done, total)}{where}, {elapsed:.0f} s, about "
+                f"{elapsed / done * (total - done):.0f} s left",
+                final=done == total,
+            )
     finally:
         line.end()
     return parts.combine(values)
@@ -136,45 +162,62 @@ def run_parts(parts: Parts, engine: Engine | None, progress: bool = False) -> Fi
 
 def recorded_step(settings: Mapping) -> Files:
     """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
-    demonstrations = load_demonstrations(settings["from"], time_column=settings["time_column"],
-                                         first_feature_column=settings["first_feature_column"])
+    demonstrations = load_demonstrations(
+        settings["from"], time_column=settings["time_column"], first_feature_column=settings["first_feature_column"]
+    )
     names = settings["feature_names"]
     if names is not None:
         if len(names) != len(demonstrations.feature_names):
-            raise SettingsError(f"[demonstrations] feature_names names {len(names)} features, but "
-                                f"{settings['from']} has {len(demonstrations.feature_names)}")
-        demonstrations = DemonstrationSet(tuple(Demonstration(d.name, d.times, d.values, tuple(names))
-                                                for d in demonstrations), demonstrations.metadata,
-                                          demonstrations.file_format)
+            raise SettingsError(
+                f"[demonstrations] feature_names names {len(names)} features, but "
+                f"{settings['from']} has {len(demonstrations.feature_names)}"
+            )
+        demonstrations = DemonstrationSet(
+            tuple(Demonstration(d.name, d.times, d.values, tuple(names)) for d in demonstrations),
+            demonstrations.metadata,
+            demonstrations.file_format,
+        )
     with tempfile.TemporaryDirectory() as folder:
         save_demonstrations(demonstrations, folder, file_format="csv")
         return folder_files(folder)
 
 
-def select_step(demonstrations: DemonstrationSet, settings: Mapping, limits: Mapping | None,
-                n_jobs: int = 1) -> Files:
+def select_step(demonstrations: DemonstrationSet, settings: Mapping, limits: Mapping | None, n_jobs: int = 1) -> Files:
     """DMF on the taught set; its file: ``selection.json`` (the ``cgda select`` JSON)."""
     chosen = {key: settings[key] for key in SELECT_KEYS}
-    return {"selection.json": json_text(dmf(demonstrations, **chosen, limits=limits, n_jobs=n_jobs).to_dict())
-            .encode()}
+    return {"selection.json": json_text(dmf(demonstrations, **chosen, limits=limits, n_jobs=n_jobs).to_dict()).encode()}
 
 
 def generalize_step(kept: DemonstrationSet, settings: Mapping) -> Files:
     """The goal from the kept demonstrations' kept features; its file: ``goal.json``."""
     if len(kept) == 0 or not kept.feature_names:
-        raise SettingsError("the selection kept no demonstrations" if len(kept) == 0 else
-                            "the selection kept no features")
+        raise SettingsError(
+            "the selection kept no demonstrations" if len(kept) == 0 else "the selection kept no features"
+        )
     if settings["method"] == "lab":
-        goal = generalize(kept, "lab", n_intervals=settings["n_intervals"],
-                          interval_seconds=settings["interval_seconds"], lab_compatible=settings["lab_compatible"],
-                          demonstrated_ends=settings["demonstrated_ends"])
+        goal = generalize(
+            kept,
+            "lab",
+            n_intervals=settings["n_intervals"],
+            interval_seconds=settings["interval_seconds"],
+            lab_compatible=settings["lab_compatible"],
+            demonstrated_ends=settings["demonstrated_ends"],
+        )
     else:
         goal = generalize(kept, settings["method"], n_points=settings["n_points"])
     return {"goal.json": _saved(goal.save, "goal.json")}
 
 
-def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, world: Mapping | None = None,
-                 progress: bool = False, checkpoint: Path | None = None, resume: bool = False) -> Files:
+def execute_step(
+    task: str,
+    seed: int,
+    goal: GoalTrajectory,
+    settings: Mapping,
+    world: Mapping | None = None,
+    progress: bool = False,
+    checkpoint: Path | None = None,
+    resume: bool = False,
+) -> Files:
     """CMA-ES towards the goal; its files: ``execution.json`` (the result and the goal values searched against)
     and ``motion.csv`` (time [s], joint angles [rad]).
 
@@ -184,30 +227,49 @@ def execute_step(task: str, seed: int, goal: GoalTrajectory, settings: Mapping, 
     """
     kinematic, _ = _environments(task, seed, settings["robot"])
     goal_values = goal.values if settings["goal_points"] is None else goal.resample(settings["goal_points"])
-    search = {key: settings[key] for key in ("n_waypoints", "steps_per_segment", "population", "sigma0",
-                                             "max_evaluations", "target_fitness")}
+    search = {
+        key: settings[key]
+        for key in ("n_waypoints", "steps_per_segment", "population", "sigma0", "max_evaluations", "target_fitness")
+    }
     search.update(seed=seed, progress=progress, checkpoint=checkpoint, resume=resume)
     files: dict[str, bytes] = {}
     if settings["strategy"] in ONLINE_STRATEGIES:
         search.update(restart_after=settings["restart_after"], final_evaluations=settings["final_evaluations"])
-        _, sensed = _environments(task, seed, settings["robot"], world["width"], world["height"],
-                                  _hashable(world["perturbation"]))
+        _, sensed = _environments(
+            task, seed, settings["robot"], world["width"], world["height"], _hashable(world["perturbation"])
+        )
         with sensed:
             online = sensed.online()
             execution = execute_online(online, goal_values, goal.feature_names, **search)
             verification = online.finish(execution.best_trajectory)
-            files.update({f"online/{name}": content for name, content in
-                          _camera_files(verification, execution, goal_values, sensed.perturbed).items()})
+            files.update(
+                {
+                    f"online/{name}": content
+                    for name, content in _camera_files(verification, execution, goal_values, sensed.perturbed).items()
+                }
+            )
     else:
         execution = execute(kinematic, goal_values, goal.feature_names, strategy=settings["strategy"], **search)
     times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
     motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
-    return {**files, "execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode(),
-            "motion.csv": demonstration_text(motion, "csv").encode()}
+    return {
+        **files,
+        "execution.json": json_text({**execution.to_dict(), "goal_values": goal_values.tolist()}).encode(),
+        "motion.csv": demonstration_text(motion, "csv").encode(),
+    }
 
 
-def verify_step(task: str, seed: int, robot: str, execution: ExecutionResult, goal_values: np.ndarray, mode: str,
-                settings: Mapping, perturbation: Mapping | None = None, online: Files | None = None) -> Files:
+def verify_step(
+    task: str,
+    seed: int,
+    robot: str,
+    execution: ExecutionResult,
+    goal_values: np.ndarray,
+    mode: str,
+    settings: Mapping,
+    perturbation: Mapping | None = None,
+    online: Files | None = None,
+) -> Files:
     """The task's outcome: as the kinematics predict it and, with ``camera``, as the head camera perceives
     it after the motion is run in the physical world (changed under the robot as ``perturbation`` says).
     An OET execution ran in that world already: ``online`` (its ``online/`` files) is its verification.
@@ -218,14 +280,16 @@ def verify_step(task: str, seed: int, robot: str, execution: ExecutionResult, go
     None without ``camera``; ``perturbation``: what was done to the world, and when, or None); with ``camera``
     also ``perceived.csv``, ``truth.csv`` and ``last-look.png``.
     """
-    kinematic, sensed = _environments(task, seed, robot, settings["width"], settings["height"],
-                                      _hashable(perturbation))
+    kinematic, sensed = _environments(task, seed, robot, settings["width"], settings["height"], _hashable(perturbation))
     final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
     outcome = get_task(task).outcome(final, final, final)
     predicted = {key: value for key, value in outcome.items() if not key.startswith(("true_", "predicted_"))}
     if mode != "camera":
-        return {"verification.json": json_text({"mode": mode, "predicted": predicted, "perceived": None,
-                                                "perturbation": None}).encode()}
+        return {
+            "verification.json": json_text(
+                {"mode": mode, "predicted": predicted, "perceived": None, "perturbation": None}
+            ).encode()
+        }
     if online is not None:
         files = {name.removeprefix("online/"): content for name, content in online.items()}
     else:
@@ -242,15 +306,28 @@ def _camera_files(verification, execution: ExecutionResult, goal_values: np.ndar
     columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
     perceived = verification.perceived[:, columns]
     predicted = verification.predicted[:, columns]
-    report = {"perceived": {**verification.outcome, "perceived_error": dtw_cost(perceived, goal_values),
-                            "predicted_vs_perceived": dtw_cost(perceived, predicted),
-                            "physics": verification.physics, "gaps": _gaps(verification)},
-              "perturbation": perturbed}
+    report = {
+        "perceived": {
+            **verification.outcome,
+            "perceived_error": dtw_cost(perceived, goal_values),
+            "predicted_vs_perceived": dtw_cost(perceived, predicted),
+            "physics": verification.physics,
+            "gaps": _gaps(verification),
+        },
+        "perturbation": perturbed,
+    }
     times = np.arange(len(verification.perceived)) * SAMPLE_PERIOD
-    files = {f"{name}.csv": demonstration_text(Demonstration(name, times, values, verification.feature_names),
-                                               "csv").encode()
-             for name, values in (("perceived", verification.perceived), ("truth", verification.truth))}
-    return {**files, "last-look.png": png_image(verification.last_look), "verification.json": json_text(report).encode()}
+    files = {
+        f"{name}.csv": demonstration_text(
+            Demonstration(name, times, values, verification.feature_names), "csv"
+        ).encode()
+        for name, values in (("perceived", verification.perceived), ("truth", verification.truth))
+    }
+    return {
+        **files,
+        "last-look.png": png_image(verification.last_look),
+        "verification.json": json_text(report).encode(),
+    }
 
 
 def perturbation_settings(config: Mapping) -> dict | None:
@@ -269,21 +346,31 @@ def _hashable(perturbation: Mapping | None) -> tuple | None:
 
 def _gaps(verification) -> dict:
     """The largest gap per feature, over the motion's samples, between prediction, simulated truth and perception."""
-    pairs = {"prediction_vs_truth": (verification.predicted, verification.truth),
-             "truth_vs_perception": (verification.truth, verification.perceived),
-             "prediction_vs_perception": (verification.predicted, verification.perceived)}
-    return {pair: dict(zip(verification.feature_names, np.abs(a - b).max(axis=0).tolist()))
-            for pair, (a, b) in pairs.items()}
+    pairs = {
+        "prediction_vs_truth": (verification.predicted, verification.truth),
+        "truth_vs_perception": (verification.truth, verification.perceived),
+        "prediction_vs_perception": (verification.predicted, verification.perceived),
+    }
+    return {
+        pair: dict(zip(verification.feature_names, np.abs(a - b).max(axis=0).tolist()))
+        for pair, (a, b) in pairs.items()
+    }
 
 
 @lru_cache(maxsize=8)
-def _environments(task: str, seed: int, robot: str, width: int = 640, height: int = 480,
-                  perturbation: tuple | None = None) -> tuple:
+def _environments(
+    task: str, seed: int, robot: str, width: int = 640, height: int = 480, perturbation: tuple | None = None
+) -> tuple:
     """The task's kinematic and sensed environments (the sensed one perturbed as the items of ``perturbation``
     say), made once per worker process: loading the robot's model costs seconds, a search on it a fraction of
     one."""
-    return get_task(task).environments(seed=seed, width=width, height=height, robot=robot,
-                                       perturbation=None if perturbation is None else dict(perturbation))
+    return get_task(task).environments(
+        seed=seed,
+        width=width,
+        height=height,
+        robot=robot,
+        perturbation=None if perturbation is None else dict(perturbation),
+    )
 
 
 def _saved(save: Callable[[Path], object], name: str) -> bytes:
@@ -362,10 +449,12 @@ class Stored:
 
     def execution(self, key: str) -> tuple[ExecutionResult, np.ndarray]:
         """The execution result and the goal values (K, F) it was searched against."""
+
         def load(folder: Path) -> tuple[ExecutionResult, np.ndarray]:
             stored = json.loads((folder / "execution.json").read_text())
             goal_values = np.array(stored.pop("goal_values"))
             return ExecutionResult.from_dict(stored), goal_values
+
         return self._memo("execute", key, load)
 
     def verification(self, key: str) -> dict:
@@ -391,38 +480,88 @@ def plan(step: str, cell: Cell, keys: Mapping[str, str], stored: Stored, n_jobs:
         return teach_key(cell), lambda: teach_parts(cell.task, cell.seed, config["teach"])
     if step == "select":
         return select_key(cell, keys["teach"]), lambda: (
-            select_step, stored.taught(keys["teach"]), dict(config["select"]), _limits_used(cell), n_jobs)
+            select_step,
+            stored.taught(keys["teach"]),
+            dict(config["select"]),
+            _limits_used(cell),
+            n_jobs,
+        )
     if step == "generalize":
         demonstrations, features = stored.kept_names(keys["teach"], keys["select"])
-        key = step_key("generalize", VERSIONS["generalize"], teach=keys["teach"], demonstrations=demonstrations,
-                       features=features, settings=dict(config["generalize"]))
+        key = step_key(
+            "generalize",
+            VERSIONS["generalize"],
+            teach=keys["teach"],
+            demonstrations=demonstrations,
+            features=features,
+            settings=dict(config["generalize"]),
+        )
         return key, lambda: (generalize_step, stored.kept(keys["teach"], keys["select"]), dict(config["generalize"]))
     perturbation = perturbation_settings(config)
     online = config["execute"]["strategy"] in ONLINE_STRATEGIES
     if step == "execute":
         # OET executes in the sensed world itself: that world is one of its inputs.
-        world = {"width": config["verify"]["width"], "height": config["verify"]["height"],
-                 "perturbation": perturbation} if online else None
-        key = step_key("execute", VERSIONS["execute"], goal=keys["generalize"], task=cell.task, seed=cell.seed,
-                       settings=dict(config["execute"]), **({"world": world} if online else {}))
-        return key, lambda: (execute_step, cell.task, cell.seed, stored.goal(keys["generalize"]),
-                             dict(config["execute"]), world)
+        world = (
+            {"width": config["verify"]["width"], "height": config["verify"]["height"], "perturbation": perturbation}
+            if online
+            else None
+        )
+        key = step_key(
+            "execute",
+            VERSIONS["execute"],
+            goal=keys["generalize"],
+            task=cell.task,
+            seed=cell.seed,
+            settings=dict(config["execute"]),
+            **({"world": world} if online else {}),
+        )
+        return key, lambda: (
+            execute_step,
+            cell.task,
+            cell.seed,
+            stored.goal(keys["generalize"]),
+            dict(config["execute"]),
+            world,
+        )
     settings = dict(config["verify"])
     camera = cell.verify == "camera"
-    key = step_key("verify", VERSIONS["verify"], execution=keys["execute"], mode=cell.verify,
-                   settings=settings if camera else None, **({"perturbation": perturbation} if camera else {}))
+    key = step_key(
+        "verify",
+        VERSIONS["verify"],
+        execution=keys["execute"],
+        mode=cell.verify,
+        settings=settings if camera else None,
+        **({"perturbation": perturbation} if camera else {}),
+    )
 
     def job() -> tuple:
         files = stored.cache.files("execute", keys["execute"])
         ran = {name: content for name, content in files.items() if name.startswith("online/")} if online else None
-        return (verify_step, cell.task, cell.seed, config["execute"]["robot"], *stored.execution(keys["execute"]),
-                cell.verify, settings, perturbation, ran)
+        return (
+            verify_step,
+            cell.task,
+            cell.seed,
+            config["execute"]["robot"],
+            *stored.execution(keys["execute"]),
+            cell.verify,
+            settings,
+            perturbation,
+            ran,
+        )
+
     return key, job
 
 
-def run_cell(cell: Cell, cache: Cache, *, progress: bool = True, checkpoint: Path | None = None,
-             resume: bool = False, done: Callable[[str, str, bool], None] = lambda step, key, cached: None,
-             teach_engine: Callable[[], Engine] | None = None) -> tuple[dict, dict, list]:
+def run_cell(
+    cell: Cell,
+    cache: Cache,
+    *,
+    progress: bool = True,
+    checkpoint: Path | None = None,
+    resume: bool = False,
+    done: Callable[[str, str, bool], None] = lambda step, key, cached: None,
+    teach_engine: Callable[[], Engine] | None = None,
+) -> tuple[dict, dict, list]:
     """Run one cell's steps, in order, each only where its key is not stored yet (``cgda run``).
 
     The steps run here, but for teaching with ``teach_engine`` (which makes the engine, only if there is
@@ -610,8 +749,12 @@ def recorded_key(settings: Mapping) -> str:
     digest = sha256()
     for path in files:
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return step_key("teach", VERSIONS["teach"], recorded={k: v for k, v in settings.items() if k != "from"},
-                    content=digest.hexdigest())
+    return step_key(
+        "teach",
+        VERSIONS["teach"],
+        recorded={k: v for k, v in settings.items() if k != "from"},
+        content=digest.hexdigest(),
+    )
 
 
 def select_key(cell: Cell, teach: str) -> str:

@@ -77,17 +77,30 @@ class Sweep:
     def cells(self) -> list[tuple[dict, int, Cell | str]]:
         """(settings, seed, cell) for every combination of the grid's values (the last key varying fastest) and
         seed (faster still); in place of the cell, the one-line error of a combination that cannot work."""
-        return [(settings, seed, config if isinstance(config, str) else Cell(config, self.verify))
-                for settings, seed, config in self.checked]
+        return [
+            (settings, seed, config if isinstance(config, str) else Cell(config, self.verify))
+            for settings, seed, config in self.checked
+        ]
 
     def resolved(self) -> dict:
         """What decides the sweep's results, as JSON: a resumed sweep must match it."""
-        return {"base": self.base, "grid": self.grid, "seeds": list(self.seeds), "verify": self.verify,
-                "plugins": list(self.plugins)}
+        return {
+            "base": self.base,
+            "grid": self.grid,
+            "seeds": list(self.seeds),
+            "verify": self.verify,
+            "plugins": list(self.plugins),
+        }
 
 
-def sweep_text(base: str | os.PathLike, *, seeds: Sequence[int], grid: Mapping[str, Sequence] | None = None,
-               sections: Mapping[str, Mapping] | None = None, **sweep: object) -> str:
+def sweep_text(
+    base: str | os.PathLike,
+    *,
+    seeds: Sequence[int],
+    grid: Mapping[str, Sequence] | None = None,
+    sections: Mapping[str, Mapping] | None = None,
+    **sweep: object,
+) -> str:
     """A sweep file's text, as :func:`load_sweep` reads it: ``base`` (the base experiment's path), ``sections``
     ({section: {key: value}}) overriding the base's keys, and the [sweep] table: ``seeds``, ``grid``
     ({"section.key": [values]}) and its other keys (``verify``, ``plugins``)."""
@@ -153,16 +166,20 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     if not isinstance(grid, Mapping):
         raise InputError(path, "[sweep.grid] must be a table")
     grid = {dotted: _grid_values(path, dotted, values) for dotted, values in grid.items()}
-    search = tuple(dict.fromkeys(str(folder.resolve()) for folder in (path.parent, (path.parent / loaded["base"]).parent)))
-    return Sweep(path, base, grid, tuple(seeds), verify, tuple(plugins), _checked_cells(path, base, grid, seeds),
-                 search)
+    search = tuple(
+        dict.fromkeys(str(folder.resolve()) for folder in (path.parent, (path.parent / loaded["base"]).parent))
+    )
+    return Sweep(
+        path, base, grid, tuple(seeds), verify, tuple(plugins), _checked_cells(path, base, grid, seeds), search
+    )
 
 
 def _base(path: Path, loaded: Mapping) -> dict:
     """The base experiment (relative to the sweep file), the sweep's own sections over it, checked."""
     if not isinstance(loaded.get("base"), str):
-        raise InputError(path, 'base: the base experiment is missing (valid: a file name, for example '
-                               'base = "block_moving.toml")')
+        raise InputError(
+            path, 'base: the base experiment is missing (valid: a file name, for example base = "block_moving.toml")'
+        )
     base = load_config(path.parent / loaded["base"])
     for section in DEFAULTS:
         if section in loaded:
@@ -280,12 +297,20 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
         for kind, expected in (("demonstrations", incorrect), ("features", truth.irrelevant_features)):
             if kind in selection:
                 block = selection[kind]
-                record[kind] = {**discard_scores(block["discarded"], expected), "degenerate": block["degenerate"],
-                                "names": block["names"], "zscores": block["zscores"]}
+                record[kind] = {
+                    **discard_scores(block["discarded"], expected),
+                    "degenerate": block["degenerate"],
+                    "names": block["names"],
+                    "zscores": block["zscores"],
+                }
     if "execute" in keys:
         execution, _ = pipeline.stored.execution(keys["execute"])
-        record["execution"] = {"strategy": execution.strategy, "best_fitness": execution.best_fitness,
-                               "evaluations": execution.evaluations, "stop_reason": execution.stop_reason}
+        record["execution"] = {
+            "strategy": execution.strategy,
+            "best_fitness": execution.best_fitness,
+            "evaluations": execution.evaluations,
+            "stop_reason": execution.stop_reason,
+        }
     if "verify" in keys:
         verification = pipeline.stored.verification(keys["verify"])
         record["outcome"] = {"predicted": verification["predicted"], "perceived": verification["perceived"]}
@@ -305,19 +330,30 @@ def prepare_output(sweep: Sweep, out: Path, resume: bool) -> list[dict]:
     results = out / RESULTS
     if not resume:
         if results.exists():
-            raise SettingsError(f"{out} holds a sweep's results already: --resume continues it, or choose "
-                                "another --out")
+            raise SettingsError(
+                f"{out} holds a sweep's results already: --resume continues it, or choose another --out"
+            )
         return []
     resolved = out / RESOLVED
     if resolved.exists() and json.loads(resolved.read_text(encoding="utf-8")) != json.loads(
-            json.dumps(sweep.resolved())):
+        json.dumps(sweep.resolved())
+    ):
         raise SettingsError(f"{out} holds the results of another sweep ({RESOLVED} differs); choose another --out")
     return read_results(results)
 
 
-def run_sweep(sweep: Sweep, out: str | os.PathLike, *, engine: str = "local", workers: int | None = None,
-              address: str | None = None, resume: bool = False, cache: str | os.PathLike | None = None,
-              progress: bool = True, truth: Callable[[str], object] | None = None) -> dict:
+def run_sweep(
+    sweep: Sweep,
+    out: str | os.PathLike,
+    *,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    cache: str | os.PathLike | None = None,
+    progress: bool = True,
+    truth: Callable[[str], object] | None = None,
+) -> dict:
     """Run every cell not yet in ``out/results.jsonl``; return the counts of what was requested and done.
 
     The counts: ``cells`` (all), ``resumed`` (already in results.jsonl), ``run``, ``failed``, and per
@@ -354,8 +390,16 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, engine: str = "local", wo
             pipeline = Pipeline(Cache(cache or out / "cache"), pool)
             for settings, seed, cell in todo:
                 if isinstance(cell, str):  # settings that cannot work together: recorded, nothing run
-                    record({"settings": dict(settings), "seed": seed, "error": f"settings: {cell}", "success": None,
-                            "timing": {}}, False)
+                    record(
+                        {
+                            "settings": dict(settings),
+                            "seed": seed,
+                            "error": f"settings: {cell}",
+                            "success": None,
+                            "timing": {},
+                        },
+                        False,
+                    )
             pipeline.run([cell for _, _, cell in todo if not isinstance(cell, str)], finished_cell)
     finally:
         line.end()
@@ -367,8 +411,10 @@ def _progress_text(counts: dict, total: int, elapsed: float) -> str:
     """Cells done (those that computed nothing of their own: cached), failed, and the time left."""
     done = counts["run"]
     left = elapsed / done * (total - done) if done else float("nan")
-    return (f"sweep: {done}/{total} cells done ({counts['cached']} cached, {counts['failed']} failed), "
-            f"{_duration(left)} left")
+    return (
+        f"sweep: {done}/{total} cells done ({counts['cached']} cached, {counts['failed']} failed), "
+        f"{_duration(left)} left"
+    )
 
 
 def _duration(seconds: float) -> str:

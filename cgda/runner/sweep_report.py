@@ -23,18 +23,66 @@ from cgda.runner.sweep import RESULTS, read_results
 # The DMF paper's Table I (Morante et al., Humanoids 2015): feature selection's z-scores on the block-moving
 # experiment once the two incorrect demonstrations are discarded, per normalization.
 PAPER_TABLE_1: dict[str, dict[str, float]] = {
-    "minmax": {"x1": -0.004, "y1": 0.743, "z1": -0.657, "x2": 1.223, "y2": 1.439, "z2": -1.080,
-               "x1-x2": 1.166, "y1-y2": 1.435, "z1-z2": -1.088, "|x1-x2|": -0.782, "|y1-y2|": -0.917,
-               "|z1-z2|": -0.484, "distance": -0.992},
-    "standardize": {"x1": 0.301, "y1": 0.650, "z1": -1.080, "x2": 1.209, "y2": 1.334, "z2": -1.010,
-                    "x1-x2": 1.201, "y1-y2": 1.334, "z1-z2": -1.032, "|x1-x2|": -0.891, "|y1-y2|": -0.977,
-                    "|z1-z2|": -0.034, "distance": -0.996},
-    "whole-experiment": {"x1": -0.956, "y1": -0.889, "z1": -0.929, "x2": -0.37, "y2": 1.874, "z2": -0.728,
-                         "x1-x2": 1.670, "y1-y2": 1.679, "z1-z2": -0.257, "|x1-x2|": 0.004, "|y1-y2|": -0.041,
-                         "|z1-z2|": -0.440, "distance": -0.609},
-    "physical": {"x1": -1.030, "y1": -1.077, "z1": -0.985, "x2": 2.396, "y2": 1.570, "z2": -0.226,
-                 "x1-x2": 0.662, "y1-y2": 0.246, "z1-z2": -0.637, "|x1-x2|": 0.204, "|y1-y2|": -0.152,
-                 "|z1-z2|": -0.258, "distance": -0.711},
+    "minmax": {
+        "x1": -0.004,
+        "y1": 0.743,
+        "z1": -0.657,
+        "x2": 1.223,
+        "y2": 1.439,
+        "z2": -1.080,
+        "x1-x2": 1.166,
+        "y1-y2": 1.435,
+        "z1-z2": -1.088,
+        "|x1-x2|": -0.782,
+        "|y1-y2|": -0.917,
+        "|z1-z2|": -0.484,
+        "distance": -0.992,
+    },
+    "standardize": {
+        "x1": 0.301,
+        "y1": 0.650,
+        "z1": -1.080,
+        "x2": 1.209,
+        "y2": 1.334,
+        "z2": -1.010,
+        "x1-x2": 1.201,
+        "y1-y2": 1.334,
+        "z1-z2": -1.032,
+        "|x1-x2|": -0.891,
+        "|y1-y2|": -0.977,
+        "|z1-z2|": -0.034,
+        "distance": -0.996,
+    },
+    "whole-experiment": {
+        "x1": -0.956,
+        "y1": -0.889,
+        "z1": -0.929,
+        "x2": -0.37,
+        "y2": 1.874,
+        "z2": -0.728,
+        "x1-x2": 1.670,
+        "y1-y2": 1.679,
+        "z1-z2": -0.257,
+        "|x1-x2|": 0.004,
+        "|y1-y2|": -0.041,
+        "|z1-z2|": -0.440,
+        "distance": -0.609,
+    },
+    "physical": {
+        "x1": -1.030,
+        "y1": -1.077,
+        "z1": -0.985,
+        "x2": 2.396,
+        "y2": 1.570,
+        "z2": -0.226,
+        "x1-x2": 0.662,
+        "y1-y2": 0.246,
+        "z1-z2": -0.637,
+        "|x1-x2|": 0.204,
+        "|y1-y2|": -0.152,
+        "|z1-z2|": -0.258,
+        "distance": -0.711,
+    },
 }
 NORMALIZATION_ORDER = ("none", "minmax", "standardize", "whole-experiment", "physical")
 
@@ -82,8 +130,13 @@ def _flat(record: Mapping, prefix: str = "") -> dict:
 
 def results_csv(records: Sequence[Mapping], keys: Sequence[str]) -> str:
     """One row per cell; the columns: the settings, the seed, then every scalar of the record."""
-    rows = [{**{key: r["settings"].get(key) for key in keys},
-             **{k: v for k, v in _flat(r).items() if not k.startswith("settings.")}} for r in records]
+    rows = [
+        {
+            **{key: r["settings"].get(key) for key in keys},
+            **{k: v for k, v in _flat(r).items() if not k.startswith("settings.")},
+        }
+        for r in records
+    ]
     columns: list[str] = []
     for row in rows:
         columns.extend(c for c in row if c not in columns)
@@ -118,19 +171,28 @@ def ranking(records: Sequence[Mapping], keys: Sequence[str]) -> list[dict]:
     for label, group in _groups(records, keys).items():
         fitness = [r["execution"]["best_fitness"] for r in group if "execution" in r]
         outcome = [e for e in (_error(r) for r in group) if e is not None]
-        rows.append({
-            "settings": label, "cells": len(group),
-            "success": sum(bool(r["success"]) for r in group),
-            "demonstrations_right": sum(bool(r.get("demonstrations", {}).get("right")) for r in group),
-            "features_right": sum(bool(r.get("features", {}).get("right")) for r in group),
-            "degenerate": sum(bool(r.get("demonstrations", {}).get("degenerate")
-                                   or r.get("features", {}).get("degenerate")) for r in group),
-            "failed": sum(r["error"] is not None for r in group),
-            "mean_fitness": float(np.mean(fitness)) if fitness else None,
-            "mean_outcome": float(np.mean(outcome)) if outcome else None,
-        })
-    rows.sort(key=lambda row: (-row["success"] / row["cells"],
-                               row["mean_fitness"] if row["mean_fitness"] is not None else np.inf))
+        rows.append(
+            {
+                "settings": label,
+                "cells": len(group),
+                "success": sum(bool(r["success"]) for r in group),
+                "demonstrations_right": sum(bool(r.get("demonstrations", {}).get("right")) for r in group),
+                "features_right": sum(bool(r.get("features", {}).get("right")) for r in group),
+                "degenerate": sum(
+                    bool(r.get("demonstrations", {}).get("degenerate") or r.get("features", {}).get("degenerate"))
+                    for r in group
+                ),
+                "failed": sum(r["error"] is not None for r in group),
+                "mean_fitness": float(np.mean(fitness)) if fitness else None,
+                "mean_outcome": float(np.mean(outcome)) if outcome else None,
+            }
+        )
+    rows.sort(
+        key=lambda row: (
+            -row["success"] / row["cells"],
+            row["mean_fitness"] if row["mean_fitness"] is not None else np.inf,
+        )
+    )
     return rows
 
 
@@ -140,15 +202,23 @@ def _number(value: float | None, digits: int = 4) -> str:
 
 def summary_markdown(records: Sequence[Mapping], keys: Sequence[str], counts: Mapping | None = None) -> str:
     rows = ranking(records, keys)
-    lines = ["# Sweep summary", "", f"{len(records)} cells, {len(rows)} settings; ranked by success rate, then by "
-             "mean best fitness (the execution's DTW to the goal; lower is better).", "",
-             "| rank | settings | success | demonstrations right | features right | degenerate | failed | "
-             "mean best fitness | mean outcome |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Sweep summary",
+        "",
+        f"{len(records)} cells, {len(rows)} settings; ranked by success rate, then by "
+        "mean best fitness (the execution's DTW to the goal; lower is better).",
+        "",
+        "| rank | settings | success | demonstrations right | features right | degenerate | failed | "
+        "mean best fitness | mean outcome |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for rank, row in enumerate(rows, 1):
         n = row["cells"]
-        lines.append(f"| {rank} | {row['settings']} | {row['success']}/{n} | {row['demonstrations_right']}/{n} | "
-                     f"{row['features_right']}/{n} | {row['degenerate']} | {row['failed']} | "
-                     f"{_number(row['mean_fitness'])} | {_number(row['mean_outcome'])} |")
+        lines.append(
+            f"| {rank} | {row['settings']} | {row['success']}/{n} | {row['demonstrations_right']}/{n} | "
+            f"{row['features_right']}/{n} | {row['degenerate']} | {row['failed']} | "
+            f"{_number(row['mean_fitness'])} | {_number(row['mean_outcome'])} |"
+        )
     failed = [r for r in records if r["error"] is not None]
     if failed:
         lines += ["", "## Failed cells", ""]
@@ -156,11 +226,19 @@ def summary_markdown(records: Sequence[Mapping], keys: Sequence[str], counts: Ma
         if len(failed) > 50:
             lines.append(f"- ... and {len(failed) - 50} more (results.jsonl has them all)")
     if counts:
-        lines += ["", "## The cache at work (this run)", "",
-                  f"{counts['cells']} cells, {counts['resumed']} of them finished by an earlier run.", "",
-                  "| step | requested by the cells | computed | found in the cache |", "|---|---|---|---|"]
-        lines += [f"| {step} | {counts['requested'][step]} | {counts['computed'][step]} | {counts['cached'][step]} |"
-                  for step in counts["requested"]]
+        lines += [
+            "",
+            "## The cache at work (this run)",
+            "",
+            f"{counts['cells']} cells, {counts['resumed']} of them finished by an earlier run.",
+            "",
+            "| step | requested by the cells | computed | found in the cache |",
+            "|---|---|---|---|",
+        ]
+        lines += [
+            f"| {step} | {counts['requested'][step]} | {counts['computed'][step]} | {counts['cached'][step]} |"
+            for step in counts["requested"]
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -177,8 +255,14 @@ def success_heatmap(records: Sequence[Mapping], keys: Sequence[str]) -> bytes:
         value = -1.0 if record["error"] is not None else float(bool(record["success"]))
         grid[order.index(_label(record["settings"], keys)), seeds.index(record["seed"])] = value
     figure, axes = plt.subplots(figsize=(2.5 + 0.45 * len(seeds), 1.0 + 0.17 * len(order)))
-    axes.imshow(grid, cmap=ListedColormap(["#aaaaaa", "#d62728", "#2ca02c"]), vmin=-1, vmax=1, aspect="auto",
-                interpolation="nearest")
+    axes.imshow(
+        grid,
+        cmap=ListedColormap(["#aaaaaa", "#d62728", "#2ca02c"]),
+        vmin=-1,
+        vmax=1,
+        aspect="auto",
+        interpolation="nearest",
+    )
     axes.set_xticks(range(len(seeds)), [str(s) for s in seeds])
     axes.set_yticks(range(len(order)), order, fontsize=max(4, min(8, 600 // max(len(order), 1))))
     axes.set_xlabel("seed")
@@ -198,17 +282,26 @@ def table_1(records: Sequence[Mapping]) -> dict[str, dict]:
     table: dict[str, dict] = {}
     for record in records:
         # The paper's z-scores: the standard ones (a robust filter's are on another scale), DTW as its measure.
-        if not (record.get("demonstrations", {}).get("right") and "features" in record
-                and record["select"]["filter"] == "zscore" and record["select"]["dissimilarity"] == "dtw"):
+        if not (
+            record.get("demonstrations", {}).get("right")
+            and "features" in record
+            and record["select"]["filter"] == "zscore"
+            and record["select"]["dissimilarity"] == "dtw"
+        ):
             continue
         normalization = record["select"]["normalization"]
-        entry = table.setdefault(normalization, {"features": record["features"]["names"], "zscores": [],
-                                                 "seeds": []})
+        entry = table.setdefault(normalization, {"features": record["features"]["names"], "zscores": [], "seeds": []})
         if record["seed"] not in entry["seeds"]:
             entry["seeds"].append(record["seed"])
             entry["zscores"].append(record["features"]["zscores"])
-    return dict(sorted(table.items(), key=lambda item: NORMALIZATION_ORDER.index(item[0])
-                       if item[0] in NORMALIZATION_ORDER else len(NORMALIZATION_ORDER)))
+    return dict(
+        sorted(
+            table.items(),
+            key=lambda item: (
+                NORMALIZATION_ORDER.index(item[0]) if item[0] in NORMALIZATION_ORDER else len(NORMALIZATION_ORDER)
+            ),
+        )
+    )
 
 
 def table_1_markdown(table: Mapping[str, Mapping]) -> str:
@@ -218,11 +311,16 @@ def table_1_markdown(table: Mapping[str, Mapping]) -> str:
         header.append(f"{normalization} (n={len(entry['seeds'])})")
         if normalization in PAPER_TABLE_1:
             header.append("paper")
-    lines = ["# Table I: feature selection's z-scores per normalization",
-             "", "Ours: mean ± standard deviation over the seeds whose demonstration selection discarded exactly "
-             "the incorrect demonstrations (n of them); **bold**: discarded at alpha 0.5 (z > 0.5). Paper: "
-             "Morante et al., Humanoids 2015, Table I.", "",
-             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines = [
+        "# Table I: feature selection's z-scores per normalization",
+        "",
+        "Ours: mean ± standard deviation over the seeds whose demonstration selection discarded exactly "
+        "the incorrect demonstrations (n of them); **bold**: discarded at alpha 0.5 (z > 0.5). Paper: "
+        "Morante et al., Humanoids 2015, Table I.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
     for k, name in enumerate(names):
         cells = [name]
         for normalization, entry in table.items():
@@ -239,11 +337,14 @@ def table_1_markdown(table: Mapping[str, Mapping]) -> str:
             continue
         ours = {n for n, z in zip(names, np.mean(entry["zscores"], axis=0)) if z > 0.5}
         paper = {n for n, z in PAPER_TABLE_1[normalization].items() if z > 0.5}
-        correlation = np.corrcoef(np.mean(entry["zscores"], axis=0),
-                                  [PAPER_TABLE_1[normalization].get(n, np.nan) for n in names])[0, 1]
-        lines.append(f"- {normalization}: both {sorted(ours & paper) or 'none'}; only ours "
-                     f"{sorted(ours - paper) or 'none'}; only the paper {sorted(paper - ours) or 'none'}; "
-                     f"correlation of the z-scores {correlation:.2f}")
+        correlation = np.corrcoef(
+            np.mean(entry["zscores"], axis=0), [PAPER_TABLE_1[normalization].get(n, np.nan) for n in names]
+        )[0, 1]
+        lines.append(
+            f"- {normalization}: both {sorted(ours & paper) or 'none'}; only ours "
+            f"{sorted(ours - paper) or 'none'}; only the paper {sorted(paper - ours) or 'none'}; "
+            f"correlation of the z-scores {correlation:.2f}"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -257,11 +358,24 @@ def table_1_figure(table: Mapping[str, Mapping]) -> bytes:
     positions = np.arange(len(names))
     for axis, (normalization, entry) in zip(axes[:, 0], table.items()):
         z = np.array(entry["zscores"])
-        axis.bar(positions, z.mean(axis=0), yerr=z.std(axis=0), color="#1f77b4", alpha=0.8, capsize=2,
-                 label=f"ours (n={len(entry['seeds'])})")
+        axis.bar(
+            positions,
+            z.mean(axis=0),
+            yerr=z.std(axis=0),
+            color="#1f77b4",
+            alpha=0.8,
+            capsize=2,
+            label=f"ours (n={len(entry['seeds'])})",
+        )
         if normalization in PAPER_TABLE_1:
-            axis.plot(positions, [PAPER_TABLE_1[normalization].get(n, np.nan) for n in names], "k_",
-                      markersize=14, markeredgewidth=2, label="paper")
+            axis.plot(
+                positions,
+                [PAPER_TABLE_1[normalization].get(n, np.nan) for n in names],
+                "k_",
+                markersize=14,
+                markeredgewidth=2,
+                label="paper",
+            )
         axis.axhline(0.5, color="grey", linestyle="--", linewidth=0.8)
         axis.set_ylabel("z-score")
         axis.set_title(normalization, fontsize=9)
@@ -269,4 +383,3 @@ def table_1_figure(table: Mapping[str, Mapping]) -> bytes:
     axes[-1, 0].set_xticks(positions, names, rotation=45, ha="right")
     figure.tight_layout()
     return figure_bytes(figure)
-

@@ -102,8 +102,14 @@ class SimulatedTask(Task):
         """
         return scene
 
-    def rebased_goal(self, goal_values: np.ndarray, goal_names: tuple[str, ...], feature_names: tuple[str, ...],
-                     start: np.ndarray, perceived: np.ndarray) -> np.ndarray:
+    def rebased_goal(
+        self,
+        goal_values: np.ndarray,
+        goal_names: tuple[str, ...],
+        feature_names: tuple[str, ...],
+        start: np.ndarray,
+        perceived: np.ndarray,
+    ) -> np.ndarray:
         """The goal (K, len(goal_names)) as it reads in the world perceived now, ``perceived`` (F,) of
         ``feature_names``, where ``start`` (F,) was perceived when the motion began (by default: as it is)."""
         return goal_values
@@ -145,8 +151,9 @@ class SimulatedTask(Task):
         """(arm pose to start the reach from (n_arm,), held object's start (3,) [m], arm pose to withdraw to
         (n_arm,) or None for the start pose)."""
 
-    def search_box(self, humanoid, scene, arm_start: np.ndarray, evolved: np.ndarray, lower: np.ndarray,
-                   upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def search_box(
+        self, humanoid, scene, arm_start: np.ndarray, evolved: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The evolved joints' search bounds (J,) [rad], within ``lower`` and ``upper`` (the URDF's limits and
         the span around the start): by default those. ``arm_start`` (n_arm,) is the whole arm at the start,
         ``evolved`` (J,) the evolved joints' indices in it."""
@@ -173,31 +180,86 @@ class SimulatedTask(Task):
 
     # ------------------------------------------------------------------ cgda.tasks.Task
 
-    def teach(self, *, demos: int, incorrect: int, seed: int, out: str | Path, progress: bool = True,
-              width: int = 640, height: int = 480, renderer: str = "auto", robot: str | None = None) -> Path:
+    def teach(
+        self,
+        *,
+        demos: int,
+        incorrect: int,
+        seed: int,
+        out: str | Path,
+        progress: bool = True,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        robot: str | None = None,
+    ) -> Path:
         from robots.teach import teach
 
-        return teach(self, demos=demos, incorrect=incorrect, seed=seed, out=out, progress=progress, width=width,
-                     height=height, renderer=renderer, robot=robot or self.default_robot)
+        return teach(
+            self,
+            demos=demos,
+            incorrect=incorrect,
+            seed=seed,
+            out=out,
+            progress=progress,
+            width=width,
+            height=height,
+            renderer=renderer,
+            robot=robot or self.default_robot,
+        )
 
-    def record_demonstration(self, index: int, *, demos: int, incorrect: int, seed: int, width: int = 640,
-                             height: int = 480, renderer: str = "auto", robot: str | None = None):
+    def record_demonstration(
+        self,
+        index: int,
+        *,
+        demos: int,
+        incorrect: int,
+        seed: int,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        robot: str | None = None,
+    ):
         from robots.teach import record_demonstration
 
-        return record_demonstration(self, index, demos=demos, incorrect=incorrect, seed=seed, width=width,
-                                    height=height, renderer=renderer, robot=robot or self.default_robot)
+        return record_demonstration(
+            self,
+            index,
+            demos=demos,
+            incorrect=incorrect,
+            seed=seed,
+            width=width,
+            height=height,
+            renderer=renderer,
+            robot=robot or self.default_robot,
+        )
 
     def save_taught(self, recorded, *, seed: int, out: str | Path) -> Path:
         from robots.teach import save_taught
 
         return save_taught(self, recorded, seed=seed, out=out)
 
-    def environments(self, *, seed: int = 0, width: int = 640, height: int = 480, renderer: str = "auto",
-                     robot: str | None = None, perturbation: Perturbation | None = None):
+    def environments(
+        self,
+        *,
+        seed: int = 0,
+        width: int = 640,
+        height: int = 480,
+        renderer: str = "auto",
+        robot: str | None = None,
+        perturbation: Perturbation | None = None,
+    ):
         from robots.environments import environments
 
-        return environments(self, seed=seed, width=width, height=height, renderer=renderer,
-                            robot=robot or self.default_robot, perturbation=perturbation)
+        return environments(
+            self,
+            seed=seed,
+            width=width,
+            height=height,
+            renderer=renderer,
+            robot=robot or self.default_robot,
+            perturbation=perturbation,
+        )
 
     def advance(self, simulation, scene, state: dict, steps: int) -> None:
         """Run the physics ``steps`` time steps, with :meth:`after_step` after each."""

@@ -85,8 +85,9 @@ def _box_reach(pose, centre, extent, axis):
     """Where along world ``axis`` the hull's bounding box (``centre``, half-``extent`` (3,), grasp frame) lies in
     ``pose`` (4, 4): its lowest and highest coordinate [m], widened by :data:`BOX_SLACK`."""
     middle = pose[axis, 3] + pose[axis, 0] * centre[0] + pose[axis, 1] * centre[1] + pose[axis, 2] * centre[2]
-    spread = (abs(pose[axis, 0]) * extent[0] + abs(pose[axis, 1]) * extent[1] + abs(pose[axis, 2]) * extent[2]
-              + BOX_SLACK)
+    spread = (
+        abs(pose[axis, 0]) * extent[0] + abs(pose[axis, 1]) * extent[1] + abs(pose[axis, 2]) * extent[2] + BOX_SLACK
+    )
     return middle - spread, middle + spread
 
 
@@ -169,8 +170,9 @@ def _meet(grasp, poses, hull, start, red_start, size, rest, table_top, red, gree
             green[i, k, 0], green[i, k, 1], green[i, k, 2] = g0, g1, g2
 
 
-def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float, table_top: float,
-                   hand: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+def blocks_meeting(
+    grasp: np.ndarray, red_start: np.ndarray, size: float, rest: float, table_top: float, hand: tuple | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Where the red and the held green cube are as the hand moves the green one along ``grasp``.
 
     The cubes stay square to the table. Where the hand's hull comes nearer
@@ -209,8 +211,18 @@ def blocks_meeting(grasp: np.ndarray, red_start: np.ndarray, size: float, rest: 
         hull = np.ascontiguousarray(hand[1], dtype=float)
         start = np.ascontiguousarray(hand[2], dtype=float)
     red, green = np.empty_like(flat), np.empty_like(flat)
-    _meet(flat, poses, hull, start, np.asarray(red_start, dtype=float), float(size), float(rest), float(table_top),
-          red, green)
+    _meet(
+        flat,
+        poses,
+        hull,
+        start,
+        np.asarray(red_start, dtype=float),
+        float(size),
+        float(rest),
+        float(table_top),
+        red,
+        green,
+    )
     return red.reshape(grasp.shape), green.reshape(grasp.shape)
 
 
@@ -241,8 +253,10 @@ class BlockMoving(SimulatedTask):
     feature_names = BLOCK_FEATURES
     irrelevant_features = ("x2", "y2", "x1-x2", "y1-y2")
     physical_limits = _limits(BlockScene())
-    success_criterion = (f"after letting go and settling, the green block's centre as perceived is within "
-                         f"{100 * GREEN_ON_RED_TOLERANCE:.0f} cm of the top of the red one")
+    success_criterion = (
+        f"after letting go and settling, the green block's centre as perceived is within "
+        f"{100 * GREEN_ON_RED_TOLERANCE:.0f} cm of the top of the red one"
+    )
     held_object = "green"
     lets_go = True
     evolved_joints = (0, 1, 2, 3)  # the shoulder's three and the elbow
@@ -274,9 +288,15 @@ class BlockMoving(SimulatedTask):
         before = simulation.position("red")
         target = before + settings["displacement"] * np.array([np.cos(angle), np.sin(angle), 0.0])
         state["push"] = np.concatenate([before, target, [0.0]])  # from, to, physics steps done
-        return {"kind": "push", "body": "red", "displacement_m": float(settings["displacement"]),
-                "direction_deg": float(direction), "red_before": before.tolist(), "red_target": target.tolist(),
-                "duration_s": PUSH_SECONDS}
+        return {
+            "kind": "push",
+            "body": "red",
+            "displacement_m": float(settings["displacement"]),
+            "direction_deg": float(direction),
+            "red_before": before.tolist(),
+            "red_target": target.tolist(),
+            "duration_s": PUSH_SECONDS,
+        }
 
     def after_step(self, simulation, scene, state) -> None:
         """Carry on a push (:meth:`perturb`) by one physics step."""
@@ -286,7 +306,7 @@ class BlockMoving(SimulatedTask):
         steps = int(round(PUSH_SECONDS / TIME_STEP))
         push[6] += 1
         s = min(push[6] / steps, 1.0)
-        simulation.carry("red", push[:3] + (push[3:6] - push[:3]) * s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
+        simulation.carry("red", push[:3] + (push[3:6] - push[:3]) * s**3 * (10.0 - 15.0 * s + 6.0 * s * s))
         if push[6] >= steps:
             simulation.put_down("red")
             del state["push"]
@@ -313,8 +333,10 @@ class BlockMoving(SimulatedTask):
     def motions(self, scene, rngs, wrong, rng):
         teacher = BlockTeacher(scene)
         sides = iter(teacher.sides(rng, len(rngs) - len(wrong)))
-        return [teacher.demonstrate(r, incorrect=True) if k in wrong else teacher.demonstrate(r, side=next(sides))
-                for k, r in enumerate(rngs)]
+        return [
+            teacher.demonstrate(r, incorrect=True) if k in wrong else teacher.demonstrate(r, side=next(sides))
+            for k, r in enumerate(rngs)
+        ]
 
     def show(self, simulation, scene, motion, step: int) -> None:
         """The person's hand carries a block while the teacher's path moves it, and lets go when it stops."""
@@ -358,8 +380,9 @@ class BlockMoving(SimulatedTask):
             arm = reach(humanoid, held_start, humanoid.arm_reference, np.array(self.evolved_joints))
             if hand_clearance(humanoid.hand_poses(arm), hull, scene.red_start, scene.block_size) >= START_CLEARANCE:
                 return humanoid.arm_reference, held_start, None
-        raise SettingsError(f"the {humanoid.name} hand holding the green block beside the red one touches it "
-                            f"from every start")
+        raise SettingsError(
+            f"the {humanoid.name} hand holding the green block beside the red one touches it from every start"
+        )
 
     @staticmethod
     def _held_start(scene: BlockScene, angle: float) -> np.ndarray:
@@ -378,8 +401,9 @@ class BlockMoving(SimulatedTask):
         return [up, setup.arm_withdrawn]
 
     def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
-        red, green = blocks_meeting(grasp_path, scene.red_start, scene.block_size, scene.rest_height,
-                                    scene.table_top, hand)
+        red, green = blocks_meeting(
+            grasp_path, scene.red_start, scene.block_size, scene.rest_height, scene.table_top, hand
+        )
         return block_features(red, green)
 
     def outcome(self, perceived, true, predicted) -> dict:
@@ -388,10 +412,15 @@ class BlockMoving(SimulatedTask):
         def gap(features: np.ndarray) -> float:
             return float(np.linalg.norm(features[3:6] - (features[0:3] + on_top)))
 
-        return {"green_on_red_error_m": gap(perceived), "true_green_on_red_error_m": gap(true),
-                "predicted_green_on_red_error_m": gap(predicted),
-                "final_red": perceived[0:3].tolist(), "final_green": perceived[3:6].tolist(),
-                "true_final_red": true[0:3].tolist(), "true_final_green": true[3:6].tolist()}
+        return {
+            "green_on_red_error_m": gap(perceived),
+            "true_green_on_red_error_m": gap(true),
+            "predicted_green_on_red_error_m": gap(predicted),
+            "final_red": perceived[0:3].tolist(),
+            "final_green": perceived[3:6].tolist(),
+            "true_final_red": true[0:3].tolist(),
+            "true_final_green": true[3:6].tolist(),
+        }
 
 
 class _BlockSensor:

@@ -104,8 +104,13 @@ class Paint(SimulatedTask):
         before = 100.0 * painted.mean()
         painted[wiped] = False
         scene.show_painted(simulation, painted)
-        return {"kind": "wipe", "squares": wiped.tolist(), "asked": int(perturbation.settings["squares"]),
-                "painted_before_percent": float(before), "painted_after_percent": float(100.0 * painted.mean())}
+        return {
+            "kind": "wipe",
+            "squares": wiped.tolist(),
+            "asked": int(perturbation.settings["squares"]),
+            "painted_before_percent": float(before),
+            "painted_after_percent": float(100.0 * painted.mean()),
+        }
 
     def rebased(self, scene: PaintScene, sensed, perceived) -> PaintScene:
         """The squares the camera sees painted now count as painted from the start."""
@@ -164,8 +169,7 @@ class Paint(SimulatedTask):
         brush = humanoid.hand_positions(arm)
         surface = scene.wall.x - scene.brush_radius
         on = in_front(brush, *scene.wall.spans()) & (brush[:, 0] >= surface) & (brush[:, 0] <= surface + BOX_DEPTH)
-        return (np.maximum(lower, poses[on].min(axis=0) - BOX_PAD),
-                np.minimum(upper, poses[on].max(axis=0) + BOX_PAD))
+        return (np.maximum(lower, poses[on].min(axis=0) - BOX_PAD), np.minimum(upper, poses[on].max(axis=0) + BOX_PAD))
 
     def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
         """First back off the wall (the brush :data:`BACK_OFF` in front of it, as a painter lifts the brush; as far
@@ -194,12 +198,20 @@ class Paint(SimulatedTask):
         return 100.0 * squares.mean(axis=-1)[..., None]
 
     def outcome(self, perceived, true, predicted) -> dict:
-        return {"final_painted_percent": float(perceived[0]), "true_final_painted_percent": float(true[0]),
-                "predicted_final_painted_percent": float(predicted[0])}
+        return {
+            "final_painted_percent": float(perceived[0]),
+            "true_final_painted_percent": float(true[0]),
+            "predicted_final_painted_percent": float(predicted[0]),
+        }
 
 
-def stuck_against(path: np.ndarray, y: tuple[float, float], z: tuple[float, float],
-                  hand_front: np.ndarray | None = None, plane: float = np.inf) -> np.ndarray:
+def stuck_against(
+    path: np.ndarray,
+    y: tuple[float, float],
+    z: tuple[float, float],
+    hand_front: np.ndarray | None = None,
+    plane: float = np.inf,
+) -> np.ndarray:
     """Where the brush gets, if the hand is stopped where its own front would come within :data:`CLEARANCE` of
     the wall's ``plane`` (an x [m]).
 
