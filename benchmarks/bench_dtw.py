@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from reference import reference_dtw  # noqa: E402
 from timing import best_time  # noqa: E402
 
+from cgda import datasets  # noqa: E402
 from cgda.demonstrations import load_demonstrations  # noqa: E402
 from cgda.dtw import distance_matrix  # noqa: E402
 
@@ -105,11 +106,8 @@ def main() -> None:
     n_series, n_steps = (20, 300) if args.quick else (50, 1000)
     for n_dims in (1, 13):
         run(f"random walks {n_dims}-D", random_walks(n_series, n_steps, n_dims), args.repeat, n_check=2)
-    paint = ROOT.parent / "shared" / "datasets" / "icra2018" / "paint" / "teo" / "leftArm"
-    if paint.is_dir():
-        run("icra2018 paint/teo/leftArm", load_demonstrations(paint).values, args.repeat, n_check=1)
-    else:
-        print(f"\nicra2018 paint set skipped: {paint} is absent")
+    paint = datasets.path("icra2018/paint/teo/leftArm")
+    run("icra2018 paint/teo/leftArm", load_demonstrations(paint).values, args.repeat, n_check=1)
 
 
 if __name__ == "__main__":

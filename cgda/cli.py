@@ -1,4 +1,4 @@
-"""The ``cgda`` command: select, generalize, recognize, teach, run.
+"""The ``cgda`` command: select, generalize, recognize, teach, run, sweep, datasets.
 
 Bad input ends with one line on standard error naming the file (and line) and exit status 2.
 The simulator is imported only by the commands that need it, so ``cgda select`` starts fast without it.
@@ -368,7 +368,12 @@ def _add_run(commands) -> None:
         help="a whole experiment: teach, select, generalize, execute, verify",
         description="Run the experiment a TOML configuration describes; options override the file.",
     )
-    parser.add_argument("config", type=Path, help="experiment configuration, e.g. experiments/block_moving.toml")
+    parser.add_argument(
+        "config",
+        type=Path,
+        help="experiment configuration, e.g. experiments/block_moving.toml, or the name of one that ships "
+        "with cgda, e.g. block_moving (cgda datasets lists them)",
+    )
     parser.add_argument("--seed", type=int)
     parser.add_argument("--strategy", help="an execution strategy: fte, iet or oet (online)")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
@@ -401,9 +406,11 @@ def _add_engine_options(parser: argparse.ArgumentParser, what: str) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from cgda._io import refuse_overlap
+    from cgda.datasets import experiment_file
     from cgda.runner.config import load_config
 
-    config = load_config(args.config, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
+    config_file = experiment_file(args.config)
+    config = load_config(config_file, {"experiment": {"seed": args.seed}, "execute": {"strategy": args.strategy}})
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
     recorded = config["demonstrations"]["from"]
@@ -412,7 +419,7 @@ def _run(args: argparse.Namespace) -> int:
         {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))},
     )
     if not args.resume:  # a resumed run continues its own folder, config.toml included
-        refuse_overlap({"the run folder": out}, {"the config": args.config})
+        refuse_overlap({"the run folder": out}, {"the config": config_file})
     from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
 
     report = run_experiment(
@@ -446,7 +453,9 @@ def _add_sweep(commands) -> None:
         description="Run every cell of a sweep file's grid, cached so that no work is "
         "done twice, on a local process pool or a Ray cluster.",
     )
-    parser.add_argument("sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml")
+    parser.add_argument(
+        "sweep", type=Path, help="sweep file, e.g. experiments/sweep_selection.toml, or the name of one that ships"
+    )
     _add_engine_options(parser, "the cells' steps run as jobs")
     parser.add_argument("--out", type=Path, help="output folder (default: sweeps/<sweep file's name>)")
     parser.add_argument("--cache", type=Path, help="the step cache, to share between sweeps (default: OUT/cache)")
@@ -457,10 +466,11 @@ def _add_sweep(commands) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from cgda.datasets import experiment_file
     from cgda.runner.sweep import load_sweep, run_sweep
     from cgda.runner.sweep_report import write_reports
 
-    sweep = load_sweep(args.sweep)
+    sweep = load_sweep(experiment_file(args.sweep))
     out = args.out or Path("sweeps") / args.sweep.stem
     counts = run_sweep(
         sweep,
@@ -482,11 +492,35 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_datasets(commands) -> None:
+    parser = commands.add_parser(
+        "datasets",
+        help="the data and experiments that ship with cgda: what, where from, licence",
+        description="List the datasets that ship with cgda (files, size, source, licence) and its experiments; "
+        "with NAME, print where that dataset (or a file or folder inside it) is installed.",
+    )
+    parser.add_argument("name", nargs="?", help="a dataset, or a path inside one, e.g. icra2018/paint/jr3")
+    parser.set_defaults(run=_datasets)
+
+
+def _datasets(args: argparse.Namespace) -> int:
+    from cgda import datasets
+
+    if args.name:
+        print(datasets.path(args.name))
+    else:
+        sys.stdout.write(datasets.listing())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from cgda import __version__
+
     parser = _Parser(
         prog="cgda",
         description="Continuous Goal-Directed Actions: teach, select, generalize, execute and verify a robot action.",
     )
+    parser.add_argument("--version", action="version", version=f"cgda {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_select(commands)
     _add_generalize(commands)
@@ -494,6 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_teach(commands)
     _add_run(commands)
     _add_sweep(commands)
+    _add_datasets(commands)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""Shared test set-up: the `slow` marker and the lab's recordings in ../shared."""
+"""Shared test set-up: the `slow` marker and the lab's recordings, which ship with cgda (cgda.datasets)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,7 @@ from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-ICRA2018 = SHARED / "datasets" / "icra2018"
+from cgda import datasets
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -25,10 +24,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.fixture(scope="session")
 def icra2018() -> Path:
-    """The lab's ICRA 2018 recordings, or a skip where ../shared is not beside the checkout."""
-    if not ICRA2018.is_dir():
-        pytest.skip(f"the lab's recordings are not at {ICRA2018} (../shared is absent)")
-    return ICRA2018
+    """The lab's ICRA 2018 recordings, as cgda ships them: always there, so the tests on them always run."""
+    return datasets.path("icra2018")
 
 
 @pytest.fixture

@@ -5,12 +5,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.interpolate import Rbf
 
+from cgda import datasets
 from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations
 from cgda.dtw import dtw_cost
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
@@ -355,7 +355,7 @@ def test_missing_goal_file_and_unknown_suffix(tmp_path) -> None:
 
 # ---------------------------------------------------------------------------------------------- the lab's script
 
-LAB_OUTPUTS = Path(__file__).parent / "data" / "xgnitive-generalization"
+LAB_OUTPUTS = datasets.path("xgnitive-generalization")
 
 
 def slow_lab_script_centres(demonstrations: list[Demonstration], n_intervals: int) -> np.ndarray:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cgda import datasets
 from cgda.cli import main
 from cgda.demonstrations import Demonstration, DemonstrationSet, save_demonstrations
 from cgda.errors import InputError
@@ -18,7 +19,7 @@ from robots.actions import ACTIONS, ActionTeacher
 from robots.features import BLOCK_FEATURES, block_features
 from robots.scenes import BlockScene
 
-LAB_OUTPUTS = Path(__file__).parent / "data" / "xgnitive-generalization"
+LAB_OUTPUTS = datasets.path("xgnitive-generalization")
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 

@@ -36,6 +36,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from cgda.datasets import resolve
 from cgda.errors import InputError, SettingsError
 
 # Camera images the renderers can allocate: PyBullet's tiny renderer and EGL both handle 4096 x 4096.
@@ -97,10 +98,11 @@ def number(default: float | None, *, above: float | None = None, at_least: float
 
 
 def existing_path(default: str | None) -> Any:
-    """A path to a file or folder that must exist, relative to the config file's folder; checked as absolute."""
+    """A path to a file or folder that must exist, relative to the config file's folder, or shipped data as
+    ``dataset:NAME/inside`` (:func:`cgda.datasets.resolve`); checked as absolute."""
     return Field(
         default,
-        description=_optional("the path of an existing file or folder", default),
+        description=_optional("the path of an existing file or folder, or dataset:NAME/... (cgda datasets)", default),
         json_schema_extra={"path": True},
     )
 
@@ -144,7 +146,7 @@ class Section(BaseModel):
         if kind is not None and value not in list(CHOICES[kind]()):
             raise problem(f"unknown {kind} {value!r}")
         if extra.get("path") and isinstance(value, str):
-            path = Path((info.context or {}).get("folder", ".")) / Path(value).expanduser()
+            path = resolve(value, Path((info.context or {}).get("folder", ".")))
             if not path.exists():
                 raise problem(f"{value!r}: no such file or folder (from {path.parent})")
             return str(path.resolve())
