@@ -213,7 +213,8 @@ def test_demonstrations_from_is_relative_to_the_config(tmp_path):
 @pytest.mark.slow
 def test_paint_from_the_labs_recordings(icra2018, tmp_path):
     config = load_config(EXPERIMENTS / "paint_from_lab.toml")
-    config = override(config, "demonstrations", "from", str(icra2018 / "paint" / "paintSquaresOnScreen"))
+    # The experiment as it ships: its dataset: name is the shipped recordings, from any folder.
+    assert config["demonstrations"]["from"] == str(icra2018 / "paint" / "paintSquaresOnScreen")
     for key, value in (("width", 160), ("height", 120)):
         config = override(config, "verify", key, value)
     path = tmp_path / "paint_from_lab.toml"
