@@ -166,7 +166,7 @@ def test_bad_configs_are_refused_by_cgda_run_fast_with_nothing_written(tmp_path,
 def test_a_missing_config_is_one_line(tmp_path, capsys):
     assert main(["run", str(tmp_path / "absent.toml"), "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "absent.toml: No such file or directory" in error
+    assert error.count("\n") == 1 and "absent.toml: no such file, nor the name of one that ships with cgda" in error
 
 
 def test_teach_options_are_checked_by_the_same_schema():
