@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import glob
 import json
 import os
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +45,7 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> None:
     if mode is not None and stat.S_ISDIR(mode):
         raise InputError(path, "is a folder, not a file to write")
     if mode is not None and not stat.S_ISREG(mode):
-        with open(path, "wb") as stream:
-            stream.write(payload)
+        _write_through(path, payload)
         return
     target = Path(os.path.realpath(path))
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -64,6 +65,31 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> None:
 
 
 _PART = ".part"
+
+# Writable non-regular outputs (FIFOs) opened while checking them, to be written by atomic_write: a FIFO's
+# reader sees its end when the last writer closes it, so the check cannot close what it opened.
+_opened_outputs: dict[str, int] = {}
+
+
+def _write_through(path: Path, payload: bytes) -> None:
+    """Write into a device or FIFO; a FIFO with no reader is refused, never waited for."""
+    descriptor = _opened_outputs.pop(os.path.realpath(path), None)
+    if descriptor is None:
+        descriptor = _open_without_waiting(path)
+    # Blocking again for the write itself: a slow reader is waited for, not an error.
+    os.set_blocking(descriptor, True)
+    with os.fdopen(descriptor, "wb") as stream:
+        stream.write(payload)
+
+
+def _open_without_waiting(path: Path, option: str | None = None) -> int:
+    try:
+        return os.open(path, os.O_WRONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as error:
+        if error.errno == errno.ENXIO:
+            problem = "a FIFO with no reader; start its reader first"
+            raise (InputError(path, problem) if option is None else SettingsError(f"{option} {path}: {problem}"))
+        raise
 
 
 def remove_stale_temporaries(path: Path) -> None:
@@ -112,6 +138,49 @@ def refuse_overlap(outputs: Mapping[str, object], inputs: Mapping[str, object]) 
                 )
 
 
+def refuse_output_clash(outputs: Mapping[str, object]) -> None:
+    """Refuse two outputs that are the same path or one inside the other (``--json sel --out sel``).
+
+    ``outputs`` maps each output's option to its path, None for absent, ``"-"`` for standard output.
+    """
+    given = [(label, output) for label, output in outputs.items() if output is not None and str(output) != "-"]
+    for k, (label, output) in enumerate(given):
+        written = Path(os.path.realpath(output))
+        for other_label, other in given[k + 1 :]:
+            other_written = Path(os.path.realpath(other))
+            if written == other_written or written.is_relative_to(other_written) or other_written.is_relative_to(written):
+                raise SettingsError(
+                    f"{label} {output} and {other_label} {other} are the same place or one holds the other; "
+                    "choose separate places"
+                )
+
+
+def _stat_problem(error: OSError) -> str:
+    """Why a path to write cannot be reached, from the error of its ``stat``."""
+    if error.errno == errno.ELOOP:
+        return "is a link loop"
+    if error.errno == errno.ENOTDIR:
+        return "lies under a file that is not a folder"
+    return error.strerror or str(error)
+
+
+def check_output_file(path: str | os.PathLike, option: str) -> None:
+    """Refuse, before any work, a file output that cannot be written: a folder, a link loop, a path under a
+    regular file, a FIFO that nobody reads. A FIFO with a reader is opened here and written by
+    :func:`atomic_write` later (closing it now would end its reader)."""
+    path = Path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return  # a new file (or a dangling link's new target); atomic_write makes its folders
+    except OSError as error:
+        raise SettingsError(f"{option} {path} {_stat_problem(error)}") from None
+    if stat.S_ISDIR(mode):
+        raise SettingsError(f"{option} {path} is a folder, not a file to write")
+    if stat.S_ISFIFO(mode) and os.path.realpath(path) not in _opened_outputs:
+        _opened_outputs[os.path.realpath(path)] = _open_without_waiting(path, option)
+
+
 # A folder cgda assembled holds this file; an existing output folder without it is not cgda's to replace.
 OUTPUT_MARK = ".cgda-output"
 
@@ -123,6 +192,12 @@ def check_output_folder(out: str | os.PathLike, option: str = "--out") -> None:
     so it must be empty or one that cgda assembled (it holds :data:`OUTPUT_MARK`).
     """
     out = Path(out)
+    try:
+        os.stat(out)
+    except FileNotFoundError:
+        pass
+    except OSError as error:
+        raise SettingsError(f"{option} {out} {_stat_problem(error)}") from None
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise SettingsError(f"{option} {out} exists and is not a folder")
     if out.is_dir() and not (out / OUTPUT_MARK).exists() and any(out.iterdir()):
@@ -136,6 +211,62 @@ def check_output_folder(out: str | os.PathLike, option: str = "--out") -> None:
 
 def _beside(out: Path, role: str) -> Path:
     return out.parent / f".{out.name}.{role}"
+
+
+# The lock files this process holds (their descriptors): a command that locks its output early takes the same
+# lock again when it assembles the folder.
+_held_locks: dict[Path, int] = {}
+
+
+@contextlib.contextmanager
+def output_lock(out: str | os.PathLike, option: str = "--out") -> Iterator[None]:
+    """Hold an advisory lock on ``out`` while it is written: ``.<name>.lock`` beside it, ``flock``-ed.
+
+    A second process that asks for the same folder is refused (naming the holder's PID, which the lock file
+    holds) instead of mixing its files with the first's. The kernel releases the lock on any exit of the
+    holder, SIGKILL included, so a lock file left behind locks nothing. Re-entered in the same process, it
+    is held once.
+
+    Raises
+    ------
+    SettingsError
+        When another process holds the lock.
+    """
+    lock = _beside(Path(os.path.realpath(out)), "lock")
+    if lock in _held_locks:
+        yield
+        return
+    _held_locks[lock] = _acquire(lock, f"{option} {out}")
+    try:
+        yield
+    finally:
+        # Removed while still held: a process waiting on this file then finds it gone and locks a new one.
+        with contextlib.suppress(OSError):
+            lock.unlink()
+        os.close(_held_locks.pop(lock))
+
+
+def _acquire(lock: Path, what: str) -> int:
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        descriptor = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(descriptor, 32, 0).decode("ascii", "replace").strip() or "unknown"
+            os.close(descriptor)
+            raise SettingsError(
+                f"{what} is being written by another cgda process (PID {holder}); wait for it or choose another folder"
+            ) from None
+        try:
+            same = os.path.samestat(os.fstat(descriptor), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(descriptor, 0)
+            os.pwrite(descriptor, f"{os.getpid()}\n".encode(), 0)
+            return descriptor
+        os.close(descriptor)  # its holder removed it between our open and our lock: lock the file there now
 
 
 def resumed_folder(out: str | os.PathLike) -> Path:
@@ -158,6 +289,11 @@ def assembled_folder(
     See :func:`check_output_folder` for which existing folders may be replaced.
     """
     out = Path(os.path.realpath(out))
+    with output_lock(out, option):
+        yield from _assemble(out, resume, keep_partial, option)
+
+
+def _assemble(out: Path, resume: bool, keep_partial: bool, option: str) -> Iterator[Path]:
     check_output_folder(out, option)
     partial, old = _beside(out, "partial"), _beside(out, "old")
     if old.is_dir() and not out.exists():
@@ -181,14 +317,40 @@ def assembled_folder(
     shutil.rmtree(old, ignore_errors=True)
 
 
-def read_json_object(path: Path, shape: str = "a JSON object") -> dict:
-    """A JSON object from a file, or an InputError naming the file (``shape`` says what was expected)."""
+# Digits of the largest float (1.8e308): an integer with more cannot become a number cgda computes with.
+_FLOAT_DIGITS = 309
+
+
+def _json_float(text: str) -> float:
+    value = float(text)
+    if value in (float("inf"), float("-inf")):
+        raise ValueError(f"the number {text[:20]} is too large for a float")
+    return value
+
+
+def _json_int(text: str) -> int:
+    if len(text.lstrip("-")) > _FLOAT_DIGITS:
+        raise ValueError(f"the number {text[:20]}... ({len(text.lstrip('-'))} digits) is too large for a float")
+    return int(text)
+
+
+def read_json(path: str | os.PathLike) -> object:
+    """A file's JSON, or an InputError naming the file: also for nesting too deep to parse and for numbers
+    too large for a float (``1e400``, ``10**400``), which would fail later without a name."""
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        return json.loads(Path(path).read_text(encoding="utf-8"), parse_float=_json_float, parse_int=_json_int)
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+    except RecursionError:
+        raise InputError(path, "not valid JSON (nested too deeply)") from None
+    except (ValueError, UnicodeDecodeError) as error:  # JSONDecodeError is a ValueError
         raise InputError(path, f"not valid JSON ({error})") from None
+
+
+def read_json_object(path: Path, shape: str = "a JSON object") -> dict:
+    """A JSON object from a file (:func:`read_json`), or an InputError naming the file (``shape`` says what
+    was expected)."""
+    data = read_json(path)
     if not isinstance(data, dict):
         raise InputError(path, f"expected {shape}")
     return data

@@ -7,6 +7,7 @@ The simulator is imported only by the commands that need it, so ``cgda select`` 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -32,8 +33,8 @@ def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
         "--plugin",
         action="append",
         default=[],
-        metavar="MODULE",
-        help="import MODULE first, for the stages it registers (repeatable)",
+        metavar="MODULE|FILE.py",
+        help="import an installed MODULE, or the file FILE.py, first, for the stages it registers (repeatable)",
     )
 
 
@@ -82,11 +83,23 @@ def _read_limits(path: Path | None) -> dict | None:
     return read_json_object(path, 'a JSON object {"feature": [lo, hi], ...}')
 
 
+def _check_outputs(inputs: dict, folders: dict, files: dict) -> None:
+    """Before any work: every output folder and file (option -> path, None when not given) apart from the
+    inputs and from each other, and each one writable as what it is."""
+    from cgda._io import check_output_file, check_output_folder, refuse_output_clash, refuse_overlap
+
+    refuse_overlap({**folders, **files}, inputs)
+    refuse_output_clash({**folders, **files})
+    for option, folder in folders.items():
+        if folder is not None:
+            check_output_folder(folder, option)
+    for option, file in files.items():
+        if file is not None and str(file) != "-":
+            check_output_file(file, option)
+
+
 def _select(args: argparse.Namespace) -> int:
-    from cgda._io import assembled_folder, atomic_write, check_output_folder, refuse_overlap
-    from cgda.demonstrations import load_demonstrations
-    from cgda.report import json_text, write_selection
-    from cgda.selection import dmf
+    from cgda._io import output_lock
 
     if args.no_demonstration_selection and args.no_feature_selection:
         raise SettingsError("--no-demonstration-selection and --no-feature-selection leave nothing to do")
@@ -95,12 +108,19 @@ def _select(args: argparse.Namespace) -> int:
     from cgda.runner.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
-    refuse_overlap(
-        {"--out": args.out, "--json": args.json_path},
-        {"the input folder": _input_folder(args.path), "the limits file": args.limits},
-    )
-    if args.out is not None:
-        check_output_folder(args.out)
+    inputs = {"the input folder": _input_folder(args.path), "the limits file": args.limits}
+    _check_outputs(inputs, {"--out": args.out}, {"--json": args.json_path})
+    # Held from before the work: a second `cgda select --out` of the same folder is refused at once.
+    with output_lock(args.out) if args.out is not None else contextlib.nullcontext():
+        return _selected(args)
+
+
+def _selected(args: argparse.Namespace) -> int:
+    from cgda._io import assembled_folder, atomic_write
+    from cgda.demonstrations import load_demonstrations
+    from cgda.report import json_text, write_selection
+    from cgda.selection import dmf
+
     demonstrations = load_demonstrations(
         args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
     )
@@ -182,20 +202,20 @@ def _add_generalize(commands) -> None:
 
 def _generalize(args: argparse.Namespace) -> int:
     from cgda.demonstrations import load_demonstrations
-    from cgda.generalization import GOAL_SUFFIXES, generalize
+    from cgda.generalization import GOAL_SUFFIXES, check_point_count, generalize
 
     if args.out.suffix.lower() not in GOAL_SUFFIXES:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
     if args.method == "dba" and (args.lab_compatible or args.demonstrated_ends or args.interval_seconds is not None):
         raise SettingsError("--lab-compatible, --demonstrated-ends and --interval-seconds are for --method lab")
-    from cgda._io import refuse_overlap
-
-    refuse_overlap({"--out": args.out}, {"the input folder": _input_folder(args.path)})
+    _check_outputs({"the input folder": _input_folder(args.path)}, {}, {"--out": args.out})
     demonstrations = load_demonstrations(
         args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
     )
     if args.features:
         demonstrations = demonstrations.select_features([name.strip() for name in args.features.split(",")])
+    if args.intervals is not None:
+        check_point_count(demonstrations, args.intervals, "--intervals")
     if args.method == "lab":
         options: dict = {
             "n_intervals": args.intervals,
@@ -249,7 +269,7 @@ def _is_goal_file(path: Path) -> bool:
 
 def _action_library(args: argparse.Namespace) -> dict:
     from cgda.demonstrations import load_demonstrations
-    from cgda.generalization import GoalTrajectory
+    from cgda.generalization import GoalTrajectory, check_point_count
     from cgda.recognition import dmf_library
 
     taught, goals = {}, {}
@@ -266,13 +286,14 @@ def _action_library(args: argparse.Namespace) -> dict:
             taught[name] = load_demonstrations(
                 path, time_column=args.time_column, first_feature_column=args.first_feature_column
             )
+            if args.intervals is not None:
+                check_point_count(taught[name], args.intervals, f"--intervals (the action {name!r})")
     library = dmf_library(taught, goals, normalization=args.normalization, n_intervals=args.intervals)
     # In the order given.
     return {given.partition("=")[0]: library[given.partition("=")[0]] for given in args.action}
 
 
 def _recognize(args: argparse.Namespace) -> int:
-    from cgda._io import refuse_overlap
     from cgda.demonstrations import load_demonstrations
     from cgda.recognition import recognize
     from cgda.report import json_text
@@ -283,7 +304,7 @@ def _recognize(args: argparse.Namespace) -> int:
         for name, _, path in (given.partition("=") for given in args.action)
         if path
     }
-    refuse_overlap({"--json": args.json_path}, {"the query folder": _input_folder(args.query), **actions})
+    _check_outputs({"the query folder": _input_folder(args.query), **actions}, {}, {"--json": args.json_path})
     library = _action_library(args)
     queries = load_demonstrations(
         args.query, time_column=args.time_column, first_feature_column=args.first_feature_column
@@ -511,13 +532,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     2: bad input, settings or files (CGDAError, OSError); 130: Ctrl-C; 143: SIGTERM; 1: a bug in cgda (set
     CGDA_DEBUG=1 for its traceback). Every subcommand runs through here, so one added later is covered too.
     """
-    from cgda.plugins import load_plugins
+    from cgda.plugins import load_command_plugins
 
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        # Before the parser is built, so that the plugins' stages are valid choices; the working folder is
-        # searched as `python -m` would, so that `--plugin my_stages` finds my_stages.py.
-        load_plugins(_plugins_named(argv), search=[Path.cwd()])
+        # Before the parser is built, so that the plugins' stages are valid choices. Not from the working
+        # folder unless named by path (`--plugin ./my_stages.py`): a numba.py lying there is not imported.
+        load_command_plugins(_plugins_named(argv))
     except CGDAError as error:
         return _fail(f"cgda: error: {error}", EXIT_BAD_INPUT)
     args = build_parser().parse_args(argv)

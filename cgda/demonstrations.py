@@ -14,6 +14,11 @@ File formats (one file per demonstration, in a folder whose names are sorted nat
 - ``npz``: numpy archive with ``times``, ``values`` and ``feature_names``.
 
 A whole set can also live in one ``.npz`` archive (:func:`save_archive`).
+
+Names that come from data (a file's stem, an archive's ``names``, a header, ``features``) become file names
+when a set is written, so each is checked here (:func:`check_name`). A file larger than
+:func:`max_file_bytes` (``CGDA_MAX_FILE_MB``, 64 MB by default) is refused before it is read, an archive from
+the sizes its members declare; a number beyond ±:data:`MAX_MAGNITUDE` is refused with its row.
 """
 
 from __future__ import annotations
@@ -21,11 +26,15 @@ from __future__ import annotations
 import json
 import os
 import re
+import unicodedata
+import zipfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import numpy as np
+from numpy.lib import format as npy_format
 
 from cgda._io import atomic_write, read_json_object, read_only
 from cgda.errors import InputError, SettingsError
@@ -33,6 +42,60 @@ from cgda.errors import InputError, SettingsError
 DEMONSTRATION_SUFFIXES = (".csv", ".tsv", ".dat", ".npz")
 METADATA_FILE = "demonstrations.json"
 FORMATS = ("lab", "csv", "npz")
+
+# Beyond this, a difference of two values, a square or the sum of many overflows a float; data in any units
+# stays far below it (and the selection is exact up to it: tests/test_bad_data.py).
+MAX_MAGNITUDE = 1e300
+MAX_FILE_MB_VARIABLE = "CGDA_MAX_FILE_MB"
+DEFAULT_MAX_FILE_MB = 64
+# A name becomes ``<name>.csv`` (or .npz) inside an output folder: at most 200 of the 255 bytes a name may have.
+MAX_NAME_BYTES = 200
+
+
+def max_file_bytes() -> int:
+    """The largest demonstration file read (an archive: its members' declared sizes together), in bytes.
+
+    ``CGDA_MAX_FILE_MB`` sets it in megabytes (64 by default): the text parser needs about 20 times a
+    file's size in memory, so the default keeps a whole read under about 1.5 GB.
+    """
+    given = os.environ.get(MAX_FILE_MB_VARIABLE, str(DEFAULT_MAX_FILE_MB))
+    try:
+        megabytes = float(given)
+    except ValueError:
+        megabytes = float("nan")
+    if not 0 < megabytes < 1e6:
+        raise SettingsError(f"{MAX_FILE_MB_VARIABLE}={given!r}: expected a number of megabytes > 0")
+    return int(megabytes * 1e6)
+
+
+def name_problem(name: object) -> str | None:
+    """Why ``name`` cannot be the name of a file inside a folder, or None when it can.
+
+    Not empty, not ``.`` or ``..``, no path separator, no control character (NUL included), no leading or
+    trailing space, at most :data:`MAX_NAME_BYTES` bytes in UTF-8.
+    """
+    if not isinstance(name, str) or not name:
+        return "is empty" if name == "" else "is not a text"
+    if name in (".", ".."):
+        return "is reserved"
+    if "/" in name or "\\" in name:
+        return "holds a path separator"
+    if any(unicodedata.category(c) in ("Cc", "Cs") for c in name):
+        return "holds a control character"
+    if name != name.strip():
+        return "starts or ends with a space"
+    if len(name.encode("utf-8")) > MAX_NAME_BYTES:
+        return f"is longer than {MAX_NAME_BYTES} bytes"
+    return None
+
+
+def check_names(where: object, names: Sequence[str], kind: str) -> None:
+    """Every name safe as a file name (:func:`name_problem`) and none twice; an InputError naming ``where``."""
+    for name in names:
+        problem = name_problem(name)
+        if problem is not None:
+            raise InputError(where, f"{kind} {name!r} {problem}; it would become a file name")
+    _check_unique(where, names, kind)
 
 
 @dataclass(frozen=True)
@@ -63,6 +126,9 @@ class Demonstration:
             raise ValueError(f"{self.name}: {len(self.feature_names)} names for {values.shape[1]} features")
         if len(set(self.feature_names)) != len(self.feature_names):
             raise ValueError(f"{self.name}: feature names repeat: {', '.join(self.feature_names)}")
+        for name in (self.name, *self.feature_names):
+            if name_problem(name) is not None:
+                raise ValueError(f"the name {name!r} {name_problem(name)}")
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "feature_names", tuple(self.feature_names))
@@ -78,8 +144,25 @@ class Demonstration:
 
     def select_features(self, names: Sequence[str]) -> Demonstration:
         """The same demonstration with only the named features, in that order."""
+        repeated = sorted({name for name in names if list(names).count(name) > 1})
+        if repeated:
+            raise SettingsError(f"features named twice: {', '.join(repeated)}")
         columns = [_feature_index(self.feature_names, name) for name in names]
         return Demonstration(self.name, self.times, self.values[:, columns], tuple(names))
+
+
+def check_point_count(demonstrations: Iterable[Demonstration], count: int, option: str) -> None:
+    """Refuse more points (a goal's, an interval count) than the demonstrations hold samples, before any work:
+    an interval needs a sample, and a goal resampled to more points than all the samples adds only memory.
+
+    Raises
+    ------
+    SettingsError
+        Naming ``option`` and the limit.
+    """
+    samples = sum(d.n_steps for d in demonstrations)
+    if count > samples:
+        raise SettingsError(f"{option} {count}: more than the {samples} samples of the demonstrations (at most {samples})")
 
 
 def _feature_index(feature_names: Sequence[str], name: str) -> int:
@@ -209,6 +292,20 @@ def _check_regular(path: Path) -> None:
         raise InputError(path, "not a regular file or folder")
 
 
+def _check_size(path: Path) -> None:
+    """Refuse a file too large to read (before reading it): see :func:`max_file_bytes`."""
+    size, limit = path.stat().st_size, max_file_bytes()
+    if size > limit:
+        raise InputError(path, f"{_megabytes(size)} is more than the {_megabytes(limit)} a file may have{_HOW}")
+
+
+_HOW = f" (set {MAX_FILE_MB_VARIABLE} to change the limit)"
+
+
+def _megabytes(size: int) -> str:
+    return f"{size / 1e6:.6g} MB"
+
+
 def _demonstration_files(folder: Path) -> list[Path]:
     """The folder's demonstration files, sorted naturally; every one must be readable and named once."""
     try:
@@ -223,6 +320,7 @@ def _demonstration_files(folder: Path) -> list[Path]:
     seen: dict[str, Path] = {}
     for file in files:
         _check_regular(file)
+        check_names(file, [file.stem], "demonstration name")
         if file.stem in seen:
             raise InputError(file, f"a second demonstration named {file.stem!r} (also {seen[file.stem].name})")
         seen[file.stem] = file
@@ -233,12 +331,13 @@ def _read_metadata(path: Path) -> dict:
     if not path.exists() and not path.is_symlink():
         return {}
     _check_regular(path)
+    _check_size(path)
     metadata = read_json_object(path)
     features = metadata.get("features")
     if features is not None:
         if not (isinstance(features, list) and all(isinstance(f, str) for f in features)):
             raise InputError(path, '"features" must be a list of names')
-        _check_unique(path, features, "feature name")
+        check_names(path, features, "feature name")
     return metadata
 
 
@@ -251,6 +350,8 @@ def _check_unique(path: object, names: Sequence[str], kind: str) -> None:
 
 
 def _load_file(path: Path, metadata: dict, time_column: int, first_feature_column: int) -> tuple[Demonstration, str]:
+    check_names(path, [path.stem], "demonstration name")
+    _check_size(path)
     if path.suffix.lower() == ".npz":
         return _load_npz(path), "npz"
     header, rows, lines = _read_table(path)
@@ -274,7 +375,7 @@ def _load_file(path: Path, metadata: dict, time_column: int, first_feature_colum
         for special in ("time", "id"):
             if lowered.count(special) > 1:
                 raise InputError(path, f"the header has {lowered.count(special)} {special!r} columns", 1)
-        _check_unique(f"{path}:1", [name.strip() for name in header], "column")
+        check_names(f"{path}:1", [name.strip() for name in header], "column")
         time_index = lowered.index("time")
         feature_columns = [c for c, name in enumerate(lowered) if name not in ("time", "id")]
         names = [header[c].strip() for c in feature_columns]
@@ -319,6 +420,10 @@ def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
     if not finite.all():
         r, c = np.argwhere(~finite)[0]
         raise InputError(path, f"column {c}: not a finite number: {split[r][1][c]!r}", split[r][0])
+    too_large = np.abs(rows) > MAX_MAGNITUDE
+    if too_large.any():
+        r, c = np.argwhere(too_large)[0]
+        raise InputError(path, f"column {c}: {split[r][1][c]} is beyond ±{MAX_MAGNITUDE:g}", split[r][0])
     return header, rows, [number for number, _ in split]
 
 
@@ -358,10 +463,50 @@ def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:
     bad = np.flatnonzero(~np.isfinite(values).all(axis=1) | ~np.isfinite(times))
     if bad.size:
         raise InputError(path, f"row {bad[0]}: not a finite number")
+    too_large = np.flatnonzero((np.abs(values) > MAX_MAGNITUDE).any(axis=1) | (np.abs(times) > MAX_MAGNITUDE))
+    if too_large.size:
+        raise InputError(path, f"row {too_large[0]}: a number beyond ±{MAX_MAGNITUDE:g}")
     _check_times(path, times)
 
 
+def _check_declared_sizes(path: Path) -> None:
+    """Refuse an archive whose members declare more bytes than a file may have (a "zip bomb"), or whose arrays
+    declare more than their members hold, from the zip directory and the arrays' headers: nothing is unpacked."""
+    limit = max_file_bytes()
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.infolist()
+            declared = sum(member.file_size for member in members)
+            if declared > limit:
+                raise InputError(
+                    path, f"its arrays declare {_megabytes(declared)}, more than the {_megabytes(limit)} allowed{_HOW}"
+                )
+            for member in members:
+                with archive.open(member) as stream:
+                    shape, dtype = _npy_header(stream)
+                if dtype.hasobject or int(np.prod(shape, dtype=object)) * dtype.itemsize > member.file_size:
+                    raise InputError(path, f"{member.filename}: its header declares more than the member holds")
+    except InputError:
+        raise
+    except Exception as error:  # noqa: BLE001 - any failure to parse these bytes means a bad file
+        detail = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise InputError(path, f"not a readable .npz archive ({detail})") from None
+
+
+def _npy_header(stream: IO[bytes]) -> tuple[tuple[int, ...], np.dtype]:
+    """The shape and dtype an array file's header declares (versions 1 and 2; 3 holds no real numbers)."""
+    version = npy_format.read_magic(stream)
+    if version == (1, 0):
+        shape, _, dtype = npy_format.read_array_header_1_0(stream)
+    elif version == (2, 0):
+        shape, _, dtype = npy_format.read_array_header_2_0(stream)
+    else:
+        raise ValueError(f"array format version {version[0]}.{version[1]}")
+    return shape, dtype
+
+
 def _open_npz(path: Path) -> dict:
+    _check_declared_sizes(path)
     try:
         with np.load(path, allow_pickle=False) as archive:
             return {key: archive[key] for key in archive.files}
@@ -388,7 +533,7 @@ def _names(path: object, content: dict, key: str, kind: str) -> tuple[str, ...]:
     if array.ndim != 1 or array.dtype.kind not in "US":
         raise InputError(path, f"{key!r} must be a list of names, not {array.ndim}-D {array.dtype} values")
     names = tuple(str(n) for n in array)
-    _check_unique(path, names, kind)
+    check_names(path, names, kind)
     return names
 
 
@@ -406,10 +551,16 @@ def _load_npz(path: Path) -> Demonstration:
 
 
 def _is_archive(path: Path) -> bool:
-    return "names" in _open_npz(path)
+    """An archive of a whole set holds ``names``; one demonstration's holds ``times`` and ``values``."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "names.npy" in archive.namelist()
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return False  # read as one demonstration's archive, whose reader says what is wrong
 
 
 def _load_archive(path: Path) -> DemonstrationSet:
+    _check_size(path)
     content = _open_npz(path)
     names = _names(path, content, "names", "demonstration name")
     features = _names(path, content, "feature_names", "feature name") if "feature_names" in content else ()

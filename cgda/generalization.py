@@ -26,8 +26,14 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
-from cgda._io import atomic_write, read_only
-from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations
+from cgda._io import atomic_write, read_json, read_only
+from cgda.demonstrations import (
+    Demonstration,
+    DemonstrationSet,
+    check_names,
+    check_point_count,
+    load_demonstrations,
+)
 from cgda.dtw import METRICS, distance_matrix, dtw_path
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
 
@@ -177,10 +183,7 @@ def _feature_index(feature_names: Sequence[str], name: str) -> int:
 
 
 def _load_json_goal(path: Path) -> GoalTrajectory:
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid JSON ({error})") from None
+    document = read_json(path)
     if not isinstance(document, dict) or document.get("format") != GOAL_FORMAT:
         raise InputError(path, f'not a goal trajectory (expected a JSON object with "format": "{GOAL_FORMAT}")')
     missing = {"method", "feature_names", "times", "values"} - document.keys()
@@ -190,6 +193,7 @@ def _load_json_goal(path: Path) -> GoalTrajectory:
     for key, entry in (("feature_names", names), ("source_demonstrations", sources)):
         if not (isinstance(entry, list) and all(isinstance(n, str) for n in entry)):
             raise InputError(path, f'"{key}" must be a list of names')
+    check_names(path, names, "feature name")
     details = document.get("details", {})
     if not isinstance(document["method"], str) or not isinstance(details, dict):
         raise InputError(path, '"method" must be a string and "details" an object')
@@ -344,6 +348,7 @@ def generalize_lab(
         details["interval_seconds"] = interval_seconds
     elif n_intervals < 2:
         raise SettingsError(f"n_intervals must be >= 2 (a goal needs its start and its end), not {n_intervals}")
+    check_point_count(demonstrations, n_intervals, "n_intervals")
     times = np.concatenate([normalized_times(d) for d in demonstrations])
     values = np.concatenate([d.values for d in demonstrations])
     centres = interval_means(times, values, n_intervals, lab_compatible=lab_compatible)
@@ -479,6 +484,8 @@ def generalize_dba(
         The average at times ``linspace(0, 1, L)``; its ``details`` name the start and give the costs.
     """
     demonstrations = _as_demonstrations(demonstrations)
+    if n_points is not None:
+        check_point_count(demonstrations, n_points, "n_points")
     if metric not in METRICS:
         raise UnknownChoiceError("metric", metric, METRICS)
     names = [d.name for d in demonstrations]
