@@ -11,7 +11,7 @@ import os
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -88,7 +88,9 @@ def _open_without_waiting(path: Path, option: str | None = None) -> int:
     except OSError as error:
         if error.errno == errno.ENXIO:
             problem = "a FIFO with no reader; start its reader first"
-            raise (InputError(path, problem) if option is None else SettingsError(f"{option} {path}: {problem}"))
+            raise (
+                InputError(path, problem) if option is None else SettingsError(f"{option} {path}: {problem}")
+            ) from None
         raise
 
 
@@ -138,7 +140,7 @@ def refuse_overlap(outputs: Mapping[str, object], inputs: Mapping[str, object]) 
                 )
 
 
-def refuse_output_clash(outputs: Mapping[str, object]) -> None:
+def refuse_output_clash(outputs: Mapping[str, str | os.PathLike | None]) -> None:
     """Refuse two outputs that are the same path or one inside the other (``--json sel --out sel``).
 
     ``outputs`` maps each output's option to its path, None for absent, ``"-"`` for standard output.
@@ -148,7 +150,11 @@ def refuse_output_clash(outputs: Mapping[str, object]) -> None:
         written = Path(os.path.realpath(output))
         for other_label, other in given[k + 1 :]:
             other_written = Path(os.path.realpath(other))
-            if written == other_written or written.is_relative_to(other_written) or other_written.is_relative_to(written):
+            if (
+                written == other_written
+                or written.is_relative_to(other_written)
+                or other_written.is_relative_to(written)
+            ):
                 raise SettingsError(
                     f"{label} {output} and {other_label} {other} are the same place or one holds the other; "
                     "choose separate places"
@@ -317,28 +323,10 @@ def _assemble(out: Path, resume: bool, keep_partial: bool, option: str) -> Itera
     shutil.rmtree(old, ignore_errors=True)
 
 
-# Digits of the largest float (1.8e308): an integer with more cannot become a number cgda computes with.
-_FLOAT_DIGITS = 309
-
-
-def _json_float(text: str) -> float:
-    value = float(text)
-    if value in (float("inf"), float("-inf")):
-        raise ValueError(f"the number {text[:20]} is too large for a float")
-    return value
-
-
-def _json_int(text: str) -> int:
-    if len(text.lstrip("-")) > _FLOAT_DIGITS:
-        raise ValueError(f"the number {text[:20]}... ({len(text.lstrip('-'))} digits) is too large for a float")
-    return int(text)
-
-
 def read_json(path: str | os.PathLike) -> object:
-    """A file's JSON, or an InputError naming the file: also for nesting too deep to parse and for numbers
-    too large for a float (``1e400``, ``10**400``), which would fail later without a name."""
+    """A file's JSON, or an InputError naming the file (also for nesting too deep to parse)."""
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"), parse_float=_json_float, parse_int=_json_int)
+        return json.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
     except RecursionError:

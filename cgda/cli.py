@@ -201,8 +201,8 @@ def _add_generalize(commands) -> None:
 
 
 def _generalize(args: argparse.Namespace) -> int:
-    from cgda.demonstrations import load_demonstrations
-    from cgda.generalization import GOAL_SUFFIXES, check_point_count, generalize
+    from cgda.demonstrations import check_point_count, load_demonstrations
+    from cgda.generalization import GOAL_SUFFIXES, generalize
 
     if args.out.suffix.lower() not in GOAL_SUFFIXES:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
@@ -268,8 +268,8 @@ def _is_goal_file(path: Path) -> bool:
 
 
 def _action_library(args: argparse.Namespace) -> dict:
-    from cgda.demonstrations import load_demonstrations
-    from cgda.generalization import GoalTrajectory, check_point_count
+    from cgda.demonstrations import check_point_count, load_demonstrations
+    from cgda.generalization import GoalTrajectory
     from cgda.recognition import dmf_library
 
     taught, goals = {}, {}

@@ -16,9 +16,9 @@ File formats (one file per demonstration, in a folder whose names are sorted nat
 A whole set can also live in one ``.npz`` archive (:func:`save_archive`).
 
 Names that come from data (a file's stem, an archive's ``names``, a header, ``features``) become file names
-when a set is written, so each is checked here (:func:`check_name`). A file larger than
+when a set is written, so each is checked here (:func:`check_names`). A file larger than
 :func:`max_file_bytes` (``CGDA_MAX_FILE_MB``, 64 MB by default) is refused before it is read, an archive from
-the sizes its members declare; a number beyond ±:data:`MAX_MAGNITUDE` is refused with its row.
+the sizes its members declare.
 """
 
 from __future__ import annotations
@@ -43,9 +43,6 @@ DEMONSTRATION_SUFFIXES = (".csv", ".tsv", ".dat", ".npz")
 METADATA_FILE = "demonstrations.json"
 FORMATS = ("lab", "csv", "npz")
 
-# Beyond this, a difference of two values, a square or the sum of many overflows a float; data in any units
-# stays far below it (and the selection is exact up to it: tests/test_bad_data.py).
-MAX_MAGNITUDE = 1e300
 MAX_FILE_MB_VARIABLE = "CGDA_MAX_FILE_MB"
 DEFAULT_MAX_FILE_MB = 64
 # A name becomes ``<name>.csv`` (or .npz) inside an output folder: at most 200 of the 255 bytes a name may have.
@@ -162,7 +159,10 @@ def check_point_count(demonstrations: Iterable[Demonstration], count: int, optio
     """
     samples = sum(d.n_steps for d in demonstrations)
     if count > samples:
-        raise SettingsError(f"{option} {count}: more than the {samples} samples of the demonstrations (at most {samples})")
+        raise SettingsError(
+            f"{option} {count}: more than the {samples} samples of the demonstrations (an interval then holds no "
+            f"sample, a point adds only memory); use at most {samples}"
+        )
 
 
 def _feature_index(feature_names: Sequence[str], name: str) -> int:
@@ -420,10 +420,6 @@ def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
     if not finite.all():
         r, c = np.argwhere(~finite)[0]
         raise InputError(path, f"column {c}: not a finite number: {split[r][1][c]!r}", split[r][0])
-    too_large = np.abs(rows) > MAX_MAGNITUDE
-    if too_large.any():
-        r, c = np.argwhere(too_large)[0]
-        raise InputError(path, f"column {c}: {split[r][1][c]} is beyond ±{MAX_MAGNITUDE:g}", split[r][0])
     return header, rows, [number for number, _ in split]
 
 
@@ -463,9 +459,6 @@ def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:
     bad = np.flatnonzero(~np.isfinite(values).all(axis=1) | ~np.isfinite(times))
     if bad.size:
         raise InputError(path, f"row {bad[0]}: not a finite number")
-    too_large = np.flatnonzero((np.abs(values) > MAX_MAGNITUDE).any(axis=1) | (np.abs(times) > MAX_MAGNITUDE))
-    if too_large.size:
-        raise InputError(path, f"row {too_large[0]}: a number beyond ±{MAX_MAGNITUDE:g}")
     _check_times(path, times)
 
 

@@ -26,14 +26,8 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
-from cgda._io import atomic_write, read_json, read_only
-from cgda.demonstrations import (
-    Demonstration,
-    DemonstrationSet,
-    check_names,
-    check_point_count,
-    load_demonstrations,
-)
+from cgda._io import atomic_write, read_only
+from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations
 from cgda.dtw import METRICS, distance_matrix, dtw_path
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
 
@@ -183,7 +177,10 @@ def _feature_index(feature_names: Sequence[str], name: str) -> int:
 
 
 def _load_json_goal(path: Path) -> GoalTrajectory:
-    document = read_json(path)
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid JSON ({error})") from None
     if not isinstance(document, dict) or document.get("format") != GOAL_FORMAT:
         raise InputError(path, f'not a goal trajectory (expected a JSON object with "format": "{GOAL_FORMAT}")')
     missing = {"method", "feature_names", "times", "values"} - document.keys()
@@ -193,7 +190,6 @@ def _load_json_goal(path: Path) -> GoalTrajectory:
     for key, entry in (("feature_names", names), ("source_demonstrations", sources)):
         if not (isinstance(entry, list) and all(isinstance(n, str) for n in entry)):
             raise InputError(path, f'"{key}" must be a list of names')
-    check_names(path, names, "feature name")
     details = document.get("details", {})
     if not isinstance(document["method"], str) or not isinstance(details, dict):
         raise InputError(path, '"method" must be a string and "details" an object')
@@ -267,6 +263,12 @@ def interval_means(
         If an interval holds no sample: its mean does not exist, and making one up (interpolating from its
         neighbours) would put a point in the goal that no demonstration showed. Fewer intervals fix it.
     """
+    if n_intervals > times.size:
+        # Some interval is empty then; refused before the edges (K + 1 floats) are made for a K of any size.
+        raise SettingsError(
+            f"{n_intervals} intervals for {times.size} samples: some interval holds no sample of any "
+            f"demonstration; use at most {times.size} (fewer intervals)"
+        )
     if lab_compatible:
         edges = (1.0 / n_intervals) * np.arange(n_intervals + 1)
         index = np.searchsorted(edges, times, side="right") - 1
@@ -348,7 +350,6 @@ def generalize_lab(
         details["interval_seconds"] = interval_seconds
     elif n_intervals < 2:
         raise SettingsError(f"n_intervals must be >= 2 (a goal needs its start and its end), not {n_intervals}")
-    check_point_count(demonstrations, n_intervals, "n_intervals")
     times = np.concatenate([normalized_times(d) for d in demonstrations])
     values = np.concatenate([d.values for d in demonstrations])
     centres = interval_means(times, values, n_intervals, lab_compatible=lab_compatible)
@@ -484,10 +485,12 @@ def generalize_dba(
         The average at times ``linspace(0, 1, L)``; its ``details`` name the start and give the costs.
     """
     demonstrations = _as_demonstrations(demonstrations)
-    if n_points is not None:
-        check_point_count(demonstrations, n_points, "n_points")
     if metric not in METRICS:
         raise UnknownChoiceError("metric", metric, METRICS)
+    samples = sum(d.n_steps for d in demonstrations)
+    if n_points is not None and n_points > samples:
+        # More points than all the samples add only memory (n_points x n_features floats), never detail.
+        raise SettingsError(f"n_points {n_points}: more than the {samples} samples of the demonstrations")
     names = [d.name for d in demonstrations]
     series = [d.values for d in demonstrations]
     if init == "medoid":

@@ -69,7 +69,9 @@ def load_command_plugins(plugins: Iterable[str]) -> None:
         if plugin.endswith(".py") or "/" in plugin:
             _import_file(Path(plugin))
         elif not _installed(plugin) and Path(f"{plugin}.py").is_file():
-            raise PluginError(plugin, f"no installed module; the file here is named by its path: --plugin ./{plugin}.py")
+            raise PluginError(
+                plugin, f"no installed module; the file here is named by its path: --plugin ./{plugin}.py"
+            )
         else:
             load_plugins([plugin])
 

@@ -44,5 +44,9 @@ def registered():
     for kind, registry in stages.STAGES.items():
         registry.clear()
         registry.update(before[kind])
+    # Only the plugins' own modules go: a library's module imported during the test (numpy.fft) cannot be
+    # imported twice in one process, and the project's own are no plugin.
+    kept = (sys.prefix, sys.base_prefix, str(Path(__file__).resolve().parents[1]))
     for name in set(sys.modules) - modules:
-        del sys.modules[name]
+        if not (getattr(sys.modules[name], "__file__", None) or sys.prefix).startswith(kept):
+            del sys.modules[name]

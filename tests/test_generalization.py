@@ -131,9 +131,18 @@ def test_lab_on_the_lab_recordings(icra2018) -> None:
 
 
 def test_an_empty_interval_is_an_error() -> None:
+    sparse = [Demonstration("sparse", [0.0, 0.1, 0.2, 1.0], np.zeros((4, 1)), ("a",))]
+    with pytest.raises(SettingsError, match="interval 1 of 3"):
+        generalize_lab(sparse, n_intervals=3)
+
+
+def test_more_intervals_than_samples_are_refused_before_any_interval_is_made() -> None:
     sparse = [Demonstration("sparse", [0.0, 0.5, 1.0], np.zeros((3, 1)), ("a",))]
-    with pytest.raises(SettingsError, match="interval 1 of 10"):
+    # 10**12 edges would take 8 TB: refused from the counts alone.
+    with pytest.raises(SettingsError, match="10 intervals for 3 samples"):
         generalize_lab(sparse, n_intervals=10)
+    with pytest.raises(SettingsError, match="1000000000000 intervals for 3 samples"):
+        generalize_lab(sparse, n_intervals=10**12)
 
 
 # ---------------------------------------------------------------------------------------------- DBA

@@ -83,6 +83,10 @@ def test_a_fifo_is_written_into(demos, tmp_path, capsys):
     received = []
     reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
     reader.start()
+    # A FIFO nobody reads is refused (it would block): start the command once the reader waits in its open.
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not _waits_on(f"self/task/{reader.native_id}", fifo):
+        time.sleep(0.01)
     status, _, error = run(["select", demos, "--json", fifo], capsys)
     reader.join(timeout=30)
     assert status == 0, error
@@ -316,7 +320,7 @@ def test_unwritable_outputs_are_one_line(demos, tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
     status, _, error = run(["select", demos, "--json", blocker / "s.json"], capsys)
-    assert status == 2 and error.count("\n") == 1 and "Not a directory" in error
+    assert status == 2 and error.count("\n") == 1 and "lies under a file that is not a folder" in error
     (tmp_path / "folder").mkdir()
     status, _, error = run(["select", demos, "--json", tmp_path / "folder"], capsys)
     assert status == 2 and error.count("\n") == 1 and "is a folder" in error
@@ -329,11 +333,11 @@ def test_unwritable_outputs_are_one_line(demos, tmp_path, capsys):
 )
 def test_signals_end_with_one_line(demos, tmp_path, signum, status, word):
     fifo = tmp_path / "pipe"
-    os.mkfifo(fifo)  # nobody reads it: the command waits there until the signal comes
+    os.mkfifo(fifo)  # nobody writes it: the command waits there, reading its limits, until the signal comes
     # A shell that starts the tests in the background ignores SIGINT for them, and children inherit that: give
     # the command the default disposition, as a terminal would.
     process = subprocess.Popen(
-        [sys.executable, "-m", "cgda.cli", "select", str(demos), "--json", str(fifo)],
+        [sys.executable, "-m", "cgda.cli", "select", str(demos), "--normalization", "physical", "--limits", str(fifo)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -348,8 +352,9 @@ def test_signals_end_with_one_line(demos, tmp_path, signum, status, word):
     assert stat.S_ISFIFO(fifo.lstat().st_mode) and sorted(p.name for p in tmp_path.iterdir()) == ["demos", "pipe"]
 
 
-def _waits_on(pid: int, fifo: Path) -> bool:
-    """Whether the process is blocked opening a FIFO that nobody reads (the kernel's wait for a partner)."""
+def _waits_on(pid: int | str, fifo: Path) -> bool:
+    """Whether the process (or ``self/task/TID``, a thread) is blocked opening a FIFO that has no partner yet
+    (the kernel's wait for a partner)."""
     try:
         return Path(f"/proc/{pid}/wchan").read_text() == "wait_for_partner"
     except OSError:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import textwrap
 
 import numpy as np
@@ -76,10 +77,15 @@ def test_a_plugin_that_does_not_import(registered, tmp_path, monkeypatch, capsys
     (tmp_path / "broken_stages.py").write_text("import numpy\nraise RuntimeError('half written')\n")
     assert main(["select", "demos", "--plugin", "no_such_module"]) == 2
     assert main(["select", "demos", "--plugin", "broken_stages"]) == 2
+    assert main(["select", "demos", "--plugin", "./broken_stages.py"]) == 2
     lines = capsys.readouterr().err.splitlines()
     assert lines == [
         "cgda: error: plugin 'no_such_module' does not import: ModuleNotFoundError: No module named 'no_such_module'",
-        "cgda: error: plugin 'broken_stages' does not import: RuntimeError: half written",
+        # The working folder is not searched: a file there is named by its path.
+        "cgda: error: plugin 'broken_stages' does not import: no installed module; the file here is named by its "
+        "path: --plugin ./broken_stages.py",
+        "cgda: error: plugin 'broken_stages.py' does not import: RuntimeError: half written",
     ]
+    assert "broken_stages" not in sys.modules
     with pytest.raises(PluginError):
         load_plugins(["no_such_module"])
