@@ -65,15 +65,24 @@ def max_file_bytes() -> int:
     return int(megabytes * 1e6)
 
 
+# Names that some systems give a device, whatever the suffix ("NUL.csv" is the null device on Windows): a set
+# copied there would lose those files.
+_DEVICE_NAMES = frozenset(
+    ["con", "prn", "aux", "nul"] + [f"{port}{k}" for port in ("com", "lpt") for k in range(1, 10)]
+)
+# A feature name becomes a column of a CSV header beside these two, separated by commas.
+_COLUMN_NAMES = ("time", "id")
+
+
 def name_problem(name: object) -> str | None:
     """Why ``name`` cannot be the name of a file inside a folder, or None when it can.
 
-    Not empty, not ``.`` or ``..``, no path separator, no control character (NUL included), no leading or
-    trailing space, at most :data:`MAX_NAME_BYTES` bytes in UTF-8.
+    Not empty, not ``.`` or ``..`` nor a device name (``NUL``, ``COM1``), no path separator, no control
+    character (NUL included), no leading or trailing space, at most :data:`MAX_NAME_BYTES` bytes in UTF-8.
     """
     if not isinstance(name, str) or not name:
         return "is empty" if name == "" else "is not a text"
-    if name in (".", ".."):
+    if name in (".", "..") or name.partition(".")[0].lower() in _DEVICE_NAMES:
         return "is reserved"
     if "/" in name or "\\" in name:
         return "holds a path separator"
@@ -86,12 +95,28 @@ def name_problem(name: object) -> str | None:
     return None
 
 
+def feature_name_problem(name: object) -> str | None:
+    """Why ``name`` cannot name a feature, or None: :func:`name_problem`'s rules, and neither a comma nor
+    ``time`` or ``id`` (the header of the CSV it is written to would read back as other columns)."""
+    problem = name_problem(name)
+    if problem is not None:
+        return problem
+    assert isinstance(name, str)  # name_problem refused anything else
+    if "," in name:
+        return "holds a comma (a CSV column separator)"
+    if name.lower() in _COLUMN_NAMES:
+        return "is reserved (a CSV column of its own)"
+    return None
+
+
 def check_names(where: object, names: Sequence[str], kind: str) -> None:
-    """Every name safe as a file name (:func:`name_problem`) and none twice; an InputError naming ``where``."""
+    """Every name safe as a file name (:func:`name_problem`; a ``kind`` of features also as a column,
+    :func:`feature_name_problem`) and none twice; an InputError naming ``where``."""
+    rule = feature_name_problem if kind.startswith("feature") else name_problem
     for name in names:
-        problem = name_problem(name)
+        problem = rule(name)
         if problem is not None:
-            raise InputError(where, f"{kind} {name!r} {problem}; it would become a file name")
+            raise InputError(where, f"{kind} {name!r} {problem}; it would become a file or column name")
     _check_unique(where, names, kind)
 
 
@@ -123,9 +148,11 @@ class Demonstration:
             raise ValueError(f"{self.name}: {len(self.feature_names)} names for {values.shape[1]} features")
         if len(set(self.feature_names)) != len(self.feature_names):
             raise ValueError(f"{self.name}: feature names repeat: {', '.join(self.feature_names)}")
-        for name in (self.name, *self.feature_names):
-            if name_problem(name) is not None:
-                raise ValueError(f"the name {name!r} {name_problem(name)}")
+        problems = [(name, name_problem(name)) for name in [self.name]]
+        problems += [(name, feature_name_problem(name)) for name in self.feature_names]
+        for name, problem in problems:
+            if problem is not None:
+                raise ValueError(f"the name {name!r} {problem}")
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "feature_names", tuple(self.feature_names))

@@ -29,20 +29,36 @@ class PluginError(CGDAError):
 
 
 def load_plugins(modules: Iterable[str], search: Iterable[str | Path] = ()) -> None:
-    """Import each module by name (once: Python caches them), the ``search`` folders first on the path.
+    """Import each module by name (once: Python caches them); a name that a ``search`` folder holds (a config
+    file's own folder: ``NAME.py`` or ``NAME/__init__.py``) from that file.
+
+    ``sys.path`` is left alone, so that a ``numba.py`` lying in that folder is never imported in place of the
+    real module by anything else; a plugin file that shares its name with an installed module is refused.
 
     Raises
     ------
     PluginError
         For a module that is missing or that fails while it is imported.
     """
-    for folder in search:
-        folder = str(Path(folder).resolve())
-        if folder not in sys.path:
-            sys.path.insert(0, folder)
+    folders = [Path(folder) for folder in search]
     for module in modules:
+        beside = _plugin_file(module, folders)
+        if beside is not None:
+            _import_file(beside, module)
+            continue
         with _reported(module):
             importlib.import_module(module)
+
+
+def _plugin_file(module: str, folders: Iterable[Path]) -> Path | None:
+    """The file in the first of ``folders`` that defines the top-level ``module``, or None."""
+    if "." in module or not module.isidentifier():
+        return None
+    for folder in folders:
+        for candidate in (folder / f"{module}.py", folder / module / "__init__.py"):
+            if candidate.is_file():
+                return candidate
+    return None
 
 
 @contextlib.contextmanager
@@ -83,8 +99,11 @@ def _installed(module: str) -> bool:
         return False
 
 
-def _import_file(path: Path) -> None:
-    name, where = path.stem, str(path.resolve())
+def _import_file(path: Path, name: str | None = None) -> None:
+    """Import the file ``path`` (a module, or a package's ``__init__.py``) as the module ``name``."""
+    package = path.name == "__init__.py"
+    name = name or (path.parent.name if package else path.stem)
+    where = str(path.resolve())
     if not path.is_file():
         raise PluginError(str(path), "no such file")
     if not name.isidentifier():
@@ -94,7 +113,8 @@ def _import_file(path: Path) -> None:
         return  # imported already: once, as Python imports a module
     if existing is not None or _installed(name):
         raise PluginError(str(path), f"{name!r} is the name of an installed module; rename the file")
-    spec = importlib.util.spec_from_file_location(name, where)
+    locations = [str(Path(where).parent)] if package else None
+    spec = importlib.util.spec_from_file_location(name, where, submodule_search_locations=locations)
     assert spec is not None and spec.loader is not None  # a .py file always has a source loader
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
