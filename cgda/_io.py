@@ -231,7 +231,8 @@ def output_lock(out: str | os.PathLike, option: str = "--out") -> Iterator[None]
     A second process that asks for the same folder is refused (naming the holder's PID, which the lock file
     holds) instead of mixing its files with the first's. The kernel releases the lock on any exit of the
     holder, SIGKILL included, so a lock file left behind locks nothing. Re-entered in the same process, it
-    is held once.
+    is held once. ``cgda select --out`` and ``cgda generalize --out`` hold it; a run's or a sweep's folder is
+    locked the same way (``with output_lock(out): ...`` around everything that writes it).
 
     Raises
     ------

@@ -201,14 +201,22 @@ def _add_generalize(commands) -> None:
 
 
 def _generalize(args: argparse.Namespace) -> int:
-    from cgda.demonstrations import check_point_count, load_demonstrations
-    from cgda.generalization import GOAL_SUFFIXES, generalize
+    from cgda._io import output_lock
+    from cgda.generalization import GOAL_SUFFIXES
 
     if args.out.suffix.lower() not in GOAL_SUFFIXES:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
     if args.method == "dba" and (args.lab_compatible or args.demonstrated_ends or args.interval_seconds is not None):
         raise SettingsError("--lab-compatible, --demonstrated-ends and --interval-seconds are for --method lab")
     _check_outputs({"the input folder": _input_folder(args.path)}, {}, {"--out": args.out})
+    with output_lock(args.out):
+        return _generalized(args)
+
+
+def _generalized(args: argparse.Namespace) -> int:
+    from cgda.demonstrations import check_point_count, load_demonstrations
+    from cgda.generalization import generalize
+
     demonstrations = load_demonstrations(
         args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
     )

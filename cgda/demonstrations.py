@@ -289,6 +289,7 @@ def load_demonstrations(
         folder, files = path, _demonstration_files(path)
     else:
         _check_regular(path)
+        _check_size(path)  # before even the archive's directory is read
         if path.suffix.lower() == ".npz" and _is_archive(path):
             return _load_archive(path)
         files, folder = [path], path.parent
@@ -580,7 +581,6 @@ def _is_archive(path: Path) -> bool:
 
 
 def _load_archive(path: Path) -> DemonstrationSet:
-    _check_size(path)
     content = _open_npz(path)
     names = _names(path, content, "names", "demonstration name")
     features = _names(path, content, "feature_names", "feature name") if "feature_names" in content else ()

@@ -1,0 +1,354 @@
+"""Issue 23, as a hostile user would try it: each case through the real `cgda` command in a scratch folder.
+
+Every refusal is one line on standard error and exit 2, with nothing written outside the command's outputs
+and the inputs unchanged; the bounded cases also within a second of work and under 200 MB of peak memory,
+measured as the maximum resident size of the command's process (``getrusage`` of a wrapper's only child).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cgda._io import output_lock
+from cgda.demonstrations import Demonstration, DemonstrationSet, save_archive, save_demonstrations
+from cgda.errors import SettingsError
+
+CGDA = Path(sys.executable).parent / "cgda"
+# The command's own start (numpy, scipy imported) counts: the limit is on everything it holds at once.
+MEMORY_LIMIT_MB = 200
+# Python, numpy and scipy start in about 0.5 s on an idle machine; the refusal itself must add little.
+SECONDS_LIMIT = 5.0
+
+# Runs argv as its only child and writes the child's peak resident size (kB) and wall time to a file.
+MEASURE = """
+import resource, subprocess, sys, time
+start = time.monotonic()
+status = subprocess.run(sys.argv[2:]).returncode
+seconds = time.monotonic() - start
+with open(sys.argv[1], "w") as report:
+    report.write(f"{resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss} {seconds}")
+sys.exit(status)
+"""
+
+
+def cgda(*args, cwd: Path, env: dict | None = None, timeout: float = 60):
+    """Run the installed `cgda` with ``args`` in ``cwd``: its status, output, error, peak MB and seconds."""
+    report = cwd.parent / f".measure-{os.getpid()}-{time.monotonic_ns()}"
+    done = subprocess.run(
+        [sys.executable, "-c", MEASURE, str(report), str(CGDA), *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
+    )
+    kilobytes, seconds = report.read_text().split()
+    report.unlink()
+    return done.returncode, done.stdout, done.stderr, int(kilobytes) / 1024, float(seconds)
+
+
+def refused(result, fragment: str, command: str | None = "select") -> None:
+    """One line, exit 2; ``command`` None for what fails before any command is chosen (a plugin)."""
+    status, out, error, _, _ = result
+    assert status == 2 and error.count("\n") == 1 and fragment in error, (status, error)
+    assert error.startswith(f"cgda {command}: error: " if command else "cgda: error: "), error
+
+
+def tree(folder: Path) -> dict:
+    """Every path under ``folder`` (links not followed) with its bytes or kind: a snapshot to compare."""
+    snapshot = {}
+    for path in sorted(folder.rglob("*")):
+        mode = path.lstat().st_mode
+        snapshot[str(path.relative_to(folder))] = path.read_bytes() if stat.S_ISREG(mode) else stat.S_IFMT(mode)
+    return snapshot
+
+
+def demonstration_set(n: int = 4, steps: int = 20) -> DemonstrationSet:
+    t = np.linspace(0, 2, steps)
+    return DemonstrationSet(
+        tuple(
+            Demonstration(f"demo-{k + 1}", t, np.column_stack([t * (1 + k / 10), np.cos(t) + k / 7]), ("a", "b"))
+            for k in range(n)
+        )
+    )
+
+
+@pytest.fixture
+def scratch(tmp_path):
+    """A scratch folder ``work`` (the command's working folder) with a set of demonstrations ``demos``."""
+    work = tmp_path / "work"
+    save_demonstrations(demonstration_set(), work / "demos", file_format="csv")
+    return work
+
+
+def archive_with_names(path: Path, names: list[str]) -> None:
+    """A set archive as `save_archive` writes it, but with these names (no check on the way out)."""
+    t = np.linspace(0, 1, 10)
+    arrays = {"names": np.array(names), "feature_names": np.array(["a", "b"])}
+    for k in range(len(names)):
+        arrays[f"times_{k}"], arrays[f"values_{k}"] = t, np.column_stack([t, t * k])
+    np.savez(path, **arrays)
+
+
+# ---------------------------------------------------------------------------------------------- case 1
+
+
+@pytest.mark.parametrize(
+    "name, fragment",
+    [
+        ("../../X", "demonstration name '../../X' holds a path separator"),
+        ("ABSOLUTE", "holds a path separator"),  # replaced by the archive's own absolute path below
+        ("..", "demonstration name '..' is reserved"),
+        ("", "demonstration name '' is empty"),
+        ("NUL", "demonstration name 'NUL' is reserved"),
+        ("demo-1", "demonstration name 'demo-1' appears twice"),
+    ],
+)
+def test_case_1_names_from_an_archive_never_become_paths(scratch, name, fragment):
+    archive = scratch / "in" / "set.npz"
+    archive.parent.mkdir()
+    name = str(archive.with_suffix("")) if name == "ABSOLUTE" else name  # would replace the input itself
+    archive_with_names(archive, ["demo-1", name])
+    before = tree(scratch.parent)
+    result = cgda("select", archive, "--out", "sel", cwd=scratch)
+    refused(result, fragment)
+    assert tree(scratch.parent) == before  # nothing written anywhere, the archive untouched
+
+
+def test_case_1_feature_names_that_would_be_other_columns(scratch):
+    archive = scratch / "in" / "set.npz"
+    archive.parent.mkdir()
+    save_archive(demonstration_set(), archive)
+    content = dict(np.load(archive))
+    for bad, fragment in ((["a", "b,c"], "holds a comma"), (["time", "b"], "'time' is reserved")):
+        np.savez(archive, **{**content, "feature_names": np.array(bad)})
+        refused(cgda("select", archive, "--out", "sel", cwd=scratch), fragment)
+    (scratch / "demos" / "demonstrations.json").write_text(json.dumps({"features": ["a", "../b"]}))
+    refused(cgda("select", "demos", "--out", "sel", cwd=scratch), "feature name '../b' holds a path separator")
+    assert not (scratch / "sel").exists()
+
+
+# ---------------------------------------------------------------------------------------------- case 3
+
+MARKER = "import pathlib; pathlib.Path('RAN-{name}').write_text('executed')\n"
+
+
+def test_case_3_no_code_from_the_working_folder(scratch):
+    # Modules that `cgda select` imports (numba for DTW, json for its output) planted where it runs.
+    for planted in ("numba", "json", "scipy", "my_stages"):
+        (scratch / f"{planted}.py").write_text(MARKER.format(name=planted))
+    status, out, error, _, _ = cgda("select", "demos", "--json", "-", cwd=scratch)
+    assert status == 0 and json.loads(out)["demonstrations"]["kept"], error
+    assert not list(scratch.glob("RAN-*"))
+    # A plugin in the working folder is named by its path; by its bare name it is not searched for there.
+    refused(
+        cgda("select", "demos", "--plugin", "my_stages", cwd=scratch),
+        "plugin 'my_stages' does not import: no installed module; the file here is named by its path",
+        None,
+    )
+    assert not list(scratch.glob("RAN-*"))
+    assert cgda("select", "demos", "--plugin", "./my_stages.py", "--json", "-", cwd=scratch)[0] == 0
+    assert [p.name for p in scratch.glob("RAN-*")] == ["RAN-my_stages"]
+    # A file named as an installed module is refused, not run in its place.
+    refused(
+        cgda("select", "demos", "--plugin", "./numba.py", cwd=scratch),
+        "'numba' is the name of an installed module; rename the file",
+        None,
+    )
+    assert not (scratch / "RAN-numba").exists()
+
+
+def test_case_3_a_config_folder_plugin_does_not_open_the_folder_to_other_imports(tmp_path, registered):
+    from cgda.plugins import load_plugins
+
+    (tmp_path / "my_folder_stages.py").write_text("import cgda.stages\nLOADED = True\n")
+    (tmp_path / "numba.py").write_text(MARKER.format(name="numba"))
+    path_before = list(sys.path)
+    load_plugins(["my_folder_stages"], [tmp_path])
+    assert sys.modules["my_folder_stages"].LOADED and sys.path == path_before
+    with pytest.raises(Exception, match="'numba' is the name of an installed module"):
+        load_plugins(["numba"], [tmp_path])
+    assert not (tmp_path / "RAN-numba").exists()
+
+
+# ---------------------------------------------------------------------------------------------- case 4
+
+
+def test_case_4_a_second_writer_is_refused_naming_the_first(scratch):
+    limits = scratch / "limits"
+    os.mkfifo(limits)  # the first command holds its --out lock while it waits to read its limits
+    first = subprocess.Popen(
+        [CGDA, "select", "demos", "--normalization", "physical", "--limits", limits, "--out", "sel"],
+        cwd=scratch,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not (scratch / ".sel.lock").exists():
+            time.sleep(0.05)
+        time.sleep(0.2)  # the holder writes its PID right after it takes the lock
+        result = cgda("select", "demos", "--out", "sel", cwd=scratch)
+        refused(result, f"--out sel is being written by another cgda process (PID {first.pid})")
+        assert not (scratch / "sel").exists()
+        limits.write_text(json.dumps({"a": [0, 3], "b": [-1, 2]}))
+        assert first.wait(timeout=60) == 0, first.stderr.read() if first.stderr else ""
+    finally:
+        first.kill()
+        first.communicate()
+    assert (scratch / "sel" / ".cgda-output").exists() and not (scratch / ".sel.lock").exists()
+    assert cgda("select", "demos", "--out", "sel", cwd=scratch)[0] == 0  # free again
+
+
+HOLD = """
+import sys, time
+from cgda._io import output_lock
+with output_lock(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_case_4_the_lock_for_run_and_sweep_folders_is_released_on_any_exit(tmp_path):
+    folder = tmp_path / "runs" / "k"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(folder)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        with pytest.raises(SettingsError, match=f"--out {folder} is being written by another cgda process "):
+            with output_lock(folder):
+                pass
+        with pytest.raises(SettingsError, match=f"PID {holder.pid}"):
+            with output_lock(folder, "the run folder"):
+                pass
+        holder.send_signal(signal.SIGKILL)  # no clean-up runs: the kernel releases the lock
+        holder.wait(timeout=30)
+    finally:
+        holder.kill()
+        holder.wait()
+    with output_lock(folder):
+        with output_lock(folder):  # re-entered by its holder: held once
+            assert (tmp_path / "runs" / ".k.lock").read_text() == f"{os.getpid()}\n"
+    assert not (tmp_path / "runs" / ".k.lock").exists()
+
+
+# ---------------------------------------------------------------------------------------------- case 5
+
+
+def test_case_5_every_output_is_checked_before_any_work(scratch):
+    blocker = scratch / "file"
+    blocker.write_text("not a folder")
+    (scratch / "folder").mkdir()
+    os.symlink("loop", scratch / "loop")  # a link to itself
+    os.mkfifo(scratch / "pipe")  # nobody reads it
+    before = tree(scratch)
+    for json_path, fragment in [
+        ("sel", "--out sel and --json sel are the same place"),
+        ("sel/s.json", "one holds the other"),
+        ("folder", "--json folder is a folder, not a file to write"),
+        ("loop", "--json loop is a link loop"),
+        ("file/s.json", "--json file/s.json lies under a file that is not a folder"),
+        ("pipe", "--json pipe: a FIFO with no reader; start its reader first"),
+    ]:
+        result = cgda("select", "demos", "--json", json_path, "--out", "sel", cwd=scratch)
+        refused(result, fragment)
+        assert result[4] < SECONDS_LIMIT and tree(scratch) == before, json_path  # no sel/, no .sel.partial
+
+
+# ---------------------------------------------------------------------------------------------- case 6
+
+
+def bounded(result, fragment: str, command: str = "select") -> None:
+    refused(result, fragment, command)
+    _, _, _, megabytes, seconds = result
+    assert megabytes < MEMORY_LIMIT_MB and seconds < SECONDS_LIMIT, (megabytes, seconds)
+
+
+def test_case_6_interval_counts_are_bounded(scratch):
+    bounded(
+        cgda("generalize", "demos", "--intervals", 10**9, "--out", "goal.csv", cwd=scratch),
+        "--intervals 1000000000: more than the 80 samples of the demonstrations",
+        "generalize",
+    )
+    bounded(
+        cgda("generalize", "demos", "--method", "dba", "--intervals", 10**9, "--out", "goal.csv", cwd=scratch),
+        "--intervals 1000000000: more than the 80 samples",
+        "generalize",
+    )
+    bounded(
+        cgda("recognize", "demos/demo-1.csv", "--action", "a=demos", "--intervals", 10**9, cwd=scratch),
+        "--intervals (the action 'a') 1000000000: more than the 80 samples",
+        "recognize",
+    )
+    bounded(
+        cgda("generalize", "demos", "--interval-seconds", 1e-12, "--out", "goal.csv", cwd=scratch),
+        "intervals for 80 samples: some interval holds no sample",
+        "generalize",
+    )
+    assert not (scratch / "goal.csv").exists()
+
+
+def zip_bomb(path: Path, megabytes: int) -> None:
+    """An archive whose ``values_0`` unpacks to ``megabytes`` MB of zeros from a two-hundredth of that (the
+    fastest compression; the best makes it a thousandth, but takes 20 s to make)."""
+    header = np.lib.format.header_data_from_array_1_0(np.zeros(0))
+    header["shape"] = (megabytes * 125_000,)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+        archive.writestr("names.npy", _npy(np.array(["demo-1"])))
+        archive.writestr("times_0.npy", _npy(np.linspace(0, 1, 10)))
+        with archive.open("values_0.npy", "w", force_zip64=True) as member:
+            np.lib.format.write_array_header_1_0(member, header)
+            zeros = bytes(4_000_000)
+            for _ in range(megabytes // 4):
+                member.write(zeros)
+
+
+def _npy(array: np.ndarray) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
+def test_case_6_a_zip_bomb_is_refused_from_its_directory(tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    zip_bomb(work / "bomb.npz", 1600)
+    assert (work / "bomb.npz").stat().st_size < 10e6
+    bounded(cgda("select", "bomb.npz", cwd=work), "bomb.npz: its arrays declare 1600")
+
+
+def test_case_6_an_array_header_that_declares_more_than_its_member_holds(tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    header = np.lib.format.header_data_from_array_1_0(np.zeros(0))
+    header["shape"] = (10**12,)  # 8 TB
+    with zipfile.ZipFile(work / "liar.npz", "w") as archive:
+        archive.writestr("names.npy", _npy(np.array(["demo-1"])))
+        with archive.open("values_0.npy", "w") as member:
+            np.lib.format.write_array_header_1_0(member, header)
+            member.write(bytes(800))
+    bounded(cgda("select", "liar.npz", cwd=work), "values_0.npy: its header declares more than the member holds")
+
+
+def test_case_6_a_file_too_large_is_refused_before_it_is_read(scratch):
+    with open(scratch / "demos" / "demo-9.csv", "wb") as large:
+        large.truncate(240 * 10**6)  # sparse: 240 MB that take no disk
+    bounded(cgda("select", "demos", cwd=scratch), "demo-9.csv: 240 MB is more than the 64 MB a file may have")
+    with open(scratch / "big.npz", "wb") as large:
+        large.truncate(240 * 10**6)
+    bounded(cgda("select", "big.npz", cwd=scratch), "big.npz: 240 MB is more than the 64 MB")
+    result = cgda("select", "demos", cwd=scratch, env={"CGDA_MAX_FILE_MB": "1e-6"})
+    bounded(result, "MB is more than the 1e-06 MB a file may have (set CGDA_MAX_FILE_MB to change the limit)")
