@@ -352,3 +352,11 @@ def test_case_6_a_file_too_large_is_refused_before_it_is_read(scratch):
     bounded(cgda("select", "big.npz", cwd=scratch), "big.npz: 240 MB is more than the 64 MB")
     result = cgda("select", "demos", cwd=scratch, env={"CGDA_MAX_FILE_MB": "1e-6"})
     bounded(result, "MB is more than the 1e-06 MB a file may have (set CGDA_MAX_FILE_MB to change the limit)")
+
+
+def test_case_5_a_device_is_written_through_and_stays_a_device(scratch):
+    # A null device of our own (mknod in the scratch folder): what cgda writes there goes nowhere.
+    os.mknod(scratch / "null", stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    status, _, error, _, _ = cgda("select", "demos", "--json", "null", "--out", "sel", cwd=scratch)
+    assert status == 0, error
+    assert stat.S_ISCHR((scratch / "null").lstat().st_mode) and (scratch / "sel" / ".cgda-output").exists()
