@@ -549,6 +549,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         load_command_plugins(_plugins_named(argv))
     except CGDAError as error:
         return _fail(f"cgda: error: {error}", EXIT_BAD_INPUT)
+    except KeyboardInterrupt:  # Ctrl-C while a plugin imports: the same one line as during the work
+        return _fail("cgda: interrupted", EXIT_INTERRUPTED)
     args = build_parser().parse_args(argv)
     prefix = f"cgda {args.command}"
     in_main_thread = threading.current_thread() is threading.main_thread()

@@ -63,11 +63,14 @@ def _plugin_file(module: str, folders: Iterable[Path]) -> Path | None:
 
 @contextlib.contextmanager
 def _reported(plugin: str) -> Iterator[None]:
-    """Whatever a plugin raises while it is imported becomes a PluginError naming it, not a traceback."""
+    """Whatever a plugin raises while it is imported becomes a PluginError naming it, not a traceback; also
+    ``sys.exit()``, which would end cgda with the plugin's status before it did anything."""
     try:
         yield
     except CGDAError as error:
         raise PluginError(plugin, str(error)) from None
+    except SystemExit as error:
+        raise PluginError(plugin, f"it called sys.exit({error.code!r}) while imported") from None
     except Exception as error:
         raise PluginError(plugin, f"{type(error).__name__}: {error}") from None
 

@@ -27,23 +27,23 @@ from cgda.errors import SettingsError
 CGDA = Path(sys.executable).parent / "cgda"
 # The command's own start (numpy, scipy imported) counts: the limit is on everything it holds at once.
 MEMORY_LIMIT_MB = 200
-# Python, numpy and scipy start in about 0.5 s on an idle machine; the refusal itself must add little.
+# CPU seconds (user and system) of the whole command: its start (Python, numpy, scipy, numba: 1 to 2 s) and
+# the refusal, which must add little. CPU time, not wall time: the machine running the tests may be loaded.
 SECONDS_LIMIT = 5.0
 
-# Runs argv as its only child and writes the child's peak resident size (kB) and wall time to a file.
+# Runs argv as its only child and writes the child's peak resident size (kB) and CPU seconds to a file.
 MEASURE = """
-import resource, subprocess, sys, time
-start = time.monotonic()
+import resource, subprocess, sys
 status = subprocess.run(sys.argv[2:]).returncode
-seconds = time.monotonic() - start
+usage = resource.getrusage(resource.RUSAGE_CHILDREN)
 with open(sys.argv[1], "w") as report:
-    report.write(f"{resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss} {seconds}")
+    report.write(f"{usage.ru_maxrss} {usage.ru_utime + usage.ru_stime}")
 sys.exit(status)
 """
 
 
 def cgda(*args, cwd: Path, env: dict | None = None, timeout: float = 60):
-    """Run the installed `cgda` with ``args`` in ``cwd``: its status, output, error, peak MB and seconds."""
+    """Run the installed `cgda` with ``args`` in ``cwd``: its status, output, error, peak MB and CPU seconds."""
     report = cwd.parent / f".measure-{os.getpid()}-{time.monotonic_ns()}"
     done = subprocess.run(
         [sys.executable, "-c", MEASURE, str(report), str(CGDA), *map(str, args)],
@@ -276,6 +276,11 @@ def bounded(result, fragment: str, command: str = "select") -> None:
 
 
 def test_case_6_interval_counts_are_bounded(scratch):
+    # The command's start alone: the same imports, refused at its first check (the suffix of --out).
+    start = cgda("generalize", "demos", "--intervals", 10**9, "--out", "goal.txt", cwd=scratch)
+    refused(start, "--out goal.txt: a goal is written as .json or .csv", "generalize")
+    first = cgda("generalize", "demos", "--intervals", 10**9, "--out", "goal.csv", cwd=scratch)
+    assert first[4] < start[4] + 1.0, (first[4], start[4])  # the refusal adds under a second of CPU
     bounded(
         cgda("generalize", "demos", "--intervals", 10**9, "--out", "goal.csv", cwd=scratch),
         "--intervals 1000000000: more than the 80 samples of the demonstrations",
@@ -360,3 +365,30 @@ def test_case_5_a_device_is_written_through_and_stays_a_device(scratch):
     status, _, error, _, _ = cgda("select", "demos", "--json", "null", "--out", "sel", cwd=scratch)
     assert status == 0, error
     assert stat.S_ISCHR((scratch / "null").lstat().st_mode) and (scratch / "sel" / ".cgda-output").exists()
+
+
+# ------------------------------------------------------------------ case 8, at a plugin's import only
+# (a stage's output at the registry boundary is cgda/stages.py's, which the runner's refactoring rewrites)
+
+
+def test_case_8_a_plugin_that_exits_or_is_interrupted_while_it_imports(scratch):
+    (scratch / "quits.py").write_text("import sys\nsys.exit(0)\n")
+    refused(
+        cgda("select", "demos", "--plugin", "./quits.py", "--out", "sel", cwd=scratch),
+        "plugin 'quits.py' does not import: it called sys.exit(0) while imported",
+        None,
+    )
+    (scratch / "slow_import.py").write_text("import time\nprint('importing', flush=True)\ntime.sleep(60)\n")
+    process = subprocess.Popen(
+        [CGDA, "select", "demos", "--plugin", "./slow_import.py"],
+        cwd=scratch,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    assert process.stdout is not None and process.stdout.readline() == "importing\n"
+    process.send_signal(signal.SIGINT)
+    _, error = process.communicate(timeout=30)
+    assert process.returncode == 130 and error == "cgda: interrupted\n"
+    assert not (scratch / "sel").exists()
