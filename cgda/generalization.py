@@ -263,6 +263,12 @@ def interval_means(
         If an interval holds no sample: its mean does not exist, and making one up (interpolating from its
         neighbours) would put a point in the goal that no demonstration showed. Fewer intervals fix it.
     """
+    if n_intervals > times.size:
+        # Some interval is empty then; refused before the edges (K + 1 floats) are made for a K of any size.
+        raise SettingsError(
+            f"{n_intervals} intervals for {times.size} samples: some interval holds no sample of any "
+            f"demonstration; use at most {times.size} (fewer intervals)"
+        )
     if lab_compatible:
         edges = (1.0 / n_intervals) * np.arange(n_intervals + 1)
         index = np.searchsorted(edges, times, side="right") - 1
@@ -481,6 +487,10 @@ def generalize_dba(
     demonstrations = _as_demonstrations(demonstrations)
     if metric not in METRICS:
         raise UnknownChoiceError("metric", metric, METRICS)
+    samples = sum(d.n_steps for d in demonstrations)
+    if n_points is not None and n_points > samples:
+        # More points than all the samples add only memory (n_points x n_features floats), never detail.
+        raise SettingsError(f"n_points {n_points}: more than the {samples} samples of the demonstrations")
     names = [d.name for d in demonstrations]
     series = [d.values for d in demonstrations]
     if init == "medoid":
