@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 from timing import best_time
 
-from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
+from cgda.execution import SearchSettings, execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
 from cgda.execution.search import StageSearch
+from cgda.runner.checkpoint import FileCheckpoint
 from robots.environments import KinematicEnvironment, task_setup
 
 N_WAYPOINTS, STEPS_PER_SEGMENT, EVALUATIONS, GOAL_POINTS = 3, 10, 4000, 20  # experiments/block_moving.toml
@@ -81,12 +82,13 @@ def main() -> None:
                         env,
                         goal,
                         setup.feature_names,
-                        n_waypoints=N_WAYPOINTS,
-                        steps_per_segment=STEPS_PER_SEGMENT,
-                        population=population,
-                        max_evaluations=EVALUATIONS,
-                        progress=False,
-                        checkpoint=checkpoint,
+                        SearchSettings(
+                            n_waypoints=N_WAYPOINTS,
+                            steps_per_segment=STEPS_PER_SEGMENT,
+                            population=population,
+                            max_evaluations=EVALUATIONS,
+                        ),
+                        checkpoint=None if checkpoint is None else FileCheckpoint(checkpoint),
                     )
 
                 rate = EVALUATIONS / best_time(search, args.repeat, clock)

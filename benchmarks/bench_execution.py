@@ -38,7 +38,7 @@ import pinocchio as pin
 from timing import best_time
 
 from cgda.errors import SettingsError
-from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
+from cgda.execution import SearchSettings, execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
 from cgda.tasks import task_names
 from robots.environments import (
     FRAME_PERIOD,
@@ -206,11 +206,12 @@ def run(task: str, batches: tuple[int, ...], repeat: int, sensed: bool) -> bool:
             ours,
             goal,
             setup.feature_names,
-            n_waypoints=N_WAYPOINTS,
-            steps_per_segment=STEPS_PER_SEGMENT,
-            population=POPULATION,
-            max_evaluations=EXECUTE_EVALUATIONS,
-            progress=False,
+            SearchSettings(
+                n_waypoints=N_WAYPOINTS,
+                steps_per_segment=STEPS_PER_SEGMENT,
+                population=POPULATION,
+                max_evaluations=EXECUTE_EVALUATIONS,
+            ),
         )
 
     # The first run warms cma up outside the timing; the timed runs repeat its result (same seed).

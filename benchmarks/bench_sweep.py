@@ -151,7 +151,7 @@ def _searches(barrier, results, searches: int, index: int) -> None:
     the barrier; then a word on ``results``."""
     from threadpoolctl import threadpool_limits
 
-    from cgda.execution import execute
+    from cgda.execution import SearchSettings, execute
     from cgda.runner.config import load_config
 
     settings = load_config(EXPERIMENTS / "block_moving.toml")["execute"]
@@ -171,11 +171,12 @@ def _searches(barrier, results, searches: int, index: int) -> None:
                 environment,
                 goal,
                 environment.feature_names,
-                seed=search,
-                progress=False,
-                **options,
-                sigma0=sigmas[search % len(sigmas)],
-                population=populations[search % len(populations)],
+                SearchSettings(
+                    seed=search,
+                    **options,
+                    sigma0=sigmas[search % len(sigmas)],
+                    population=populations[search % len(populations)],
+                ),
             )
     results.put(index)
 

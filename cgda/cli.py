@@ -182,7 +182,8 @@ def _add_generalize(commands) -> None:
 
 def _generalize(args: argparse.Namespace) -> int:
     from cgda.demonstrations import load_demonstrations
-    from cgda.generalization import GOAL_SUFFIXES, generalize
+    from cgda.generalization import generalize
+    from cgda.runner.goal_files import GOAL_SUFFIXES, save_goal
 
     if args.out.suffix.lower() not in GOAL_SUFFIXES:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
@@ -207,7 +208,7 @@ def _generalize(args: argparse.Namespace) -> int:
     else:
         options = {"n_points": args.intervals}
     goal = generalize(demonstrations, args.method, **options)
-    goal.save(args.out)
+    save_goal(goal, args.out)
     print(
         f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
         f"demonstrations written to {args.out}"
@@ -249,8 +250,8 @@ def _is_goal_file(path: Path) -> bool:
 
 def _action_library(args: argparse.Namespace) -> dict:
     from cgda.demonstrations import load_demonstrations
-    from cgda.generalization import GoalTrajectory
     from cgda.recognition import dmf_library
+    from cgda.runner.goal_files import load_goal
 
     taught, goals = {}, {}
     for given in args.action:
@@ -261,7 +262,7 @@ def _action_library(args: argparse.Namespace) -> dict:
             raise SettingsError(f"--action {name!r} is given twice")
         path = Path(path)
         if _is_goal_file(path):
-            goals[name] = GoalTrajectory.load(path)
+            goals[name] = load_goal(path)
         else:
             taught[name] = load_demonstrations(
                 path, time_column=args.time_column, first_feature_column=args.first_feature_column

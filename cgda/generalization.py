@@ -17,22 +17,17 @@ Either gives a :class:`GoalTrajectory`: K points at normalized times in [0, 1], 
 from __future__ import annotations
 
 import inspect
-import json
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
-from cgda._io import atomic_write, read_only
-from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations
+from cgda._io import read_only
+from cgda.demonstrations import Demonstration, DemonstrationSet
 from cgda.dtw import METRICS, distance_matrix, dtw_path
 from cgda.errors import InputError, SettingsError, UnknownChoiceError
-
-GOAL_FORMAT = "cgda-goal-trajectory"
-GOAL_SUFFIXES = (".json", ".csv")
+from cgda.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -123,96 +118,12 @@ class GoalTrajectory:
             tuple(names), self.times, self.values[:, columns], self.method, self.source_demonstrations, self.details
         )
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the goal whole or not at all; the suffix chooses the format.
-
-        ``.json`` keeps everything. ``.csv`` keeps only a header ``time,<features>`` and the points, the
-        form a goal written by hand or by another tool takes; :meth:`load` reads its method as ``"csv"``.
-        Numbers are written so that they read back exactly.
-        """
-        path = Path(path)
-        if path.suffix.lower() == ".json":
-            document = {
-                "format": GOAL_FORMAT,
-                "method": self.method,
-                "feature_names": list(self.feature_names),
-                "source_demonstrations": list(self.source_demonstrations),
-                "details": self.details,
-                "times": self.times.tolist(),
-                "values": self.values.tolist(),
-            }
-            atomic_write(path, json.dumps(document, indent=1) + "\n")
-        elif path.suffix.lower() == ".csv":
-            header = ",".join(("time",) + self.feature_names) + "\n"
-            rows = (",".join(map(repr, [t, *row])) + "\n" for t, row in zip(self.times.tolist(), self.values.tolist()))
-            atomic_write(path, header + "".join(rows))
-        else:
-            raise SettingsError(f"cannot write a goal to {path.name!r}; valid suffixes: {', '.join(GOAL_SUFFIXES)}")
-        return path
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> GoalTrajectory:
-        """Read a goal written by :meth:`save` (or a CSV with a ``time`` column of normalized times).
-
-        Raises
-        ------
-        InputError
-            Naming the file (and the line, for CSV) when it is missing, unreadable or not a valid goal.
-        """
-        path = Path(path)
-        if not path.is_file():
-            raise InputError(path, "no such file")
-        if path.suffix.lower() == ".csv":
-            return _load_csv_goal(path)
-        if path.suffix.lower() == ".json":
-            return _load_json_goal(path)
-        raise InputError(path, f"not a goal file; valid suffixes: {', '.join(GOAL_SUFFIXES)}")
-
 
 def _feature_index(feature_names: Sequence[str], name: str) -> int:
     try:
         return list(feature_names).index(name)
     except ValueError:
         raise SettingsError(f"unknown feature {name!r}; features: {', '.join(feature_names)}") from None
-
-
-def _load_json_goal(path: Path) -> GoalTrajectory:
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid JSON ({error})") from None
-    if not isinstance(document, dict) or document.get("format") != GOAL_FORMAT:
-        raise InputError(path, f'not a goal trajectory (expected a JSON object with "format": "{GOAL_FORMAT}")')
-    missing = {"method", "feature_names", "times", "values"} - document.keys()
-    if missing:
-        raise InputError(path, f"missing entries: {', '.join(sorted(missing))}")
-    names, sources = document["feature_names"], document.get("source_demonstrations", [])
-    for key, entry in (("feature_names", names), ("source_demonstrations", sources)):
-        if not (isinstance(entry, list) and all(isinstance(n, str) for n in entry)):
-            raise InputError(path, f'"{key}" must be a list of names')
-    details = document.get("details", {})
-    if not isinstance(document["method"], str) or not isinstance(details, dict):
-        raise InputError(path, '"method" must be a string and "details" an object')
-    try:
-        times = np.array(document["times"], dtype=float)
-        values = np.array(document["values"], dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(path, '"times" and "values" must be a list and a table of numbers') from None
-    try:
-        return GoalTrajectory(tuple(names), times, values, document["method"], tuple(sources), details)
-    except ValueError as error:
-        raise InputError(path, str(error)) from None
-
-
-def _load_csv_goal(path: Path) -> GoalTrajectory:
-    table = load_demonstrations(path)
-    if table.file_format != "csv":
-        raise InputError(path, "a goal CSV needs a header row: time, then the feature names")
-    demonstration = table[0]
-    try:
-        return GoalTrajectory(demonstration.feature_names, demonstration.times, demonstration.values, "csv")
-    except ValueError as error:
-        raise InputError(path, str(error)) from None
 
 
 # ---------------------------------------------------------------------------------------------- the lab's
@@ -505,17 +416,36 @@ def generalize_dba(
 
 # ---------------------------------------------------------------------------------------------- by name
 
-GENERALIZERS: dict[str, Callable[..., GoalTrajectory]] = {"lab": generalize_lab, "dba": generalize_dba}
+
+def _keyword_options(generalizer: Callable) -> list[str]:
+    return [p.name for p in inspect.signature(generalizer).parameters.values() if p.kind is p.KEYWORD_ONLY]
+
+
+def _check_generalizer(name: str, generalizer: Callable) -> None:
+    """A generalizer is called ``generalizer(demonstrations, **options)``, its options keyword-only."""
+    if not callable(generalizer):
+        raise SettingsError(f"generalization method {name!r} is not a function")
+    parameters = [p for p in inspect.signature(generalizer).parameters.values() if p.kind is not p.KEYWORD_ONLY]
+    if len(parameters) != 1:
+        raise SettingsError(
+            f"generalization method {name!r} must take the demonstrations alone, then keyword-only options"
+        )
+
+
+# Every generalization method: a function (demonstrations, *, options) -> GoalTrajectory.
+GENERALIZERS: Registry[Callable[..., GoalTrajectory]] = Registry(
+    "generalization method", "cgda.generalizers", check=_check_generalizer
+)
+GENERALIZERS["lab"] = generalize_lab
+GENERALIZERS["dba"] = generalize_dba
 
 
 def generalize(
     demonstrations: DemonstrationSet | Sequence[Demonstration], method: str = "lab", **options: object
 ) -> GoalTrajectory:
     """Generalize with the method of this name (a key of :data:`GENERALIZERS`) and its keyword options."""
-    if method not in GENERALIZERS:
-        raise UnknownChoiceError("generalization method", method, GENERALIZERS)
-    generalizer = GENERALIZERS[method]
-    valid = [p.name for p in inspect.signature(generalizer).parameters.values() if p.kind is p.KEYWORD_ONLY]
+    generalizer = GENERALIZERS.choose(method)
+    valid = _keyword_options(generalizer)
     unknown = sorted(set(options) - set(valid))
     if unknown:
         raise SettingsError(

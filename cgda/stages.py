@@ -22,12 +22,14 @@ name like the built-in ones::
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping, Sequence
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
 from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.registry import Registry
 
 Values = Sequence[np.ndarray]
 Stage = TypeVar("Stage", bound=Callable)
@@ -39,6 +41,43 @@ def choose(registry: Mapping[str, Callable], kind: str, name: str) -> Callable:
         return registry[name]
     except (KeyError, TypeError):
         raise UnknownChoiceError(kind, name, registry) from None
+
+
+# How the selection calls a stage of each kind: positional and keyword arguments, checked against a stage's
+# signature when it is registered (its values are checked by the contract test, tests/test_registry_contracts.py).
+CALLS: dict[str, tuple[int, tuple[str, ...]]] = {
+    "normalization": (2, ()),
+    "reduction": (1, ()),
+    "dissimilarity": (1, ("band", "n_jobs")),
+    "mapping": (1, ()),
+    "filter": (3, ()),
+}
+
+
+def _signature_check(kind: str) -> Callable[[str, Callable], None]:
+    positional, keywords = CALLS[kind]
+
+    def check(name: str, stage: Callable) -> None:
+        if not callable(stage):
+            raise SettingsError(f"{kind} {name!r} is not a function")
+        try:
+            inspect.signature(stage).bind(*range(positional), **dict.fromkeys(keywords))
+        except TypeError as error:
+            raise SettingsError(
+                f"{kind} {name!r} cannot be called as the selection calls a {kind} "
+                f"({positional} arguments{', ' + ', '.join(keywords) + '=' if keywords else ''}): {error}"
+            ) from None
+        except ValueError:  # a builtin without a signature: called as it is
+            pass
+
+    return check
+
+
+def _stage_registry(kind: str, plural: str, builtins: Mapping[str, Any]) -> Registry[Callable]:
+    registry: Registry[Callable] = Registry(kind, f"cgda.{plural}", check=_signature_check(kind))
+    for name, stage in builtins.items():
+        registry[name] = stage
+    return registry
 
 
 def _safe_scale(scale: np.ndarray) -> np.ndarray:
@@ -77,13 +116,17 @@ def _physical(values: Values, limits: np.ndarray | None = None) -> list[np.ndarr
     return [(v - lo) / (hi - lo) for v in values]
 
 
-NORMALIZATIONS: dict[str, Callable] = {
-    "none": _no_normalization,
-    "minmax": _minmax,
-    "standardize": _standardize,
-    "whole-experiment": _whole_experiment,
-    "physical": _physical,
-}
+NORMALIZATIONS = _stage_registry(
+    "normalization",
+    "normalizations",
+    {
+        "none": _no_normalization,
+        "minmax": _minmax,
+        "standardize": _standardize,
+        "whole-experiment": _whole_experiment,
+        "physical": _physical,
+    },
+)
 
 
 def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[str]) -> np.ndarray:
@@ -108,14 +151,22 @@ def check_limits(limits: Mapping[str, Sequence[float]], feature_names: Sequence[
 # ---------------------------------------------------------------------------------------------- reduction
 
 
-REDUCTIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    # Sum the features at each time step: a 1-D signal of length n_steps.
-    "columns": lambda values: values.sum(axis=1, keepdims=True),
-    # Sum each feature over time: a vector of length n_features that DTW treats as a sequence (the paper's).
-    "rows": lambda values: values.sum(axis=0)[:, None],
-    # Keep the whole matrix for multivariate DTW.
-    "none": lambda values: values,
-}
+def _columns(values: np.ndarray) -> np.ndarray:
+    """Sum the features at each time step: a 1-D signal of length n_steps."""
+    return values.sum(axis=1, keepdims=True)
+
+
+def _rows(values: np.ndarray) -> np.ndarray:
+    """Sum each feature over time: a vector of length n_features that DTW treats as a sequence (the paper's)."""
+    return values.sum(axis=0)[:, None]
+
+
+def _whole(values: np.ndarray) -> np.ndarray:
+    """Keep the whole matrix for multivariate DTW."""
+    return values
+
+
+REDUCTIONS = _stage_registry("reduction", "reductions", {"columns": _columns, "rows": _rows, "none": _whole})
 
 
 # ------------------------------------------------------------------------------------------ dissimilarity
@@ -145,7 +196,7 @@ def _euclidean(series: Values, band: int | None = None, n_jobs: int = -1) -> np.
     return matrix
 
 
-DISSIMILARITIES: dict[str, Callable] = {"dtw": _dtw, "euclidean": _euclidean}
+DISSIMILARITIES = _stage_registry("dissimilarity", "dissimilarities", {"dtw": _dtw, "euclidean": _euclidean})
 
 
 # ---------------------------------------------------------------------------------------------- mapping
@@ -195,7 +246,7 @@ def _mds_mapping(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _row_norms(embedding - embedding.mean(axis=0)), embedding
 
 
-MAPPINGS: dict[str, Callable] = {"sum": _sum_mapping, "mds": _mds_mapping}
+MAPPINGS = _stage_registry("mapping", "mappings", {"sum": _sum_mapping, "mds": _mds_mapping})
 
 
 # ---------------------------------------------------------------------------------------------- filtering
@@ -246,17 +297,19 @@ def dbscan_labels(points: np.ndarray, eps: float = 1.5, min_samples: int = 2) ->
     return labels
 
 
-def _zscore_filter(scores, embedding, alpha):
+def _zscore_filter(scores: np.ndarray, embedding: np.ndarray | None, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     z = zscores(scores)
     return z, z > alpha
 
 
-def _robust_zscore_filter(scores, embedding, alpha):
+def _robust_zscore_filter(
+    scores: np.ndarray, embedding: np.ndarray | None, alpha: float
+) -> tuple[np.ndarray, np.ndarray]:
     z = robust_zscores(scores)
     return z, z > alpha
 
 
-def _dbscan_filter(scores, embedding, alpha):
+def _dbscan_filter(scores: np.ndarray, embedding: np.ndarray | None, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """The lab's alternative: standard scaling, then DBSCAN(eps 1.5, min_samples 2); noise is discarded."""
     points = scores[:, None] if embedding is None else embedding
     spread = points.std(axis=0)
@@ -264,16 +317,16 @@ def _dbscan_filter(scores, embedding, alpha):
     return zscores(scores), dbscan_labels(scaled) == -1
 
 
-FILTERS: dict[str, Callable] = {
-    "zscore": _zscore_filter,
-    "robust-zscore": _robust_zscore_filter,
-    "dbscan": _dbscan_filter,
-}
+FILTERS = _stage_registry(
+    "filter",
+    "filters",
+    {"zscore": _zscore_filter, "robust-zscore": _robust_zscore_filter, "dbscan": _dbscan_filter},
+)
 
 
 # ------------------------------------------------------------------------------------------ registration
 
-STAGES: dict[str, dict[str, Callable]] = {
+STAGES: dict[str, Registry[Callable]] = {
     "normalization": NORMALIZATIONS,
     "reduction": REDUCTIONS,
     "dissimilarity": DISSIMILARITIES,
@@ -283,7 +336,8 @@ STAGES: dict[str, dict[str, Callable]] = {
 
 
 def register(kind: str, name: str) -> Callable[[Stage], Stage]:
-    """A decorator that registers a stage of one's own under ``name`` in the registry of ``kind``.
+    """A decorator that registers a stage of one's own under ``name`` in the registry of ``kind``
+    (:meth:`cgda.registry.Registry.register` of ``STAGES[kind]``).
 
     The stage takes and returns what the built-in stages of its kind do (the module's description).
     Registering the same function again (its module imported twice) is harmless; taking a name that
@@ -294,21 +348,9 @@ def register(kind: str, name: str) -> Callable[[Stage], Stage]:
     UnknownChoiceError
         For a ``kind`` that is not one of :data:`STAGES`.
     SettingsError
-        For a name that another stage of that kind holds already.
+        For a name that another stage of that kind holds already, or a stage that cannot be called as its
+        kind is.
     """
-    registry = choose(STAGES, "stage kind", kind)
-    if not isinstance(name, str) or not name:
-        raise SettingsError(f"a {kind} stage needs a non-empty name, not {name!r}")
-
-    def decorator(stage: Stage) -> Stage:
-        held = registry.get(name)
-        if held is not None and _identity(held) != _identity(stage):
-            raise SettingsError(f"{kind} {name!r} is registered already (by {held.__module__}); choose another name")
-        registry[name] = stage
-        return stage
-
-    return decorator
-
-
-def _identity(stage: Callable) -> tuple[str, str]:
-    return getattr(stage, "__module__", ""), getattr(stage, "__qualname__", repr(stage))
+    if kind not in STAGES:
+        raise UnknownChoiceError("stage kind", kind, STAGES)
+    return STAGES[kind].register(name)

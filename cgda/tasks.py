@@ -16,11 +16,10 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from functools import cache
-from importlib.metadata import entry_points
 from pathlib import Path
 
-from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.errors import SettingsError
+from cgda.registry import Registry
 
 ENTRY_POINT_GROUP = "cgda.tasks"
 
@@ -118,34 +117,38 @@ class Task(ABC):
         """
 
 
-@cache
-def _registered() -> dict[str, object]:
-    return {point.name: point for point in entry_points(group=ENTRY_POINT_GROUP)}
+def _instance(name: str, loaded: object) -> Task:
+    """What a task's entry point names: a :class:`Task` subclass (made without arguments) or an instance."""
+    task = loaded() if isinstance(loaded, type) else loaded
+    if not isinstance(task, Task):
+        raise SettingsError(f"the entry point {name!r} of {ENTRY_POINT_GROUP} does not give a cgda.tasks.Task")
+    return task
+
+
+def _check(name: str, task: Task) -> None:
+    if not isinstance(task, Task):
+        raise SettingsError(f"task {name!r} is not a cgda.tasks.Task")
+    if task.name != name:
+        raise SettingsError(f"the entry point {name!r} gives a task named {task.name!r}")
+
+
+# Every task: the entry points of ENTRY_POINT_GROUP, and those a plugin registers with TASKS.register(name).
+TASKS: Registry[Task] = Registry("task", ENTRY_POINT_GROUP, check=_check, load=_instance)
 
 
 def task_names() -> tuple[str, ...]:
     """The names of every registered task, sorted."""
-    return tuple(sorted(_registered()))
+    return tuple(sorted(TASKS))
 
 
-@cache
 def get_task(name: str) -> Task:
     """The registered task ``name``.
 
     Raises
     ------
     UnknownChoiceError
-        For a name no installed package registers (the message lists the valid names).
+        For a name no installed package or plugin registers (the message lists the valid names).
     SettingsError
         For an entry point that does not give a :class:`Task` of that name.
     """
-    registered = _registered()
-    if name not in registered:
-        raise UnknownChoiceError("task", name, task_names())
-    loaded = registered[name].load()
-    task = loaded() if isinstance(loaded, type) else loaded
-    if not isinstance(task, Task):
-        raise SettingsError(f"the entry point {registered[name].value!r} of task {name!r} is not a cgda.tasks.Task")
-    if task.name != name:
-        raise SettingsError(f"the entry point {name!r} gives a task named {task.name!r}")
-    return task
+    return TASKS.choose(name)

@@ -7,6 +7,7 @@ it, and the search must find a motion that does the same.
 from __future__ import annotations
 
 import json
+import sys
 
 import cma
 import numpy as np
@@ -19,11 +20,14 @@ from cgda.execution import (
     STRATEGIES,
     Environment,
     ExecutionResult,
+    SearchSettings,
     execute,
     genes_to_waypoints,
     waypoints_to_trajectory,
 )
 from cgda.execution.search import StageSearch, _Normal
+from cgda.progress import ProgressLine
+from cgda.runner.checkpoint import FileCheckpoint
 
 STEPS = 8  # samples per segment
 KNOWN_WAYPOINTS = np.array([[-0.6, 0.2, 0.1], [0.0, 0.4, 0.3], [0.6, 0.1, 0.0]])  # [rad]
@@ -75,9 +79,19 @@ def goal(arm: PlanarArm) -> np.ndarray:
     return arm.rollout(_known_trajectory(arm)[None])[0]
 
 
-def _run(arm: PlanarArm, goal_values: np.ndarray, names=("x", "y"), **settings) -> ExecutionResult:
-    settings = {"n_waypoints": 3, "steps_per_segment": STEPS, "progress": False, **settings}
-    return execute(arm, goal_values, names, **settings)
+def _run(
+    arm: PlanarArm, goal_values: np.ndarray, names=("x", "y"), progress=False, checkpoint=None, resume=False, **settings
+) -> ExecutionResult:
+    """One search, its progress shown on standard error and its checkpoint kept in a file as ``cgda run`` does."""
+    line = ProgressLine(progress, sys.stderr)
+    return execute(
+        arm,
+        goal_values,
+        names,
+        SearchSettings(**{"n_waypoints": 3, "steps_per_segment": STEPS, **settings}),
+        progress=line.show,
+        checkpoint=None if checkpoint is None else FileCheckpoint(checkpoint, resume),
+    )
 
 
 def _assert_same(a: ExecutionResult, b: ExecutionResult) -> None:
@@ -340,8 +354,8 @@ def test_settings_that_cannot_work_are_refused(arm, goal):
         _run(arm, goal[:, :2], strategy="iet", max_evaluations=100, stage_evaluations=6)
     smallest = _run(arm, goal[:, :2], strategy="iet", max_evaluations=8, stage_evaluations=7)
     assert smallest.evaluations == 8 and smallest.best_waypoints.shape == (3, 3)
-    with pytest.raises(SettingsError, match="resume needs a checkpoint"):
-        _run(arm, goal[:, :2], resume=True)
+    with pytest.raises(SettingsError, match="final_rest: for an online strategy only"):
+        _run(arm, goal[:, :2], final_rest=3)
     with pytest.raises(SettingsError, match="goal_values"):
         _run(arm, goal, ("x", "y"))
 

@@ -21,6 +21,7 @@ from cgda.generalization import (
     generalize_lab,
     lab_interval_count,
 )
+from cgda.runner.goal_files import load_goal, save_goal
 
 NAMES = ("a", "b", "c", "d")
 
@@ -280,7 +281,7 @@ def test_invalid_goals_are_refused(times: list, values: list) -> None:
 @pytest.mark.parametrize("method", ["lab", "dba"])
 def test_json_round_trip_is_exact(tmp_path, method: str) -> None:
     goal = generalize(random_demonstrations(4), method)
-    loaded = GoalTrajectory.load(goal.save(tmp_path / "goal.json"))
+    loaded = load_goal(save_goal(goal, tmp_path / "goal.json"))
     np.testing.assert_array_equal(loaded.times, goal.times)
     np.testing.assert_array_equal(loaded.values, goal.values)
     assert (loaded.feature_names, loaded.method, loaded.source_demonstrations, loaded.details) == (
@@ -294,9 +295,9 @@ def test_json_round_trip_is_exact(tmp_path, method: str) -> None:
 
 def test_csv_round_trip_keeps_the_points(tmp_path) -> None:
     goal = generalize_lab(random_demonstrations(5), n_intervals=6)
-    path = goal.save(tmp_path / "goal.csv")
+    path = save_goal(goal, tmp_path / "goal.csv")
     assert path.read_text().splitlines()[0] == "time,a,b,c,d"
-    loaded = GoalTrajectory.load(path)
+    loaded = load_goal(path)
     np.testing.assert_array_equal(loaded.times, goal.times)
     np.testing.assert_array_equal(loaded.values, goal.values)
     assert (loaded.feature_names, loaded.method) == (goal.feature_names, "csv")
@@ -305,7 +306,7 @@ def test_csv_round_trip_keeps_the_points(tmp_path) -> None:
 def test_a_hand_written_csv_goal(tmp_path) -> None:
     path = tmp_path / "paint.csv"
     path.write_text("time,painted\n0,0\n0.25,10\n0.5,40\n0.75,80\n1,100\n")
-    goal = GoalTrajectory.load(path)
+    goal = load_goal(path)
     np.testing.assert_array_equal(goal.values[:, 0], [0, 10, 40, 80, 100])
 
 
@@ -340,16 +341,16 @@ def test_bad_goal_files_are_input_errors(tmp_path, name: str, content: str, prob
     path = tmp_path / name
     path.write_text(content)
     with pytest.raises(InputError, match=problem) as error:
-        GoalTrajectory.load(path)
+        load_goal(path)
     assert str(path) in str(error.value)
 
 
 def test_missing_goal_file_and_unknown_suffix(tmp_path) -> None:
     with pytest.raises(InputError, match="no such file"):
-        GoalTrajectory.load(tmp_path / "absent.json")
+        load_goal(tmp_path / "absent.json")
     goal = GoalTrajectory(("a",), [0.0, 1.0], [[1.0], [2.0]], "test")
     with pytest.raises(SettingsError, match="valid suffixes: .json, .csv"):
-        goal.save(tmp_path / "goal.npz")
+        save_goal(goal, tmp_path / "goal.npz")
     assert not list(tmp_path.iterdir())
 
 

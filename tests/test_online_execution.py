@@ -14,7 +14,15 @@ import pytest
 
 from cgda.dtw import dtw_cost
 from cgda.errors import SettingsError
-from cgda.execution import Environment, OnlineEnvironment, execute, execute_online, waypoints_to_trajectory
+from cgda.execution import (
+    Environment,
+    OnlineEnvironment,
+    SearchSettings,
+    execute,
+    execute_online,
+    waypoints_to_trajectory,
+)
+from cgda.runner.checkpoint import FileCheckpoint
 
 STEPS = 8  # samples per segment
 KNOWN_WAYPOINTS = np.array([[-0.5, 0.4, 0.2], [0.1, 0.5, 0.4], [0.5, 0.3, 0.3]])  # [rad]
@@ -102,8 +110,17 @@ SETTINGS = {
     "population": 10,
     "max_evaluations": 900,
     "seed": 1,
-    "progress": False,
 }
+
+
+def _online(world, goal, names, checkpoint=None, resume=False, **settings):
+    """OET with these settings, its checkpoint (if any) kept in a file as ``cgda run`` keeps it."""
+    kept = None if checkpoint is None else FileCheckpoint(checkpoint, resume)
+    return execute_online(world, goal, names, SearchSettings(**settings), checkpoint=kept)
+
+
+def _planned(model, goal, names, **settings):
+    return execute(model, goal, names, SearchSettings(**settings))
 
 
 @pytest.fixture(scope="module")
@@ -128,10 +145,10 @@ def test_the_worlds_meet_the_protocols(goal):
 
 def test_in_a_still_world_oet_reaches_the_marker_as_fte_does(goal):
     world = ReachWorld(MARKER)
-    result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
+    result = _online(world, goal, ("dx", "dy"), **SETTINGS)
     assert result.strategy == "oet" and result.evaluations <= 900
     assert _miss(world) < 0.01
-    planned = execute(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
+    planned = _planned(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
     assert _miss(world) <= np.linalg.norm(planned.best_features[-1]) + 0.002
     # The result is what was driven and sensed: the trajectory commanded, the features perceived along it.
     assert result.best_trajectory.shape == (25, 3) and result.best_features.shape == (25, 2)
@@ -143,27 +160,27 @@ def test_in_a_still_world_oet_reaches_the_marker_as_fte_does(goal):
 
 def test_when_the_marker_is_pushed_oet_follows_it_and_an_open_loop_plan_misses(goal):
     world = ReachWorld(MARKER, PUSH, PUSH_AT)
-    result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
+    result = _online(world, goal, ("dx", "dy"), **SETTINGS)
     assert _miss(world) < 0.01
     # The third waypoint was planned from the marker as sensed after the push.
     np.testing.assert_allclose(
         result.waypoint_log[2].sensed_features, hand(result.waypoint_log[2].sensed_joints) - (MARKER + PUSH)
     )
     open_loop = ReachWorld(MARKER, PUSH, PUSH_AT)
-    plan = execute(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
+    plan = _planned(ReachModel(START, MARKER), goal, ("dx", "dy"), **SETTINGS)
     open_loop.drive(plan.best_trajectory[1:])
     assert _miss(open_loop) > 0.06
 
 
 def test_a_run_killed_between_waypoints_resumes_to_the_uninterrupted_result(goal, tmp_path):
     push = {"push": PUSH, "push_at": PUSH_AT}
-    straight = execute_online(ReachWorld(MARKER, **push), goal, ("dx", "dy"), **SETTINGS)
+    straight = _online(ReachWorld(MARKER, **push), goal, ("dx", "dy"), **SETTINGS)
     path = tmp_path / "oet.checkpoint"
     with pytest.raises(KeyboardInterrupt):
-        execute_online(KilledWorld(MARKER, after=3, **push), goal, ("dx", "dy"), checkpoint=path, **SETTINGS)
+        _online(KilledWorld(MARKER, after=3, **push), goal, ("dx", "dy"), checkpoint=path, **SETTINGS)
     # A new process: a world at its start, put back from the checkpoint before the third waypoint.
     resumed_world = ReachWorld(MARKER, **push)
-    resumed = execute_online(resumed_world, goal, ("dx", "dy"), checkpoint=path, resume=True, **SETTINGS)
+    resumed = _online(resumed_world, goal, ("dx", "dy"), checkpoint=path, resume=True, **SETTINGS)
     assert resumed_world.drives == 1
     for name in ("best_waypoints", "best_trajectory", "best_features", "history", "stages"):
         np.testing.assert_array_equal(getattr(straight, name), getattr(resumed, name), err_msg=name)
@@ -172,12 +189,12 @@ def test_a_run_killed_between_waypoints_resumes_to_the_uninterrupted_result(goal
 
 
 def test_the_budget_is_shared_across_waypoints_and_never_exceeded(goal):
-    result = execute_online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 300})
+    result = _online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 300})
     assert result.evaluations <= 300
     assert [record.stop_reason for record in result.waypoint_log[:2]] == ["stage budget", "stage budget"]
     assert all(record.evaluations <= 100 for record in result.waypoint_log[:2])
     with pytest.raises(SettingsError, match="max_evaluations: 10 is less than 30, 3 stages of one generation of 10"):
-        execute_online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 10})
+        _online(ReachWorld(MARKER), goal, ("dx", "dy"), **{**SETTINGS, "max_evaluations": 10})
 
 
 class RebasingWorld(ReachWorld):
@@ -193,14 +210,14 @@ class RebasingWorld(ReachWorld):
 
 def test_oet_plans_against_the_goal_as_the_world_rebases_it(goal):
     world = RebasingWorld(MARKER, shift=0.08)
-    result = execute_online(world, goal, ("dx", "dy"), **SETTINGS)
+    result = _online(world, goal, ("dx", "dy"), **SETTINGS)
     assert world.perceive()[0] > 0.03  # in the same world without it, within 0.01 of the marker (above)
     # Each waypoint's record is against the re-based prefix; the result's fitness is against the goal as given.
     last = result.waypoint_log[-1]
     assert last.perceived_fitness == pytest.approx(dtw_cost(result.best_features, goal + [0.08, 0.0]))
     assert result.best_fitness == pytest.approx(dtw_cost(result.best_features, goal))
     with pytest.raises(ValueError, match="rebased_goal returned"):
-        execute_online(world, goal[:, :1], ("dx",), **SETTINGS)
+        _online(world, goal[:, :1], ("dx",), **SETTINGS)
 
 
 def test_holding_the_last_waypoints_end_against_the_goals_end_lands_on_the_marker(goal):
@@ -210,13 +227,13 @@ def test_holding_the_last_waypoints_end_against_the_goals_end_lands_on_the_marke
     for seed in range(6):
         for rest, misses in ((None, held), (0, plain)):
             world = ReachWorld(MARKER, PUSH, PUSH_AT)
-            result = execute_online(world, goal, ReachModel.feature_names, final_rest=rest, **dict(SETTINGS, seed=seed))
+            result = _online(world, goal, ReachModel.feature_names, final_rest=rest, **dict(SETTINGS, seed=seed))
             misses.append(_miss(world))
             assert result.settings["final_rest"] == (STEPS if rest is None else 0)
     assert max(held) < 0.003
     assert max(plain) > 0.01
     with pytest.raises(SettingsError, match="final_rest"):
-        execute_online(ReachWorld(MARKER), goal, ReachModel.feature_names, final_rest=-1, **SETTINGS)
+        _online(ReachWorld(MARKER), goal, ReachModel.feature_names, final_rest=-1, **SETTINGS)
 
 
 PATCH, PATCH_RADIUS = hand(np.array([0.2, -0.3, 0.2])), 0.03  # [m] the hand there, near the box's middle
@@ -261,7 +278,7 @@ def test_on_a_plateau_a_stalled_waypoint_search_restarts_elsewhere_in_the_box():
     found = {}
     for restart_after in (None, 2):
         world = PatchWorld()
-        result = execute_online(world, goal, ("lit",), restart_after=restart_after, **settings)
+        result = _online(world, goal, ("lit",), restart_after=restart_after, **settings)
         assert result.evaluations <= 200
         found[restart_after] = world.perceive()[0]
     # From the corner, the search's small steps never leave the plateau; restarted from points drawn over the box, it finds it.
@@ -276,7 +293,7 @@ def test_the_last_waypoint_keeps_final_evaluations_to_find_what_is_left():
     for final, lit in found.items():
         for seed in range(8):
             world = PatchWorld(radius=0.05)
-            result = execute_online(world, goal, ("lit",), final_evaluations=final, **{**settings, "seed": seed})
+            result = _online(world, goal, ("lit",), final_evaluations=final, **{**settings, "seed": seed})
             lit.append(world.perceive()[0] == 100.0)
             spent = [record.evaluations for record in result.waypoint_log]
             assert result.evaluations == sum(spent) <= 300
@@ -286,6 +303,6 @@ def test_the_last_waypoint_keeps_final_evaluations_to_find_what_is_left():
     assert sum(found[None]) == 5 and all(found[240])
     for bad in (5, 289, 300):
         with pytest.raises(SettingsError, match="final_evaluations"):
-            execute_online(PatchWorld(), goal, ("lit",), final_evaluations=bad, **settings)
+            _online(PatchWorld(), goal, ("lit",), final_evaluations=bad, **settings)
     with pytest.raises(SettingsError, match="not both"):
-        execute_online(PatchWorld(), goal, ("lit",), final_evaluations=240, stage_evaluations=30, **settings)
+        _online(PatchWorld(), goal, ("lit",), final_evaluations=240, stage_evaluations=30, **settings)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cgda.demonstrations import Demonstration
-from cgda.execution import execute
+from cgda.execution import SearchSettings, execute
 from cgda.generalization import generalize
 from cgda.runner.config import load_config
 from cgda.tasks import get_task
@@ -84,15 +84,16 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
         paint_env,
         goal,
         ("painted",),
-        strategy=strategy,
-        n_waypoints=settings["n_waypoints"],
-        steps_per_segment=settings["steps_per_segment"],
-        population=settings["population"],
-        sigma0=settings["sigma0"],
-        max_evaluations=settings["max_evaluations"],
-        target_fitness=settings["target_fitness"],
-        seed=seed,
-        progress=False,
+        SearchSettings(
+            strategy=strategy,
+            n_waypoints=settings["n_waypoints"],
+            steps_per_segment=settings["steps_per_segment"],
+            population=settings["population"],
+            sigma0=settings["sigma0"],
+            max_evaluations=settings["max_evaluations"],
+            target_fitness=settings["target_fitness"],
+            seed=seed,
+        ),
     )
     assert result.evaluations < BUDGET
     # The prediction knows the physics (issue 7: the motors' velocity limits, a brush that paints only pressed

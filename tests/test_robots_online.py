@@ -9,7 +9,8 @@ import numpy as np
 import pybullet
 import pytest
 
-from cgda.execution import OnlineEnvironment, execute, execute_online, waypoints_to_trajectory
+from cgda.execution import OnlineEnvironment, SearchSettings, execute, execute_online, waypoints_to_trajectory
+from cgda.runner.checkpoint import FileCheckpoint
 from cgda.tasks import get_task
 from robots.tasks.block_moving import _tilt_extent
 
@@ -45,11 +46,7 @@ def test_a_wipe_really_unpaints_squares_and_the_model_starts_from_the_wall_as_se
         kinematic,
         np.linspace(0.0, 100.0, 6)[:, None],
         ("painted",),
-        n_waypoints=4,
-        steps_per_segment=8,
-        population=10,
-        max_evaluations=300,
-        progress=False,
+        SearchSettings(n_waypoints=4, steps_per_segment=8, population=10, max_evaluations=300),
     ).best_trajectory
     with _world("paint", frame=30, squares=2) as sensed:
         world = sensed.online()
@@ -102,23 +99,16 @@ def test_oet_in_the_pushed_block_world_resumed_between_waypoints_ends_as_an_unin
     kinematic, _ = task.environments(seed=0)
     reference = kinematic.rollout(waypoints_to_trajectory(kinematic.start, kinematic.start[None] + 0.2, 12)[None])
     goal, names = reference[0, ::3], kinematic.feature_names
-    settings = {
-        "n_waypoints": 2,
-        "steps_per_segment": 6,
-        "population": 8,
-        "max_evaluations": 64,
-        "seed": 2,
-        "progress": False,
-    }
+    settings = SearchSettings(n_waypoints=2, steps_per_segment=6, population=8, max_evaluations=64, seed=2)
     push = {"frame": 5, "displacement": 0.06, "direction": None}
     with _world("block-moving", **push) as sensed:
-        straight = execute_online(sensed.online(), goal, names, **settings)
+        straight = execute_online(sensed.online(), goal, names, settings)
     path = tmp_path / "oet.pkl"
     with _world("block-moving", **push) as sensed, pytest.raises(KeyboardInterrupt):
-        execute_online(KilledWorld(sensed.online(), after=2), goal, names, checkpoint=path, **settings)
+        execute_online(KilledWorld(sensed.online(), after=2), goal, names, settings, checkpoint=FileCheckpoint(path))
     assert pickle.loads(path.read_bytes())["state"].waypoint == 1
     with _world("block-moving", **push) as sensed:  # a new world, as a new process would build
-        resumed = execute_online(sensed.online(), goal, names, checkpoint=path, resume=True, **settings)
+        resumed = execute_online(sensed.online(), goal, names, settings, checkpoint=FileCheckpoint(path, resume=True))
         assert sensed.perturbed is not None
     for name in ("best_waypoints", "best_trajectory", "best_features", "history"):
         np.testing.assert_array_equal(getattr(straight, name), getattr(resumed, name), err_msg=name)

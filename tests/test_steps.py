@@ -11,9 +11,10 @@ import pytest
 from cgda.cli import main
 from cgda.demonstrations import Demonstration, DemonstrationSet, save_demonstrations
 from cgda.errors import InputError
-from cgda.generalization import GoalTrajectory, generalize
+from cgda.generalization import generalize
 from cgda.recognition import dmf_library, recognize
 from cgda.runner.config import config_text, load_config, override
+from cgda.runner.goal_files import load_goal
 from robots.actions import ACTIONS, ActionTeacher
 from robots.features import BLOCK_FEATURES, block_features
 from robots.scenes import BlockScene
@@ -38,7 +39,7 @@ def test_generalize_lab_compatible_writes_the_labs_centres(icra2018, tmp_path, c
         )
         == 0
     )
-    goal = GoalTrajectory.load(out)
+    goal = load_goal(out)
     assert out.read_text().splitlines()[0] == "time,f1"
     np.testing.assert_array_equal(goal.times, np.linspace(0.0, 1.0, 13))
     expected = np.loadtxt(LAB_OUTPUTS / "percentage-painted-centers.txt")
@@ -64,7 +65,7 @@ def test_generalize_picks_and_orders_features(icra2018, tmp_path):
         )
         == 0
     )
-    goal = GoalTrajectory.load(out)
+    goal = load_goal(out)
     assert goal.feature_names == ("f3", "f1", "f2")
     expected = np.loadtxt(LAB_OUTPUTS / "jr3-centers.txt")[:, [2, 0, 1]]
     np.testing.assert_allclose(goal.values, expected, atol=5e-7)
@@ -222,7 +223,7 @@ def test_paint_from_the_labs_recordings(icra2018, tmp_path):
     report = json.loads((out / "report.json").read_text())
     assert not (out / "demonstrations").exists()
     assert report["selection"]["demonstrations"]["names"] == [f"reduced-data-{k}" for k in range(1, 5)]
-    goal = GoalTrajectory.load(out / "goal.json")
+    goal = load_goal(out / "goal.json")
     # DMF keeps recordings 1 and 3; the goal starts at 0 % and ends at 100 %, as each of them does.
     assert goal.feature_names == ("painted",) and goal.details["demonstrated_ends"]
     assert goal.source_demonstrations == ("reduced-data-1", "reduced-data-3")

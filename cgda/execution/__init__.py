@@ -7,7 +7,10 @@ knows nothing about any robot or simulator.
 - :mod:`~cgda.execution.motion`: genes -> waypoints -> a smooth joint trajectory (monotone PCHIP, at rest
   at both ends, never past its knots, so never past the joint limits).
 - :mod:`~cgda.execution.search`: the one CMA-ES loop the strategies share (genes in [0, 1], private seeded
-  generators, convergence tests) and the checkpoint file.
+  generators, convergence tests) and the state a run resumes from;
+- :mod:`~cgda.execution.settings`: the one settings object of a search, and the callbacks (progress, the
+  checkpoint) its caller hands it: the execution writes no file and prints nothing;
+- :mod:`~cgda.execution.strategies`: the strategies by name (FTE, IET, OET and any registered);
 - :mod:`~cgda.execution.offline`: FTE and IET, which plan the whole motion in the model
   (:func:`execute`);
 - :mod:`~cgda.execution.online`: OET, which plans a waypoint at a time from what the robot senses, drives
@@ -16,21 +19,28 @@ knows nothing about any robot or simulator.
 
 from cgda.execution.environment import Environment, OnlineEnvironment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
-from cgda.execution.offline import ONLINE_STRATEGIES, STRATEGIES, execute
+from cgda.execution.offline import execute
 from cgda.execution.online import execute_online
 from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import population_fitness
+from cgda.execution.settings import Checkpointer, Progress, SearchSettings
+from cgda.execution.strategies import STRATEGIES, Stage, Strategy, is_online
 
 __all__ = [
-    "ONLINE_STRATEGIES",
     "STRATEGIES",
+    "Checkpointer",
     "Environment",
     "ExecutionResult",
     "OnlineEnvironment",
+    "Progress",
+    "SearchSettings",
+    "Stage",
+    "Strategy",
     "WaypointRecord",
     "execute",
     "execute_online",
     "genes_to_waypoints",
+    "is_online",
     "population_fitness",
     "waypoints_to_trajectory",
 ]

@@ -6,7 +6,7 @@
   of each joint's range.
 - **Fitness**: DTW (L1 local cost, divided by P + Q) between the features the rollout predicts (the goal's
   features, chosen by name) and the goal; lower is better.
-- **Strategies** (:data:`STRATEGIES`): ``"fte"`` evolves the full trajectory at once; ``"iet"`` evolves one
+- **Strategies** (:data:`cgda.execution.strategies.STRATEGIES`): ``"fte"`` evolves the full trajectory at once; ``"iet"`` evolves one
   waypoint at a time with the earlier best ones fixed. Stage ``i`` of ``W`` rolls out the motion through
   waypoint ``i`` and compares it with the goal's first :func:`~cgda.execution.problem.prefix_points` points;
   the last stage compares the whole motion with the whole goal.
@@ -18,15 +18,12 @@
 
 from __future__ import annotations
 
-import os
-import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.errors import SettingsError
 from cgda.execution.environment import Environment
 from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
 from cgda.execution.problem import (
@@ -37,41 +34,15 @@ from cgda.execution.problem import (
     checked_population,
     feature_columns,
     goal_digest,
-    prefix_points,
 )
 from cgda.execution.result import ExecutionResult
-from cgda.execution.search import Checkpoint, StageSearch, population_fitness
-from cgda.progress import ProgressLine
+from cgda.execution.search import Resumable, StageSearch, population_fitness
+from cgda.execution.settings import Checkpointer, Progress, SearchSettings, no_progress
+from cgda.execution.strategies import STRATEGIES, Stage
 
 _CHECKPOINT_FORMAT = "cgda-execution-checkpoint-2"
 # Settings that may change when a run is resumed: raising the budget continues a finished run.
 _RESUMABLE_CHANGES = ("max_evaluations",)
-
-
-@dataclass(frozen=True)
-class _Stage:
-    """One CMA-ES run: waypoints ``[first, first + count)`` evolve, the earlier ones are fixed."""
-
-    first: int
-    count: int
-    goal_points: int  # compared with goal_values[:goal_points]
-
-
-def _fte_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
-    return (_Stage(0, n_waypoints, n_goal),)
-
-
-def _iet_stages(n_waypoints: int, n_goal: int) -> tuple[_Stage, ...]:
-    return tuple(_Stage(i, 1, prefix_points(i, n_waypoints, n_goal)) for i in range(n_waypoints))
-
-
-# OET (cgda.execution.online) evolves IET's stages, online: each from the world as sensed after the last.
-STRATEGIES: dict[str, Callable[[int, int], tuple[_Stage, ...]]] = {
-    "fte": _fte_stages,
-    "iet": _iet_stages,
-    "oet": _iet_stages,
-}
-ONLINE_STRATEGIES = frozenset({"oet"})
 
 
 @dataclass
@@ -93,18 +64,18 @@ class _Planner:
         env: Environment,
         goal_values: np.ndarray,
         columns: np.ndarray,
-        stages: tuple[_Stage, ...],
+        stages: tuple[Stage, ...],
         names: tuple[str, ...],
         settings: dict,
         limits: tuple[np.ndarray, ...],
-        checkpoint: Checkpoint,
-        progress: bool,
+        checkpoint: Resumable,
+        progress: Progress,
     ):
         self.env, self.goal_values, self.columns, self.stages = env, goal_values, columns, stages
         self.names = names
         self.settings, self.checkpoint = settings, checkpoint
         self.lower, self.upper, self.start = limits
-        self.display = ProgressLine(progress, sys.stderr)
+        self.progress = progress
         self.state = _State()
 
     def rollout(self, waypoints: np.ndarray) -> np.ndarray:
@@ -164,7 +135,7 @@ class _Planner:
                 search.generation(self._evaluate)
                 state.history.append((state.evaluations, search.best_fitness, state.stage))
                 self.checkpoint.save(state)
-                self.display.show(self._line(search.best_fitness))
+                self.progress(self._line(search.best_fitness), False)
                 continue
             if state.stage == len(self.stages) - 1 or reason == "budget":
                 self.checkpoint.save(state, force=True)
@@ -184,15 +155,16 @@ class _Planner:
         """The best motion; a run stopped before its last stage holds its last evolved pose to the end."""
         state, settings = self.state, self.settings
         search = state.search
+        assert search is not None, "run() leaves the last stage's search in the state"
         evolved = list(state.fixed) + self._evolved(search)
         n_waypoints = settings["n_waypoints"]
-        if len(evolved) == n_waypoints:
+        if len(evolved) == n_waypoints and search.best_features is not None:
             best_waypoints, best_features, best_fitness = np.array(evolved), search.best_features, search.best_fitness
         else:
             best_waypoints = np.array(evolved + [evolved[-1]] * (n_waypoints - len(evolved)))
             best_features = self.rollout(best_waypoints[None])[0]
             best_fitness = float(population_fitness(best_features[None], self.goal_values)[0])
-        self.display.show(self._line(best_fitness) + f", {reason}", final=True)
+        self.progress(self._line(best_fitness) + f", {reason}", True)
         history = np.array([entry[:2] for entry in state.history], dtype=float).reshape(-1, 2)
         return ExecutionResult(
             strategy=settings["strategy"],
@@ -213,19 +185,10 @@ def execute(
     env: Environment,
     goal_values: np.ndarray,
     goal_feature_names: Sequence[str],
+    settings: SearchSettings,
     *,
-    strategy: str = "fte",
-    n_waypoints: int = 5,
-    steps_per_segment: int = 10,
-    population: int | None = None,
-    sigma0: float = 0.3,  # in units of each joint's range
-    max_evaluations: int = 1000,
-    stage_evaluations: int | None = None,
-    target_fitness: float | None = None,
-    seed: int = 0,
-    progress: bool = True,
-    checkpoint: str | os.PathLike | None = None,
-    resume: bool = False,
+    progress: Progress = no_progress,
+    checkpoint: Checkpointer | None = None,
 ) -> ExecutionResult:
     """Search a joint motion whose features follow the goal, with CMA-ES.
 
@@ -238,33 +201,15 @@ def execute(
         The goal feature trajectory, at as many points as the caller wants DTW to compare (K >= 2).
     goal_feature_names : sequence of str, length F
         Its features, looked up by name among ``env.feature_names``.
-    strategy : {"fte", "iet"}
-        Full trajectory at once, or incremental waypoint by waypoint (see the module's description).
-    n_waypoints : int
-        W, waypoints after the start pose.
-    steps_per_segment : int
-        Samples between consecutive waypoints.
-    population : int, optional
-        CMA-ES population; None for cma's default, 4 + floor(3 ln N) with N evolved genes.
-    sigma0 : float
-        Initial step size, in units of each joint's range.
-    max_evaluations : int
-        Budget: rolled-out candidates, never exceeded (a generation that would not fit is not started).
-    stage_evaluations : int, optional
-        IET only: stage i ends once the run has spent (i + 1) * stage_evaluations; None for
-        max_evaluations // W. Must be given to resume an IET run with a different budget.
-    target_fitness : float, optional
-        Stop (in IET: end the stage) once the best fitness is at most this.
-    seed : int
-        Same seed, same settings, same environment: same result.
-    progress : bool
-        Show evaluations and best fitness on one line of standard error.
-    checkpoint : path, optional
-        The search's state, written atomically at most once a second and at every stage's end (a pickle:
-        resume only from your own files).
-    resume : bool
-        Continue from ``checkpoint`` if it exists (else start afresh). The settings must match those it
-        was made with, except ``max_evaluations``; the result is the one an uninterrupted run would give.
+    settings : SearchSettings
+        The strategy (``fte``: the full trajectory at once; ``iet``: incremental, waypoint by waypoint; see the
+        module's description) and the search's settings.
+    progress : callable
+        Told the evaluations and best fitness after every generation.
+    checkpoint : Checkpointer, optional
+        Keeps the search's state (after every generation, forced at every stage's end); a state it loads is
+        resumed from: the settings must match those it was made with, except ``max_evaluations``, and the
+        result is the one an uninterrupted run would give.
 
     Returns
     -------
@@ -277,47 +222,48 @@ def execute(
     SettingsError
         For settings that cannot work (a budget smaller than one generation, ...).
     InputError
-        For a checkpoint that is unreadable or was made for another goal or other settings.
+        For a checkpoint that was made for another goal or other settings.
     """
-    if strategy not in STRATEGIES:
-        raise UnknownChoiceError("strategy", strategy, STRATEGIES)
-    if strategy in ONLINE_STRATEGIES:
-        raise SettingsError(f"strategy {strategy!r} executes online, in the world: use execute_online")
+    strategy = STRATEGIES.choose(settings.strategy)
+    if strategy.online:
+        raise SettingsError(f"strategy {settings.strategy!r} executes online, in the world: use execute_online")
+    if settings.online_only():
+        raise SettingsError(f"{', '.join(settings.online_only())}: for an online strategy only")
     goal_values, names = checked_goal(goal_values, goal_feature_names)
-    checked_motion(n_waypoints, steps_per_segment, sigma0, resume and checkpoint is None)
+    checked_motion(settings.n_waypoints, settings.steps_per_segment, settings.sigma0)
     limits = checked_limits(env.joint_lower, env.joint_upper, env.start)
     columns = feature_columns(env.feature_names, names)
-    stages = STRATEGIES[strategy](n_waypoints, goal_values.shape[0])
-    # Every stage evolves as many genes as the first, so they all have its population.
-    population = checked_population(population, stages[0].count * limits[0].shape[0])
-    # A run of several stages keeps one evaluation to sense its completed motion if it stops early.
+    stages = strategy(settings.n_waypoints, goal_values.shape[0])
+    resolved = _resolved(settings, stages, checked_population(settings.population, stages[0].count * len(limits[0])))
+    saved = Resumable(
+        checkpoint, _CHECKPOINT_FORMAT, resolved, goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES
+    )
+    planner = _Planner(env, goal_values, columns, stages, names, resolved, limits, saved, progress)
+    planner.state = saved.load() or planner.state
+    return planner.result(planner.run())
+
+
+def _resolved(settings: SearchSettings, stages: tuple[Stage, ...], population: int) -> dict:
+    """The settings as the search uses them (and its result and checkpoint record them): the population and
+    each stage's budget resolved, after checking they fit."""
+    # Every stage evolves as many genes as the first, so they all have its population. A run of several stages
+    # keeps one evaluation to sense its completed motion if it stops early.
     stage_evaluations = checked_budget(
-        max_evaluations,
+        settings.max_evaluations,
         population,
         len(stages),
-        stage_evaluations=stage_evaluations,
+        stage_evaluations=settings.stage_evaluations,
         reserve=1 if len(stages) > 1 else 0,
     )
-    settings = {
-        "strategy": strategy,
-        "n_waypoints": n_waypoints,
-        "steps_per_segment": steps_per_segment,
+    return {
+        "strategy": settings.strategy,
+        "n_waypoints": settings.n_waypoints,
+        "steps_per_segment": settings.steps_per_segment,
         "population": population,
-        "sigma0": sigma0,
-        "max_evaluations": max_evaluations,
+        "sigma0": settings.sigma0,
+        "max_evaluations": settings.max_evaluations,
         "stage_evaluations": stage_evaluations,
-        "target_fitness": target_fitness,
-        "seed": seed,
+        "target_fitness": settings.target_fitness,
+        "seed": settings.seed,
         "metric": "l1",
     }
-    saved = Checkpoint(
-        None if checkpoint is None else Path(checkpoint),
-        _CHECKPOINT_FORMAT,
-        settings,
-        goal_digest(goal_values, names),
-        resumable=_RESUMABLE_CHANGES,
-    )
-    planner = _Planner(env, goal_values, columns, stages, names, settings, limits, saved, progress)
-    if resume and saved.path.exists():
-        planner.state = saved.load()
-    return planner.result(planner.run())

@@ -34,11 +34,8 @@ the next waypoint, to the uninterrupted run's result.
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -57,8 +54,8 @@ from cgda.execution.problem import (
     prefix_points,
 )
 from cgda.execution.result import ExecutionResult, WaypointRecord
-from cgda.execution.search import Checkpoint, StageSearch
-from cgda.progress import ProgressLine
+from cgda.execution.search import Resumable, StageSearch
+from cgda.execution.settings import Checkpointer, Progress, SearchSettings, no_progress
 
 _CHECKPOINT_FORMAT = "cgda-online-execution-checkpoint-1"
 _RESUMABLE_CHANGES = ("max_evaluations",)
@@ -87,13 +84,13 @@ class _OnlineRun:
         names: tuple[str, ...],
         columns: np.ndarray,
         settings: dict,
-        checkpoint: Checkpoint,
-        progress: bool,
+        checkpoint: Resumable,
+        progress: Progress,
     ):
         self.env, self.goal_values, self.names, self.columns = env, goal_values, names, columns
         self.settings, self.checkpoint = settings, checkpoint
         self.lower, self.upper = (np.asarray(a, dtype=float) for a in (env.joint_lower, env.joint_upper))
-        self.display = ProgressLine(progress, sys.stderr)
+        self.progress = progress
         self.state = _State()
 
     def _sense(self, expected: int) -> np.ndarray:
@@ -173,7 +170,7 @@ class _OnlineRun:
                 search.restart(s["sigma0"], s["seed"], state.waypoint)
             search.generation(evaluate)
             state.history.append((state.evaluations, search.best_fitness, state.waypoint))
-            self.display.show(self._line(search.best_fitness))
+            self.progress(self._line(search.best_fitness), False)
         # With no generation (a budget spent before this waypoint), the arm holds its pose.
         waypoint = (
             joints if search.best_genes is None else genes_to_waypoints(search.best_genes, self.lower, self.upper)[0]
@@ -227,9 +224,8 @@ class _OnlineRun:
         state = self.state
         perceived = np.array(state.perceived)
         fitness = float(dtw_costs_to(perceived[None], self.goal_values)[0])
-        self.display.show(
-            f"OET: {state.evaluations}/{self.settings['max_evaluations']} evaluations, perceived {fitness:.4g}",
-            final=True,
+        self.progress(
+            f"OET: {state.evaluations}/{self.settings['max_evaluations']} evaluations, perceived {fitness:.4g}", True
         )
         return ExecutionResult(
             strategy="oet",
@@ -251,33 +247,18 @@ def execute_online(
     env: OnlineEnvironment,
     goal_values: np.ndarray,
     goal_feature_names: Sequence[str],
+    settings: SearchSettings,
     *,
-    n_waypoints: int = 5,
-    steps_per_segment: int = 10,
-    population: int | None = None,
-    sigma0: float = 0.3,  # in units of each joint's range
-    max_evaluations: int = 1000,
-    stage_evaluations: int | None = None,
-    target_fitness: float | None = None,
-    restart_after: int | None = None,
-    final_evaluations: int | None = None,
-    seed: int = 0,
-    progress: bool = True,
-    checkpoint: str | os.PathLike | None = None,
-    resume: bool = False,
-    final_rest: int | None = None,
+    progress: Progress = no_progress,
+    checkpoint: Checkpointer | None = None,
 ) -> ExecutionResult:
     """Execute online (OET): plan each waypoint from what is sensed, drive it, sense, and go on.
 
-    Parameters are those of :func:`cgda.execution.execute` (``strategy`` aside); ``env`` is the world itself
-    (an :class:`~cgda.execution.environment.OnlineEnvironment`), which the motion changes as it is driven.
-    ``final_rest``: samples the last waypoint's end is held for against the goal's end (the module's
-    description); None: ``steps_per_segment``, 0: none.
-    ``restart_after``: a waypoint's search that has not improved for this many generations restarts from a
-    point drawn evenly over the search box (:meth:`~cgda.execution.search.StageSearch.restart`), within the same budgets;
-    None: never.
-    ``final_evaluations``: evaluations kept for the last waypoint; the other waypoints' share is then
-    ``stage_evaluations`` = (max_evaluations - final_evaluations) // (n_waypoints - 1). None: an equal share.
+    The arguments are those of :func:`cgda.execution.execute` (``settings.strategy`` aside: this is OET);
+    ``env`` is the world itself (an :class:`~cgda.execution.environment.OnlineEnvironment`), which the motion
+    changes as it is driven. Of the settings, ``final_rest``, ``restart_after`` and ``final_evaluations`` are
+    OET's own (:class:`~cgda.execution.settings.SearchSettings`; the module's description). The checkpoint
+    is saved after every waypoint, with the world's state.
 
     Returns
     -------
@@ -291,45 +272,44 @@ def execute_online(
         As :func:`cgda.execution.execute`.
     """
     goal_values, names = checked_goal(goal_values, goal_feature_names)
-    checked_motion(n_waypoints, steps_per_segment, sigma0, resume and checkpoint is None)
+    checked_motion(settings.n_waypoints, settings.steps_per_segment, settings.sigma0)
     lower, _, _ = checked_limits(env.joint_lower, env.joint_upper, env.joint_positions())
     columns = feature_columns(env.feature_names, names)
-    population = checked_population(population, lower.shape[0])
-    if restart_after is not None and restart_after < 1:
-        raise SettingsError(f"restart_after must be >= 1 generation, not {restart_after}")
-    stage_evaluations = checked_budget(
-        max_evaluations,
-        population,
-        n_waypoints,
-        stage_evaluations=stage_evaluations,
-        final_evaluations=final_evaluations,
+    resolved = _resolved(settings, checked_population(settings.population, lower.shape[0]))
+    saved = Resumable(
+        checkpoint, _CHECKPOINT_FORMAT, resolved, goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES
     )
-    final_rest = steps_per_segment if final_rest is None else final_rest
+    run = _OnlineRun(env, goal_values, names, columns, resolved, saved, progress)
+    run.state = saved.load() or run.state
+    return run.run()
+
+
+def _resolved(settings: SearchSettings, population: int) -> dict:
+    """OET's settings as it uses them (and its result and checkpoint record them), after checking they fit."""
+    if settings.restart_after is not None and settings.restart_after < 1:
+        raise SettingsError(f"restart_after must be >= 1 generation, not {settings.restart_after}")
+    stage_evaluations = checked_budget(
+        settings.max_evaluations,
+        population,
+        settings.n_waypoints,
+        stage_evaluations=settings.stage_evaluations,
+        final_evaluations=settings.final_evaluations,
+    )
+    final_rest = settings.steps_per_segment if settings.final_rest is None else settings.final_rest
     if final_rest < 0:
         raise SettingsError(f"final_rest must be >= 0, not {final_rest}")
-    settings = {
+    return {
         "strategy": "oet",
-        "n_waypoints": n_waypoints,
-        "steps_per_segment": steps_per_segment,
+        "n_waypoints": settings.n_waypoints,
+        "steps_per_segment": settings.steps_per_segment,
         "population": population,
-        "sigma0": sigma0,
-        "max_evaluations": max_evaluations,
+        "sigma0": settings.sigma0,
+        "max_evaluations": settings.max_evaluations,
         "stage_evaluations": stage_evaluations,
-        "target_fitness": target_fitness,
-        "restart_after": restart_after,
-        "final_evaluations": final_evaluations,
-        "seed": seed,
+        "target_fitness": settings.target_fitness,
+        "restart_after": settings.restart_after,
+        "final_evaluations": settings.final_evaluations,
+        "seed": settings.seed,
         "metric": "l1",
         "final_rest": final_rest,
     }
-    saved = Checkpoint(
-        None if checkpoint is None else Path(checkpoint),
-        _CHECKPOINT_FORMAT,
-        settings,
-        goal_digest(goal_values, names),
-        resumable=_RESUMABLE_CHANGES,
-    )
-    run = _OnlineRun(env, goal_values, names, columns, settings, saved, progress)
-    if resume and saved.path.exists():
-        run.state = saved.load()
-    return run.run()

@@ -25,14 +25,12 @@ def checked_goal(goal_values: np.ndarray, goal_feature_names: Sequence[str]) -> 
     return goal_values, names
 
 
-def checked_motion(n_waypoints: int, steps_per_segment: int, sigma0: float, resume_without_checkpoint: bool) -> None:
+def checked_motion(n_waypoints: int, steps_per_segment: int, sigma0: float) -> None:
     """A SettingsError for search settings that cannot work."""
     if n_waypoints < 1 or steps_per_segment < 1:
         raise SettingsError("n_waypoints and steps_per_segment must be >= 1")
     if sigma0 <= 0:
         raise SettingsError(f"sigma0 must be > 0, not {sigma0}")
-    if resume_without_checkpoint:
-        raise SettingsError("resume needs a checkpoint path")
 
 
 def checked_limits(lower: np.ndarray, upper: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -1,4 +1,4 @@
-"""The one CMA-ES loop every strategy runs, and the checkpoint file that lets a run resume.
+"""The one CMA-ES loop every strategy runs, and the state that lets a run resume (kept by the caller).
 
 - **Genes** live in [0, 1]. The optimizer itself is unbounded; each generation's genotypes are mapped into
   the box by cma's own bound transformation (:class:`cma.transformations.BoxConstraintsLinQuadTransformation`,
@@ -21,18 +21,15 @@
 from __future__ import annotations
 
 import math
-import pickle
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cgda._io import atomic_write
 from cgda.dtw import dtw_costs_to
 from cgda.errors import InputError
+from cgda.execution.settings import Checkpointer
 
 if TYPE_CHECKING:
     import cma
@@ -173,61 +170,41 @@ class StageSearch:
         self.stalled = 0
 
 
-class Checkpoint:
-    """A run's state in a file, rewritten atomically at most every ``interval`` seconds, or when forced.
+class Resumable:
+    """A run's state kept by the caller's :class:`~cgda.execution.settings.Checkpointer`, with what it belongs to.
 
-    Pickling the optimizer costs about as much as a generation, so it is not done after every one: an
-    interruption loses at most ``interval`` seconds of search, and resuming from any saved state gives the
-    uninterrupted run's result. The file is a pickle: resume only from your own files.
-
-    Parameters
-    ----------
-    path : path or None
-        None: nothing is saved or loaded.
-    format : str
-        Written into the file and required on loading.
-    settings : dict
-        The run's settings; on loading, any that differ (except ``resumable``) are refused.
-    digest : str
-        Identifies the goal.
+    Saved with the run's ``format``, ``settings`` and goal ``digest``; on loading, a state of another format,
+    goal or settings (except those in ``resumable``, which may change when a run is resumed) is refused.
+    Without a checkpointer nothing is saved or loaded.
     """
 
     def __init__(
         self,
-        path: Path | None,
+        checkpointer: Checkpointer | None,
         format: str,
         settings: dict,
         digest: str,
         *,
         resumable: tuple[str, ...] = (),
-        interval: float = 1.0,
     ):
-        self.path, self.format, self.settings, self.digest = path, format, settings, digest
-        self.resumable, self.interval = resumable, interval
-        self.saved = -math.inf
+        self.checkpointer, self.format, self.settings, self.digest = checkpointer, format, settings, digest
+        self.resumable = resumable
 
     def save(self, state: object, force: bool = False) -> None:
-        if self.path is None:
-            return
-        now = time.monotonic()
-        if force or now - self.saved >= self.interval:
-            atomic_write(
-                self.path,
-                pickle.dumps({"format": self.format, "settings": self.settings, "goal": self.digest, "state": state}),
-            )
-            self.saved = now
+        if self.checkpointer is not None:
+            content = {"format": self.format, "settings": self.settings, "goal": self.digest, "state": state}
+            self.checkpointer.save(content, force)
 
-    def load(self) -> object:
-        """The saved state, after checking it belongs to this run (checkpoints are trusted local files)."""
-        path = self.path
-        try:
-            content = pickle.loads(path.read_bytes())
-        except Exception as error:  # a truncated or foreign file fails in many ways inside pickle
-            raise InputError(path, f"not a readable execution checkpoint ({type(error).__name__})") from None
+    def load(self) -> Any:
+        """The saved state, after checking it belongs to this run; None if there is none."""
+        content = None if self.checkpointer is None else self.checkpointer.load()
+        if content is None or self.checkpointer is None:
+            return None
+        where = self.checkpointer.where
         if not isinstance(content, dict) or content.get("format") != self.format:
-            raise InputError(path, "not an execution checkpoint of this version")
+            raise InputError(where, "not an execution checkpoint of this version")
         if content["goal"] != self.digest:
-            raise InputError(path, "the checkpoint was made for a different goal")
+            raise InputError(where, "the checkpoint was made for a different goal")
         saved = content["settings"]
         changed = [
             f"{key}={saved.get(key)!r} (now {value!r})"
@@ -235,5 +212,5 @@ class Checkpoint:
             if key not in self.resumable and saved.get(key) != value
         ]
         if changed:
-            raise InputError(path, f"the checkpoint was made with other settings: {', '.join(changed)}")
+            raise InputError(where, f"the checkpoint was made with other settings: {', '.join(changed)}")
         return content["state"]

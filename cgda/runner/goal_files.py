@@ -1,0 +1,113 @@
+"""A goal trajectory as files: ``.json`` (everything) and ``.csv`` (its points), written and read back exactly.
+
+The runner's I/O for :class:`cgda.generalization.GoalTrajectory` (the generalization itself reads and writes
+no file): ``cgda generalize`` writes a goal, ``cgda execute`` reads one, the generalize step stores its goal.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from cgda._io import atomic_write
+from cgda.demonstrations import load_demonstrations
+from cgda.errors import InputError, SettingsError
+from cgda.generalization import GoalTrajectory
+
+GOAL_FORMAT = "cgda-goal-trajectory"
+GOAL_SUFFIXES = (".json", ".csv")
+
+
+def goal_json(goal: GoalTrajectory) -> str:
+    """The goal as the text of a ``.json`` goal file: everything it holds."""
+    document = {
+        "format": GOAL_FORMAT,
+        "method": goal.method,
+        "feature_names": list(goal.feature_names),
+        "source_demonstrations": list(goal.source_demonstrations),
+        "details": goal.details,
+        "times": goal.times.tolist(),
+        "values": goal.values.tolist(),
+    }
+    return json.dumps(document, indent=1) + "\n"
+
+
+def goal_csv(goal: GoalTrajectory) -> str:
+    """The goal as the text of a ``.csv`` goal file: a header ``time,<features>``, then its points (exactly)."""
+    header = ",".join(("time",) + goal.feature_names) + "\n"
+    rows = (",".join(map(repr, [t, *row])) + "\n" for t, row in zip(goal.times.tolist(), goal.values.tolist()))
+    return header + "".join(rows)
+
+
+def save_goal(goal: GoalTrajectory, path: str | os.PathLike) -> Path:
+    """Write the goal whole or not at all; the suffix chooses the format (:func:`goal_json`, :func:`goal_csv`:
+    a CSV goal reads back with the method ``"csv"``)."""
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        atomic_write(path, goal_json(goal))
+    elif path.suffix.lower() == ".csv":
+        atomic_write(path, goal_csv(goal))
+    else:
+        raise SettingsError(f"cannot write a goal to {path.name!r}; valid suffixes: {', '.join(GOAL_SUFFIXES)}")
+    return path
+
+
+def load_goal(path: str | os.PathLike) -> GoalTrajectory:
+    """Read a goal written by :func:`save_goal` (or a CSV with a ``time`` column of normalized times).
+
+    Raises
+    ------
+    InputError
+        Naming the file (and the line, for CSV) when it is missing, unreadable or not a valid goal.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    if path.suffix.lower() == ".csv":
+        return _load_csv_goal(path)
+    if path.suffix.lower() == ".json":
+        return goal_from_json(path, path.read_bytes())
+    raise InputError(path, f"not a goal file; valid suffixes: {', '.join(GOAL_SUFFIXES)}")
+
+
+def goal_from_json(where: object, content: bytes) -> GoalTrajectory:
+    """The goal of a ``.json`` goal file's ``content``; errors name ``where``."""
+    try:
+        document = json.loads(content.decode("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise InputError(where, f"not valid JSON ({error})") from None
+    if not isinstance(document, dict) or document.get("format") != GOAL_FORMAT:
+        raise InputError(where, f'not a goal trajectory (expected a JSON object with "format": "{GOAL_FORMAT}")')
+    missing = {"method", "feature_names", "times", "values"} - document.keys()
+    if missing:
+        raise InputError(where, f"missing entries: {', '.join(sorted(missing))}")
+    names, sources = document["feature_names"], document.get("source_demonstrations", [])
+    for key, entry in (("feature_names", names), ("source_demonstrations", sources)):
+        if not (isinstance(entry, list) and all(isinstance(n, str) for n in entry)):
+            raise InputError(where, f'"{key}" must be a list of names')
+    details = document.get("details", {})
+    if not isinstance(document["method"], str) or not isinstance(details, dict):
+        raise InputError(where, '"method" must be a string and "details" an object')
+    try:
+        times = np.array(document["times"], dtype=float)
+        values = np.array(document["values"], dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(where, '"times" and "values" must be a list and a table of numbers') from None
+    try:
+        return GoalTrajectory(tuple(names), times, values, document["method"], tuple(sources), details)
+    except ValueError as error:
+        raise InputError(where, str(error)) from None
+
+
+def _load_csv_goal(path: Path) -> GoalTrajectory:
+    table = load_demonstrations(path)
+    if table.file_format != "csv":
+        raise InputError(path, "a goal CSV needs a header row: time, then the feature names")
+    demonstration = table[0]
+    try:
+        return GoalTrajectory(demonstration.feature_names, demonstration.times, demonstration.values, "csv")
+    except ValueError as error:
+        raise InputError(path, str(error)) from None

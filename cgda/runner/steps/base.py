@@ -1,0 +1,165 @@
+"""What a step is (:class:`Step`), what it is given (a :class:`Cell`, its :class:`Inputs`, :class:`Hooks`) and
+what it hands the pipeline to run (a :class:`Job`, or :class:`Parts` that run side by side); the registry of
+steps (:data:`STEPS`).
+
+A step's result is a typed object in memory; ``store`` makes it the files the cache keeps, ``load`` reads it
+back from them, ``publish`` writes it into a run folder. Its key is made of its name, its version and what
+its ``key`` method takes from the cell and from the results of the steps named in ``inputs``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+from cgda.errors import SettingsError
+from cgda.execution.settings import Checkpointer, Progress, no_progress
+from cgda.registry import Registry
+from cgda.runner.cache import Files
+from cgda.runner.config import Experiment
+
+# Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
+SAMPLE_PERIOD = 0.04
+# How a cell's outcome is verified: the search's own prediction, or a replay sensed by the head camera.
+VERIFY_MODES = ("kinematic", "camera")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One experiment to run end to end: a configuration (every section, checked) and the verification mode.
+
+    ``config`` may be given as the checked dict (:func:`cgda.runner.config.load_config`'s); it is kept as the
+    typed :class:`~cgda.runner.config.Experiment`.
+    """
+
+    config: Experiment
+    verify: str = "kinematic"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.config, Experiment):
+            object.__setattr__(self, "config", Experiment.model_validate(self.config))
+
+    @property
+    def task(self) -> str:
+        return self.config.teach.task
+
+    @property
+    def seed(self) -> int:
+        return self.config.experiment.seed
+
+
+@dataclass(frozen=True)
+class Job:
+    """A step's work as one job: ``function(*args)`` in a worker returns the step's result."""
+
+    function: Callable[..., Any]
+    args: tuple = ()
+
+
+@dataclass(frozen=True)
+class Parts:
+    """A step's work as independent jobs, each ``(function, *args)``, which the engine's workers run side by
+    side; ``combine`` makes the step's result from their values (in the jobs' order), in the caller's process.
+
+    ``names`` name the jobs in errors; ``progress`` is a progress line's text, from the jobs done and all.
+    """
+
+    jobs: tuple[tuple, ...]
+    combine: Callable[[list], Any]
+    names: tuple[str, ...]
+    progress: Callable[[int, int], str]
+
+    def error(self, index: int, message: object) -> str:
+        """Job ``index``'s one-line error as the step's: the job named, then its own line."""
+        return f"{self.names[index]}: {message}"
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """What the caller hands the steps' work: where progress goes, the execution's checkpoint, and the
+    threads a step may use (DTW's: every core, -1, where a step runs alone, as in ``cgda run``)."""
+
+    progress: Progress = no_progress
+    checkpoint: Checkpointer | None = None
+    n_jobs: int = 1
+
+
+class Inputs(Protocol):
+    """The results of a cell's earlier steps, by step name: their keys, and the results (loaded when asked)."""
+
+    def key(self, step: str) -> str: ...
+
+    def result(self, step: str) -> Any: ...
+
+
+@dataclass
+class Published:
+    """Where a step publishes its result: the run folder ``out``, the cell, its inputs, and ``say`` for a line
+    of progress."""
+
+    out: Path
+    cell: Cell
+    inputs: Inputs
+    say: Callable[[str], None] = field(default=lambda line: None)
+
+
+@runtime_checkable
+class Step(Protocol):
+    """One step of an experiment.
+
+    Attributes
+    ----------
+    name : str
+        Its registry's key and the cache's folder for its results.
+    version : int
+        Raised when its code changes what it computes or how it stores it, so that older results are not
+        taken for new ones.
+    inputs : tuple of str
+        The steps whose results it reads (registered before it): their keys are part of its key.
+    """
+
+    name: str
+    version: int
+    inputs: tuple[str, ...]
+
+    def key(self, cell: Cell, inputs: Inputs) -> str:
+        """The key of its result for ``cell``, from the cell's settings and its inputs' keys (and results)."""
+        ...
+
+    def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:
+        """What computes its result (called only when the key is not stored yet)."""
+        ...
+
+    def store(self, result: Any) -> Files:
+        """Its result as files, for the cache."""
+        ...
+
+    def load(self, folder: Path) -> Any:
+        """Its result read back from the files :meth:`store` gave, in ``folder``."""
+        ...
+
+    def publish(self, result: Any, where: Published) -> None:
+        """Write its result into a run folder."""
+        ...
+
+
+def _check_step(name: str, step: Step) -> None:
+    """A step is a :class:`Step` of that name whose inputs are registered already (so that the order of
+    registration is an order the steps can run in)."""
+    if not isinstance(step, Step):
+        raise SettingsError(f"step {name!r} is not a cgda.runner.steps.base.Step")
+    if step.name != name:
+        raise SettingsError(f"step {name!r} is named {step.name!r}")
+    missing = [needed for needed in step.inputs if needed not in STEPS]
+    if missing:
+        raise SettingsError(f"step {name!r} reads {', '.join(missing)}, which no step registered before it gives")
+
+
+STEPS: Registry[Step] = Registry("step", "cgda.steps", check=_check_step)
+
+
+def ordered() -> tuple[Step, ...]:
+    """Every registered step, each after the steps it reads (their order of registration)."""
+    return tuple(STEPS[name] for name in STEPS)

@@ -1,0 +1,130 @@
+"""execute: CMA-ES towards the goal.
+
+Key: the goal's key, the task, the seed, ``[execute]``; for an online strategy (OET), which executes in the
+sensed world itself, also that world (``[verify]``'s camera and ``[perturb]``). Files: ``execution.json``
+(the result and the goal values searched against), ``motion.csv`` (time [s], joint angles [rad]) and, for
+OET, its run's verification under ``online/`` (as the verify step writes one).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from cgda._io import atomic_write
+from cgda.demonstrations import Demonstration, demonstration_text
+from cgda.execution import ExecutionResult, SearchSettings, execute, execute_online, is_online
+from cgda.generalization import GoalTrajectory
+from cgda.report import json_text, plot_fitness
+from cgda.runner.cache import Files, folder_files, step_key
+from cgda.runner.config import ExecuteSection
+from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published
+from cgda.runner.steps.camera import World, camera_files, environments, world_of
+from cgda.tasks import get_task
+
+# 3: OET senses online.
+VERSION = 3
+
+
+@dataclass(frozen=True)
+class Executed:
+    """An execution: its result, the goal values (K, F) searched against, the motion's CSV text and, for OET,
+    its run's camera verification files (``online/``-less names)."""
+
+    execution: ExecutionResult
+    goal_values: np.ndarray
+    motion: str
+    online: Files = field(default_factory=dict)
+
+
+def search_settings(settings: ExecuteSection, seed: int) -> SearchSettings:
+    """``[execute]`` as the search takes it (OET's own keys only for an online strategy)."""
+    online = is_online(settings.strategy)
+    return SearchSettings(
+        strategy=settings.strategy,
+        n_waypoints=settings.n_waypoints,
+        steps_per_segment=settings.steps_per_segment,
+        population=settings.population,
+        sigma0=settings.sigma0,
+        max_evaluations=settings.max_evaluations,
+        target_fitness=settings.target_fitness,
+        seed=seed,
+        restart_after=settings.restart_after if online else None,
+        final_evaluations=settings.final_evaluations if online else None,
+    )
+
+
+def execute_job(
+    task: str, seed: int, goal: GoalTrajectory, settings: ExecuteSection, world: World | None, hooks: Hooks
+) -> Executed:
+    """The search towards the goal: FTE and IET in the task's kinematic environment, OET online in the sensed
+    world ``world`` describes (its verification with it)."""
+    kinematic = environments(task, seed, settings.robot)[0]
+    goal_values = goal.values if settings.goal_points is None else goal.resample(settings.goal_points)
+    search = search_settings(settings, seed)
+    online: Files = {}
+    if world is not None:
+        sensed = environments(task, seed, settings.robot, *world)[1]
+        with sensed:
+            environment = sensed.online()
+            execution = execute_online(
+                environment, goal_values, goal.feature_names, search, progress=hooks.progress, checkpoint=hooks.checkpoint
+            )
+            verification = environment.finish(execution.best_trajectory)
+            online = camera_files(verification, execution, goal_values, sensed.perturbed)
+    else:
+        execution = execute(
+            kinematic, goal_values, goal.feature_names, search, progress=hooks.progress, checkpoint=hooks.checkpoint
+        )
+    times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
+    motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
+    return Executed(execution, goal_values, demonstration_text(motion, "csv"), online)
+
+
+class ExecuteStep:
+    name = "execute"
+    version = VERSION
+    inputs = ("generalize",)
+
+    def key(self, cell: Cell, inputs: Inputs) -> str:
+        world = world_of(cell) if is_online(cell.config.execute.strategy) else None
+        return step_key(
+            "execute",
+            VERSION,
+            goal=inputs.key("generalize"),
+            task=cell.task,
+            seed=cell.seed,
+            settings=cell.config.execute.model_dump(),
+            **({"world": world.describe()} if world is not None else {}),
+        )
+
+    def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:
+        world = world_of(cell) if is_online(cell.config.execute.strategy) else None
+        return Job(execute_job, (cell.task, cell.seed, inputs.result("generalize"), cell.config.execute, world, hooks))
+
+    def store(self, result: Executed) -> Files:
+        document = {**result.execution.to_dict(), "goal_values": result.goal_values.tolist()}
+        return {
+            **{f"online/{name}": content for name, content in result.online.items()},
+            "execution.json": json_text(document).encode(),
+            "motion.csv": result.motion.encode(),
+        }
+
+    def load(self, folder: Path) -> Executed:
+        stored = json.loads((folder / "execution.json").read_text())
+        goal_values = np.array(stored.pop("goal_values"))
+        online = folder_files(folder / "online") if (folder / "online").is_dir() else {}
+        return Executed(ExecutionResult.from_dict(stored), goal_values, (folder / "motion.csv").read_text(), online)
+
+    def publish(self, result: Executed, where: Published) -> None:
+        """``motion.csv`` and the search's fitness, ``fitness.png``."""
+        execution = result.execution
+        atomic_write(where.out / "motion.csv", result.motion.encode())
+        atomic_write(where.out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
+
+
+STEPS.register("execute")(ExecuteStep())

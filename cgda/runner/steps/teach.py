@@ -1,0 +1,173 @@
+"""teach: the taught set of (task, seed, ``[teach]``), one job per demonstration; or recorded demonstrations
+(``[demonstrations] from``) read as a taught set.
+
+Key: the task, the seed, the ``[teach]`` settings; for recorded demonstrations, how they are read and the
+content of every file they are read from. Files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from functools import partial
+from hashlib import sha256
+from pathlib import Path
+
+from cgda._io import atomic_write
+from cgda.demonstrations import (
+    Demonstration,
+    DemonstrationSet,
+    load_demonstrations,
+    save_demonstrations,
+)
+from cgda.errors import SettingsError
+from cgda.report import plot_trajectories
+from cgda.runner.cache import Files, folder_files, step_key, write_files
+from cgda.runner.config import TeachSection
+from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published
+from cgda.tasks import get_task
+
+# 2: each demonstration recorded in a world of its own.
+VERSION = 2
+
+
+@dataclass(frozen=True)
+class Taught:
+    """A taught (or recorded) set: its demonstrations, and its files as the task wrote them."""
+
+    demonstrations: DemonstrationSet
+    files: Files
+
+    @classmethod
+    def from_files(cls, files: Files) -> Taught:
+        """The set the files hold (read as the cache reads them: their numbers round-trip exactly)."""
+        with tempfile.TemporaryDirectory() as scratch:
+            write_files(scratch, files)
+            return cls(load_demonstrations(scratch), dict(files))
+
+    @property
+    def incorrect(self) -> list[str]:
+        """The demonstrations taught wrong on purpose (the ground truth of a taught set)."""
+        described = self.demonstrations.metadata.get("demonstrations", [])
+        return [d["name"] for d in described if d.get("incorrect")]
+
+
+def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int) -> object:
+    """Demonstration ``index`` (from 0) of the taught set of (task, seed, ``[teach]`` settings), recorded in a
+    world of its own: one job."""
+    return get_task(task).record_demonstration(
+        index,
+        demos=settings.demos,
+        incorrect=settings.incorrect,
+        seed=seed,
+        width=settings.width,
+        height=settings.height,
+        robot=settings.robot,
+    )
+
+
+def taught_set(task: str, seed: int, recorded: list) -> Taught:
+    """The taught set from its recorded demonstrations, in order, as the task saves it."""
+    with tempfile.TemporaryDirectory() as scratch:
+        return Taught.from_files(folder_files(get_task(task).save_taught(recorded, seed=seed, out=Path(scratch) / "t")))
+
+
+def teach_parts(task: str, seed: int, settings: TeachSection) -> Parts:
+    """Teaching as one job per demonstration (each records in a world of its own, one simulation)."""
+    demos = settings.demos
+    return Parts(
+        tuple((teach_demonstration, task, seed, settings, index) for index in range(demos)),
+        partial(taught_set, task, seed),
+        tuple(f"demo-{index + 1:02d}" for index in range(demos)),
+        lambda done, total: f"teach {task}: {done}/{total} demonstrations recorded",
+    )
+
+
+def recorded_set(settings: dict) -> Taught:
+    """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
+    demonstrations = load_demonstrations(
+        settings["from"], time_column=settings["time_column"], first_feature_column=settings["first_feature_column"]
+    )
+    names = settings["feature_names"]
+    if names is not None:
+        if len(names) != len(demonstrations.feature_names):
+            raise SettingsError(
+                f"[demonstrations] feature_names names {len(names)} features, but "
+                f"{settings['from']} has {len(demonstrations.feature_names)}"
+            )
+        demonstrations = DemonstrationSet(
+            tuple(Demonstration(d.name, d.times, d.values, tuple(names)) for d in demonstrations),
+            demonstrations.metadata,
+            demonstrations.file_format,
+        )
+    with tempfile.TemporaryDirectory() as folder:
+        save_demonstrations(demonstrations, folder, file_format="csv")
+        return Taught.from_files(folder_files(folder))
+
+
+def recorded_settings(cell: Cell) -> dict | None:
+    """``[demonstrations]`` if it names recorded demonstrations (its key ``from`` is a Python keyword)."""
+    settings = cell.config.demonstrations.model_dump()
+    return settings if settings["from"] is not None else None
+
+
+def teach_key(cell: Cell) -> str:
+    return step_key("teach", VERSION, task=cell.task, seed=cell.seed, settings=cell.config.teach.model_dump())
+
+
+def recorded_key(settings: dict) -> str:
+    """The key of recorded demonstrations: how they are read, and the content of every file they are read from."""
+    source = Path(settings["from"])
+    files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+    digest = sha256()
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return step_key(
+        "teach", VERSION, recorded={k: v for k, v in settings.items() if k != "from"}, content=digest.hexdigest()
+    )
+
+
+class TeachStep:
+    name = "teach"
+    version = VERSION
+    inputs: tuple[str, ...] = ()
+
+    def key(self, cell: Cell, inputs: Inputs) -> str:
+        recorded = recorded_settings(cell)
+        return teach_key(cell) if recorded is None else recorded_key(recorded)
+
+    def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:
+        recorded = recorded_settings(cell)
+        if recorded is not None:
+            return Job(recorded_set, (recorded,))
+        return teach_parts(cell.task, cell.seed, cell.config.teach)
+
+    def store(self, result: Taught) -> Files:
+        return result.files
+
+    def load(self, folder: Path) -> Taught:
+        return Taught(load_demonstrations(folder), {k: v for k, v in folder_files(folder).items() if k != "step.json"})
+
+    def publish(self, result: Taught, where: Published) -> None:
+        """``demonstrations/`` (a taught set's files: a resumed run rewrites only those that differ) and the
+        block's centroids, the incorrect demonstrations highlighted."""
+        recorded = recorded_settings(where.cell)
+        if recorded is None:
+            for name, content in result.files.items():
+                _write_unless_same(where.out / "demonstrations" / name, content)
+        else:
+            where.say(f"demonstrations: {len(result.demonstrations)} recorded in {recorded['from']}")
+        demonstrations = result.demonstrations
+        for colour, names in (("red", ("x1", "y1", "z1")), ("green", ("x2", "y2", "z2"))):
+            if set(names) <= set(demonstrations.feature_names):
+                title = f"{colour.capitalize()} block centroid [m]"
+                figure = plot_trajectories(demonstrations, names, title, highlight=result.incorrect)
+                atomic_write(where.out / f"trajectories-{colour}.png", figure)
+
+
+def _write_unless_same(path: Path, content: bytes) -> None:
+    if not (path.is_file() and path.read_bytes() == content):
+        atomic_write(path, content)
+
+
+STEPS.register("teach")(TeachStep())
