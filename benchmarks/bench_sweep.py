@@ -182,9 +182,9 @@ def _searches(barrier, results, searches: int, index: int) -> None:
 
 
 def _load_environments(task: str, seed: int):
-    from cgda.runner.steps import _environments
+    from cgda.runner.steps.camera import environments
 
-    return _environments(task, seed, "talos")[0]
+    return environments(task, seed, "talos")[0]
 
 
 def main() -> int:

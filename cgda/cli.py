@@ -347,18 +347,20 @@ def _teach(args: argparse.Namespace) -> int:
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
     from cgda.runner.cache import write_files
+    from cgda.runner.config import TeachSection
     from cgda.runner.engines import check_engine, make_engine
-    from cgda.runner.steps import run_parts, teach_parts
+    from cgda.runner.pipeline import run_parts
+    from cgda.runner.steps.teach import teach_parts
 
     workers = check_engine(args.engine, args.workers, args.address)
     check_output_folder(args.out)
-    parts = teach_parts(settings.pop("task"), seed, settings)
+    parts = teach_parts(settings["task"], seed, TeachSection.model_validate(settings))
     # No more workers than demonstrations: each one is a job (a world of its own), the same on any engine.
     with (
         make_engine(args.engine, min(workers, settings["demos"]), address=args.address) as engine,
         assembled_folder(args.out) as folder,
     ):
-        write_files(folder, run_parts(parts, engine, progress=not args.quiet))
+        write_files(folder, run_parts(parts, engine, progress=not args.quiet).files)
     print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 

@@ -52,12 +52,13 @@ def test_command_line_overrides_are_checked_as_the_file_is():
 
 def test_the_schema_defaults_agree_with_the_library_defaults():
     """Functions keep keyword defaults for library users; they must be the schema's, not others."""
-    from cgda.execution import execute, execute_online
+    from cgda.execution import SearchSettings
     from cgda.generalization import generalize_lab
     from cgda.selection import dmf
     from robots.teach import teach
 
     def keywords(function):
+        # A settings class's defaults are its constructor's (a frozen dataclass: its fields').
         return {
             name: p.default
             for name, p in inspect.signature(function).parameters.items()
@@ -68,8 +69,7 @@ def test_the_schema_defaults_agree_with_the_library_defaults():
         (teach, "teach"),
         (dmf, "select"),
         (generalize_lab, "generalize"),
-        (execute, "execute"),
-        (execute_online, "execute"),
+        (SearchSettings, "execute"),
     ):
         shared = keywords(function).keys() & DEFAULTS[section].keys() - {"task", "population"}
         assert shared, section

@@ -234,10 +234,10 @@ def test_an_interrupted_run_never_leaves_the_earlier_report_beside_its_files(tmp
         (folder / "motion.csv").write_text("time\n")
     before = tree(out)
 
-    def interrupted(parts, engine, *args, **kwargs):  # Ctrl-C while the workers record the demonstrations
+    def interrupted(engine, function, *args):  # Ctrl-C while the workers record the demonstrations
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("cgda.runner.steps.run_parts", interrupted)
+    monkeypatch.setattr("cgda.runner.engines.LocalEngine.submit", interrupted)
     status, _, error = run(["run", path, "--out", out, "--quiet"], capsys)
     assert status == 130 and error == "cgda run: interrupted\n"
     assert tree(out) == before  # the earlier run, untouched: no new file beside its report

@@ -15,11 +15,13 @@ from cgda._io import OUTPUT_MARK
 from cgda.cli import main
 from cgda.demonstrations import demonstration_text
 from cgda.errors import CGDAError
-from cgda.runner import steps
 from cgda.runner.cache import Cache, folder_files
-from cgda.runner.config import load_config, override
+from cgda.runner.config import TeachSection, load_config, override
 from cgda.runner.engines import Engine, LocalEngine, run_job
-from cgda.runner.steps import Cell, Pipeline, run_parts, teach_demonstration, teach_parts
+from cgda.runner.pipeline import Pipeline, run_parts
+from cgda.runner.steps import Cell
+from cgda.runner.steps import teach as teach_step
+from cgda.runner.steps.teach import teach_demonstration, teach_parts
 from cgda.tasks import get_task
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
@@ -27,6 +29,7 @@ EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 # the third by up to 3.2 and 4.9 mm in this small set (11 mm in the paper's 10 at 96 x 72).
 TASK, SEED = "block-moving", 4
 SETTINGS = {"demos": 3, "incorrect": 1, "width": 64, "height": 48, "robot": "talos"}
+SECTION = TeachSection(task=TASK, **SETTINGS)
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +43,7 @@ def taught_here(tmp_path_factory):
 
 @pytest.mark.slow
 def test_a_demonstration_recorded_alone_equals_it_among_the_others(taught_here):
-    alone = teach_demonstration(TASK, SEED, SETTINGS, 2)
+    alone = teach_demonstration(TASK, SEED, SECTION, 2)
     assert alone.demonstration.name == "demo-03"
     assert demonstration_text(alone.demonstration, "lab").encode() == taught_here["demo-03.csv"]
     assert demonstration_text(alone.truth, "csv").encode() == taught_here["truth/demo-03.csv"]
@@ -49,7 +52,7 @@ def test_a_demonstration_recorded_alone_equals_it_among_the_others(taught_here):
 @pytest.mark.slow
 def test_teaching_on_two_workers_gives_the_files_of_one_process(taught_here, capsys):
     with LocalEngine(2) as engine:
-        parallel = run_parts(teach_parts(TASK, SEED, SETTINGS), engine, progress=True)
+        parallel = run_parts(teach_parts(TASK, SEED, SECTION), engine, progress=True).files
     assert parallel == taught_here
     assert "3/3 demonstrations recorded (2 local workers)" in capsys.readouterr().err
 
@@ -146,11 +149,11 @@ def test_a_demonstration_that_fails_fails_its_taught_set_and_nothing_is_stored(t
             raise CGDAError("the camera broke")
         return "recorded"  # never combined: the set fails as a whole
 
-    monkeypatch.setattr(steps, "teach_demonstration", camera_broke)
+    monkeypatch.setattr(teach_step, "teach_demonstration", camera_broke)
     cache, finished = Cache(tmp_path / "cache"), []
     with Threads(1) as engine:
         pipeline = Pipeline(cache, engine)
         pipeline.run([small_cell()], finished.append)
     assert [done.error for done in finished] == ["teach: demo-02: the camera broke"]
     assert engine.sent == ["camera_broke", "camera_broke"]  # the third is not sent once the set failed
-    assert pipeline.computed["teach"] == 0 and not cache.has("teach", steps.teach_key(small_cell()))
+    assert pipeline.computed["teach"] == 0 and not cache.has("teach", teach_step.teach_key(small_cell()))

@@ -11,8 +11,10 @@ import pytest
 from cgda.demonstrations import load_demonstrations
 from cgda.errors import CGDAError
 from cgda.runner.cache import write_files
+from cgda.runner.config import TeachSection
 from cgda.runner.engines import LocalEngine
-from cgda.runner.steps import run_parts, teach_parts
+from cgda.runner.pipeline import run_parts
+from cgda.runner.steps.teach import teach_parts
 from cgda.selection import dmf
 from robots.features import BLOCK_FEATURES, painted_percentage
 from robots.scenes import BlockScene, PaintScene
@@ -87,7 +89,7 @@ def taught_blocks(tmp_path_factory):
     out = tmp_path_factory.mktemp("blocks")
     settings = {"demos": 10, "incorrect": 2, "width": 640, "height": 480, "robot": "talos"}
     with LocalEngine(2) as engine:
-        files = run_parts(teach_parts("block-moving", 0, settings), engine)
+        files = run_parts(teach_parts("block-moving", 0, TeachSection(task="block-moving", **settings)), engine).files
     write_files(out, files)
     return out
 

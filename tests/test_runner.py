@@ -10,7 +10,9 @@ import pytest
 from cgda.runner.cache import Cache, step_key
 from cgda.runner.config import load_config
 from cgda.runner.scores import discard_scores
-from cgda.runner.steps import Cell, _limits_used, select_key, teach_key
+from cgda.runner.steps import Cell
+from cgda.runner.steps.select import limits_used, select_key
+from cgda.runner.steps.teach import teach_key
 from cgda.runner.sweep import read_results
 from cgda.runner.sweep_report import PAPER_TABLE_1, ranking, table_1, table_1_markdown
 from cgda.tasks import get_task
@@ -44,20 +46,20 @@ def test_cells_share_what_their_settings_share():
     assert teach_key(a) == teach_key(b) != teach_key(c)
     assert select_key(a, teach_key(a)) != select_key(b, teach_key(b))
     # The limits are in the selection's key only where the normalization uses them.
-    assert _limits_used(a) is None
+    assert limits_used(a) is None
 
 
 def test_physical_limits_from_the_task_or_a_file(tmp_path):
     config = load_config(EXPERIMENTS / "block_moving.toml")
     config["select"]["normalization"] = "physical"
-    limits = _limits_used(Cell(config))
+    limits = limits_used(Cell(config))
     task = get_task("block-moving")
     assert set(limits) == set(task.feature_names)
     assert all(lo < hi for lo, hi in limits.values())
     path = tmp_path / "limits.json"
     path.write_text(json.dumps({name: [-2.0, 2.0] for name in task.feature_names}))
     config["select"]["limits"] = str(path)
-    assert _limits_used(Cell(config)) == {name: [-2.0, 2.0] for name in task.feature_names}
+    assert limits_used(Cell(config)) == {name: [-2.0, 2.0] for name in task.feature_names}
 
 
 def test_discard_scores():

@@ -142,8 +142,8 @@ def test_the_grid_is_a_cross_product_with_seeds_fastest(tmp_path):
         (s["select.normalization"], s["select.reduction"], s["execute.sigma0"], seed) for s, seed, _ in cells[:3]
     ] == [("none", "rows", 0.2, 0), ("none", "rows", 0.2, 1), ("none", "rows", 0.4, 0)]
     settings, seed, cell = cells[-1]
-    assert cell.config["select"]["normalization"] == "standardize" and cell.config["execute"]["sigma0"] == 0.4
-    assert cell.config["teach"]["width"] == 120 and cell.seed == seed == 1
+    assert cell.config.select.normalization == "standardize" and cell.config.execute.sigma0 == 0.4
+    assert cell.config.teach.width == 120 and cell.seed == seed == 1
 
 
 # ------------------------------------------------------------------------------ run end to end (slow)

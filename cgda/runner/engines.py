@@ -194,3 +194,24 @@ def make_engine(
     if name == "ray":
         return RayEngine(workers, plugins, search, address)
     raise UnknownChoiceError("engine", name, ENGINES)
+
+
+class SerialEngine(Engine):
+    """Runs each job here, at once, when it is submitted: no worker process, no limit on threads, and an error
+    raised as it is (``cgda run``: one cell, its steps one after the other, its search's progress shown and its
+    checkpoint kept by callbacks that need not cross a process)."""
+
+    name = "serial"
+
+    def __init__(self) -> None:
+        super().__init__(1)
+
+    def submit(self, function: Callable, *args: object) -> Future:
+        start = time.perf_counter()
+        value = function(*args)
+        future: Future = Future()
+        future.set_result((True, value, time.perf_counter() - start))
+        return future
+
+    def close(self, abandon: bool = False) -> None:
+        """Nothing runs once :meth:`submit` returns."""

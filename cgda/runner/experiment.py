@@ -25,33 +25,22 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from cgda._io import assembled_folder, atomic_write, check_output_folder, read_json_object, resumed_folder
-from cgda.demonstrations import METADATA_FILE, DemonstrationSet, load_demonstrations, save_demonstrations
+from cgda.demonstrations import METADATA_FILE
 from cgda.errors import SettingsError
-from cgda.execution import ONLINE_STRATEGIES
-from cgda.report import json_text, plot_fitness, plot_goal_comparison, plot_selection_block, plot_trajectories
+from cgda.progress import ProgressLine
+from cgda.report import json_text
 from cgda.runner.cache import Cache
-from cgda.runner.config import config_text
+from cgda.runner.checkpoint import FileCheckpoint
+from cgda.runner.config import Experiment, config_text
 from cgda.runner.engines import Engine, check_engine, make_engine
-from cgda.runner.steps import SAMPLE_PERIOD, Cell, Stored, perturbation_settings, run_cell
+from cgda.runner.pipeline import Done, Stored, inputs_of, run_cell
+from cgda.runner.steps import STEPS, Cell, Hooks, Say, ordered
+from cgda.runner.steps.base import Published
+from cgda.runner.steps.verify import perturbation_report
 from cgda.tasks import get_task
-
-
-def _say(message: str, progress: bool) -> None:
-    if progress:
-        print(message, file=sys.stderr, flush=True)
-
-
-def _write_block_figures(out: Path, demonstrations: DemonstrationSet, incorrect: list[str]) -> None:
-    for colour, names in (("red", ("x1", "y1", "z1")), ("green", ("x2", "y2", "z2"))):
-        if set(names) <= set(demonstrations.feature_names):
-            atomic_write(
-                out / f"trajectories-{colour}.png",
-                plot_trajectories(
-                    demonstrations, names, f"{colour.capitalize()} block centroid [m]", highlight=incorrect
-                ),
-            )
 
 
 def run_experiment(
@@ -124,145 +113,70 @@ def _check_taught(config: dict, folder: Path) -> None:
 
 
 def _run_into(
-    config: dict, out: Path, progress: bool, resume: bool, cache: Path | None, teach_engine: Callable[[], Engine]
+    config: dict, out: Path, progress: bool, resume: bool, cache: Path | None, parts_engine: Callable[[], Engine]
 ) -> dict:
-    """The steps (:func:`cgda.runner.steps.run_cell`, over the cache), then the run folder from their results."""
+    """The steps (:func:`cgda.runner.pipeline.run_cell`, over the cache), then the run folder: each step's
+    ``publish``, and the report."""
     atomic_write(out / "config.toml", config_text(config))
+    cell = Cell(Experiment.model_validate(config), verify="camera")
     checkpoint = out / "checkpoint.pkl"
     if not resume:
         checkpoint.unlink(missing_ok=True)
-    cache = Cache(cache or out / "cache")
-    if config["demonstrations"]["from"] is None:
-        taught = config["teach"]
-        _say(f"teach: {taught['demos']} demonstrations of {taught['task']} ({taught['incorrect']} incorrect)", progress)
-    stored = Stored(cache)
+    store = Cache(cache or out / "cache")
+    say = Say(progress)
+    teach = cell.config.teach
+    if getattr(cell.config.demonstrations, "from") is None:
+        say.line(f"teach: {teach.demos} demonstrations of {teach.task} ({teach.incorrect} incorrect)")
 
-    def done(step: str, key: str, cached: bool) -> None:
+    def step_done(done: Done, step: str, cached: bool, result: Any) -> None:
         if cached:
-            _say(f"{step}: stored already, with these inputs ({cache.path(step, key)})", progress)
-        if step == "select":
-            _summarize_selection(stored.selection(key), progress)
-        elif step == "execute" and config["execute"]["strategy"] not in ONLINE_STRATEGIES:
-            _say("verify: replaying the best motion in PyBullet, sensed by the head camera", progress)
+            say.line(f"{step}: stored already, with these inputs ({store.path(step, done.keys[step])})")
+        STEPS[step].summary(cell, result, say)
 
-    keys, timing, cached = run_cell(
-        Cell(config, verify="camera"),
-        cache,
-        progress=progress,
-        checkpoint=checkpoint,
-        resume=resume,
-        done=done,
-        teach_engine=teach_engine,
-    )
-    demonstrations = stored.taught(keys["teach"])
-    if config["demonstrations"]["from"] is None:
-        # A resumed run finds its demonstrations as they were: only files that differ are written again.
-        for name, content in cache.files("teach", keys["teach"]).items():
-            if name != "step.json":
-                _write_unless_same(out / "demonstrations" / name, content)
-    else:
-        _say(f"demonstrations: {len(demonstrations)} recorded in {config['demonstrations']['from']}", progress)
-    selection = stored.selection(keys["select"])
-    atomic_write(out / "selection.json", json_text(selection))
-    for kind in ("demonstrations", "features"):
-        if kind in selection:
-            atomic_write(
-                out / f"zscores-{kind}.png", plot_selection_block(kind, selection[kind], selection["settings"])
-            )
-    incorrect = [d["name"] for d in demonstrations.metadata.get("demonstrations", []) if d.get("incorrect")]
-    _write_block_figures(out, demonstrations, incorrect)
-    goal = stored.goal(keys["generalize"])
-    goal.save(out / "goal.json")
-    goal.save(out / "goal.csv")
-    execution, goal_values = stored.execution(keys["execute"])
-    atomic_write(out / "motion.csv", cache.read("execute", keys["execute"], "motion.csv"))
-    verified_report = stored.verification(keys["verify"])
-    perceived_outcome = verified_report["perceived"]
-    task = get_task(config["teach"]["task"])
-    verified = cache.path("verify", keys["verify"])
-    perceived_all = load_demonstrations(verified / "perceived.csv")
-    save_demonstrations(perceived_all, out / "perceived", file_format="csv", metadata={"task": config["teach"]["task"]})
-    perceived = perceived_all[0].select_features(goal.feature_names).values
-    true = load_demonstrations(verified / "truth.csv")[0].select_features(goal.feature_names).values
-    # OET's own features are those it perceived; FTE's and IET's, the kinematic prediction they were planned in.
-    curves = {} if execution.strategy in ONLINE_STRATEGIES else {"predicted (kinematics)": execution.best_features}
-    perturbation = _perturbation_report(config, verified_report["perturbation"])
-    marks = (
-        {}
-        if not (perturbation or {}).get("happened")
-        else {f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
-    )
-    atomic_write(
-        out / "goal-vs-executed.png",
-        plot_goal_comparison(
-            goal.feature_names,
-            goal_values,
-            {**curves, "simulated truth": true, "perceived (camera)": perceived},
-            marks=marks,
-        ),
-    )
-    atomic_write(out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
-    atomic_write(out / "last-look.png", (verified / "last-look.png").read_bytes())
-    report = {
-        "experiment": config["experiment"]["name"],
-        "seed": config["experiment"]["seed"],
+    hooks = Hooks(ProgressLine(progress, sys.stderr).show, FileCheckpoint(checkpoint, resume), n_jobs=-1)
+    parts_line = ProgressLine(progress, sys.stderr)
+    try:
+        done, stored = run_cell(
+            cell, store, hooks=hooks, progress=parts_line.show, parts_engine=parts_engine, step_done=step_done
+        )
+    finally:
+        parts_line.end()
+    for step in ordered():
+        where = Published(out, cell, inputs_of(step, done, stored), say)
+        step.publish(stored.result(step.name, done.keys[step.name]), where)
+    report = _report(cell, done, stored)
+    atomic_write(out / "report.json", json_text(report))
+    return report
+
+
+def _report(cell: Cell, done: Done, stored: Stored) -> dict:
+    """The run's summary (see :func:`run_experiment`), from its steps' results."""
+    selection = stored.result("select", done.keys["select"]).document
+    goal = stored.result("generalize", done.keys["generalize"])
+    executed = stored.result("execute", done.keys["execute"])
+    verified = stored.result("verify", done.keys["verify"]).document
+    execution, perceived = executed.execution, verified["perceived"]
+    task = get_task(cell.task)
+    return {
+        "experiment": cell.config.experiment.name,
+        "seed": cell.seed,
         "selection": selection,
-        "goal": {"method": goal.method, "features": list(goal.feature_names), "points": len(goal_values)},
+        "goal": {"method": goal.method, "features": list(goal.feature_names), "points": len(executed.goal_values)},
         "execution": {
             "strategy": execution.strategy,
             "evaluations": execution.evaluations,
             "best_fitness": execution.best_fitness,
             "stop_reason": execution.stop_reason,
-            **{k: v for k, v in perceived_outcome.items() if k not in ("physics", "gaps")},
+            **{k: v for k, v in perceived.items() if k not in ("physics", "gaps")},
             "waypoints": [record.to_dict() for record in execution.waypoint_log],
         },
-        "perturbation": perturbation,
+        "perturbation": perturbation_report(cell, verified["perturbation"]),
         "verification": {
-            **perceived_outcome["physics"],
-            "success": task.success(perceived_outcome),
+            **perceived["physics"],
+            "success": task.success(perceived),
             "success_criterion": task.success_criterion,
-            "gaps": perceived_outcome["gaps"],
+            "gaps": perceived["gaps"],
         },
-        "timing": timing,
-        "cached": cached,
+        "timing": done.timing,
+        "cached": [step.name for step in ordered() if step.name not in done.computed],
     }
-    atomic_write(out / "report.json", json_text(report))
-    return report
-
-
-def _perturbation_report(config: dict, done: dict | None) -> dict | None:
-    """``[perturb]`` as it happened: when (fraction of the motion, sample, seconds) and what was done."""
-    planned = perturbation_settings(config)
-    if planned is None:
-        return None
-    return {
-        "fraction": config["perturb"]["at"],
-        "frame": planned["frame"],
-        "time_s": planned["frame"] * SAMPLE_PERIOD,
-        "happened": done is not None,
-        **(done or {}),
-    }
-
-
-def _write_unless_same(path: Path, content: bytes) -> None:
-    if not (path.is_file() and path.read_bytes() == content):
-        atomic_write(path, content)
-
-
-def _summarize_selection(selection: dict, progress: bool) -> None:
-    """The selection JSON in a line per selector, and a warning line for a degenerate one."""
-    for kind in ("demonstrations", "features"):
-        if kind in selection:
-            block = selection[kind]
-            if block["degenerate"]:
-                print(
-                    f"select: warning: {kind}: the scores carry no information (all equal to within rounding, "
-                    f"{selection['settings']['normalization']} normalization); nothing discarded",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            _say(
-                f"select: {kind}: kept {len(block['kept'])} of {len(block['names'])}, discarded "
-                f"{', '.join(block['discarded']) or 'none'}",
-                progress,
-            )

@@ -38,8 +38,9 @@ from cgda.progress import ProgressLine
 from cgda.runner.cache import Cache, canonical
 from cgda.runner.config import DEFAULTS, MAX_SEED, check, config_text, load_config, read_toml, toml_value
 from cgda.runner.engines import check_engine, make_engine
+from cgda.runner.pipeline import Done, Pipeline
 from cgda.runner.scores import discard_scores
-from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline
+from cgda.runner.steps import VERIFY_MODES, Cell
 
 GRID_SECTIONS = ("select", "generalize", "execute")
 SWEEP_KEYS = ("seeds", "verify", "plugins", "grid")
@@ -290,11 +291,10 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
     record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
     keys = done.keys
     if "select" in keys:
-        selection = pipeline.stored.selection(keys["select"])
+        selection = pipeline.stored.result("select", keys["select"]).document
         record["select"] = selection["settings"]
-        taught = pipeline.stored.taught(keys["teach"])
-        incorrect = [d["name"] for d in taught.metadata.get("demonstrations", []) if d.get("incorrect")]
-        for kind, expected in (("demonstrations", incorrect), ("features", truth.irrelevant_features)):
+        taught = pipeline.stored.result("teach", keys["teach"])
+        for kind, expected in (("demonstrations", taught.incorrect), ("features", truth.irrelevant_features)):
             if kind in selection:
                 block = selection[kind]
                 record[kind] = {
@@ -304,7 +304,7 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
                     "zscores": block["zscores"],
                 }
     if "execute" in keys:
-        execution, _ = pipeline.stored.execution(keys["execute"])
+        execution = pipeline.stored.result("execute", keys["execute"]).execution
         record["execution"] = {
             "strategy": execution.strategy,
             "best_fitness": execution.best_fitness,
@@ -312,7 +312,7 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
             "stop_reason": execution.stop_reason,
         }
     if "verify" in keys:
-        verification = pipeline.stored.verification(keys["verify"])
+        verification = pipeline.stored.result("verify", keys["verify"]).document
         record["outcome"] = {"predicted": verification["predicted"], "perceived": verification["perceived"]}
         judged = verification["perceived"] if verification["perceived"] is not None else verification["predicted"]
         record["success"] = bool(truth.success(judged))

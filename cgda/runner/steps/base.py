@@ -9,10 +9,11 @@ its ``key`` method takes from the cell and from the results of the steps named i
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TextIO, runtime_checkable
 
 from cgda.errors import SettingsError
 from cgda.execution.settings import Checkpointer, Progress, no_progress
@@ -94,15 +95,29 @@ class Inputs(Protocol):
     def result(self, step: str) -> Any: ...
 
 
+class Say:
+    """Where a step says what it found: ``line`` (a line of progress, shown only with ``progress``) and
+    ``warn`` (a warning, always shown), on ``stream`` (standard error)."""
+
+    def __init__(self, progress: bool = False, stream: TextIO | None = None):
+        self.progress, self.stream = progress, stream
+
+    def line(self, text: str) -> None:
+        if self.progress:
+            self.warn(text)
+
+    def warn(self, text: str) -> None:
+        print(text, file=self.stream if self.stream is not None else sys.stderr, flush=True)
+
+
 @dataclass
 class Published:
-    """Where a step publishes its result: the run folder ``out``, the cell, its inputs, and ``say`` for a line
-    of progress."""
+    """Where a step publishes its result: the run folder ``out``, the cell, its inputs, and ``say``."""
 
     out: Path
     cell: Cell
     inputs: Inputs
-    say: Callable[[str], None] = field(default=lambda line: None)
+    say: Say = field(default_factory=Say)
 
 
 @runtime_checkable
@@ -144,22 +159,43 @@ class Step(Protocol):
         """Write its result into a run folder."""
         ...
 
+    def summary(self, cell: Cell, result: Any, say: Say) -> None:
+        """Say what the result is, once it is there (computed or found stored)."""
+        ...
+
 
 def _check_step(name: str, step: Step) -> None:
-    """A step is a :class:`Step` of that name whose inputs are registered already (so that the order of
-    registration is an order the steps can run in)."""
+    """A step is a :class:`Step` of that name."""
     if not isinstance(step, Step):
         raise SettingsError(f"step {name!r} is not a cgda.runner.steps.base.Step")
     if step.name != name:
         raise SettingsError(f"step {name!r} is named {step.name!r}")
-    missing = [needed for needed in step.inputs if needed not in STEPS]
-    if missing:
-        raise SettingsError(f"step {name!r} reads {', '.join(missing)}, which no step registered before it gives")
 
 
 STEPS: Registry[Step] = Registry("step", "cgda.steps", check=_check_step)
 
 
 def ordered() -> tuple[Step, ...]:
-    """Every registered step, each after the steps it reads (their order of registration)."""
-    return tuple(STEPS[name] for name in STEPS)
+    """Every registered step, each after the steps it reads (else in their order of registration).
+
+    Raises
+    ------
+    SettingsError
+        For a step that reads a step no one registers, or steps that read each other in a circle.
+    """
+    steps = {name: STEPS[name] for name in STEPS}
+    order: list[Step] = []
+    placed: set[str] = set()
+    while len(order) < len(steps):
+        ready = [s for name, s in steps.items() if name not in placed and placed.issuperset(s.inputs)]
+        if not ready:
+            left = [s for name, s in steps.items() if name not in placed]
+            missing = sorted({i for s in left for i in s.inputs} - set(steps))
+            raise SettingsError(
+                f"step {left[0].name!r} reads {', '.join(missing)}, which no step gives"
+                if missing
+                else f"steps {', '.join(s.name for s in left)} read each other in a circle"
+            )
+        order.append(ready[0])
+        placed.add(ready[0].name)
+    return tuple(order)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +21,8 @@ from cgda.generalization import GoalTrajectory
 from cgda.report import json_text, plot_fitness
 from cgda.runner.cache import Files, folder_files, step_key
 from cgda.runner.config import ExecuteSection
-from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published
+from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.camera import World, camera_files, environments, world_of
-from cgda.tasks import get_task
 
 # 3: OET senses online.
 VERSION = 3
@@ -68,11 +66,16 @@ def execute_job(
     search = search_settings(settings, seed)
     online: Files = {}
     if world is not None:
-        sensed = environments(task, seed, settings.robot, *world)[1]
+        sensed = world.sensed(task, seed, settings.robot)
         with sensed:
             environment = sensed.online()
             execution = execute_online(
-                environment, goal_values, goal.feature_names, search, progress=hooks.progress, checkpoint=hooks.checkpoint
+                environment,
+                goal_values,
+                goal.feature_names,
+                search,
+                progress=hooks.progress,
+                checkpoint=hooks.checkpoint,
             )
             verification = environment.finish(execution.best_trajectory)
             online = camera_files(verification, execution, goal_values, sensed.perturbed)
@@ -124,7 +127,14 @@ class ExecuteStep:
         """``motion.csv`` and the search's fitness, ``fitness.png``."""
         execution = result.execution
         atomic_write(where.out / "motion.csv", result.motion.encode())
-        atomic_write(where.out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness"))
+        atomic_write(
+            where.out / "fitness.png", plot_fitness(execution.history, f"{execution.strategy.upper()} fitness")
+        )
+
+    def summary(self, cell: Cell, result: Executed, say: Say) -> None:
+        """What comes next, for a motion planned in the model: its replay in the world."""
+        if cell.verify == "camera" and not is_online(result.execution.strategy):
+            say.line("verify: replaying the best motion in PyBullet, sensed by the head camera")
 
 
 STEPS.register("execute")(ExecuteStep())

@@ -13,7 +13,7 @@ from cgda.generalization import GoalTrajectory, generalize
 from cgda.runner.cache import Files, step_key
 from cgda.runner.config import GeneralizeSection
 from cgda.runner.goal_files import goal_from_json, goal_json, save_goal
-from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published
+from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.select import Selected
 from cgda.runner.steps.teach import Taught
 
@@ -71,6 +71,9 @@ class GeneralizeStep:
         """``goal.json`` (everything) and ``goal.csv`` (its points)."""
         save_goal(result, where.out / "goal.json")
         save_goal(result, where.out / "goal.csv")
+
+    def summary(self, cell: Cell, result: GoalTrajectory, say: Say) -> None:
+        """Nothing: the goal is in the run's report."""
 
 
 STEPS.register("generalize")(GeneralizeStep())

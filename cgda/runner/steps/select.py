@@ -14,7 +14,7 @@ from cgda._io import atomic_write, read_json_object
 from cgda.report import json_text, plot_selection_block
 from cgda.runner.cache import Files, step_key
 from cgda.runner.config import SelectSection
-from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published
+from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.teach import Taught
 from cgda.selection import dmf
 from cgda.tasks import get_task
@@ -96,6 +96,22 @@ class SelectStep:
             if kind in document:
                 figure = plot_selection_block(kind, document[kind], document["settings"])
                 atomic_write(where.out / f"zscores-{kind}.png", figure)
+
+    def summary(self, cell: Cell, result: Selected, say: Say) -> None:
+        """A line per selector, and a warning for a degenerate one."""
+        document = result.document
+        for kind in ("demonstrations", "features"):
+            if kind in document:
+                block = document[kind]
+                if block["degenerate"]:
+                    say.warn(
+                        f"select: warning: {kind}: the scores carry no information (all equal to within rounding, "
+                        f"{document['settings']['normalization']} normalization); nothing discarded"
+                    )
+                say.line(
+                    f"select: {kind}: kept {len(block['kept'])} of {len(block['names'])}, discarded "
+                    f"{', '.join(block['discarded']) or 'none'}"
+                )
 
 
 STEPS.register("select")(SelectStep())

@@ -24,7 +24,7 @@ from cgda.errors import SettingsError
 from cgda.report import plot_trajectories
 from cgda.runner.cache import Files, folder_files, step_key, write_files
 from cgda.runner.config import TeachSection
-from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published
+from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.tasks import get_task
 
 # 2: each demonstration recorded in a world of its own.
@@ -69,7 +69,9 @@ def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int
 def taught_set(task: str, seed: int, recorded: list) -> Taught:
     """The taught set from its recorded demonstrations, in order, as the task saves it."""
     with tempfile.TemporaryDirectory() as scratch:
-        return Taught.from_files(folder_files(get_task(task).save_taught(recorded, seed=seed, out=Path(scratch) / "t")))
+        return Taught.from_files(
+            folder_files(get_task(task).save_taught(recorded, seed=seed, out=Path(scratch) / "taught"))
+        )
 
 
 def teach_parts(task: str, seed: int, settings: TeachSection) -> Parts:
@@ -156,13 +158,16 @@ class TeachStep:
             for name, content in result.files.items():
                 _write_unless_same(where.out / "demonstrations" / name, content)
         else:
-            where.say(f"demonstrations: {len(result.demonstrations)} recorded in {recorded['from']}")
+            where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {recorded['from']}")
         demonstrations = result.demonstrations
         for colour, names in (("red", ("x1", "y1", "z1")), ("green", ("x2", "y2", "z2"))):
             if set(names) <= set(demonstrations.feature_names):
                 title = f"{colour.capitalize()} block centroid [m]"
                 figure = plot_trajectories(demonstrations, names, title, highlight=result.incorrect)
                 atomic_write(where.out / f"trajectories-{colour}.png", figure)
+
+    def summary(self, cell: Cell, result: Taught, say: Say) -> None:
+        """Nothing: the run says what it teaches before it starts."""
 
 
 def _write_unless_same(path: Path, content: bytes) -> None:

@@ -1,0 +1,139 @@
+"""verify: the task's outcome, as the kinematics predict it and, in the ``camera`` mode, as the head camera
+perceives it after the motion is run in the physical world (changed under the robot as ``[perturb]`` says;
+the executor is not told). An online execution (OET) ran in that world already: its run is its verification.
+
+Key: the execution's key, the mode and, for ``camera``, ``[verify]`` and the perturbation. Files:
+``verification.json`` (``mode``; ``predicted``: the outcome from the predicted final features; ``perceived``:
+the camera's outcome, or None without the camera; ``perturbation``: what was done to the world, or None); with
+``camera`` also ``perceived.csv``, ``truth.csv`` and ``last-look.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from cgda._io import atomic_write
+from cgda.demonstrations import DemonstrationSet, load_demonstrations, save_demonstrations
+from cgda.execution import is_online
+from cgda.report import json_text, plot_goal_comparison
+from cgda.runner.cache import Files, folder_files, step_key, write_files
+from cgda.runner.config import VerifySection
+from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
+from cgda.runner.steps.camera import World, camera_files, environments, perturbation_settings, world_of
+from cgda.runner.steps.execute import Executed
+from cgda.tasks import get_task
+
+# 2: the robot's sensing knows a turned block and where something in front cuts its view off.
+VERSION = 2
+
+
+@dataclass(frozen=True)
+class Verified:
+    """A verification: ``document`` (``verification.json``'s object) and, with the camera, its other files."""
+
+    document: dict
+    files: Files
+
+    def table(self, name: str) -> DemonstrationSet:
+        """The camera's ``perceived`` or ``truth`` features (one demonstration, (n_steps, F)), read as the cache
+        reads them."""
+        with tempfile.TemporaryDirectory() as scratch:
+            write_files(scratch, {f"{name}.csv": self.files[f"{name}.csv"]})
+            return load_demonstrations(Path(scratch) / f"{name}.csv")
+
+
+def verify_job(task: str, seed: int, robot: str, executed: Executed, mode: str, world: World) -> Verified:
+    """The outcome predicted from the motion's final features and, with ``camera``, as perceived."""
+    kinematic = environments(task, seed, robot)[0]
+    execution = executed.execution
+    final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
+    outcome = get_task(task).outcome(final, final, final)
+    predicted = {key: value for key, value in outcome.items() if not key.startswith(("true_", "predicted_"))}
+    if mode != "camera":
+        return Verified({"mode": mode, "predicted": predicted, "perceived": None, "perturbation": None}, {})
+    if executed.online:
+        files = dict(executed.online)
+    else:
+        sensed = world.sensed(task, seed, robot)
+        with sensed:
+            verification = sensed.verify(execution.best_trajectory)
+            files = dict(camera_files(verification, execution, executed.goal_values, sensed.perturbed))
+    report = json.loads(files.pop("verification.json"))
+    return Verified({"mode": mode, "predicted": predicted, **report}, files)
+
+
+def perturbation_report(cell: Cell, done: dict | None) -> dict | None:
+    """``[perturb]`` as it happened: when (fraction of the motion, sample, seconds) and what was done."""
+    planned = perturbation_settings(cell.config)
+    if planned is None:
+        return None
+    return {
+        "fraction": cell.config.perturb.at,
+        "frame": planned["frame"],
+        "time_s": planned["frame"] * SAMPLE_PERIOD,
+        "happened": done is not None,
+        **(done or {}),
+    }
+
+
+class VerifyStep:
+    name = "verify"
+    version = VERSION
+    inputs = ("generalize", "execute")
+
+    def key(self, cell: Cell, inputs: Inputs) -> str:
+        camera = cell.verify == "camera"
+        settings: VerifySection = cell.config.verify
+        return step_key(
+            "verify",
+            VERSION,
+            execution=inputs.key("execute"),
+            mode=cell.verify,
+            settings=settings.model_dump() if camera else None,
+            **({"perturbation": perturbation_settings(cell.config)} if camera else {}),
+        )
+
+    def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:
+        robot = cell.config.execute.robot
+        return Job(verify_job, (cell.task, cell.seed, robot, inputs.result("execute"), cell.verify, world_of(cell)))
+
+    def store(self, result: Verified) -> Files:
+        return {**result.files, "verification.json": json_text(result.document).encode()}
+
+    def load(self, folder: Path) -> Verified:
+        files = {name: content for name, content in folder_files(folder).items() if name != "step.json"}
+        return Verified(json.loads(files.pop("verification.json")), files)
+
+    def publish(self, result: Verified, where: Published) -> None:
+        """With the camera: ``perceived/`` (the features it perceived), ``last-look.png`` and
+        ``goal-vs-executed.png`` (the goal against the motion's features: predicted, true and perceived)."""
+        if result.document["perceived"] is None:
+            return
+        goal, executed = where.inputs.result("generalize"), where.inputs.result("execute")
+        perceived_all = result.table("perceived")
+        task = where.cell.task
+        save_demonstrations(perceived_all, where.out / "perceived", file_format="csv", metadata={"task": task})
+        perceived = perceived_all[0].select_features(goal.feature_names).values
+        true = result.table("truth")[0].select_features(goal.feature_names).values
+        execution = executed.execution
+        # OET's own features are those it perceived; FTE's and IET's, the kinematic prediction they planned in.
+        curves = {} if is_online(execution.strategy) else {"predicted (kinematics)": execution.best_features}
+        perturbation = perturbation_report(where.cell, result.document["perturbation"])
+        marks = (
+            {}
+            if not (perturbation or {}).get("happened")
+            else {f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
+        )
+        curves = {**curves, "simulated truth": true, "perceived (camera)": perceived}
+        figure = plot_goal_comparison(goal.feature_names, executed.goal_values, curves, marks=marks)
+        atomic_write(where.out / "goal-vs-executed.png", figure)
+        atomic_write(where.out / "last-look.png", result.files["last-look.png"])
+
+    def summary(self, cell: Cell, result: Verified, say: Say) -> None:
+        """Nothing: the outcome is in the run's report."""
+
+
+STEPS.register("verify")(VerifyStep())
