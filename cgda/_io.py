@@ -100,11 +100,11 @@ def refuse_overlap(outputs: Mapping[str, object], inputs: Mapping[str, object]) 
     for label, output in outputs.items():
         if output is None or str(output) == "-":
             continue
-        written = Path(os.path.realpath(output))
+        written = Path(os.path.realpath(str(output)))
         for name, given in inputs.items():
             if given is None:
                 continue
-            read = Path(os.path.realpath(given))
+            read = Path(os.path.realpath(str(given)))
             if written == read or written.is_relative_to(read) or read.is_relative_to(written):
                 how = "is" if written == read else "is inside" if written.is_relative_to(read) else "holds"
                 raise SettingsError(

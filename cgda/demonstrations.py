@@ -183,7 +183,8 @@ def load_demonstrations(
             return _load_archive(path)
         files, folder = [path], path.parent
     metadata = _read_metadata(folder / METADATA_FILE)
-    demonstrations, formats = [], set()
+    demonstrations: list[Demonstration] = []
+    formats: set[str] = set()
     for file in files:
         demonstration, file_format = _load_file(file, metadata, time_column, first_feature_column)
         if demonstrations and demonstration.values.shape[1] != demonstrations[0].values.shape[1]:

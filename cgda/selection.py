@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -115,7 +116,8 @@ class DMFResult:
     @property
     def warnings(self) -> tuple[str, ...]:
         """One line per degenerate selection."""
-        return tuple(s.warning for s in (self.demonstrations, self.features) if s is not None and s.degenerate)
+        lines = (s.warning for s in (self.demonstrations, self.features) if s is not None)
+        return tuple(line for line in lines if line is not None)
 
     def to_dict(self) -> dict:
         """The ``cgda select`` JSON contract (ARCHITECTURE.md)."""
@@ -299,7 +301,7 @@ def dmf(
     n_jobs: int = -1,
 ) -> DMFResult:
     """Demonstration selection on all demonstrations, then feature selection on the raw data of the kept ones."""
-    common = dict(
+    common: dict[str, Any] = dict(
         normalization=normalization,
         dissimilarity=dissimilarity,
         filter=filter,

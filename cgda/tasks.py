@@ -17,6 +17,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from cgda.errors import SettingsError
 from cgda.registry import Registry
@@ -95,6 +96,11 @@ class Task(ABC):
     def save_taught(self, recorded: Sequence[object], *, seed: int, out: str | Path) -> Path:
         """Write the demonstrations :meth:`record_demonstration` gave (in their order) as :meth:`teach` writes
         its set, into the folder ``out``; return it."""
+
+    @abstractmethod
+    def outcome(self, perceived: Any, true: Any, predicted: Any) -> dict:
+        """The task's outcome from the final features (F,) as perceived, as they truly are and as predicted: a
+        dict of numbers, its keys for the true and predicted ones prefixed ``true_`` and ``predicted_``."""
 
     @abstractmethod
     def environments(

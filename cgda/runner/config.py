@@ -30,10 +30,10 @@ from pydantic import (
     Field,
     ValidationError,
     ValidationInfo,
-    create_model,
     field_validator,
     model_validator,
 )
+from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
 from cgda.errors import InputError, SettingsError
@@ -44,31 +44,40 @@ MAX_PIXELS = 4096
 MAX_SEED = 2**32 - 1
 
 
-def _task_names() -> Iterable[str]:
-    from cgda.tasks import task_names
+def _tasks() -> Iterable[str]:
+    from cgda.tasks import TASKS
 
-    return task_names()
+    return TASKS
 
 
-def _registry(module: str, name: str) -> Callable[[], Iterable[str]]:
+def _stages(kind: str) -> Callable[[], Iterable[str]]:
     def names() -> Iterable[str]:
-        import importlib
+        from cgda.stages import STAGES
 
-        return getattr(importlib.import_module(module), name)
+        return STAGES[kind]
 
     return names
 
 
-# Every kind of name a config can hold, and where its valid names come from (imported only when checked).
+def _generalizers() -> Iterable[str]:
+    from cgda.generalization import GENERALIZERS
+
+    return GENERALIZERS
+
+
+def _strategies() -> Iterable[str]:
+    from cgda.execution.strategies import STRATEGIES
+
+    return STRATEGIES
+
+
+# Every kind of name a config can hold, and the registry (cgda.registry) of its valid names, imported only
+# when a name is checked.
 CHOICES: dict[str, Callable[[], Iterable[str]]] = {
-    "task": _task_names,
-    "normalization": _registry("cgda.stages", "NORMALIZATIONS"),
-    "reduction": _registry("cgda.stages", "REDUCTIONS"),
-    "dissimilarity": _registry("cgda.stages", "DISSIMILARITIES"),
-    "mapping": _registry("cgda.stages", "MAPPINGS"),
-    "filter": _registry("cgda.stages", "FILTERS"),
-    "method": _registry("cgda.generalization", "GENERALIZERS"),
-    "strategy": _registry("cgda.execution", "STRATEGIES"),
+    "task": _tasks,
+    **{kind: _stages(kind) for kind in ("normalization", "reduction", "dissimilarity", "mapping", "filter")},
+    "method": _generalizers,
+    "strategy": _strategies,
 }
 
 
@@ -114,6 +123,12 @@ def choice(default: str, kind: str) -> Any:
     return Field(default, json_schema_extra={"choices": kind})
 
 
+def _extra(field: FieldInfo) -> dict:
+    """What a field's maker noted in its schema (``choices``: a kind of :data:`CHOICES`; ``path``)."""
+    extra = field.json_schema_extra
+    return extra if isinstance(extra, dict) else {}
+
+
 def _optional(valid: str, default: object) -> str:
     return valid + ("; leave the key out for none" if default is None else "")
 
@@ -139,9 +154,9 @@ class Section(BaseModel):
     @field_validator("*")
     @classmethod
     def _registered(cls, value: object, info: ValidationInfo) -> object:
-        extra = cls.model_fields[info.field_name].json_schema_extra or {}
+        extra = _extra(cls.model_fields[str(info.field_name)])
         kind = extra.get("choices")
-        if kind is not None and value not in list(CHOICES[kind]()):
+        if isinstance(kind, str) and value not in list(CHOICES[kind]()):
             raise problem(f"unknown {kind} {value!r}")
         if extra.get("path") and isinstance(value, str):
             path = Path((info.context or {}).get("folder", ".")) / Path(value).expanduser()
@@ -225,19 +240,18 @@ class GeneralizeSection(Section):
         return self
 
 
-# Recorded demonstrations instead of teaching: "from" a folder (or .npz archive), relative to the config file;
-# the columns as cgda select reads them; feature_names names the recorded columns as the executing task's
-# features (the lab's files carry none). A class made by create_model, because "from" is a Python keyword.
-DemonstrationsSection = create_model(
-    "DemonstrationsSection",
-    __base__=Section,
-    **{
-        "from": (str | None, existing_path(None)),
-        "time_column": (int, integer(1, 0)),
-        "first_feature_column": (int, integer(2, 0)),
-        "feature_names": (list[str] | None, Field(None, min_length=1, description="a list of feature names")),
-    },
-)
+class DemonstrationsSection(Section):
+    """Recorded demonstrations instead of teaching: ``from`` a folder (or .npz archive), relative to the config
+    file; the columns as cgda select reads them; ``feature_names`` names the recorded columns as the executing
+    task's features (the lab's files carry none)."""
+
+    # "from" is a Python keyword: its field is declared through the class body's namespace (read it with
+    # getattr(section, "from")).
+    __annotations__["from"] = "str | None"
+    vars()["from"] = existing_path(None)
+    time_column: int = integer(1, 0)
+    first_feature_column: int = integer(2, 0)
+    feature_names: list[str] | None = Field(None, min_length=1, description="a list of feature names")
 
 
 class ExecuteSection(Section):
@@ -314,9 +328,18 @@ class Experiment(BaseModel):
 
 # Every section and key an experiment understands, with its default (None: optional, no value).
 # Read from the schema without checking it, so that importing this module imports no registry.
+SECTIONS: dict[str, type[Section]] = {
+    "experiment": ExperimentSection,
+    "teach": TeachSection,
+    "select": SelectSection,
+    "generalize": GeneralizeSection,
+    "execute": ExecuteSection,
+    "verify": VerifySection,
+    "demonstrations": DemonstrationsSection,
+    "perturb": PerturbSection,
+}
 DEFAULTS: dict[str, dict] = {
-    section: {key: field.default for key, field in field.annotation.model_fields.items()}
-    for section, field in Experiment.model_fields.items()
+    section: {key: field.default for key, field in model.model_fields.items()} for section, model in SECTIONS.items()
 }
 
 
@@ -328,9 +351,8 @@ def defaults(section: str) -> dict:
 # ---------------------------------------------------------------------------------------------- errors
 
 
-def _section_model(section: str) -> type[BaseModel] | None:
-    field = Experiment.model_fields.get(section)
-    return None if field is None else field.annotation
+def _section_model(section: str) -> type[Section] | None:
+    return SECTIONS.get(section)
 
 
 def _valid(section: str, key: str) -> str:
@@ -338,7 +360,7 @@ def _valid(section: str, key: str) -> str:
     if model is None or key not in model.model_fields:
         return ""
     field = model.model_fields[key]
-    extra = field.json_schema_extra or {}
+    extra = _extra(field)
     if "choices" in extra:
         return ", ".join(sorted(CHOICES[extra["choices"]]()))
     return field.description or ""
@@ -411,7 +433,7 @@ def check_options(section: str, values: Mapping[str, object]) -> dict:
     """
     given = {key: value for key, value in values.items() if value is not None}
     try:
-        return _section_model(section).model_validate(given).model_dump()
+        return SECTIONS[section].model_validate(given).model_dump()
     except ValidationError as error:
         first = error.errors(include_url=False)[0]
         raise SettingsError(_message({**first, "loc": (section, *first["loc"])}, options=True)) from None
@@ -432,15 +454,15 @@ def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, object]] 
     loaded = read_toml(path)
     _load_plugins(path, loaded)
     given = [
-        (section, key)
+        (section, key, value)
         for section, values in (overrides or {}).items()
         for key, value in values.items()
         if value is not None
     ]
-    for section, key in given:
+    for section, key, value in given:
         if isinstance(loaded.get(section, {}), dict):
-            loaded.setdefault(section, {})[key] = overrides[section][key]
-    return check(loaded, path, path.parent, given)
+            loaded.setdefault(section, {})[key] = value
+    return check(loaded, path, path.parent, [(section, key) for section, key, _ in given])
 
 
 def read_toml(path: Path) -> dict:

@@ -93,8 +93,8 @@ def _check_taught(config: dict, folder: Path) -> None:
     if not (folder / METADATA_FILE).exists():
         return
     taught = read_json_object(folder / METADATA_FILE)
-    described = taught.get("demonstrations") if isinstance(taught.get("demonstrations"), list) else []
-    camera = taught.get("camera") if isinstance(taught.get("camera"), dict) else {}
+    described = taught["demonstrations"] if isinstance(taught.get("demonstrations"), list) else []
+    camera = taught["camera"] if isinstance(taught.get("camera"), dict) else {}
     found = {
         "task": taught.get("task"),
         "demos": len(described),

@@ -222,7 +222,7 @@ def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: S
 
     The blame goes to a value whose error names its own key, where there is one.
     """
-    cells = []
+    cells: list[tuple[dict, int, dict | str]] = []
     for values in itertools.product(*grid.values()):
         settings = dict(zip(grid, values))
         for seed in seeds:
@@ -236,15 +236,15 @@ def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: S
             except InputError as error:
                 cells.append((settings, seed, str(error).split(": ", 1)[1]))
     unusable = []
-    for dotted, values in grid.items():
-        for value in values:
+    for dotted, tried in grid.items():
+        for value in tried:
             errors = [c for s, _, c in cells if canonical(s[dotted]) == canonical(value)]
             if all(isinstance(c, str) for c in errors):
                 section, key = dotted.split(".", 1)
-                unusable.append((f"[{section}] {key}" not in errors[0], dotted, value, errors[0]))
+                unusable.append((f"[{section}] {key}" not in str(errors[0]), dotted, value, str(errors[0])))
     if unusable:
-        _, dotted, value, error = min(unusable, key=lambda u: u[0])
-        raise InputError(path, f'[sweep.grid] "{dotted}": {value!r}: {error}')
+        _, dotted, value, first = min(unusable, key=lambda u: u[0])
+        raise InputError(path, f'[sweep.grid] "{dotted}": {value!r}: {first}')
     return tuple(cells)
 
 

@@ -13,6 +13,7 @@ import csv
 import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -167,7 +168,7 @@ def _error(record: Mapping) -> float | None:
 def ranking(records: Sequence[Mapping], keys: Sequence[str]) -> list[dict]:
     """Per setting: success rate, right demonstrations and features, mean fitness and outcome; ranked by
     success rate (high first), then mean best fitness (low first)."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for label, group in _groups(records, keys).items():
         fitness = [r["execution"]["best_fitness"] for r in group if "execution" in r]
         outcome = [e for e in (_error(r) for r in group) if e is not None]
@@ -336,13 +337,13 @@ def table_1_markdown(table: Mapping[str, Mapping]) -> str:
         if normalization not in PAPER_TABLE_1:
             continue
         ours = {n for n, z in zip(names, np.mean(entry["zscores"], axis=0)) if z > 0.5}
-        paper = {n for n, z in PAPER_TABLE_1[normalization].items() if z > 0.5}
+        theirs = {n for n, z in PAPER_TABLE_1[normalization].items() if z > 0.5}
         correlation = np.corrcoef(
             np.mean(entry["zscores"], axis=0), [PAPER_TABLE_1[normalization].get(n, np.nan) for n in names]
         )[0, 1]
         lines.append(
-            f"- {normalization}: both {sorted(ours & paper) or 'none'}; only ours "
-            f"{sorted(ours - paper) or 'none'}; only the paper {sorted(paper - ours) or 'none'}; "
+            f"- {normalization}: both {sorted(ours & theirs) or 'none'}; only ours "
+            f"{sorted(ours - theirs) or 'none'}; only the paper {sorted(theirs - ours) or 'none'}; "
             f"correlation of the z-scores {correlation:.2f}"
         )
     return "\n".join(lines) + "\n"

@@ -123,9 +123,9 @@ class VerifyStep:
         curves = {} if is_online(execution.strategy) else {"predicted (kinematics)": execution.best_features}
         perturbation = perturbation_report(where.cell, result.document["perturbation"])
         marks = (
-            {}
-            if not (perturbation or {}).get("happened")
-            else {f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
+            {f"{perturbation['kind']} (perturbation)": perturbation["frame"] / (len(perceived) - 1)}
+            if perturbation is not None and perturbation["happened"]
+            else {}
         )
         curves = {**curves, "simulated truth": true, "perceived (camera)": perceived}
         figure = plot_goal_comparison(goal.feature_names, executed.goal_values, curves, marks=marks)
