@@ -33,7 +33,7 @@ def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="MODULE",
-        help="import MODULE first, for the stages it registers (repeatable)",
+        help="import MODULE first, for what it registers: stages, strategies, engines, tasks (repeatable)",
     )
 
 

@@ -355,7 +355,7 @@ def distance_matrix(
     order = np.argsort(-work, kind="stable")
     first, second = first[order].astype(np.int64), second[order].astype(np.int64)
     costs = np.empty(first.shape[0])
-    available: int = numba.config.NUMBA_NUM_THREADS  # set at numba's import, untyped
+    available = int(vars(numba.config)["NUMBA_NUM_THREADS"])  # set when numba is imported; not typed
     threads = available if n_jobs in (-1, None) else max(1, min(int(n_jobs), available))
     previous = numba.get_num_threads()
     numba.set_num_threads(threads)

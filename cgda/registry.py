@@ -13,7 +13,7 @@ where its built-in members are defined. A member joins it in one of two ways, bo
 
 A registry checks each member against its kind's contract the moment it joins (its ``check``: what can be
 checked cheaply, such as a signature); the test suite checks everything registered against the whole
-contract (``tests/test_registry_contracts.py``).
+contract (``tests/test_contracts.py``).
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ def choose(registry: Mapping[str, Callable], kind: str, name: str) -> Callable:
 
 
 # How the selection calls a stage of each kind: positional and keyword arguments, checked against a stage's
-# signature when it is registered (its values are checked by the contract test, tests/test_registry_contracts.py).
+# signature when it is registered (its values are checked by the contract test, tests/test_contracts.py).
 CALLS: dict[str, tuple[int, tuple[str, ...]]] = {
     "normalization": (2, ()),
     "reduction": (1, ()),

@@ -12,6 +12,7 @@ may raise anything).
 
 from __future__ import annotations
 
+import inspect
 import multiprocessing
 import os
 import time
@@ -22,10 +23,10 @@ from concurrent.futures.process import BrokenProcessPool
 
 from threadpoolctl import threadpool_limits
 
-from cgda.errors import CGDAError, SettingsError, UnknownChoiceError
+from cgda.errors import CGDAError, SettingsError
 from cgda.plugins import load_plugins
+from cgda.registry import Registry
 
-ENGINES = ("local", "ray")
 RAY_MISSING = 'Ray is not installed; install the extra: pip install -e ".[ray]"'
 
 Outcome = tuple[bool, object, float]
@@ -53,11 +54,26 @@ def run_job(plugins: Sequence[str], search: Sequence[str], function: Callable, a
 
 
 class Engine(ABC):
-    """A pool of workers that runs jobs; every worker imports ``plugins`` (found also in ``search``)."""
+    """A pool of workers that runs jobs; every worker imports ``plugins`` (found also in ``search``).
+
+    An engine of one's own is a subclass registered in :data:`ENGINES` under its ``name`` (``@ENGINES.register``
+    in a plugin module, or an entry point of the group ``cgda.engines``); it is made as
+    ``Engine(workers, plugins, search, address)`` and :meth:`check_options` is asked first.
+    """
 
     name: str
 
-    def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = ()):
+    @classmethod
+    def check_options(cls, address: str | None) -> None:
+        """Raise a :class:`SettingsError` for options this engine cannot take (before any work starts): an
+        engine on this machine takes no ``address``."""
+        if address is not None:
+            raise SettingsError("--address is for --engine ray")
+
+    def __init__(
+        self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
+    ):
+        type(self).check_options(address)
         if workers < 1:
             raise SettingsError(f"--workers must be at least 1, not {workers}")
         self.workers = workers
@@ -85,8 +101,10 @@ class LocalEngine(Engine):
 
     name = "local"
 
-    def __init__(self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = ()):
-        super().__init__(workers, plugins, search)
+    def __init__(
+        self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
+    ):
+        super().__init__(workers, plugins, search, address)
         self._pool = self._new_pool()
 
     def _new_pool(self) -> ProcessPoolExecutor:
@@ -118,10 +136,15 @@ class RayEngine(Engine):
 
     name = "ray"
 
+    @classmethod
+    def check_options(cls, address: str | None) -> None:
+        """Ray must be installed; any address (or none: RAY_ADDRESS, else a local Ray)."""
+        import_ray()
+
     def __init__(
         self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
     ):
-        super().__init__(workers, plugins, search)
+        super().__init__(workers, plugins, search, address)
         ray = import_ray()
         address = address or os.environ.get("RAY_ADDRESS")
         self._started = not ray.is_initialized()
@@ -168,15 +191,24 @@ def start_local_ray(workers: int) -> None:
     )
 
 
+def _check_engine(name: str, engine: type[Engine]) -> None:
+    """An engine is an :class:`Engine` subclass (not abstract) of that name."""
+    if not (isinstance(engine, type) and issubclass(engine, Engine)) or inspect.isabstract(engine):
+        raise SettingsError(f"engine {name!r} is not a cgda.runner.engines.Engine subclass with submit and close")
+    if engine.name != name:
+        raise SettingsError(f"engine {name!r} is named {engine.name!r}")
+
+
+# Every engine by name: the built-in ones, those a plugin registers and the entry points of cgda.engines.
+ENGINES: Registry[type[Engine]] = Registry("engine", "cgda.engines", check=_check_engine)
+ENGINES["local"] = LocalEngine
+ENGINES["ray"] = RayEngine
+
+
 def check_engine(name: str, workers: int | None, address: str | None) -> int:
     """The number of workers (every core if None), once the options are known to work together: raised
     before any work starts (an unknown engine, Ray not installed, ``address`` without Ray, ``workers`` < 1)."""
-    if name not in ENGINES:
-        raise UnknownChoiceError("engine", name, ENGINES)
-    if name == "local" and address is not None:
-        raise SettingsError("--address is for --engine ray")
-    if name == "ray":
-        import_ray()
+    ENGINES.choose(name).check_options(address)
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
         raise SettingsError(f"--workers must be at least 1, not {workers}")
@@ -187,13 +219,7 @@ def make_engine(
     name: str, workers: int, *, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
 ) -> Engine:
     """The engine called ``name`` (one of :data:`ENGINES`)."""
-    if name == "local":
-        if address is not None:
-            raise SettingsError("--address is for --engine ray")
-        return LocalEngine(workers, plugins, search)
-    if name == "ray":
-        return RayEngine(workers, plugins, search, address)
-    raise UnknownChoiceError("engine", name, ENGINES)
+    return ENGINES.choose(name)(workers, plugins, search, address)
 
 
 class SerialEngine(Engine):
