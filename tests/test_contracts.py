@@ -1,6 +1,7 @@
 """What everything registered must satisfy, one test per kind parametrized over every member of its registry
 (the tslearn ``check_estimator`` idea): the built-in stages, generalizers, strategies, engines, steps and tasks,
-and the examples of one's own in tests/plugins/ (a strategy, a stage and an engine, each added in one file).
+and the examples of one's own in tests/plugins/ (a strategy, a stage, an engine and a step, each added in one
+file).
 
 The examples are registered for this module's tests only (registries are process-wide: other tests list the
 built-in names)."""
@@ -28,7 +29,7 @@ from cgda.stages import STAGES
 from cgda.tasks import TASKS, Task
 
 PLUGINS = Path(__file__).resolve().parent / "plugins"
-EXAMPLES = ("halves_strategy", "center_normalization", "thread_engine")
+EXAMPLES = ("halves_strategy", "center_normalization", "thread_engine", "smoothness_step")
 REGISTRIES: tuple[Registry, ...] = (*STAGES.values(), GENERALIZERS, STRATEGIES, ENGINES, STEPS, TASKS)
 
 
@@ -64,7 +65,7 @@ def with_examples() -> Iterator[None]:
 
 def test_the_examples_are_among_the_members():
     assert "halves" in members(STRATEGIES) and "center" in members(STAGES["normalization"])
-    assert "threads" in members(ENGINES)
+    assert "threads" in members(ENGINES) and "smoothness" in members(STEPS)
 
 
 # ------------------------------------------------------------------------------------------- DMF's stages
@@ -246,3 +247,37 @@ def test_the_example_stage_is_chosen_on_the_command_line(tmp_path, capsys, monke
     arguments = ["select", str(tmp_path / "taught"), "--plugin", "center_normalization", "--json", "-"]
     assert main([*arguments, "--normalization", "center", "--no-feature-selection"]) == 0
     assert '"normalization": "center"' in capsys.readouterr().out
+
+
+class Given:
+    """Inputs of a step: the results given, by step name, and their keys (``tag``: which results these are)."""
+
+    def __init__(self, tag: str, **results: object):
+        self.tag, self.results = tag, results
+
+    def key(self, name: str) -> str:
+        return f"{name}-{self.tag}"
+
+    def result(self, name: str) -> object:
+        return self.results[name]
+
+
+def test_the_example_step_runs_after_the_execution_and_stores_what_it_loads(tmp_path):
+    from cgda.execution import ExecutionResult
+    from cgda.runner.steps import Executed, Hooks
+
+    order = [s.name for s in ordered()]
+    assert order.index("smoothness") > order.index("execute")
+    step = STEPS.choose("smoothness")
+    trajectory = np.array([[0.0, 0.0], [0.0, 0.1], [0.0, 0.4], [0.0, 0.5]])  # [rad], every 40 ms
+    execution = ExecutionResult(
+        "fte", ("x",), trajectory[1:], trajectory, np.zeros((4, 1)), 0.0, 1, np.zeros((1, 2)), np.zeros(1), {}, "budget"
+    )
+    inputs = Given("a", execute=Executed(execution, np.zeros((2, 1)), ""))
+    job = step.work(None, inputs, Hooks())
+    result = job.function(*job.args)
+    assert result.joint == 1 and result.peak == pytest.approx(0.2 / 0.04**2)  # 0.1 then 0.3 then 0.1 rad a sample
+    assert step.key(None, inputs) != step.key(None, Given("b"))  # the execution's key is in it
+    for name, content in step.store(result).items():
+        (tmp_path / name).write_bytes(content)
+    assert step.load(tmp_path) == result

@@ -44,7 +44,7 @@ from cgda.tasks import get_task
 
 
 def run_experiment(
-    config: dict,
+    config: Experiment | dict,
     out: str | Path,
     *,
     progress: bool = True,
@@ -74,21 +74,22 @@ def run_experiment(
     there are demonstrations; Ray at ``address``); the taught set is the same on any engine.
     """
     workers = check_engine(engine, workers, address)
+    experiment = config if isinstance(config, Experiment) else Experiment.model_validate(config)
     check_output_folder(out, "the run folder")
     if resume:
-        _check_taught(config, resumed_folder(out) / "demonstrations")
+        _check_taught(experiment, resumed_folder(out) / "demonstrations")
     with assembled_folder(out, resume=resume, keep_partial=True, option="the run folder") as folder:
         return _run_into(
-            config,
+            experiment,
             folder,
             progress,
             resume,
             None if cache is None else Path(cache),
-            lambda: make_engine(engine, min(workers, config["teach"]["demos"]), address=address),
+            lambda: make_engine(engine, min(workers, experiment.teach.demos), address=address),
         )
 
 
-def _check_taught(config: dict, folder: Path) -> None:
+def _check_taught(config: Experiment, folder: Path) -> None:
     """A resumed run reuses its taught demonstrations: refuse them if [teach] now asks for others."""
     if not (folder / METADATA_FILE).exists():
         return
@@ -102,8 +103,10 @@ def _check_taught(config: dict, folder: Path) -> None:
         "width": camera.get("width"),
         "height": camera.get("height"),
     }
-    wanted = {key: config["teach"][key] for key in found}
-    found["seed"], wanted["seed"] = taught.get("seed"), config["experiment"]["seed"]
+    teach = config.teach
+    wanted = {"task": teach.task, "demos": teach.demos, "incorrect": teach.incorrect}
+    wanted.update(width=teach.width, height=teach.height, seed=config.experiment.seed)
+    found["seed"] = taught.get("seed")
     changed = [f"{key} {wanted[key]!r} (taught: {found[key]!r})" for key in wanted if wanted[key] != found[key]]
     if changed:
         raise SettingsError(
@@ -113,12 +116,12 @@ def _check_taught(config: dict, folder: Path) -> None:
 
 
 def _run_into(
-    config: dict, out: Path, progress: bool, resume: bool, cache: Path | None, parts_engine: Callable[[], Engine]
+    config: Experiment, out: Path, progress: bool, resume: bool, cache: Path | None, parts_engine: Callable[[], Engine]
 ) -> dict:
     """The steps (:func:`cgda.runner.pipeline.run_cell`, over the cache), then the run folder: each step's
     ``publish``, and the report."""
-    atomic_write(out / "config.toml", config_text(config))
-    cell = Cell(Experiment.model_validate(config), verify="camera")
+    atomic_write(out / "config.toml", config_text(config.model_dump()))
+    cell = Cell(config, verify="camera")
     checkpoint = out / "checkpoint.pkl"
     if not resume:
         checkpoint.unlink(missing_ok=True)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import json
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -52,8 +53,6 @@ class Stored:
 
     def seconds(self, step: str, key: str) -> float:
         """How long the stored result took to compute [s]."""
-        import json
-
         return json.loads(self.cache.read(step, key, "step.json"))["seconds"]
 
     def _keep(self, step: str, key: str, result: Any) -> None:
