@@ -34,7 +34,7 @@ def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="MODULE|FILE.py",
-        help="import an installed MODULE, or the file FILE.py, first, for the stages it registers (repeatable)",
+        help="import an installed MODULE, or the file FILE.py, first, for what it registers: stages, strategies, engines, tasks (repeatable)",
     )
 
 
@@ -202,7 +202,7 @@ def _add_generalize(commands) -> None:
 
 def _generalize(args: argparse.Namespace) -> int:
     from cgda._io import output_lock
-    from cgda.generalization import GOAL_SUFFIXES
+    from cgda.runner.goal_files import GOAL_SUFFIXES
 
     if args.out.suffix.lower() not in GOAL_SUFFIXES:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
@@ -216,6 +216,7 @@ def _generalize(args: argparse.Namespace) -> int:
 def _generalized(args: argparse.Namespace) -> int:
     from cgda.demonstrations import check_point_count, load_demonstrations
     from cgda.generalization import generalize
+    from cgda.runner.goal_files import save_goal
 
     demonstrations = load_demonstrations(
         args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
@@ -235,7 +236,7 @@ def _generalized(args: argparse.Namespace) -> int:
     else:
         options = {"n_points": args.intervals}
     goal = generalize(demonstrations, args.method, **options)
-    goal.save(args.out)
+    save_goal(goal, args.out)
     print(
         f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
         f"demonstrations written to {args.out}"
@@ -277,8 +278,8 @@ def _is_goal_file(path: Path) -> bool:
 
 def _action_library(args: argparse.Namespace) -> dict:
     from cgda.demonstrations import check_point_count, load_demonstrations
-    from cgda.generalization import GoalTrajectory
     from cgda.recognition import dmf_library
+    from cgda.runner.goal_files import load_goal
 
     taught, goals = {}, {}
     for given in args.action:
@@ -289,7 +290,7 @@ def _action_library(args: argparse.Namespace) -> dict:
             raise SettingsError(f"--action {name!r} is given twice")
         path = Path(path)
         if _is_goal_file(path):
-            goals[name] = GoalTrajectory.load(path)
+            goals[name] = load_goal(path)
         else:
             taught[name] = load_demonstrations(
                 path, time_column=args.time_column, first_feature_column=args.first_feature_column
@@ -375,18 +376,20 @@ def _teach(args: argparse.Namespace) -> int:
     seed = check_options("experiment", {"seed": args.seed})["seed"]
     from cgda._io import assembled_folder, check_output_folder
     from cgda.runner.cache import write_files
+    from cgda.runner.config import TeachSection
     from cgda.runner.engines import check_engine, make_engine
-    from cgda.runner.steps import run_parts, teach_parts
+    from cgda.runner.pipeline import run_parts
+    from cgda.runner.steps.teach import teach_parts
 
     workers = check_engine(args.engine, args.workers, args.address)
     check_output_folder(args.out)
-    parts = teach_parts(settings.pop("task"), seed, settings)
+    parts = teach_parts(settings["task"], seed, TeachSection.model_validate(settings))
     # No more workers than demonstrations: each one is a job (a world of its own), the same on any engine.
     with (
         make_engine(args.engine, min(workers, settings["demos"]), address=args.address) as engine,
         assembled_folder(args.out) as folder,
     ):
-        write_files(folder, run_parts(parts, engine, progress=not args.quiet))
+        write_files(folder, run_parts(parts, engine, progress=not args.quiet).files)
     print(f"wrote {settings['demos']} demonstrations to {args.out}")
     return 0
 

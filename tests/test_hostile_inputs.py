@@ -392,3 +392,19 @@ def test_case_8_a_plugin_that_exits_or_is_interrupted_while_it_imports(scratch):
     _, error = process.communicate(timeout=30)
     assert process.returncode == 130 and error == "cgda: interrupted\n"
     assert not (scratch / "sel").exists()
+
+
+def test_case_4_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path):
+    folder = tmp_path / "sweeps" / "s"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(folder)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        sweep = Path(__file__).resolve().parents[1] / "experiments" / "sweep_selection.toml"
+        result = cgda("sweep", sweep, "--out", folder, cwd=tmp_path)
+        refused(
+            result, f"the sweep folder {folder} is being written by another cgda process (PID {holder.pid})", "sweep"
+        )
+        assert not (folder / "results.jsonl").exists()
+    finally:
+        holder.kill()
+        holder.wait()

@@ -31,15 +31,16 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cgda._io import atomic_write
+from cgda._io import atomic_write, output_lock
 from cgda.errors import CGDAError, InputError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
 from cgda.runner.cache import Cache, canonical
 from cgda.runner.config import DEFAULTS, MAX_SEED, check, config_text, load_config, read_toml, toml_value
 from cgda.runner.engines import check_engine, make_engine
+from cgda.runner.pipeline import Done, Pipeline
 from cgda.runner.scores import discard_scores
-from cgda.runner.steps import VERIFY_MODES, Cell, Done, Pipeline
+from cgda.runner.steps import VERIFY_MODES, Cell
 
 GRID_SECTIONS = ("select", "generalize", "execute")
 SWEEP_KEYS = ("seeds", "verify", "plugins", "grid")
@@ -221,7 +222,7 @@ def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: S
 
     The blame goes to a value whose error names its own key, where there is one.
     """
-    cells = []
+    cells: list[tuple[dict, int, dict | str]] = []
     for values in itertools.product(*grid.values()):
         settings = dict(zip(grid, values))
         for seed in seeds:
@@ -235,15 +236,15 @@ def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: S
             except InputError as error:
                 cells.append((settings, seed, str(error).split(": ", 1)[1]))
     unusable = []
-    for dotted, values in grid.items():
-        for value in values:
+    for dotted, tried in grid.items():
+        for value in tried:
             errors = [c for s, _, c in cells if canonical(s[dotted]) == canonical(value)]
             if all(isinstance(c, str) for c in errors):
                 section, key = dotted.split(".", 1)
-                unusable.append((f"[{section}] {key}" not in errors[0], dotted, value, errors[0]))
+                unusable.append((f"[{section}] {key}" not in str(errors[0]), dotted, value, str(errors[0])))
     if unusable:
-        _, dotted, value, error = min(unusable, key=lambda u: u[0])
-        raise InputError(path, f'[sweep.grid] "{dotted}": {value!r}: {error}')
+        _, dotted, value, first = min(unusable, key=lambda u: u[0])
+        raise InputError(path, f'[sweep.grid] "{dotted}": {value!r}: {first}')
     return tuple(cells)
 
 
@@ -290,11 +291,10 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
     record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
     keys = done.keys
     if "select" in keys:
-        selection = pipeline.stored.selection(keys["select"])
+        selection = pipeline.stored.result("select", keys["select"]).document
         record["select"] = selection["settings"]
-        taught = pipeline.stored.taught(keys["teach"])
-        incorrect = [d["name"] for d in taught.metadata.get("demonstrations", []) if d.get("incorrect")]
-        for kind, expected in (("demonstrations", incorrect), ("features", truth.irrelevant_features)):
+        taught = pipeline.stored.result("teach", keys["teach"])
+        for kind, expected in (("demonstrations", taught.incorrect), ("features", truth.irrelevant_features)):
             if kind in selection:
                 block = selection[kind]
                 record[kind] = {
@@ -304,7 +304,7 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
                     "zscores": block["zscores"],
                 }
     if "execute" in keys:
-        execution, _ = pipeline.stored.execution(keys["execute"])
+        execution = pipeline.stored.result("execute", keys["execute"]).execution
         record["execution"] = {
             "strategy": execution.strategy,
             "best_fitness": execution.best_fitness,
@@ -312,7 +312,7 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
             "stop_reason": execution.stop_reason,
         }
     if "verify" in keys:
-        verification = pipeline.stored.verification(keys["verify"])
+        verification = pipeline.stored.result("verify", keys["verify"]).document
         record["outcome"] = {"predicted": verification["predicted"], "perceived": verification["perceived"]}
         judged = verification["perceived"] if verification["perceived"] is not None else verification["predicted"]
         record["success"] = bool(truth.success(judged))
@@ -361,50 +361,52 @@ def run_sweep(
     """
     workers = check_engine(engine, workers, address)
     out = Path(out)
-    previous = prepare_output(sweep, out, resume)
-    finished = {cell_id(r["settings"], r["seed"]) for r in previous}
-    cells = sweep.cells()
-    todo = [(s, seed, cell) for s, seed, cell in cells if cell_id(s, seed) not in finished]
-    truth = truth or _task_truth
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / RESOLVED, json.dumps(sweep.resolved(), indent=1) + "\n")
-    counts = {"cells": len(cells), "resumed": len(cells) - len(todo), "run": 0, "failed": 0, "cached": 0}
-    line = ProgressLine(progress, sys.stderr)
-    results = _Results(out / RESULTS)
-    start = time.monotonic()
-    by_cell = {id(cell): (settings, seed) for settings, seed, cell in todo}
+    # One writer: a second sweep into the same folder would record every cell twice.
+    with output_lock(out, "the sweep folder"):
+        previous = prepare_output(sweep, out, resume)
+        finished = {cell_id(r["settings"], r["seed"]) for r in previous}
+        cells = sweep.cells()
+        todo = [(s, seed, cell) for s, seed, cell in cells if cell_id(s, seed) not in finished]
+        truth = truth or _task_truth
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / RESOLVED, json.dumps(sweep.resolved(), indent=1) + "\n")
+        counts = {"cells": len(cells), "resumed": len(cells) - len(todo), "run": 0, "failed": 0, "cached": 0}
+        line = ProgressLine(progress, sys.stderr)
+        results = _Results(out / RESULTS)
+        start = time.monotonic()
+        by_cell = {id(cell): (settings, seed) for settings, seed, cell in todo}
 
-    def record(entry: dict, computed: bool) -> None:
-        results.append(entry)
-        counts["run"] += 1
-        counts["failed"] += entry["error"] is not None
-        counts["cached"] += entry["error"] is None and not computed
-        line.show(_progress_text(counts, len(todo), time.monotonic() - start), final=counts["run"] == len(todo))
+        def record(entry: dict, computed: bool) -> None:
+            results.append(entry)
+            counts["run"] += 1
+            counts["failed"] += entry["error"] is not None
+            counts["cached"] += entry["error"] is None and not computed
+            line.show(_progress_text(counts, len(todo), time.monotonic() - start), final=counts["run"] == len(todo))
 
-    def finished_cell(done: Done) -> None:
-        settings, seed = by_cell[id(done.cell)]
-        record(cell_record(settings, seed, done, pipeline, truth(done.cell.task)), bool(done.computed))
+        def finished_cell(done: Done) -> None:
+            settings, seed = by_cell[id(done.cell)]
+            record(cell_record(settings, seed, done, pipeline, truth(done.cell.task)), bool(done.computed))
 
-    try:
-        with make_engine(engine, workers, plugins=sweep.plugins, search=sweep.search, address=address) as pool:
-            pipeline = Pipeline(Cache(cache or out / "cache"), pool)
-            for settings, seed, cell in todo:
-                if isinstance(cell, str):  # settings that cannot work together: recorded, nothing run
-                    record(
-                        {
-                            "settings": dict(settings),
-                            "seed": seed,
-                            "error": f"settings: {cell}",
-                            "success": None,
-                            "timing": {},
-                        },
-                        False,
-                    )
-            pipeline.run([cell for _, _, cell in todo if not isinstance(cell, str)], finished_cell)
-    finally:
-        line.end()
-        results.close()
-    return {**counts, "requested": pipeline.requested, "computed": pipeline.computed, "cached": pipeline.cached}
+        try:
+            with make_engine(engine, workers, plugins=sweep.plugins, search=sweep.search, address=address) as pool:
+                pipeline = Pipeline(Cache(cache or out / "cache"), pool)
+                for settings, seed, cell in todo:
+                    if isinstance(cell, str):  # settings that cannot work together: recorded, nothing run
+                        record(
+                            {
+                                "settings": dict(settings),
+                                "seed": seed,
+                                "error": f"settings: {cell}",
+                                "success": None,
+                                "timing": {},
+                            },
+                            False,
+                        )
+                pipeline.run([cell for _, _, cell in todo if not isinstance(cell, str)], finished_cell)
+        finally:
+            line.end()
+            results.close()
+        return {**counts, "requested": pipeline.requested, "computed": pipeline.computed, "cached": pipeline.cached}
 
 
 def _progress_text(counts: dict, total: int, elapsed: float) -> str:
