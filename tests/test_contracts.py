@@ -8,6 +8,7 @@ built-in names)."""
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -45,8 +46,11 @@ def examples() -> Iterator[None]:
         for registry in REGISTRIES:
             for name in set(registry) - before[id(registry)]:
                 del registry[name]
+        # Only the examples' own modules go: a library's module first imported meanwhile (numpy.fft, numba's
+        # registries) cannot be imported twice in one process.
         for name in set(sys.modules) - modules:
-            del sys.modules[name]
+            if str(getattr(sys.modules[name], "__file__", None) or "").startswith(str(PLUGINS)):
+                del sys.modules[name]
 
 
 with examples():
@@ -186,14 +190,6 @@ def test_a_strategy_that_leaves_a_waypoint_out_is_refused_when_registered():
 # ---------------------------------------------------------------------------------------------- engines
 
 
-def square(x: float) -> float:
-    return x * x
-
-
-def fails(x: float) -> float:
-    raise ValueError(f"no {x}")
-
-
 @pytest.mark.parametrize("name", members(ENGINES))
 def test_every_engine_runs_jobs_and_returns_their_outcomes(name):
     engine_class = ENGINES.choose(name)
@@ -204,11 +200,13 @@ def test_every_engine_runs_jobs_and_returns_their_outcomes(name):
         return
     with engine_class(2) as engine:
         assert engine.workers == 2 and engine.name == name
-        outcomes = [engine.submit(square, x).result() for x in (2.0, 3.0)]
-        failed = engine.submit(fails, 1.0).result()
-    assert [(ok, value) for ok, value, _ in outcomes] == [(True, 4.0), (True, 9.0)]
-    assert failed[:2] == (False, "ValueError: no 1.0") and all(seconds >= 0 for *_, seconds in outcomes)
-    assert run_job((), (), square, (5.0,))[:2] == (True, 25.0)
+        # A function of the standard library: every engine's workers can import it (Ray's cannot import this
+        # test module).
+        outcomes = [engine.submit(math.sqrt, x).result() for x in (4.0, 9.0)]
+        failed = engine.submit(math.sqrt, -1.0).result()
+    assert [(ok, value) for ok, value, _ in outcomes] == [(True, 2.0), (True, 3.0)]
+    assert failed[:2] == (False, "ValueError: math domain error") and all(seconds >= 0 for *_, seconds in outcomes)
+    assert run_job((), (), math.sqrt, (25.0,))[:2] == (True, 5.0)
 
 
 # ------------------------------------------------------------------------------------------------ steps
