@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import importlib.util
 import os
-import pkgutil
 import sys
 from collections.abc import Iterator, Sequence
 
@@ -169,11 +169,11 @@ class Simulation:
     def _load_renderer(self, renderer: str) -> str:
         if renderer == "tiny":
             return "tiny"
-        loader = pkgutil.get_loader("eglRenderer")
+        spec = importlib.util.find_spec("eglRenderer")
         plugin = -1
-        if loader is not None:
+        if spec is not None and spec.origin is not None:
             with quiet():
-                plugin = pybullet.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=self.client)
+                plugin = pybullet.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=self.client)
         if plugin >= 0:
             return "egl"
         if renderer == "egl":
@@ -238,8 +238,8 @@ class Simulation:
             pybullet.stepSimulation(physicsClientId=self.client)
             self.time += TIME_STEP
             for contact in pybullet.getContactPoints(physicsClientId=self.client):
-                pair = tuple(sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4]))))
-                self.contacts.setdefault(pair, round(self.time, 6))
+                first, second = sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4])))
+                self.contacts.setdefault((first, second), round(self.time, 6))
 
     def _name(self, body: int, link: int) -> str:
         if body == self.robot:
@@ -342,7 +342,7 @@ class Simulation:
         self,
         name: str,
         half_extents: Sequence[float],
-        position: Sequence[float],
+        position: Sequence[float] | np.ndarray,
         rgba: Sequence[float],
         *,
         specular: Sequence[float] = (0.0, 0.0, 0.0),
@@ -370,7 +370,7 @@ class Simulation:
         self,
         name: str,
         radius: float,
-        position: Sequence[float],
+        position: Sequence[float] | np.ndarray,
         rgba: Sequence[float],
         *,
         mass: float = 0.0,
@@ -388,7 +388,13 @@ class Simulation:
         return self._add(name, mass, collision, visual, position, friction)
 
     def _add(
-        self, name: str, mass: float, collision: int, visual: int, position: Sequence[float], friction: float
+        self,
+        name: str,
+        mass: float,
+        collision: int,
+        visual: int,
+        position: Sequence[float] | np.ndarray,
+        friction: float,
     ) -> int:
         if name in self.bodies:
             raise SettingsError(f"an object named {name!r} exists already")
@@ -404,7 +410,7 @@ class Simulation:
             raise SettingsError(f"no object {name!r}; objects: {', '.join(self.bodies)}")
         return self.bodies[name]
 
-    def set_position(self, name: str | int, position: Sequence[float]) -> None:
+    def set_position(self, name: str | int, position: Sequence[float] | np.ndarray) -> None:
         """Move an object (keeping its orientation) so that its centre is at ``position`` [m]."""
         body = self._body(name)
         _, quaternion = pybullet.getBasePositionAndOrientation(body, physicsClientId=self.client)

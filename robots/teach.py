@@ -3,7 +3,7 @@
 Each demonstration is recorded in a world of its own (a new simulation, the scene as built), so it depends
 on the task, the seed, its index and the camera settings only, not on the demonstrations before it: the
 runner may record them in parallel processes and save them together (:func:`record_demonstration`,
-:func:`save_taught`). For each, a scripted teacher (:mod:`robots.teachers`) moves the scene's objects by hand:
+:func:`save_taught`). For each, the task's scripted teacher (:mod:`robots.teachers`) moves the scene's objects by hand:
 the hand carries an object along the teacher's path (so what it carries pushes what it meets), and lets go
 where the path stops moving it (the object then falls and settles). The physics runs between the frames;
 every 40 ms the head camera renders a frame and perception turns it into features. Output folder:
@@ -12,7 +12,7 @@ every 40 ms the head camera renders a frame and perception turns it into feature
 - ``demonstrations.json``: task, feature names (CGDA.md's order), units, rate, each demonstration's name,
   whether it was done incorrectly and its duration, the camera and the seed;
 - ``truth/demo-01.csv`` ...: the simulator's ground truth per frame, read from its state (CSV with a header:
-  time and the task's truth columns, such as the objects' centres and, for paint, the percentage painted).
+  time and the task's truth columns, such as the objects' centres).
 
 Everything follows from the seed: the same call writes the same files.
 """
@@ -23,6 +23,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -38,13 +39,11 @@ from cgda.demonstrations import (
 )
 from cgda.errors import SettingsError
 from cgda.progress import ProgressLine
-from cgda.tasks import get_task
 from robots.camera import Camera
-from robots.features import UNITS
 from robots.humanoid import Humanoid, check_urdf
 from robots.simulation import TIME_STEP, Simulation
-from robots.tasks.base import SimulatedTask
 from robots.teachers import RATE_HZ, Motion
+from robots.world import TaskWorld, task_world
 
 TRUTH_FOLDER = "truth"
 
@@ -94,7 +93,7 @@ def _validate(demos: int, incorrect: int, width: int, height: int, out: Path) ->
 
 
 def teach(
-    task: SimulatedTask | str,
+    task: TaskWorld | str,
     *,
     demos: int = 10,
     incorrect: int = 2,
@@ -111,7 +110,7 @@ def teach(
 
     Parameters
     ----------
-    task : SimulatedTask or str
+    task : TaskWorld or str
         The task, or its registered name.
     demos : int
         How many demonstrations (the DMF paper: 10).
@@ -140,7 +139,7 @@ def teach(
     SettingsError
         For invalid arguments.
     """
-    task = get_task(task) if isinstance(task, str) else task
+    task = task_world(task)
     out = Path(out)
     _validate(demos, incorrect, width, height, out)
     frames = sum(len(m.times) for m in _motions(task, task.scene(), demos, incorrect, seed)[1])
@@ -157,7 +156,7 @@ def teach(
                 height=height,
                 renderer=renderer,
                 robot=robot,
-                advance=lambda k=k: bar.advance(k + 1, demos),
+                advance=partial(bar.advance, k + 1, demos),
             )
             for k in range(demos)
         ]
@@ -193,7 +192,7 @@ class Recorded:
 
 
 def record_demonstration(
-    task: SimulatedTask | str,
+    task: TaskWorld | str,
     index: int,
     *,
     demos: int,
@@ -207,12 +206,12 @@ def record_demonstration(
 ) -> Recorded:
     """Demonstration ``index`` (from 0) of a taught set of ``demos``, recorded in a world of its own.
 
-    A new simulation is built for it, so that nothing of another demonstration (a block left where it fell,
+    A new simulation is built for it, so that nothing of another demonstration (an object left where it fell,
     a body's velocity, the solver's warm start) carries over: the result is a function of the arguments
     only, the same whether it is recorded alone, after the others or in another process. ``advance`` is
     called after each frame. The arguments are :func:`teach`'s.
     """
-    task = get_task(task) if isinstance(task, str) else task
+    task = task_world(task)
     if not 0 <= index < demos:
         raise SettingsError(f"demonstration index {index} is outside 0 to {demos - 1}")
     scene = task.scene()
@@ -251,10 +250,10 @@ def record_demonstration(
     )
 
 
-def save_taught(task: SimulatedTask | str, recorded: Sequence[Recorded], *, seed: int, out: str | Path) -> Path:
+def save_taught(task: TaskWorld | str, recorded: Sequence[Recorded], *, seed: int, out: str | Path) -> Path:
     """Write the recorded demonstrations (in their order) as a taught set into ``out`` (see the module's
     description); return ``out``."""
-    task = get_task(task) if isinstance(task, str) else task
+    task = task_world(task)
     out = Path(out)
     for item in recorded:
         atomic_write(out / TRUTH_FOLDER / f"{item.truth.name}.csv", demonstration_text(item.truth, "csv"))
@@ -262,7 +261,7 @@ def save_taught(task: SimulatedTask | str, recorded: Sequence[Recorded], *, seed
     metadata = {
         "task": task.name,
         "features": list(task.feature_names),
-        "units": {name: UNITS[name] for name in task.feature_names},
+        "units": {name: task.units[name] for name in task.feature_names},
         "rate_hz": RATE_HZ,
         "demonstrations": [
             {"name": item.demonstration.name, "incorrect": item.incorrect, "duration_s": round(item.duration, 3)}
@@ -280,7 +279,7 @@ def save_taught(task: SimulatedTask | str, recorded: Sequence[Recorded], *, seed
     return out
 
 
-def _motions(task: SimulatedTask, scene, demos: int, incorrect: int, seed: int) -> tuple[set[int], list[Motion]]:
+def _motions(task: TaskWorld, scene, demos: int, incorrect: int, seed: int) -> tuple[set[int], list[Motion]]:
     """Which demonstrations are done wrong, and every demonstration's scripted motion: all follow from the seed."""
     choice, *streams = np.random.SeedSequence(seed).spawn(demos + 1)
     choice_rng = np.random.default_rng(choice)
@@ -289,7 +288,7 @@ def _motions(task: SimulatedTask, scene, demos: int, incorrect: int, seed: int) 
 
 
 def _record(
-    task: SimulatedTask, simulation: Simulation, scene, sensor, camera: Camera, motion: Motion, advance
+    task: TaskWorld, simulation: Simulation, scene, sensor, camera: Camera, motion: Motion, advance
 ) -> tuple[np.ndarray, np.ndarray]:
     """One demonstration: the raw measurements (n_steps, R) of each frame and the truth (n_steps, T) at it."""
     state: dict = {}

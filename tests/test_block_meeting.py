@@ -13,9 +13,16 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from robots.environments import task_setup
-from robots.scenes import BlockScene
-from robots.tasks.block_moving import HAND_CLEARANCE, HULL_MARGIN, PRESSED, SLIDE, TABLE_MARGIN, blocks_meeting
+from robots.kinematic import task_setup
+from robots.tasks.block_moving.prediction import (
+    HAND_CLEARANCE,
+    HULL_MARGIN,
+    PRESSED,
+    SLIDE,
+    TABLE_MARGIN,
+    blocks_meeting,
+)
+from robots.tasks.block_moving.scene import BlockScene
 
 
 def _push(r: list, dx: float, dy: float, reach_x: float, reach_y: float) -> None:

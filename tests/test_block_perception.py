@@ -9,9 +9,10 @@ import pytest
 
 from robots.camera import Camera, back_project_pixels
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, block_blobs, cube_centre, cut_off_pixels, square_yaw, to_hsv
-from robots.scenes import BlockScene
+from robots.perception import to_hsv
 from robots.simulation import Simulation
+from robots.tasks.block_moving.perception import BlockPerception, block_blobs, cube_centre, cut_off_pixels, square_yaw
+from robots.tasks.block_moving.scene import BlockScene
 
 RED = np.array([0.576, -0.208])  # [m] on the table, where seed 0's push left it
 GREEN_ABOVE = np.array([0.546, -0.188, -0.011])  # [m] where seed 0's hand held the green block then

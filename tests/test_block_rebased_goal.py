@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from robots.features import BLOCK_FEATURES
 from robots.tasks.block_moving import BlockMoving
+from robots.tasks.block_moving.features import BLOCK_FEATURES
 
 
 def test_the_goal_follows_the_red_block_as_far_as_it_is_seen_moved():

@@ -20,9 +20,9 @@ from cgda.execution import execute
 from cgda.generalization import generalize
 from cgda.runner.config import load_config
 from cgda.tasks import get_task
-from robots.environments import KinematicEnvironment, task_setup
-from robots.features import painted_squares
-from robots.teachers import PaintTeacher
+from robots.kinematic import KinematicEnvironment, task_setup
+from robots.tasks.paint.prediction import painted_squares
+from robots.tasks.paint.teacher import PaintTeacher
 
 PAINT = get_task("paint")
 CONFIG = load_config(Path(__file__).resolve().parents[1] / "experiments" / "paint.toml")

@@ -7,8 +7,9 @@ import pytest
 
 from cgda.errors import SettingsError
 from cgda.execution import Environment, waypoints_to_trajectory
-from robots.environments import KinematicEnvironment, SensedEnvironment, reach, task_setup
-from robots.features import against_wall
+from robots.kinematic import KinematicEnvironment, reach, task_setup
+from robots.sensed import SensedEnvironment
+from robots.tasks.paint.prediction import against_wall
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from robots.features import BLOCK_FEATURES, block_features, painted_percentage, painted_squares
+from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
+from robots.tasks.paint.prediction import painted_percentage, painted_squares
 
 
 def test_block_features_of_one_pair_by_hand():

@@ -11,7 +11,7 @@ import pytest
 
 from cgda.execution import OnlineEnvironment, execute, execute_online, waypoints_to_trajectory
 from cgda.tasks import get_task
-from robots.tasks.block_moving import _tilt_extent
+from robots.tasks.block_moving.prediction import _tilt_extent
 
 WIDTH, HEIGHT = 160, 120
 SQUARE = 100.0 / 16  # [%] one square of the paint wall

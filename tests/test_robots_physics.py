@@ -8,10 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robots.environments import SensedEnvironment, reach, task_setup
 from robots.humanoid import Humanoid
-from robots.scenes import BlockScene
+from robots.kinematic import reach, task_setup
+from robots.sensed import SensedEnvironment
 from robots.simulation import TIME_STEP, Simulation
+from robots.tasks.block_moving.scene import BlockScene
 
 pytestmark = pytest.mark.slow
 

@@ -11,9 +11,9 @@ from cgda.demonstrations import Demonstration
 from cgda.errors import UnknownChoiceError
 from cgda.generalization import generalize
 from cgda.recognition import Recognition, recognize
-from robots.actions import ACTIONS, ActionTeacher, record_actions
-from robots.features import BLOCK_FEATURES, block_features
-from robots.scenes import BlockScene
+from robots.tasks.block_moving.actions import ACTIONS, ActionTeacher, record_actions
+from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
+from robots.tasks.block_moving.scene import BlockScene
 
 LIBRARY_SEEDS = (0, 1, 2)
 QUERY_SEEDS = (100, 101)

@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 from robots.camera import Camera, Intrinsics, back_project, project
-from robots.environments import reach
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, to_hsv
-from robots.scenes import BlockScene, PaintScene
+from robots.kinematic import reach
+from robots.perception import to_hsv
 from robots.simulation import Simulation
+from robots.tasks.block_moving.perception import BlockPerception
+from robots.tasks.block_moving.scene import BlockScene
+from robots.tasks.paint.scene import PaintScene
 
 
 @pytest.fixture(scope="module")

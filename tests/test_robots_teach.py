@@ -14,10 +14,14 @@ from cgda.runner.cache import write_files
 from cgda.runner.engines import LocalEngine
 from cgda.runner.steps import run_parts, teach_parts
 from cgda.selection import dmf
-from robots.features import BLOCK_FEATURES, painted_percentage
-from robots.scenes import BlockScene, PaintScene
+from robots.tasks.block_moving.features import BLOCK_FEATURES
+from robots.tasks.block_moving.scene import BlockScene
+from robots.tasks.block_moving.teacher import BlockTeacher
+from robots.tasks.paint.prediction import painted_percentage
+from robots.tasks.paint.scene import PaintScene
+from robots.tasks.paint.teacher import PaintTeacher
 from robots.teach import teach
-from robots.teachers import BlockTeacher, PaintTeacher, minimum_jerk
+from robots.teachers import minimum_jerk
 
 
 @pytest.mark.parametrize(

@@ -14,9 +14,9 @@ from cgda.errors import InputError
 from cgda.generalization import GoalTrajectory, generalize
 from cgda.recognition import dmf_library, recognize
 from cgda.runner.config import config_text, load_config, override
-from robots.actions import ACTIONS, ActionTeacher
-from robots.features import BLOCK_FEATURES, block_features
-from robots.scenes import BlockScene
+from robots.tasks.block_moving.actions import ACTIONS, ActionTeacher
+from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
+from robots.tasks.block_moving.scene import BlockScene
 
 LAB_OUTPUTS = Path(__file__).parent / "data" / "xgnitive-generalization"
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"

@@ -1,184 +1,25 @@
-"""What a simulated task supplies to the robots package, on top of :class:`cgda.tasks.Task`.
+"""What a task package subclasses: :class:`SimulatedTask`, a :class:`robots.world.TaskWorld` that is the runner's task.
 
 :class:`SimulatedTask` implements the runner's :class:`cgda.tasks.Task` (``teach`` and ``environments``) once,
-for every task, with :mod:`robots.teach` and :mod:`robots.environments`; a task file subclasses it and fills in
-the hooks below: its scene, its scripted teacher and how the teacher's hand moves the objects, how the camera's
-frames become features, the features of a held object's path (the kinematic prediction) and of the simulator's
-state (the truth), the robot's start and grasp, and the outcome and its success criterion. Adding a task is one
-such file and one entry point in the ``cgda.tasks`` group.
+for every task, with :mod:`robots.teach`, :mod:`robots.kinematic` and :mod:`robots.sensed`; a task package
+subclasses it and fills in the hooks of :class:`robots.world.TaskWorld`. Adding a task is one such package (or
+module) and one entry point in the ``cgda.tasks`` group (docs/howto/add-a-task.md).
 """
 
 from __future__ import annotations
 
-from abc import abstractmethod
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import numpy as np
-
 from cgda.errors import SettingsError
-from cgda.tasks import Task
-from robots.simulation import GRIP_FORCE
+from robots.kinematic import KinematicEnvironment, task_setup
+from robots.sensed import SensedEnvironment
+from robots.teach import Recorded, record_demonstration, save_taught, teach
+from robots.world import Perturbation, TaskWorld
 
 
-@dataclass(frozen=True)
-class Perturbation:
-    """A change of the world under the robot, at a moment of its motion (the executor is not told).
-
-    Attributes
-    ----------
-    frame : int
-        The motion's sample (counted from 1, 40 ms apart) before whose physics it happens.
-    settings : dict
-        The experiment's ``[perturb]`` keys (each task reads its own: ``displacement`` and ``direction`` for
-        a push, ``squares`` for a wipe).
-    seed : int
-        What the task draws (a direction, which squares) follows it.
-    """
-
-    frame: int
-    settings: Mapping = field(default_factory=dict)
-    seed: int = 0
-
-
-class SimulatedTask(Task):
-    """A task played in the PyBullet world by the humanoid (see the module's description).
-
-    Class attributes, besides :class:`cgda.tasks.Task`'s
-    ----------------------------------------------------
-    default_robot : str
-        The robot when a configuration names none (a key of :data:`robots.humanoid.MODELS`).
-    held_object : str
-        The scene's body the robot holds while it executes the task.
-    lets_go : bool
-        Whether the robot lets go of it after the motion (and it falls and settles) before withdrawing its arm.
-    evolved_joints : tuple of int
-        The arm joints the search moves (indices into the arm's joints, shoulder to wrist).
-    reach : float
-        How far beyond the robot's grasp point the held object's centre is [m] (:class:`robots.humanoid.Humanoid`).
-    grip_force : float
-        The most the grasp's fixed constraint pulls with [N] (:meth:`robots.simulation.Simulation.hold`).
-    truth_columns : tuple of str
-        The columns of the simulator's ground truth written beside a taught set.
-    """
-
-    default_robot: str = "talos"
-    held_object: str
-    lets_go: bool
-    evolved_joints: tuple[int, ...]
-    reach: float = 0.0
-    grip_force: float = GRIP_FORCE
-    truth_columns: tuple[str, ...]
-
-    # ------------------------------------------------------------------ the world
-
-    @abstractmethod
-    def scene(self):
-        """A new scene: ``posture`` (joint overrides for the robot to see it) and ``build(simulation)``."""
-
-    def reset_world(self, simulation, scene) -> None:
-        """Put the scene's objects back where a verification starts them (the held one is placed by the hand)."""
-
-    def after_step(self, simulation, scene, state: dict) -> None:
-        """Called after every physics step of teaching and verification (paint marks the squares it touches).
-
-        ``state`` is the task's own per-run memory, emptied when a run starts.
-        """
-
-    def show_state(self, simulation, scene, state: dict) -> None:
-        """Make the world show the task's ``state`` again (after the physics was restored to a snapshot)."""
-
-    def perturb(self, simulation, scene, state: dict, perturbation: Perturbation) -> dict:
-        """Change the world now, as ``perturbation`` says (the simulation carries it out over the next steps,
-        through :meth:`after_step` and ``state``); what was done, JSON-ready, for the report."""
-        raise SettingsError(f"the task {self.name!r} has no perturbation")
-
-    def rebased(self, scene, sensed: np.ndarray, perceived: np.ndarray):
-        """The scene as the robot perceives it now, for its model to plan from (by default: as it was set up).
-
-        ``sensed`` (n_frames, R) are the raw measurements of the run so far (:meth:`perception`), ``perceived``
-        (F,) the features now.
-        """
-        return scene
-
-    def rebased_goal(
-        self,
-        goal_values: np.ndarray,
-        goal_names: tuple[str, ...],
-        feature_names: tuple[str, ...],
-        start: np.ndarray,
-        perceived: np.ndarray,
-    ) -> np.ndarray:
-        """The goal (K, len(goal_names)) as it reads in the world perceived now, ``perceived`` (F,) of
-        ``feature_names``, where ``start`` (F,) was perceived when the motion began (by default: as it is)."""
-        return goal_values
-
-    # ------------------------------------------------------------------ teaching
-
-    @abstractmethod
-    def motions(self, scene, rngs: list[np.random.Generator], wrong: set[int], rng: np.random.Generator) -> list:
-        """The scripted teacher's demonstrations (:class:`robots.teachers.Motion`), ``wrong`` the incorrect ones."""
-
-    @abstractmethod
-    def show(self, simulation, scene, motion, step: int) -> None:
-        """Before the physics runs to sample ``step``: the teacher's hand takes, carries or lets go of objects."""
-
-    # ------------------------------------------------------------------ sensing
-
-    @abstractmethod
-    def perception(self, scene, robot_in_view: bool = False):
-        """A perceiver with ``sense(frame) -> (R,)``: one frame's raw measurements (NaN where hidden);
-        ``robot_in_view`` for the robot's own sensing as it acts (its hand and what it holds in view), False
-        for teaching."""
-
-    @abstractmethod
-    def track(self, sensed: np.ndarray, name: str) -> np.ndarray:
-        """Raw measurements (n_steps, R) -> features (n_steps, F), filling what a frame missed."""
-
-    @abstractmethod
-    def truth(self, simulation, scene, state: dict) -> np.ndarray:
-        """The simulator's ground truth now, shape (len(truth_columns),)."""
-
-    @abstractmethod
-    def true_features(self, truth: np.ndarray) -> np.ndarray:
-        """Ground-truth rows (..., len(truth_columns)) -> the features they mean (..., F)."""
-
-    # ------------------------------------------------------------------ the robot
-
-    @abstractmethod
-    def start(self, humanoid, scene, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """(arm pose to start the reach from (n_arm,), held object's start (3,) [m], arm pose to withdraw to
-        (n_arm,) or None for the start pose)."""
-
-    def search_box(
-        self, humanoid, scene, arm_start: np.ndarray, evolved: np.ndarray, lower: np.ndarray, upper: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The evolved joints' search bounds (J,) [rad], within ``lower`` and ``upper`` (the URDF's limits and
-        the span around the start): by default those. ``arm_start`` (n_arm,) is the whole arm at the start,
-        ``evolved`` (J,) the evolved joints' indices in it."""
-        return lower, upper
-
-    def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
-        """The whole-arm poses (n_arm,) the arm passes through from ``arm``, where the motion left it, to withdraw:
-        by default straight to ``setup.arm_withdrawn``."""
-        return [setup.arm_withdrawn]
-
-    @abstractmethod
-    def kinematic_features(self, scene, grasp_path: np.ndarray, hand: tuple | None = None) -> np.ndarray:
-        """The kinematic prediction: grasp-point paths (..., n_steps, 3) [m] -> features (..., n_steps, F),
-        with what the world does to the held object (a wall or a table stops it, a block it meets is pushed).
-
-        ``hand`` is the holding hand: (grasp-frame poses (..., n_steps, 4, 4), the corners of its collision hull
-        in the grasp frame (m, 3) [m], its grasp-frame pose at the start (4, 4), where it took the object as it
-        stood); None for no robot hand (a person's)."""
-
-    @abstractmethod
-    def outcome(self, perceived: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> dict:
-        """The task's result from the final features (F,) as the camera perceived them after the robot withdrew,
-        as the simulator has them, and as the kinematics predicted them."""
-
-    # ------------------------------------------------------------------ cgda.tasks.Task
+class SimulatedTask(TaskWorld):
+    """A task played in the PyBullet world by the humanoid, taught and executed by the shared machinery."""
 
     def teach(
         self,
@@ -193,8 +34,6 @@ class SimulatedTask(Task):
         renderer: str = "auto",
         robot: str | None = None,
     ) -> Path:
-        from robots.teach import teach
-
         return teach(
             self,
             demos=demos,
@@ -219,9 +58,7 @@ class SimulatedTask(Task):
         height: int = 480,
         renderer: str = "auto",
         robot: str | None = None,
-    ):
-        from robots.teach import record_demonstration
-
+    ) -> Recorded:
         return record_demonstration(
             self,
             index,
@@ -234,10 +71,13 @@ class SimulatedTask(Task):
             robot=robot or self.default_robot,
         )
 
-    def save_taught(self, recorded, *, seed: int, out: str | Path) -> Path:
-        from robots.teach import save_taught
-
-        return save_taught(self, recorded, seed=seed, out=out)
+    def save_taught(self, recorded: Sequence[object], *, seed: int, out: str | Path) -> Path:
+        items: list[Recorded] = []
+        for item in recorded:
+            if not isinstance(item, Recorded):
+                raise TypeError(f"task {self.name!r}: a recorded demonstration is a {type(item).__name__}")
+            items.append(item)
+        return save_taught(self, items, seed=seed, out=out)
 
     def environments(
         self,
@@ -247,22 +87,20 @@ class SimulatedTask(Task):
         height: int = 480,
         renderer: str = "auto",
         robot: str | None = None,
-        perturbation: Perturbation | None = None,
-    ):
-        from robots.environments import environments
+        perturbation: Mapping | None = None,
+    ) -> tuple[KinematicEnvironment, SensedEnvironment]:
+        """The kinematic and the sensed environment, on one shared setup (:func:`robots.kinematic.task_setup`).
 
-        return environments(
-            self,
-            seed=seed,
-            width=width,
-            height=height,
-            renderer=renderer,
-            robot=robot or self.default_robot,
-            perturbation=perturbation,
+        ``perturbation`` (``frame``, ``seed`` and the task's ``[perturb]`` settings) changes the sensed world at
+        that sample of every motion it runs (:class:`robots.world.Perturbation`).
+        """
+        if width < 16 or height < 16:
+            raise SettingsError(f"image size {width} x {height}: both must be >= 16 pixels")
+        setup = task_setup(self, seed=seed, robot=robot)
+        change = None
+        if perturbation is not None:
+            settings = dict(perturbation)
+            change = Perturbation(int(settings.pop("frame")), settings, int(settings.pop("seed", seed)))
+        return KinematicEnvironment(setup), SensedEnvironment(
+            setup, width=width, height=height, renderer=renderer, perturbation=change
         )
-
-    def advance(self, simulation, scene, state: dict, steps: int) -> None:
-        """Run the physics ``steps`` time steps, with :meth:`after_step` after each."""
-        for _ in range(steps):
-            simulation.step()
-            self.after_step(simulation, scene, state)

@@ -1,8 +1,8 @@
 """A small library of block actions that share the 13 block features, taught through the head camera.
 
-Three things a person does with the red and the green block of :class:`robots.scenes.BlockScene`:
+Three things a person does with the red and the green block of :class:`.scene.BlockScene`:
 
-- ``"green-onto-red"``: the green block is lifted onto the red one (:class:`robots.teachers.BlockTeacher`'s
+- ``"green-onto-red"``: the green block is lifted onto the red one (:class:`.teacher.BlockTeacher`'s
   correct demonstration);
 - ``"green-beside-red"``: the green block is lifted and set down on the table beside the red one, a quarter
   turn round it from where it started (counter-clockwise seen from above), 7 to 9 cm from it centre to centre;
@@ -21,8 +21,8 @@ per action for each), DTW misrecognizes 41 % of the queries when the green block
 a 90 degree sector, and none of the 720 with the default 46 degrees.
 
 Every frame is sensed as :mod:`robots.teach` senses a taught set: the simulator places the blocks every 40 ms,
-the head camera renders a frame, :class:`robots.perception.BlockPerception` locates the blocks, and
-:func:`robots.perception.tracked_block_features` holds a block where it was last seen while hidden.
+the head camera renders a frame, :class:`.perception.BlockPerception` locates the blocks, and
+:func:`.perception.tracked_block_features` holds a block where it was last seen while hidden.
 
 All randomness comes from the generator passed in, so a demonstration is a function of its seed.
 """
@@ -36,12 +36,13 @@ import numpy as np
 from cgda.demonstrations import Demonstration
 from cgda.errors import UnknownChoiceError
 from robots.camera import Camera
-from robots.features import BLOCK_FEATURES
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception, tracked_block_features
-from robots.scenes import BlockScene
 from robots.simulation import Simulation
-from robots.teachers import RATE_HZ, BlockTeacher, Motion, minimum_jerk_path, sample_times, tremor
+from robots.tasks.block_moving.features import BLOCK_FEATURES
+from robots.tasks.block_moving.perception import BlockPerception, tracked_block_features
+from robots.tasks.block_moving.scene import BlockScene
+from robots.tasks.block_moving.teacher import BlockTeacher
+from robots.teachers import RATE_HZ, Motion, minimum_jerk_path, sample_times, tremor
 
 ACTIONS = ("green-onto-red", "green-beside-red", "red-pushed-away")
 
@@ -192,7 +193,7 @@ def record(
     Returns
     -------
     Demonstration
-        Times from 0 at the teacher's rate, shape (n_steps,) [s]; the 13 :data:`~robots.features.BLOCK_FEATURES`
+        Times from 0 at the teacher's rate, shape (n_steps,) [s]; the 13 :data:`.features.BLOCK_FEATURES`
         as perceived, shape (n_steps, 13) [m].
     """
     motion = teacher.demonstrate(action, rng, side=side)

@@ -1,53 +1,25 @@
-"""Task features from the world's state: pure functions of object positions.
+"""The paint task's kinematic prediction: which squares a held brush paints along a path, where the wall stops it.
 
-The same functions serve the taught demonstrations (positions perceived through the camera), the fast
-kinematic environment (positions from forward kinematics of the held object) and the sensed one, so that a
-feature means the same thing wherever it comes from.
+The brush is held in a compliant grip: the wall stops it on its surface where the hand would push it through
+(:func:`against_wall`), and the hand itself stops where its own front would meet the wall (:func:`stuck_against`).
+A square is painted where the brush sweeps near its centre (:func:`painted_squares`), touching the wall.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: The DMF paper's 13 block-moving features, in its order (red is block 1, green block 2).
-BLOCK_FEATURES = (
-    "x1",
-    "y1",
-    "z1",
-    "x2",
-    "y2",
-    "z2",
-    "x1-x2",
-    "y1-y2",
-    "z1-z2",
-    "|x1-x2|",
-    "|y1-y2|",
-    "|z1-z2|",
-    "distance",
-)
-#: The paint task's one feature: the percentage of the wall painted.
-PAINT_FEATURES = ("painted",)
-UNITS = {**{name: "m" for name in BLOCK_FEATURES}, "painted": "%"}
+from robots.tasks.paint.scene import PaintScene
 
-
-def block_features(red: np.ndarray, green: np.ndarray) -> np.ndarray:
-    """The 13 block features of each sample.
-
-    Parameters
-    ----------
-    red, green : array, shape (..., 3)
-        Centroids of the red (1) and the green (2) block [m].
-
-    Returns
-    -------
-    array, shape (..., 13)
-        x1 y1 z1, x2 y2 z2, the differences 1 - 2, their absolute values, the Euclidean distance
-        (:data:`BLOCK_FEATURES`) [m].
-    """
-    red, green = np.asarray(red, dtype=float), np.asarray(green, dtype=float)
-    difference = red - green
-    distance = np.linalg.norm(difference, axis=-1, keepdims=True)
-    return np.concatenate([red, green, difference, np.abs(difference), distance], axis=-1)
+CLEARANCE = 0.01  # [m] the hand's front nearer the wall than this meets it (a margin for the arm's tracking)
+# [m] how far behind the wall's surface the hand must put the brush for the prediction to count it touching: the
+# simulator reports a contact only for a brush on the surface (one planned 2 mm short of it touches nothing, a
+# tracking error of a few mm would lose it), so the search paints only pressing, where the brush surely touches.
+PRESS = 0.003
+# [m] the prediction counts a square painted where the brush passes this much nearer its centre than the wall's
+# paint radius: the simulated arm strays from the plan by a few millimetres where the motion turns (measured), so
+# a pass planned at the radius's very edge may miss the square in the simulator.
+MARGIN = 0.005
 
 
 def painted_squares(
@@ -137,3 +109,49 @@ def painted_percentage(
 ) -> np.ndarray:
     """Percentage of the wall painted at each step, shape (..., n_steps) [%] (see :func:`painted_squares`)."""
     return 100.0 * painted_squares(path, centres, radius, touching, pressing).mean(axis=-1)
+
+
+def stuck_against(
+    path: np.ndarray,
+    y: tuple[float, float],
+    z: tuple[float, float],
+    hand_front: np.ndarray | None = None,
+    plane: float = np.inf,
+) -> np.ndarray:
+    """Where the brush gets, if the hand is stopped where its own front would come within :data:`CLEARANCE` of
+    the wall's ``plane`` (an x [m]).
+
+    The brush itself may be pushed as deep as the hand puts it: the grip gives (``Paint.grip_force``) and the
+    wall stops it on its surface (:func:`against_wall`). A hand that would meet the wall is
+    stopped: the arm stays where it was last clear until the planned path comes back. ``path`` (..., n_steps, 3)
+    [m]; ``hand_front`` (..., n_steps), the x [m] of the hand's farthest point forward (None: no robot hand, a
+    person's); the wall spans ``y`` and ``z`` [m].
+    """
+    path = np.asarray(path, dtype=float)
+    if hand_front is None:
+        return path
+    free = ~(in_front(path, y, z) & (hand_front > plane - CLEARANCE))
+    free[..., 0] = True  # where the motion starts is where the arm is
+    steps = np.arange(path.shape[-2])
+    last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
+    return np.take_along_axis(path, last_free[..., None], axis=-2)
+
+
+def predicted_painted(scene: PaintScene, grasp_path: np.ndarray, hand: tuple | None = None) -> np.ndarray:
+    """The percentage painted (..., n_steps, 1) [%] as the hand moves the brush's centre along ``grasp_path``
+    (..., n_steps, 3) [m]: the hand stopped where its front meets the wall (:func:`stuck_against`), the brush where
+    the wall stops it (:func:`against_wall`), a square painted where the hand presses the brush :data:`PRESS` into
+    the wall within the paint radius less :data:`MARGIN` (:func:`painted_squares`), and the squares
+    ``scene.painted_start`` painted from the start. ``hand``: as :meth:`robots.world.TaskWorld.kinematic_features`
+    says."""
+    wall, (y, z) = scene.wall, scene.board
+    # The hand's farthest point forward: each hull corner's x is the pose's first row applied to it.
+    front = None if hand is None else hand[0][..., 0, 3] + np.max(hand[0][..., 0, :3] @ hand[1].T, axis=-1)
+    stuck = stuck_against(grasp_path, y, z, front, wall.x)
+    path = against_wall(stuck, wall.x, y, z, scene.brush_radius)
+    # It touches where the hand presses it PRESS into the wall; it paints around where the wall stops it.
+    touching = wall.x - scene.brush_radius + PRESS
+    squares = painted_squares(path, wall.centres, wall.radius - MARGIN, touching, stuck[..., 0])
+    if scene.painted_start:
+        squares = squares | np.asarray(scene.painted_start)
+    return 100.0 * squares.mean(axis=-1)[..., None]

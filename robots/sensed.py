@@ -1,252 +1,50 @@
-"""The executor's environments (:class:`cgda.execution.Environment`), built twice on the same task geometry.
+"""The sensed environment: a task's motions run in PyBullet's physics and seen by the head camera, whole or online.
 
-- :class:`KinematicEnvironment`: the search's inner loop. The grasp point's path comes from the arm's forward
-  kinematics (the numba product of exponentials extracted from the Pinocchio model); the task turns it into
-  features, with what the world does to the held object (a wall or a table stops it, a block it meets is
-  pushed: :meth:`robots.tasks.base.SimulatedTask.kinematic_features`); no rendering, no physics. A whole
-  CMA-ES population is one call.
-- :class:`SensedEnvironment`: verification, a physical experiment. PyBullet's motors drive the arm towards the
-  planned joint trajectory within the URDF's limits, the held object hangs from the hand by a fixed constraint,
-  everything collides, and every 40 ms the head camera renders a frame that :mod:`robots.perception` (the code
-  that sensed the demonstrations) turns into features. It runs a motion segment by segment
-  (:meth:`SensedEnvironment.drive`), so an online executor can sense between waypoints and go back
-  (:meth:`SensedEnvironment.save_state`, :meth:`SensedEnvironment.restore_state`); a whole verification
-  (:meth:`SensedEnvironment.verify`) is one such drive, then the robot lets go (the object falls and settles)
-  and withdraws its arm for a last look.
+:class:`SensedEnvironment` (:class:`cgda.execution.Environment`) is verification, a physical experiment.
+PyBullet's motors drive the arm towards the planned joint trajectory within the URDF's limits, the held object
+hangs from the hand by a fixed constraint, everything collides, and every 40 ms the head camera renders a frame
+that the task's perception (the code that sensed the demonstrations) turns into features. It runs a motion segment
+by segment (:meth:`SensedEnvironment.drive`), so an online executor can sense between waypoints and go back
+(:meth:`SensedEnvironment.save_state`, :meth:`SensedEnvironment.restore_state`); a whole verification
+(:meth:`SensedEnvironment.verify`) is one such drive, then the robot lets go (the object falls and settles)
+and withdraws its arm for a last look.
 
-Three things are kept apart: the kinematic *prediction*, the simulator's *truth* (read from its state: body
-poses, contacts) and the camera's *perception*.
+Three things are kept apart: the kinematic *prediction* (:mod:`robots.kinematic`), the simulator's *truth* (read
+from its state: body poses, contacts) and the camera's *perception*.
 
-The search moves the arm's joints the task evolves (:attr:`robots.tasks.base.SimulatedTask.evolved_joints`)
-within ``span`` of the start pose and the URDF's limits; the other joints keep their start angles, as the lab
-fixed one of TEO's joints.
+Online, :class:`OnlineWorld` (its :meth:`SensedEnvironment.online`) is the sensed environment as OET executes on it.
+
+:class:`OnlineWorld` implements :class:`cgda.execution.OnlineEnvironment`. The arm is driven a segment at a
+time by PyBullet's motors, the head camera senses every 40 ms, a perturbation (if the experiment has one)
+changes the world at its moment, and the model the next waypoint is planned in is the kinematic environment
+started from what is sensed: the joints as the simulator's joint sensors read them, the scene re-based on the
+camera's perception by the task (:meth:`robots.world.TaskWorld.rebased`: what it places in the world where it
+is seen now); the goal is re-based the same way (:meth:`robots.world.TaskWorld.rebased_goal`).
+
+Its states go into checkpoints, so they are bytes: the physics is written with PyBullet's ``saveBullet`` and
+read back with ``restoreState`` into a world built anew. Saving does the same to the live world, so that an
+uninterrupted run goes on from exactly the state a resumed one starts from (a person's hand pushing an object
+grips it afresh in both).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+import dataclasses
+import os
+import tempfile
+from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+import pybullet
 
-from cgda.errors import SettingsError
-from cgda.tasks import get_task
 from robots.camera import Camera
-from robots.humanoid import Humanoid, check_urdf
+from robots.kinematic import FRAME_PERIOD, KinematicEnvironment, TaskSetup
 from robots.simulation import TIME_STEP, Simulation
-from robots.tasks.base import Perturbation
+from robots.world import Perturbation
 
-SPAN = 1.0  # [rad] how far from its start angle the search may turn each joint
-FRAME_PERIOD = 0.04  # [s] the camera senses every 40 ms, and a motion's samples are that far apart
 FINISH_SECONDS = 1.0  # [s] at most, after the last sample, for the arm to come to rest on it
 SETTLE_SECONDS = 2.0  # [s] at most, for what the robot let go of to come to rest
 WITHDRAW_SECONDS = 1.0  # [s] the arm's move to its withdrawn pose
-
-
-def reach(
-    humanoid: Humanoid,
-    target: np.ndarray,
-    q0: np.ndarray,
-    joints: np.ndarray,
-    *,
-    iterations: int = 200,
-    tolerance: float = 1e-5,
-) -> np.ndarray:
-    """Arm angles that put the grasp point at ``target``, by damped least squares from ``q0``.
-
-    Parameters
-    ----------
-    target : array, shape (3,) [m]
-    q0 : array, shape (n_joints,) [rad]
-        Start; the joints not in ``joints`` keep these angles.
-    joints : array of int
-        The joints that may move.
-
-    Raises
-    ------
-    SettingsError
-        If the target is out of reach (residual above 1 mm).
-    """
-    q = np.array(q0, dtype=float)
-    lower, upper = humanoid.lower[joints], humanoid.upper[joints]
-    step, damping = 1e-6, 1e-3
-    for _ in range(iterations):
-        error = target - humanoid.hand_positions(q)
-        if np.linalg.norm(error) < tolerance:
-            break
-        probes = np.repeat(q[None], len(joints), axis=0)
-        probes[np.arange(len(joints)), joints] += step
-        jacobian = ((humanoid.hand_positions(probes) - humanoid.hand_positions(q)) / step).T  # (3, k)
-        delta = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping * np.eye(3), error)
-        q[joints] = np.clip(q[joints] + delta, lower, upper)
-    residual = float(np.linalg.norm(target - humanoid.hand_positions(q)))
-    if residual > 1e-3:
-        raise SettingsError(
-            f"the {humanoid.name} arm cannot reach {np.round(target, 3).tolist()} (residual {residual * 1000:.1f} mm)"
-        )
-    return q
-
-
-@dataclass(frozen=True)
-class TaskSetup:
-    """Everything both environments share: the task, the robot, the scene, the start, the search's joints.
-
-    Attributes
-    ----------
-    task : SimulatedTask
-    humanoid : Humanoid
-    scene : object
-        The task's scene.
-    feature_names : tuple of str
-    joint_names : tuple of str, length J
-        The evolved joints.
-    joint_lower, joint_upper : array, shape (J,) [rad]
-    start : array, shape (J,) [rad]
-    arm_start : array, shape (n_arm_joints,) [rad]
-        The whole arm at the start; the joints not evolved stay there.
-    held_start : array, shape (3,) [m]
-        Where the held object's centre starts.
-    evolved : array of int, shape (J,)
-        The evolved joints' indices among the arm's.
-    arm_withdrawn : array, shape (n_arm_joints,) [rad]
-        Where the arm withdraws to, after the motion, for the camera's last look.
-    hand_points : array, shape (m, 3)
-        The corners of the convex hull of the hand's collision shapes (wrist and gripper) in the grasp frame [m]
-        (:func:`hand_hull`): how low the hand reaches, for the prediction to know when it meets a table.
-    """
-
-    task: object
-    humanoid: Humanoid
-    scene: object
-    feature_names: tuple[str, ...]
-    joint_names: tuple[str, ...]
-    joint_lower: np.ndarray
-    joint_upper: np.ndarray
-    start: np.ndarray
-    arm_start: np.ndarray
-    held_start: np.ndarray
-    evolved: np.ndarray = field(repr=False)
-    arm_withdrawn: np.ndarray = field(repr=False)
-    hand_points: np.ndarray = field(repr=False)
-
-    def arm_trajectories(self, trajectories: np.ndarray) -> np.ndarray:
-        """Evolved-joint trajectories (..., n_steps, J) -> whole-arm trajectories (..., n_steps, n_arm_joints)."""
-        trajectories = np.asarray(trajectories, dtype=float)
-        arm = np.broadcast_to(self.arm_start, trajectories.shape[:-1] + self.arm_start.shape).copy()
-        arm[..., self.evolved] = trajectories
-        return arm
-
-    def grasp_path(self, arm: np.ndarray) -> np.ndarray:
-        """Grasp-point positions (..., n_steps, 3) [m] for whole-arm trajectories (..., n_steps, n_arm_joints)."""
-        return self.humanoid.hand_positions(arm)
-
-    def predict(self, arm: np.ndarray) -> np.ndarray:
-        """The kinematic prediction of whole-arm trajectories (..., n_steps, n_arm_joints) [rad], one sample every
-        40 ms: features (..., n_steps, F). The arm follows them as its motors would, no faster than the URDF's
-        velocity limits (:func:`speed_limited`)."""
-        arm = speed_limited(np.asarray(arm, dtype=float), self.humanoid.speed * FRAME_PERIOD)
-        poses = self.humanoid.hand_poses(arm.reshape(-1, arm.shape[-1]))
-        return self.features_from_poses(poses.reshape(arm.shape[:-1] + (4, 4)))
-
-    def features_from_poses(self, poses: np.ndarray) -> np.ndarray:
-        """The kinematic prediction from grasp-frame poses (..., n_steps, 4, 4): features (..., n_steps, F)."""
-        return self.task.kinematic_features(
-            self.scene, poses[..., :3, 3], (poses, self.hand_points, self.humanoid.hand_poses(self.arm_start))
-        )
-
-
-def speed_limited(arm: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """Joint trajectories (..., n_steps, J) [rad] as followed by motors that turn each joint at most ``step`` (J,)
-    [rad] per sample: from the first sample, each next one is the planned one or as far towards it as the
-    joint's speed allows."""
-    flat = np.ascontiguousarray(arm.reshape(-1, arm.shape[-2], arm.shape[-1]))
-    out = np.empty_like(flat)
-    _follow(flat, np.asarray(step, dtype=float), out)
-    return out.reshape(arm.shape)
-
-
-@njit(cache=True, nogil=True)
-def _follow(plan, step, out):
-    for i in range(plan.shape[0]):
-        for j in range(plan.shape[2]):
-            q = plan[i, 0, j]
-            out[i, 0, j] = q
-            for k in range(1, plan.shape[1]):
-                q += min(max(plan[i, k, j] - q, -step[j]), step[j])
-                out[i, k, j] = q
-
-
-_HULLS: dict[tuple, np.ndarray] = {}
-
-
-def hand_hull(humanoid: Humanoid) -> np.ndarray:
-    """The corners of the convex hull of the hand's collision meshes (the links from the wrist down), in the grasp
-    frame, shape (m, 3) [m]; read once per robot, arm and grasp from PyBullet's collision shapes."""
-    key = (humanoid.name, humanoid.arm, tuple(humanoid.grasp_offset))
-    if key not in _HULLS:
-        with Simulation(humanoid, renderer="tiny") as simulation:
-            _HULLS[key] = simulation.hand_points()
-    return _HULLS[key]
-
-
-def task_setup(task, *, seed: int = 0, robot: str | None = None, span: float = SPAN) -> TaskSetup:
-    """The start and the search space of ``task`` (a task or its registered name) on ``robot`` (the task's
-    default if None); the task may choose its start from ``seed``."""
-    task = get_task(task) if isinstance(task, str) else task
-    scene = task.scene()
-    robot = robot or task.default_robot
-    check_urdf(robot)
-    humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
-    evolved = np.array(task.evolved_joints)
-    seed_pose, held_start, withdrawn = task.start(humanoid, scene, seed)
-    arm_start = reach(humanoid, np.asarray(held_start, dtype=float), seed_pose, evolved)
-    lower, upper = task.search_box(
-        humanoid,
-        scene,
-        arm_start,
-        evolved,
-        np.maximum(humanoid.lower[evolved], arm_start[evolved] - span),
-        np.minimum(humanoid.upper[evolved], arm_start[evolved] + span),
-    )
-    return TaskSetup(
-        task,
-        humanoid,
-        scene,
-        tuple(task.feature_names),
-        tuple(humanoid.arm_joint_names[k] for k in evolved),
-        lower,
-        upper,
-        arm_start[evolved].copy(),
-        arm_start,
-        np.asarray(held_start, float),
-        evolved,
-        arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float),
-        hand_hull(humanoid),
-    )
-
-
-class KinematicEnvironment:
-    """Features of whole motions from forward kinematics alone (the executor's inner loop).
-
-    Attributes
-    ----------
-    feature_names, joint_names, joint_lower, joint_upper, start : see :class:`TaskSetup`
-    """
-
-    def __init__(self, setup: TaskSetup):
-        self.setup = setup
-        self.feature_names = setup.feature_names
-        self.joint_names = setup.joint_names
-        self.joint_lower, self.joint_upper, self.start = setup.joint_lower, setup.joint_upper, setup.start
-
-    def grasp_path(self, trajectories: np.ndarray) -> np.ndarray:
-        """Grasp-point positions, shape (..., n_steps, 3) [m], for joint trajectories (..., n_steps, J) [rad]."""
-        return self.setup.grasp_path(self.setup.arm_trajectories(trajectories))
-
-    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
-        """Joint trajectories (n, n_steps, J) [rad] -> predicted features (n, n_steps, F)."""
-        return self.setup.predict(self.setup.arm_trajectories(trajectories))
 
 
 @dataclass(frozen=True)
@@ -263,7 +61,7 @@ class Verification:
     perceived : array, shape (n_steps, F)
         What perception made of each frame.
     outcome : dict
-        The task's result (:meth:`robots.tasks.base.SimulatedTask.outcome`) after the robot let go (where the
+        The task's result (:meth:`robots.world.TaskWorld.outcome`) after the robot let go (where the
         task does) and withdrew its arm: as perceived, true and predicted.
     physics : dict
         ``time_step`` [s]; ``tracking_error_rad``, the largest gap between a commanded and the simulated arm
@@ -327,8 +125,7 @@ class SensedEnvironment:
         self.joint_names = setup.joint_names
         self.joint_lower, self.joint_upper, self.start = setup.joint_lower, setup.joint_upper, setup.start
         self.width, self.height, self.renderer = width, height, renderer
-        self._simulation: Simulation | None = None
-        self._camera: Camera | None = None
+        self._live: tuple[Simulation, Camera] | None = None  # the world and its camera, once started
         self._sensor = setup.task.perception(setup.scene, robot_in_view=True)
         self._task_state: dict = {}
         self._sensed: list[np.ndarray] = []
@@ -337,17 +134,16 @@ class SensedEnvironment:
         self._commanded = setup.arm_start.copy()
 
     def _world(self) -> tuple[Simulation, Camera]:
-        if self._simulation is None:
+        if self._live is None:
             simulation = Simulation(self.setup.humanoid, renderer=self.renderer)
             self.setup.scene.build(simulation)
-            self._simulation = simulation
-            self._camera = Camera(simulation, width=self.width, height=self.height)
-        return self._simulation, self._camera
+            self._live = simulation, Camera(simulation, width=self.width, height=self.height)
+        return self._live
 
     def close(self) -> None:
-        if self._simulation is not None:
-            self._simulation.close()
-            self._simulation = self._camera = None
+        if self._live is not None:
+            self._live[0].close()
+            self._live = None
 
     def __enter__(self) -> SensedEnvironment:
         return self
@@ -547,9 +343,7 @@ class SensedEnvironment:
         return list(self._sensed)
 
     def online(self):
-        """This world, at the start, to be driven online (:class:`robots.online.OnlineWorld`)."""
-        from robots.online import OnlineWorld
-
+        """This world, at the start, to be driven online (:class:`OnlineWorld`)."""
         return OnlineWorld(self)
 
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
@@ -557,27 +351,113 @@ class SensedEnvironment:
         return np.stack([self.verify(trajectory).perceived for trajectory in np.asarray(trajectories)])
 
 
-def environments(
-    task,
-    *,
-    seed: int = 0,
-    width: int = 640,
-    height: int = 480,
-    renderer: str = "auto",
-    robot: str | None = None,
-    perturbation: Mapping | None = None,
-) -> tuple[KinematicEnvironment, SensedEnvironment]:
-    """The kinematic and the sensed environment of ``task`` (a task or its name), on one shared setup.
+@dataclasses.dataclass(frozen=True)
+class WorldState:
+    """A picklable snapshot of an :class:`OnlineWorld` between two segments."""
 
-    ``perturbation`` (``frame``, ``seed`` and the task's ``[perturb]`` settings) changes the sensed world at that
-    sample of every motion it runs (:class:`robots.tasks.base.Perturbation`).
+    bullet: bytes
+    snapshot: SimulatorState  # the SensedEnvironment's, without its in-memory physics
+    perceived: tuple
+    truth: tuple
+    perturbed: dict | None
+
+
+class OnlineWorld:
+    """A sensed environment at the start of a motion, to drive segment by segment (see the module's description).
+
+    Attributes
+    ----------
+    feature_names, joint_lower, joint_upper : as the sensed environment's
+    perceived, truth : list of arrays (F,)
+        The features perceived, and the simulator's true ones, at every sample so far (the start included).
     """
-    if width < 16 or height < 16:
-        raise SettingsError(f"image size {width} x {height}: both must be >= 16 pixels")
-    setup = task_setup(task, seed=seed, robot=robot)
-    if perturbation is not None:
-        settings = dict(perturbation)
-        perturbation = Perturbation(int(settings.pop("frame")), settings, int(settings.pop("seed", seed)))
-    return KinematicEnvironment(setup), SensedEnvironment(
-        setup, width=width, height=height, renderer=renderer, perturbation=perturbation
-    )
+
+    def __init__(self, sensed: SensedEnvironment):
+        self.sensed = sensed
+        self.feature_names = sensed.feature_names
+        self.joint_lower, self.joint_upper = sensed.joint_lower, sensed.joint_upper
+        sensed.reset()
+        self.perceived = [sensed.perceive()]
+        self.truth = [sensed.truth()]
+
+    def joint_positions(self) -> np.ndarray:
+        return self.sensed.joint_positions()
+
+    def perceive(self) -> np.ndarray:
+        """The features of the camera's latest frame (it senses every 40 ms), shape (F,)."""
+        return self.perceived[-1]
+
+    def model(self) -> KinematicEnvironment:
+        """The kinematic environment started from the sensed joints and the scene as perceived now.
+
+        Its ``arm_start`` stays the motion's start: the pose where the hand took the held object, square to the
+        table, from which the prediction measures how the hand has turned it since (a block held tilted meets
+        the red one's top by its lowest corner); measured from the sensed pose, a block tilted by the segments
+        driven so far would be taken for a square one."""
+        setup = self.sensed.setup
+        joints = self.joint_positions()
+        scene = setup.task.rebased(setup.scene, np.array(self.sensed.sensed), self.perceived[-1])
+        return KinematicEnvironment(dataclasses.replace(setup, scene=scene, start=joints))
+
+    def rebased_goal(self, goal_values: np.ndarray, goal_feature_names) -> np.ndarray:
+        """The goal (K, F) as it reads in the world perceived now: the task moves what it places in the world
+        with what was seen moved since the start (:meth:`robots.world.TaskWorld.rebased_goal`)."""
+        return self.sensed.setup.task.rebased_goal(
+            goal_values, tuple(goal_feature_names), self.feature_names, self.perceived[0], self.perceived[-1]
+        )
+
+    def drive(self, segment: np.ndarray) -> np.ndarray:
+        """Drive the arm through ``segment`` (n, J) [rad], a sample per 40 ms; the perceived features (n, F)."""
+        perceived = []
+        for row in np.atleast_2d(segment):
+            perceived.append(self.sensed.drive(row[None])[0])
+            self.truth.append(self.sensed.truth())
+        self.perceived.extend(perceived)
+        return np.array(perceived)
+
+    def finish(self, trajectory: np.ndarray) -> Verification:
+        """After the whole motion ``trajectory`` (n_steps, J) [rad] was driven: let go, withdraw, look."""
+        return self.sensed.conclude(trajectory, self.perceived, self.truth)
+
+    def save_state(self) -> WorldState:
+        simulation = self.sensed.simulation
+        snapshot = self.sensed.save_state()
+        pybullet.removeState(snapshot.bullet, physicsClientId=simulation.client)
+        descriptor, path = tempfile.mkstemp(suffix=".bullet")
+        os.close(descriptor)
+        try:
+            pybullet.saveBullet(path, physicsClientId=simulation.client)
+            with open(path, "rb") as stream:
+                physics = stream.read()
+        finally:
+            os.unlink(path)
+        state = WorldState(
+            physics,
+            dataclasses.replace(snapshot, bullet=-1),
+            tuple(self.perceived),
+            tuple(self.truth),
+            self.sensed.perturbed,
+        )
+        self.restore_state(state)
+        return state
+
+    def restore_state(self, state: WorldState) -> None:
+        # A new world, built as at the start, then the physics read back: no solver cache, contact or constraint
+        # of the old one survives, so that a resumed run and an uninterrupted one go on alike.
+        self.sensed.close()
+        self.sensed.reset()
+        simulation = self.sensed.simulation
+        descriptor, path = tempfile.mkstemp(suffix=".bullet")
+        try:
+            with os.fdopen(descriptor, "wb") as stream:
+                stream.write(state.bullet)
+            pybullet.restoreState(fileName=path, physicsClientId=simulation.client)
+        finally:
+            os.unlink(path)
+        memory = pybullet.saveState(physicsClientId=simulation.client)
+        try:
+            self.sensed.restore_state(dataclasses.replace(state.snapshot, bullet=memory))
+        finally:
+            pybullet.removeState(memory, physicsClientId=simulation.client)
+        self.perceived, self.truth = list(state.perceived), list(state.truth)
+        self.sensed.perturbed = state.perturbed

@@ -1,22 +1,18 @@
 """CGDA's paint task: paint the whole wall with a brush.
 
-Scene: a 4 x 4 wall of squares on a board that extends 40 cm beyond them, and a brush
-(:class:`robots.scenes.PaintScene`). Teacher: a person sweeps the
-brush over every square (:class:`robots.teachers.PaintTeacher`); the incorrect ones stop half way. One
-feature, the percentage painted (nothing for a selection to discard). The robot starts with the brush touching
-the wall's centre, moves the shoulder's roll and yaw and the elbow (three joints, as the lab evolved on TEO),
-and withdraws its arm, brush in hand; success is the whole wall painted as the camera sees it.
+Scene: a 4 x 4 wall of squares on a board that extends 40 cm beyond them, and a brush (:class:`.scene.PaintScene`).
+Teacher: a person sweeps the brush over every square (:class:`.teacher.PaintTeacher`); the incorrect ones stop half
+way. One feature, the percentage painted (nothing for a selection to discard). The robot starts with the brush
+touching the wall's centre, moves the shoulder's roll and yaw and the elbow (three joints, as the lab evolved on
+TEO), and withdraws its arm, brush in hand; success is the whole wall painted as the camera sees it.
 
 What paints: a square is painted once the brush *touches the wall* (a contact of the brush with a square, in
 the simulator) with its centre within the wall's paint radius of the square's centre. The brush is held in a
 compliant grip (:attr:`Paint.grip_force`, 4 N: it gives like spring-loaded bristles, so pressing it on the wall
-never loads the wrist beyond its effort limit). The kinematic prediction has the arm follow the plan no faster
-than its motors (the controller sends them the same speed-limited commands), the brush stopped by the wall (it
-slides on the surface where the hand would push it through, :func:`robots.features.against_wall`), the hand
-stopped where its own front would meet the wall (:func:`stuck_against`), and paints only where the hand presses
-the brush :data:`PRESS` into the wall, within the radius less a :data:`MARGIN`
-(:func:`robots.features.painted_squares`): a brush planned to hover a few mm off the wall, or to pass at the
-radius's very edge, touches or passes nothing in the simulator, so the search may not count on it.
+never loads the wrist beyond its effort limit). The kinematic prediction (:func:`.prediction.predicted_painted`)
+has the arm follow the plan no faster than its motors (the controller sends them the same speed-limited
+commands), the brush stopped by the wall and the hand stopped where its own front would meet it, and paints only
+where the hand presses the brush into the wall.
 """
 
 from __future__ import annotations
@@ -26,24 +22,18 @@ import dataclasses
 import numpy as np
 
 from cgda.errors import SettingsError
-from robots.environments import reach
-from robots.features import PAINT_FEATURES, against_wall, in_front, painted_squares
-from robots.perception import WallPerception, hold_last_seen
-from robots.scenes import TALOS_WALL, PaintScene
-from robots.tasks.base import Perturbation, SimulatedTask
-from robots.teachers import PaintTeacher
+from robots.kinematic import reach
+from robots.perception import hold_last_seen
+from robots.tasks.base import SimulatedTask
+from robots.tasks.paint.features import PAINT_FEATURES, UNITS
+from robots.tasks.paint.perception import WallPerception, WallSensor
+from robots.tasks.paint.prediction import in_front, predicted_painted
+from robots.tasks.paint.scene import TALOS_WALL, PaintScene
+from robots.tasks.paint.teacher import PaintTeacher
+from robots.world import Perturbation
 
-CLEARANCE = 0.01  # [m] the hand's front nearer the wall than this meets it (a margin for the arm's tracking)
 BACK_OFF = 0.10  # [m] off the wall, before the arm withdraws
 CONTACT = 0.005  # [m] a brush nearer a square than this touches it (its bristles)
-# [m] how far behind the wall's surface the hand must put the brush for the prediction to count it touching: the
-# simulator reports a contact only for a brush on the surface (one planned 2 mm short of it touches nothing, a
-# tracking error of a few mm would lose it), so the search paints only pressing, where the brush surely touches.
-PRESS = 0.003
-# [m] the prediction counts a square painted where the brush passes this much nearer its centre than the wall's
-# paint radius: the simulated arm strays from the plan by a few millimetres where the motion turns (measured), so
-# a pass planned at the radius's very edge may miss the square in the simulator.
-MARGIN = 0.005
 BOX_GRID = 40  # poses per joint, to find the search's box (Paint.search_box)
 BOX_DEPTH = 0.03  # [m]
 BOX_PAD = 0.05  # [rad]
@@ -54,6 +44,7 @@ class Paint(SimulatedTask):
 
     name = "paint"
     feature_names = PAINT_FEATURES
+    units = UNITS
     irrelevant_features = ()
     physical_limits = {"painted": (0.0, 100.0)}
     success_criterion = "after the robot withdrew its arm, the camera sees every square of the wall painted"
@@ -132,7 +123,7 @@ class Paint(SimulatedTask):
     # ------------------------------------------------------------------ sensing
 
     def perception(self, scene: PaintScene, robot_in_view: bool = False):  # the wall's votes ignore the arm already
-        return _WallSensor(WallPerception(scene.wall))
+        return WallSensor(WallPerception(scene.wall))
 
     def track(self, sensed, name):
         return hold_last_seen(np.asarray(sensed)[:, :1], name)
@@ -185,17 +176,7 @@ class Paint(SimulatedTask):
         return [setup.arm_withdrawn]
 
     def kinematic_features(self, scene: PaintScene, grasp_path, hand=None):
-        wall, (y, z) = scene.wall, scene.board
-        # The hand's farthest point forward: each hull corner's x is the pose's first row applied to it.
-        front = None if hand is None else hand[0][..., 0, 3] + np.max(hand[0][..., 0, :3] @ hand[1].T, axis=-1)
-        stuck = stuck_against(grasp_path, y, z, front, wall.x)
-        path = against_wall(stuck, wall.x, y, z, scene.brush_radius)
-        # It touches where the hand presses it PRESS into the wall; it paints around where the wall stops it.
-        touching = wall.x - scene.brush_radius + PRESS
-        squares = painted_squares(path, wall.centres, wall.radius - MARGIN, touching, stuck[..., 0])
-        if scene.painted_start:
-            squares = squares | np.asarray(scene.painted_start)
-        return 100.0 * squares.mean(axis=-1)[..., None]
+        return predicted_painted(scene, grasp_path, hand)
 
     def outcome(self, perceived, true, predicted) -> dict:
         return {
@@ -203,39 +184,3 @@ class Paint(SimulatedTask):
             "true_final_painted_percent": float(true[0]),
             "predicted_final_painted_percent": float(predicted[0]),
         }
-
-
-def stuck_against(
-    path: np.ndarray,
-    y: tuple[float, float],
-    z: tuple[float, float],
-    hand_front: np.ndarray | None = None,
-    plane: float = np.inf,
-) -> np.ndarray:
-    """Where the brush gets, if the hand is stopped where its own front would come within :data:`CLEARANCE` of
-    the wall's ``plane`` (an x [m]).
-
-    The brush itself may be pushed as deep as the hand puts it: the grip gives (``Paint.grip_force``) and the
-    wall stops it on its surface (:func:`robots.features.against_wall`). A hand that would meet the wall is
-    stopped: the arm stays where it was last clear until the planned path comes back. ``path`` (..., n_steps, 3)
-    [m]; ``hand_front`` (..., n_steps), the x [m] of the hand's farthest point forward (None: no robot hand, a
-    person's); the wall spans ``y`` and ``z`` [m].
-    """
-    path = np.asarray(path, dtype=float)
-    if hand_front is None:
-        return path
-    free = ~(in_front(path, y, z) & (hand_front > plane - CLEARANCE))
-    free[..., 0] = True  # where the motion starts is where the arm is
-    steps = np.arange(path.shape[-2])
-    last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
-    return np.take_along_axis(path, last_free[..., None], axis=-2)
-
-
-class _WallSensor:
-    def __init__(self, perception: WallPerception):
-        self.perception = perception
-
-    def sense(self, frame) -> np.ndarray:
-        """The percentage painted, then each square (1 painted, 0 not), shape (1 + n_squares,)."""
-        squares = self.perception.painted_squares(frame)
-        return np.concatenate([[100.0 * squares.mean()], squares.astype(float)])
