@@ -29,7 +29,7 @@ from timing import best_time
 
 from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
 from cgda.execution.search import StageSearch
-from robots.environments import KinematicEnvironment, task_setup
+from robots.kinematic import KinematicEnvironment, task_setup
 
 N_WAYPOINTS, STEPS_PER_SEGMENT, EVALUATIONS, GOAL_POINTS = 3, 10, 4000, 20  # experiments/block_moving.toml
 

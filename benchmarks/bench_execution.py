@@ -40,15 +40,8 @@ from timing import best_time
 from cgda.errors import SettingsError
 from cgda.execution import execute, genes_to_waypoints, population_fitness, waypoints_to_trajectory
 from cgda.tasks import task_names
-from robots.environments import (
-    FRAME_PERIOD,
-    KinematicEnvironment,
-    SensedEnvironment,
-    TaskSetup,
-    speed_limited,
-    task_setup,
-)
-from robots.features import UNITS
+from robots.kinematic import FRAME_PERIOD, KinematicEnvironment, TaskSetup, speed_limited, task_setup
+from robots.sensed import SensedEnvironment
 from robots.simulation import Simulation, quiet
 
 N_WAYPOINTS = 5
@@ -162,7 +155,7 @@ def run(task: str, batches: tuple[int, ...], repeat: int, sensed: bool) -> bool:
     ours = KinematicEnvironment(setup)
     reference = ours.rollout(candidate_trajectories(setup, 1, seed=1))[0]
     goal = reference[np.linspace(0, reference.shape[0] - 1, GOAL_POINTS[task]).round().astype(int)]
-    unit = "/".join(sorted({UNITS[name] for name in setup.feature_names}))
+    unit = "/".join(sorted({setup.task.units[name] for name in setup.feature_names}))
     pinocchio, pybullet = PinocchioLoop(setup), PyBulletStep(setup)
     methods = {OURS: ours.rollout, "pinocchio-loop": pinocchio.rollout, "pybullet-step": pybullet.rollout}
     n_features = len(setup.feature_names)

@@ -13,10 +13,10 @@ import numpy as np
 
 from robots.camera import Camera
 from robots.humanoid import Humanoid
-from robots.perception import BlockPerception
-from robots.scenes import BlockScene
 from robots.simulation import Simulation
-from robots.teachers import BlockTeacher
+from robots.tasks.block_moving.perception import BlockPerception
+from robots.tasks.block_moving.scene import BlockScene
+from robots.tasks.block_moving.teacher import BlockTeacher
 
 ANCHOR_MS = 40.0
 

@@ -1,4 +1,4 @@
-"""The block-moving prediction (robots.tasks.block_moving.blocks_meeting) against a slow, obvious one.
+"""The block-moving prediction (robots.tasks.block_moving.prediction.blocks_meeting) against a slow, obvious one.
 
 The compiled prediction skips the hand's hull corners where their bounding box cannot reach the table or the red
 block, and tests a corner's x before it computes its y and z; the reference below computes every corner of every

@@ -67,7 +67,7 @@ def test_a_motion_through_the_red_block_pushes_it():
     assert any(
         "red" in contact["bodies"] and "green" in contact["bodies"] for contact in verification.physics["contacts"]
     )
-    # The kinematic prediction knows the push too (robots.tasks.block_moving.blocks_meeting), roughly.
+    # The kinematic prediction knows the push too (robots.tasks.block_moving.prediction.blocks_meeting), roughly.
     assert np.linalg.norm(verification.predicted[-1, :3] - red) > 0.03
     assert np.linalg.norm(verification.predicted[-1, :3] - verification.truth[-1, :3]) < 0.03 + size
 
