@@ -16,9 +16,9 @@ from cgda.generalization import generalize
 from cgda.recognition import dmf_library, recognize
 from cgda.runner.config import config_text, load_config, override
 from cgda.runner.goal_files import load_goal
-from robots.actions import ACTIONS, ActionTeacher
-from robots.features import BLOCK_FEATURES, block_features
-from robots.scenes import BlockScene
+from robots.tasks.block_moving.actions import ACTIONS, ActionTeacher
+from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
+from robots.tasks.block_moving.scene import BlockScene
 
 LAB_OUTPUTS = datasets.path("xgnitive-generalization")
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
