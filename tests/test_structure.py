@@ -1,6 +1,8 @@
-"""The code's shape, read with the standard library's ``ast``: no function in cgda/ longer than about 60 lines
-of code (docstrings, comments and blank lines aside), as the style asks, and no module of cgda importing
-another in a circle."""
+"""The code's shape, read with the standard library's ``ast``: no function in cgda/ or robots/ longer than about
+60 lines of code (docstrings, comments and blank lines aside), as the style asks; numba kernels aside, whose
+loops are written out for speed. (Import cycles: tests/test_import_graph.py.)
+
+``python tests/test_structure.py`` lists every function with its lines of code, longest first."""
 
 from __future__ import annotations
 
@@ -32,13 +34,19 @@ def code_lines(source: str, node: ast.FunctionDef | ast.AsyncFunctionDef) -> int
     )
 
 
-def long_functions(package: str = "cgda", limit: int = LIMIT) -> list[tuple[str, int]]:
-    """(module:function, lines of code) for every function of ``package`` over ``limit``."""
+def is_numba_kernel(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    """Decorated ``@numba.njit(...)``, ``@njit`` or the like."""
+    names = {ast.unparse(d.func if isinstance(d, ast.Call) else d) for d in node.decorator_list}
+    return any(name.split(".")[-1] in {"njit", "jit", "vectorize", "guvectorize"} for name in names)
+
+
+def long_functions(package: str, limit: int = LIMIT) -> list[tuple[str, int]]:
+    """(module:function, lines of code) for every function of ``package`` (numba kernels aside) over ``limit``."""
     found = []
     for path in sorted((ROOT / package).rglob("*.py")):
         source = path.read_text(encoding="utf-8")
         for node in ast.walk(ast.parse(source)):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and not is_numba_kernel(node):
                 count = code_lines(source, node)
                 if count > limit:
                     found.append((f"{path.relative_to(ROOT)}:{node.name}", count))
@@ -51,63 +59,18 @@ def test_the_counter_counts_code_only():
     assert isinstance(node, ast.FunctionDef) and code_lines(source, node) == 3
 
 
-def test_no_function_in_cgda_is_over_60_lines_of_code():
-    assert long_functions() == []
+def test_numba_kernels_are_told_apart():
+    source = "@numba.njit(cache=True)\ndef k(x):\n    return x\n\n@staticmethod\ndef f(x):\n    return x\n"
+    kernel, plain = ast.parse(source).body
+    assert isinstance(kernel, ast.FunctionDef) and is_numba_kernel(kernel)
+    assert isinstance(plain, ast.FunctionDef) and not is_numba_kernel(plain)
+
+
+def test_no_function_is_over_60_lines_of_code():
+    assert long_functions("cgda") + long_functions("robots") == []
 
 
 if __name__ == "__main__":
-    for name, count in long_functions(limit=0):
+    every = long_functions("cgda", limit=0) + long_functions("robots", limit=0)
+    for name, count in sorted(every, key=lambda found: -found[1])[:30]:
         print(f"{count:4d}  {name}")
-
-
-def imports(package: str = "cgda") -> dict[str, set[str]]:
-    """Each module of ``package`` -> the modules of ``package`` it imports (anywhere in it, at its top or in a
-    function: a circle through a function's import is a circle still)."""
-    modules = {}
-    for path in sorted((ROOT / package).rglob("*.py")):
-        parts = path.relative_to(ROOT).with_suffix("").parts
-        modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
-    graph: dict[str, set[str]] = {}
-    for name, path in modules.items():
-        found = set()
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.Import):
-                found.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                found.add(node.module)
-                found.update(f"{node.module}.{alias.name}" for alias in node.names)
-        graph[name] = {module for module in found if module in modules and module != name}
-    return graph
-
-
-def cycle(graph: dict[str, set[str]]) -> list[str]:
-    """A circle of imports in ``graph`` (its modules, the first repeated at the end), or [] if there is none."""
-    state: dict[str, int] = {}  # 1: on the path being walked, 2: done
-
-    def walk(module: str, path: list[str]) -> list[str]:
-        state[module] = 1
-        for imported in sorted(graph[module]):
-            if state.get(imported) == 1:
-                return path[path.index(imported) :] + [imported]
-            if imported not in state:
-                found = walk(imported, path + [imported])
-                if found:
-                    return found
-        state[module] = 2
-        return []
-
-    for module in sorted(graph):
-        if module not in state:
-            found = walk(module, [module])
-            if found:
-                return found
-    return []
-
-
-def test_the_cycle_finder_finds_a_circle():
-    assert cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
-    assert cycle({"a": {"b"}, "b": set()}) == []
-
-
-def test_no_module_of_cgda_imports_another_in_a_circle():
-    assert cycle(imports()) == []
