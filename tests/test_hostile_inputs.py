@@ -25,25 +25,40 @@ from cgda.demonstrations import Demonstration, DemonstrationSet, save_archive, s
 from cgda.errors import SettingsError
 
 CGDA = Path(sys.executable).parent / "cgda"
-# The command's own start (numpy, scipy imported) counts: the limit is on everything it holds at once.
+# The command's own start (numpy, scipy, numba imported) counts: the limit is on the private memory it holds at
+# its peak. Not the resident size: that also counts the pages of shared libraries it maps (llvmlite's 170 MB),
+# which depends on the page cache (the same import reads 53 MB in one venv and 107 MB in a fresh one).
 MEMORY_LIMIT_MB = 200
 # CPU seconds (user and system) of the whole command: its start (Python, numpy, scipy, numba: 1 to 2 s) and
 # the refusal, which must add little. CPU time, not wall time: the machine running the tests may be loaded.
 SECONDS_LIMIT = 5.0
 
-# Runs argv as its only child and writes the child's peak resident size (kB) and CPU seconds to a file.
+# Runs argv as its only child, sampling its private (anonymous) resident memory every 5 ms, and writes the
+# peak (kB) and the child's CPU seconds to a file. An allocation of the size the cases once made (GB, for
+# seconds) cannot slip between two samples.
 MEASURE = """
-import resource, subprocess, sys
-status = subprocess.run(sys.argv[2:]).returncode
+import resource, subprocess, sys, time
+child = subprocess.Popen(sys.argv[2:])
+peak = 0
+while child.poll() is None:
+    try:
+        with open(f"/proc/{child.pid}/status") as status:
+            for line in status:
+                if line.startswith("RssAnon:"):
+                    peak = max(peak, int(line.split()[1]))
+    except (FileNotFoundError, ProcessLookupError, ValueError):
+        pass
+    time.sleep(0.005)
 usage = resource.getrusage(resource.RUSAGE_CHILDREN)
 with open(sys.argv[1], "w") as report:
-    report.write(f"{usage.ru_maxrss} {usage.ru_utime + usage.ru_stime}")
-sys.exit(status)
+    report.write(f"{peak} {usage.ru_utime + usage.ru_stime}")
+sys.exit(child.returncode)
 """
 
 
 def cgda(*args, cwd: Path, env: dict | None = None, timeout: float = 60):
-    """Run the installed `cgda` with ``args`` in ``cwd``: its status, output, error, peak MB and CPU seconds."""
+    """Run the installed `cgda` with ``args`` in ``cwd``: its status, output, error, peak private MB and CPU
+    seconds."""
     report = cwd.parent / f".measure-{os.getpid()}-{time.monotonic_ns()}"
     done = subprocess.run(
         [sys.executable, "-c", MEASURE, str(report), str(CGDA), *map(str, args)],
