@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from cgda.registry import Registry
 
@@ -96,6 +97,15 @@ class Task(ABC):
     def save_taught(self, recorded: Sequence[object], *, seed: int, out: str | Path) -> Path:
         """Write the demonstrations :meth:`record_demonstration` gave (in their order) as :meth:`teach` writes
         its set, into the folder ``out``; return it."""
+
+    def figures(self, demonstrations: DemonstrationSet, *, incorrect: Sequence[str] = ()) -> dict[str, bytes]:
+        """The task's own figures of a taught (or recorded) set, which a run folder shows beside it: ``{file name:
+        PNG bytes}``, each name a plain file name ending ``.png`` (none by default).
+
+        ``demonstrations`` hold the set's features (each (n_steps, F)); a recorded set may hold other features
+        than :attr:`feature_names`. ``incorrect`` names the demonstrations taught wrong on purpose.
+        """
+        return {}
 
     @abstractmethod
     def outcome(self, perceived: Any, true: Any, predicted: Any) -> dict:

@@ -8,6 +8,8 @@ built-in names)."""
 
 from __future__ import annotations
 
+import inspect
+import json
 import math
 import sys
 from collections.abc import Iterator
@@ -17,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cgda.demonstrations import Demonstration
+from cgda.demonstrations import Demonstration, DemonstrationSet, name_problem
 from cgda.errors import SettingsError
 from cgda.execution import STRATEGIES, SearchSettings, execute, execute_online, waypoints_to_trajectory
 from cgda.execution.strategies import stages_problem
@@ -219,6 +221,61 @@ def test_every_step_is_a_step_of_its_name_reading_registered_steps(name):
     assert isinstance(step.version, int) and step.version >= 1
     order = [s.name for s in ordered()]
     assert all(needed in order and order.index(needed) < order.index(name) for needed in step.inputs)
+    # A sweep calls record(result, inputs, task) on every step a cell reached.
+    assert list(inspect.signature(step.record).parameters) == ["result", "inputs", "task"]
+
+
+def executed(trajectory: np.ndarray):
+    """An execution (FTE) whose best motion is ``trajectory`` (n_steps, J) [rad], its goal (2, 1)."""
+    from cgda.execution import ExecutionResult
+    from cgda.runner.steps import Executed
+
+    execution = ExecutionResult(
+        "fte", ("x",), trajectory[1:], trajectory, np.zeros((len(trajectory), 1)), 0.25, 7, np.zeros((1, 2)),
+        np.zeros(1), {}, "budget",
+    )  # fmt: skip
+    return Executed(execution, np.zeros((2, 1)), "")
+
+
+def test_the_built_in_steps_records_are_what_a_sweep_scores():
+    from cgda.runner.steps import Selected, Taught, Verified
+
+    task = TASKS.choose("block-moving")
+    described = [{"name": "demo-01", "incorrect": False}, {"name": "demo-02", "incorrect": True}]
+    times = np.linspace(0.0, 1.0, 5)
+    demonstrations = [Demonstration(d["name"], times, np.zeros((5, 1)), ("x",)) for d in described]
+    taught = Taught(DemonstrationSet(tuple(demonstrations), {"demonstrations": described}), {})
+    block = {"names": ["demo-01", "demo-02"], "zscores": [-1.0, 1.0], "discarded": ["demo-02"], "degenerate": False}
+    selected = Selected({"settings": {"alpha": 0.5}, "demonstrations": {**block, "kept": ["demo-01"]}})
+    records = {
+        "teach": STEPS.choose("teach").record(taught, Given("t"), task),
+        "select": STEPS.choose("select").record(selected, Given("t", teach=taught), task),
+        "execute": STEPS.choose("execute").record(executed(np.zeros((3, 1))), Given("t"), task),
+        "verify": STEPS.choose("verify").record(
+            Verified({"predicted": {"green_on_red_error_m": 0.01}, "perceived": None}, {}), Given("t"), task
+        ),
+    }
+    assert records["teach"] == {}
+    assert records["select"] == {
+        "select": {"alpha": 0.5},
+        "demonstrations": {
+            "discarded": ["demo-02"],
+            "expected": ["demo-02"],
+            "precision": 1.0,
+            "recall": 1.0,
+            "right": True,
+            "degenerate": False,
+            "names": ["demo-01", "demo-02"],
+            "zscores": [-1.0, 1.0],
+        },
+    }
+    assert records["execute"] == {
+        "execution": {"strategy": "fte", "best_fitness": 0.25, "evaluations": 7, "stop_reason": "budget"}
+    }
+    # Without the camera, success is judged on the prediction.
+    outcome = {"predicted": {"green_on_red_error_m": 0.01}, "perceived": None}
+    assert records["verify"] == {"outcome": outcome, "success": True}
+    assert all(json.loads(json.dumps(record)) == record for record in records.values())
 
 
 # ------------------------------------------------------------------------------------------------ tasks
@@ -231,6 +288,29 @@ def test_every_task_is_a_task_of_its_name(name):
     assert set(task.irrelevant_features) <= set(task.feature_names)
     assert set(task.physical_limits) == set(task.feature_names)
     assert all(lo < hi for lo, hi in task.physical_limits.values())
+
+
+def a_set(feature_names: tuple[str, ...], limits: np.ndarray, count: int = 3) -> DemonstrationSet:
+    """``count`` demonstrations of 20 samples over 0.8 s, drawn within ``limits`` (2, F): lo, hi."""
+    rng = np.random.default_rng(0)
+    times = np.linspace(0.0, 0.8, 20)
+    values = [rng.uniform(limits[0], limits[1], (20, len(feature_names))) for _ in range(count)]
+    return DemonstrationSet(
+        tuple(Demonstration(f"demo-{k + 1:02d}", times, v, feature_names) for k, v in enumerate(values)), {}
+    )
+
+
+@pytest.mark.parametrize("name", members(TASKS))
+def test_every_tasks_figures_are_pngs_under_plain_file_names(name):
+    task = TASKS.choose(name)
+    limits = np.array([task.physical_limits[f] for f in task.feature_names]).T
+    figures = task.figures(a_set(task.feature_names, limits), incorrect=("demo-02",))
+    assert isinstance(figures, dict)
+    for file_name, png in figures.items():
+        assert name_problem(file_name) is None and file_name.endswith(".png"), file_name
+        assert isinstance(png, bytes) and png.startswith(b"\x89PNG\r\n\x1a\n"), file_name
+    # A recorded set may hold other features than the task's: its figures are then of what is there, or none.
+    assert isinstance(task.figures(a_set(("a", "b"), np.array([[0.0, 0.0], [1.0, 1.0]]))), dict)
 
 
 def test_the_example_stage_is_chosen_on_the_command_line(tmp_path, capsys, monkeypatch):
@@ -279,3 +359,7 @@ def test_the_example_step_runs_after_the_execution_and_stores_what_it_loads(tmp_
     for name, content in step.store(result).items():
         (tmp_path / name).write_bytes(content)
     assert step.load(tmp_path) == result
+    # Its line in a sweep's results.jsonl holds its score.
+    assert step.record(result, inputs, TASKS.choose("block-moving")) == {
+        "smoothness": {"peak": result.peak, "joint": 1}
+    }

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
-from cgda.demonstrations import load_demonstrations
-from cgda.errors import UnknownChoiceError
+from cgda.demonstrations import Demonstration, DemonstrationSet, load_demonstrations
+from cgda.errors import SettingsError, UnknownChoiceError
 from cgda.execution import Environment
 from cgda.tasks import Task, get_task, task_names
 
@@ -38,6 +40,41 @@ def test_a_task_describes_its_features_limits_and_success(name):
     assert set(task.physical_limits) == set(features)
     assert all(lo < hi for lo, hi in task.physical_limits.values())
     assert task.success_criterion and "\n" not in task.success_criterion
+
+
+def centroids(feature_names: tuple[str, ...]) -> DemonstrationSet:
+    """Two demonstrations of ``feature_names``, 10 samples each; demo-02 taught wrong."""
+    times = np.linspace(0.0, 1.0, 10)
+    values = [np.full((10, len(feature_names)), float(k)) for k in range(2)]
+    metadata = {"demonstrations": [{"name": "demo-01"}, {"name": "demo-02", "incorrect": True}]}
+    return DemonstrationSet(
+        tuple(Demonstration(f"demo-{k + 1:02d}", times, v, feature_names) for k, v in enumerate(values)), metadata
+    )
+
+
+def test_block_moving_draws_each_blocks_centroid_it_has_the_features_of():
+    task = get_task("block-moving")
+    assert set(task.figures(centroids(task.feature_names))) == {"trajectories-red.png", "trajectories-green.png"}
+    assert set(task.figures(centroids(("x1", "y1", "z1", "distance")))) == {"trajectories-red.png"}
+    assert get_task("paint").figures(centroids(get_task("paint").feature_names)) == {}
+
+
+def test_a_run_writes_a_tasks_figures_only_under_plain_png_names(monkeypatch):
+    from cgda.runner.steps import Taught
+    from cgda.runner.steps.teach import task_figures
+
+    task = get_task("block-moving")
+    taught = Taught(centroids(("x1", "y1", "z1")), {})
+    drawn = task_figures("block-moving", taught)
+    assert list(drawn) == ["trajectories-red.png"]
+    assert (
+        drawn["trajectories-red.png"]
+        == task.figures(taught.demonstrations, incorrect=["demo-02"])["trajectories-red.png"]
+    )
+    for name, problem in (("../escape.png", "holds a path separator"), ("report.json", "does not end with .png")):
+        monkeypatch.setattr(type(task), "figures", lambda self, demonstrations, incorrect=(), name=name: {name: b""})
+        with pytest.raises(SettingsError, match=f"task 'block-moving': the figure name '{re.escape(name)}' {problem}"):
+            task_figures("block-moving", taught)
 
 
 @pytest.mark.slow

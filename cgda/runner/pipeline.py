@@ -109,7 +109,7 @@ def plan(step: Step, cell: Cell, keys: Mapping[str, str], stored: Stored, hooks:
 
 
 def inputs_of(step: Step, done: Done, stored: Stored) -> CellInputs:
-    """The inputs of ``step`` in a finished cell (for its ``publish``)."""
+    """The inputs of ``step`` in a finished cell (for its ``publish`` and its ``record``)."""
     return CellInputs(step, done.keys, stored)
 
 

@@ -38,9 +38,9 @@ from cgda.progress import ProgressLine
 from cgda.runner.cache import Cache, canonical
 from cgda.runner.config import DEFAULTS, MAX_SEED, check, config_text, load_config, read_toml, toml_value
 from cgda.runner.engines import check_engine, make_engine
-from cgda.runner.pipeline import Done, Pipeline
-from cgda.runner.scores import discard_scores
+from cgda.runner.pipeline import Done, Pipeline, inputs_of
 from cgda.runner.steps import VERIFY_MODES, Cell
+from cgda.tasks import Task, get_task
 
 GRID_SECTIONS = ("select", "generalize", "execute")
 SWEEP_KEYS = ("seeds", "verify", "plugins", "grid")
@@ -284,39 +284,17 @@ class _Results:
         self.stream.close()
 
 
-def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, truth) -> dict:
-    """One line of ``results.jsonl``: the cell's settings (the grid's; ``select``: all of the selection's), seed,
-    scores against ground truth, outcome, ``success``, ``error`` (None, or one line) and ``timing`` [s] of
-    each of its steps."""
+def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, truth: Task) -> dict:
+    """One line of ``results.jsonl``: the cell's settings (the grid's), seed, ``error`` (None, or one line),
+    ``success`` (None until a step judges it), what each step the cell reached adds (:meth:`Step.record`, in
+    the steps' order: the selection's settings and its scores against ``truth``, the execution, the outcome)
+    and ``timing`` [s] of each of its steps."""
     record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
-    keys = done.keys
-    if "select" in keys:
-        selection = pipeline.stored.result("select", keys["select"]).document
-        record["select"] = selection["settings"]
-        taught = pipeline.stored.result("teach", keys["teach"])
-        for kind, expected in (("demonstrations", taught.incorrect), ("features", truth.irrelevant_features)):
-            if kind in selection:
-                block = selection[kind]
-                record[kind] = {
-                    **discard_scores(block["discarded"], expected),
-                    "degenerate": block["degenerate"],
-                    "names": block["names"],
-                    "zscores": block["zscores"],
-                }
-    if "execute" in keys:
-        execution = pipeline.stored.result("execute", keys["execute"]).execution
-        record["execution"] = {
-            "strategy": execution.strategy,
-            "best_fitness": execution.best_fitness,
-            "evaluations": execution.evaluations,
-            "stop_reason": execution.stop_reason,
-        }
-    if "verify" in keys:
-        verification = pipeline.stored.result("verify", keys["verify"]).document
-        record["outcome"] = {"predicted": verification["predicted"], "perceived": verification["perceived"]}
-        judged = verification["perceived"] if verification["perceived"] is not None else verification["predicted"]
-        record["success"] = bool(truth.success(judged))
-    record["timing"] = {step: pipeline.stored.seconds(step, key) for step, key in keys.items()}
+    for step in pipeline.steps:
+        if step.name in done.keys:
+            result = pipeline.stored.result(step.name, done.keys[step.name])
+            record.update(step.record(result, inputs_of(step, done, pipeline.stored), truth))
+    record["timing"] = {step: pipeline.stored.seconds(step, key) for step, key in done.keys.items()}
     return record
 
 
@@ -352,7 +330,7 @@ def run_sweep(
     resume: bool = False,
     cache: str | os.PathLike | None = None,
     progress: bool = True,
-    truth: Callable[[str], object] | None = None,
+    truth: Callable[[str], Task] | None = None,
 ) -> dict:
     """Run every cell not yet in ``out/results.jsonl``; return the counts of what was requested and done.
 
@@ -367,7 +345,7 @@ def run_sweep(
         finished = {cell_id(r["settings"], r["seed"]) for r in previous}
         cells = sweep.cells()
         todo = [(s, seed, cell) for s, seed, cell in cells if cell_id(s, seed) not in finished]
-        truth = truth or _task_truth
+        truth = truth or get_task
         out.mkdir(parents=True, exist_ok=True)
         atomic_write(out / RESOLVED, json.dumps(sweep.resolved(), indent=1) + "\n")
         counts = {"cells": len(cells), "resumed": len(cells) - len(todo), "run": 0, "failed": 0, "cached": 0}
@@ -424,9 +402,3 @@ def _duration(seconds: float) -> str:
         return "?"
     minutes, seconds = divmod(int(round(seconds)), 60)
     return f"{minutes} min {seconds:02d} s" if minutes else f"{seconds} s"
-
-
-def _task_truth(task: str):
-    from cgda.tasks import get_task
-
-    return get_task(task)

@@ -1,7 +1,8 @@
 """An example step of one's own, in one file: ``smoothness`` reads the execution and scores its motion by its
 largest joint acceleration [rad/s^2] (second differences of the motion (n_steps, J), sampled every 40 ms).
 Import it (``--plugin smoothness_step``) and every cell runs it after ``execute``: stored in the cache under
-its key, published as ``smoothness.json`` in a run folder."""
+its key, published as ``smoothness.json`` in a run folder, and its peak and joint in each line of a sweep's
+``results.jsonl``."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from cgda.report import json_text
 from cgda.runner.cache import Files, step_key
 from cgda.runner.steps import SAMPLE_PERIOD, STEPS, Cell, Executed, Hooks, Job, Parts, Say
 from cgda.runner.steps.base import Inputs, Published
+from cgda.tasks import Task
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,9 @@ class SmoothnessStep:
 
     def summary(self, cell: Cell, result: Smoothness, say: Say) -> None:
         say.line(f"smoothness: peak joint acceleration {result.peak:.3g} rad/s^2 (joint {result.joint})")
+
+    def record(self, result: Smoothness, inputs: Inputs, task: Task) -> dict:
+        return {"smoothness": {"peak": result.peak, "joint": result.joint}}
 
 
 STEPS.register("smoothness")(SmoothnessStep())

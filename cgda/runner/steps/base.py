@@ -3,8 +3,9 @@ what it hands the pipeline to run (a :class:`Job`, or :class:`Parts` that run si
 steps (:data:`STEPS`).
 
 A step's result is a typed object in memory; ``store`` makes it the files the cache keeps, ``load`` reads it
-back from them, ``publish`` writes it into a run folder. Its key is made of its name, its version and what
-its ``key`` method takes from the cell and from the results of the steps named in ``inputs``.
+back from them, ``publish`` writes it into a run folder, ``record`` gives its part of a sweep's record. Its
+key is made of its name, its version and what its ``key`` method takes from the cell and from the results of
+the steps named in ``inputs``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from cgda.execution.settings import Checkpointer, Progress, no_progress
 from cgda.registry import Registry
 from cgda.runner.cache import Files
 from cgda.runner.config import Experiment
+from cgda.tasks import Task
 
 # Seconds per motion sample when a motion is written out or replayed (the lab's 40 ms loop).
 SAMPLE_PERIOD = 0.04
@@ -161,6 +163,12 @@ class Step(Protocol):
 
     def summary(self, cell: Cell, result: Any, say: Say) -> None:
         """Say what the result is, once it is there (computed or found stored)."""
+        ...
+
+    def record(self, result: Any, inputs: Inputs, task: Task) -> dict:
+        """What it adds to a sweep's record of the cell (its line of ``results.jsonl``), from its result, its
+        inputs and the cell's task (the ground truth it is scored against): JSON-ready keys of its own, merged
+        into the record in the steps' order; {} for nothing."""
         ...
 
 

@@ -23,6 +23,7 @@ from cgda.runner.cache import Files, folder_files, step_key
 from cgda.runner.config import ExecuteSection
 from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.camera import World, camera_files, environments, world_of
+from cgda.tasks import Task
 
 # 3: OET senses online.
 VERSION = 3
@@ -135,6 +136,18 @@ class ExecuteStep:
         """What comes next, for a motion planned in the model: its replay in the world."""
         if cell.verify == "camera" and not is_online(result.execution.strategy):
             say.line("verify: replaying the best motion in PyBullet, sensed by the head camera")
+
+    def record(self, result: Executed, inputs: Inputs, task: Task) -> dict:
+        """``execution``: the strategy, the best fitness, the evaluations spent and why the search stopped."""
+        execution = result.execution
+        return {
+            "execution": {
+                "strategy": execution.strategy,
+                "best_fitness": execution.best_fitness,
+                "evaluations": execution.evaluations,
+                "stop_reason": execution.stop_reason,
+            }
+        }
 
 
 STEPS.register("execute")(ExecuteStep())

@@ -16,6 +16,7 @@ from cgda.runner.goal_files import goal_from_json, goal_json, save_goal
 from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.select import Selected
 from cgda.runner.steps.teach import Taught
+from cgda.tasks import Task
 
 VERSION = 1
 
@@ -74,6 +75,10 @@ class GeneralizeStep:
 
     def summary(self, cell: Cell, result: GoalTrajectory, say: Say) -> None:
         """Nothing: the goal is in the run's report."""
+
+    def record(self, result: GoalTrajectory, inputs: Inputs, task: Task) -> dict:
+        """Nothing: a sweep scores the selection before it and the execution after it."""
+        return {}
 
 
 STEPS.register("generalize")(GeneralizeStep())

@@ -14,10 +14,11 @@ from cgda._io import atomic_write, read_json_object
 from cgda.report import json_text, plot_selection_block
 from cgda.runner.cache import Files, step_key
 from cgda.runner.config import SelectSection
+from cgda.runner.scores import discard_scores
 from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.teach import Taught
 from cgda.selection import dmf
-from cgda.tasks import get_task
+from cgda.tasks import Task, get_task
 
 VERSION = 1
 # The [select] settings DMF takes (the others, such as the limits' file, are read here).
@@ -112,6 +113,24 @@ class SelectStep:
                     f"select: {kind}: kept {len(block['kept'])} of {len(block['names'])}, discarded "
                     f"{', '.join(block['discarded']) or 'none'}"
                 )
+
+    def record(self, result: Selected, inputs: Inputs, task: Task) -> dict:
+        """``select``: all of the selection's settings; per selector that ran (``demonstrations``,
+        ``features``), its discards against the ground truth (the taught set's incorrect demonstrations, the
+        task's irrelevant features), whether it was degenerate, and its names and z-scores."""
+        document = result.document
+        record: dict = {"select": document["settings"]}
+        truth = (("demonstrations", inputs.result("teach").incorrect), ("features", task.irrelevant_features))
+        for kind, expected in truth:
+            if kind in document:
+                block = document[kind]
+                record[kind] = {
+                    **discard_scores(block["discarded"], expected),
+                    "degenerate": block["degenerate"],
+                    "names": block["names"],
+                    "zscores": block["zscores"],
+                }
+        return record
 
 
 STEPS.register("select")(SelectStep())

@@ -18,14 +18,14 @@ from cgda.demonstrations import (
     Demonstration,
     DemonstrationSet,
     load_demonstrations,
+    name_problem,
     save_demonstrations,
 )
 from cgda.errors import SettingsError
-from cgda.report import plot_trajectories
 from cgda.runner.cache import Files, folder_files, step_key, write_files
 from cgda.runner.config import TeachSection
 from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
-from cgda.tasks import get_task
+from cgda.tasks import Task, get_task
 
 # 2: each demonstration recorded in a world of its own.
 VERSION = 2
@@ -152,22 +152,39 @@ class TeachStep:
 
     def publish(self, result: Taught, where: Published) -> None:
         """``demonstrations/`` (a taught set's files: a resumed run rewrites only those that differ) and the
-        block's centroids, the incorrect demonstrations highlighted."""
+        task's figures of the set (:meth:`cgda.tasks.Task.figures`)."""
         recorded = recorded_settings(where.cell)
         if recorded is None:
             for name, content in result.files.items():
                 _write_unless_same(where.out / "demonstrations" / name, content)
         else:
             where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {recorded['from']}")
-        demonstrations = result.demonstrations
-        for colour, names in (("red", ("x1", "y1", "z1")), ("green", ("x2", "y2", "z2"))):
-            if set(names) <= set(demonstrations.feature_names):
-                title = f"{colour.capitalize()} block centroid [m]"
-                figure = plot_trajectories(demonstrations, names, title, highlight=result.incorrect)
-                atomic_write(where.out / f"trajectories-{colour}.png", figure)
+        for name, figure in task_figures(where.cell.task, result).items():
+            atomic_write(where.out / name, figure)
 
     def summary(self, cell: Cell, result: Taught, say: Say) -> None:
         """Nothing: the run says what it teaches before it starts."""
+
+    def record(self, result: Taught, inputs: Inputs, task: Task) -> dict:
+        """Nothing of its own: the selection scores itself against the taught set's incorrect demonstrations."""
+        return {}
+
+
+def task_figures(task: str, taught: Taught) -> dict[str, bytes]:
+    """The task's figures of the set, the incorrect demonstrations highlighted: ``{file name: PNG bytes}``.
+
+    Raises
+    ------
+    SettingsError
+        For a name that is not a plain file name ending ``.png`` (it would be written outside the run folder,
+        or as a file of another kind).
+    """
+    figures = get_task(task).figures(taught.demonstrations, incorrect=taught.incorrect)
+    for name in figures:
+        problem = name_problem(name) or (None if str(name).endswith(".png") else "does not end with .png")
+        if problem is not None:
+            raise SettingsError(f"task {task!r}: the figure name {name!r} {problem}")
+    return figures
 
 
 def _write_unless_same(path: Path, content: bytes) -> None:

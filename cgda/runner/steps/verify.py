@@ -24,7 +24,7 @@ from cgda.runner.config import VerifySection
 from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.camera import World, camera_files, environments, perturbation_settings, world_of
 from cgda.runner.steps.execute import Executed
-from cgda.tasks import get_task
+from cgda.tasks import Task, get_task
 
 # 2: the robot's sensing knows a turned block and where something in front cuts its view off.
 VERSION = 2
@@ -134,6 +134,16 @@ class VerifyStep:
 
     def summary(self, cell: Cell, result: Verified, say: Say) -> None:
         """Nothing: the outcome is in the run's report."""
+
+    def record(self, result: Verified, inputs: Inputs, task: Task) -> dict:
+        """``outcome`` (predicted; perceived, or None without the camera) and ``success`` by the task's
+        criterion, judged on what the camera perceived where it looked, else on the prediction."""
+        document = result.document
+        judged = document["perceived"] if document["perceived"] is not None else document["predicted"]
+        return {
+            "outcome": {"predicted": document["predicted"], "perceived": document["perceived"]},
+            "success": bool(task.success(judged)),
+        }
 
 
 STEPS.register("verify")(VerifyStep())

@@ -5,20 +5,24 @@ block on the red one from some side (:class:`.teacher.BlockTeacher`); the incorr
 instead. Features: the paper's 13 (:data:`.features.BLOCK_FEATURES`); a correct selection discards the four that
 depend on where the green block starts (x2, y2, x1-x2, y1-y2). The robot starts holding the green block beside
 the red one (the side follows the seed), moves its shoulder and elbow, lets go and withdraws; success is the green
-block resting on the red one. The kinematic prediction: :mod:`.prediction`.
+block resting on the red one. The kinematic prediction: :mod:`.prediction`; the taught set's figures:
+:mod:`.figures`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
+from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from robots.kinematic import hand_hull, reach
 from robots.simulation import TIME_STEP
 from robots.tasks.base import SimulatedTask
 from robots.tasks.block_moving.features import BLOCK_FEATURES, UNITS, block_features
+from robots.tasks.block_moving.figures import trajectory_figures
 from robots.tasks.block_moving.perception import BlockPerception, BlockSensor, tracked_block_features
 from robots.tasks.block_moving.prediction import blocks_meeting, hand_clearance
 from robots.tasks.block_moving.scene import BlockScene
@@ -151,6 +155,10 @@ class BlockMoving(SimulatedTask):
                 simulation.carry(name, path[step])
             else:
                 simulation.put_down(name)
+
+    def figures(self, demonstrations: DemonstrationSet, *, incorrect: Sequence[str] = ()) -> dict[str, bytes]:
+        """Each block's centroid over the set (:func:`.figures.trajectory_figures`)."""
+        return trajectory_figures(demonstrations, incorrect)
 
     # ------------------------------------------------------------------ sensing
 
