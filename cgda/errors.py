@@ -28,3 +28,11 @@ class UnknownChoiceError(CGDAError, ValueError):
 
 class SettingsError(CGDAError, ValueError):
     """Settings that cannot work together (for example limits with hi <= lo)."""
+
+
+class StageError(CGDAError):
+    """A registered stage (often a plugin's) that raised or broke its kind's contract; the message names it."""
+
+    def __init__(self, kind: str, name: str, module: str, problem: str):
+        super().__init__(f"{kind} {name!r} (from {module}) {problem}")
+        self.kind, self.name, self.module = kind, name, module

@@ -15,7 +15,17 @@ import numpy as np
 from cgda._io import read_only
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
-from cgda.stages import DISSIMILARITIES, FILTERS, MAPPINGS, NORMALIZATIONS, REDUCTIONS, check_limits, choose
+from cgda.stages import (
+    DISSIMILARITIES,
+    FILTERS,
+    MAPPINGS,
+    NORMALIZATIONS,
+    REDUCTIONS,
+    call,
+    check_limits,
+    choose,
+    stage_error,
+)
 
 
 @dataclass(frozen=True)
@@ -173,7 +183,7 @@ def _filtered(
     # An embedding (MDS) can tell points apart whose scores (distances from its centre) are equal.
     if uninformative(scores, bound) and (embedding is None or uninformative(embedding.ravel(), bound)):
         return np.zeros(len(scores)), np.zeros(len(scores), bool), True
-    z, discard = FILTERS[filter](scores, embedding, alpha)
+    z, discard = call("filter", filter, scores, embedding, alpha)
     return z, discard, False
 
 
@@ -181,7 +191,7 @@ def _normalized(
     demonstrations: DemonstrationSet, normalization: str, limits: Mapping[str, Sequence[float]] | None
 ) -> list[np.ndarray]:
     limit_array = None if limits is None else check_limits(limits, demonstrations.feature_names)
-    return choose(NORMALIZATIONS, "normalization", normalization)(demonstrations.values, limit_array)
+    return call("normalization", normalization, demonstrations.values, limit_array)
 
 
 def select_demonstrations(
@@ -202,16 +212,19 @@ def select_demonstrations(
     normalize each -> reduce each to a series -> R x R dissimilarity -> V per demonstration -> filter.
     """
     settings = _settings(normalization, dissimilarity, mapping, filter, alpha, band, reduction=reduction)
-    reduce = choose(REDUCTIONS, "reduction", reduction)
+    choose(REDUCTIONS, "reduction", reduction)
     if len(demonstrations) < 2:
         raise SettingsError(f"demonstration selection needs at least 2 demonstrations, not {len(demonstrations)}")
     normalized = _normalized(demonstrations, normalization, limits)
-    series = [reduce(v) for v in normalized]
-    matrix = DISSIMILARITIES[dissimilarity](series, band=band, n_jobs=n_jobs)
-    scores, embedding = MAPPINGS[mapping](matrix)
+    series = [call("reduction", reduction, v) for v in normalized]
+    widths = sorted({s.shape[1] for s in series})
+    if len(widths) > 1:
+        raise stage_error("reduction", reduction, f"returned series of different widths {widths}")
+    matrix = call("dissimilarity", dissimilarity, series, band=band, n_jobs=n_jobs)
+    scores, embedding = call("mapping", mapping, matrix)
     # A dissimilarity is at most about the largest |entry| of the series, which the reduction of |values|
     # bounds: a sum over n terms of magnitude m can be off by rounding of n * m, even where it cancels to 0.
-    magnitude = max(float(np.abs(reduce(np.abs(v))).max()) for v in normalized)
+    magnitude = max(float(np.abs(call("reduction", reduction, np.abs(v))).max()) for v in normalized)
     z, discard, degenerate = _filtered(filter, scores, embedding, alpha, len(demonstrations) * magnitude)
     return Selection(
         "demonstrations", demonstrations.names, matrix, scores, z, discard, settings, embedding, degenerate
@@ -245,10 +258,9 @@ def select_features(
         )
     normalized = _normalized(demonstrations, normalization, limits)
     if matrices is None:
-        dissimilar = DISSIMILARITIES[dissimilarity]
         matrices = np.stack(
             [
-                dissimilar([v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
+                call("dissimilarity", dissimilarity, [v[:, [f]] for v in normalized], band=band, n_jobs=n_jobs)
                 for f in range(len(demonstrations.feature_names))
             ]
         )

@@ -28,7 +28,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.errors import CGDAError, SettingsError, StageError, UnknownChoiceError
 from cgda.registry import Registry
 
 Values = Sequence[np.ndarray]
@@ -354,3 +354,127 @@ def register(kind: str, name: str) -> Callable[[Stage], Stage]:
     if kind not in STAGES:
         raise UnknownChoiceError("stage kind", kind, STAGES)
     return STAGES[kind].register(name)
+
+
+# ------------------------------------------------------------------------------------------ the boundary
+
+# A dissimilarity matrix's asymmetry and diagonal may be off by rounding of this fraction of its largest entry:
+# the built-in euclidean one subtracts squares, so its near-zero entries carry the rounding of the squares.
+_MATRIX_TOLERANCE = 1e-6
+
+
+def call(kind: str, name: str, *args: Any, **kwargs: Any) -> Any:
+    """Call the stage ``name`` of ``kind`` as the selection does, and check what it returns (the module's
+    description) before anything uses it.
+
+    A stage that raises (or calls ``sys.exit``) or returns something its kind cannot return is a
+    :class:`StageError` naming the stage and its module: a plugin's garbage is refused where it enters, not
+    blamed on the data or on cgda. Values that are not finite are refused only from a stage of one's own: the
+    built-in stages give them where the data's values overflow, which the selection reports as such.
+    """
+    stage = choose(STAGES[kind], kind, name)
+    module = getattr(stage, "__module__", None) or "?"
+    fail = _failure(kind, name, module)
+    try:
+        returned = stage(*args, **kwargs)
+    except CGDAError:
+        raise
+    except SystemExit as leaving:
+        raise fail(f"called sys.exit({leaving.code!r})") from None
+    except Exception as error:
+        if module == __name__:
+            raise  # a built-in stage's own failure is a bug in cgda, shown as one
+        raise fail(f"failed: {type(error).__name__}: {error}".splitlines()[0]) from None
+    _CHECKS[kind](returned, args, fail, module != __name__)
+    return returned
+
+
+def _failure(kind: str, name: str, module: str) -> Callable[[str], StageError]:
+    return lambda problem: StageError(kind, name, module, problem)
+
+
+def stage_error(kind: str, name: str, problem: str) -> StageError:
+    """The error for what the stage ``name`` of ``kind`` returned over several calls (``problem``)."""
+    return StageError(kind, name, getattr(STAGES[kind][name], "__module__", None) or "?", problem)
+
+
+def _array(value: Any, what: str, ndim: int, fail: Callable[[str], StageError], finite: bool) -> np.ndarray:
+    """``value`` if it is a real-valued array of ``ndim`` dimensions (finite where ``finite``)."""
+    if not isinstance(value, np.ndarray):
+        raise fail(f"returned {what} as a {type(value).__name__}, not a numpy array")
+    if value.dtype.kind not in "fiu":
+        raise fail(f"returned {what} of dtype {value.dtype}, not real numbers")
+    if value.ndim != ndim:
+        raise fail(f"returned {what} of shape {value.shape}, not {ndim}-D")
+    if finite and not np.all(np.isfinite(value)):
+        raise fail(f"returned {what} with {np.count_nonzero(~np.isfinite(value))} values not finite (NaN or inf)")
+    return value
+
+
+def _pair(returned: Any, what: str, fail: Callable[[str], StageError]) -> tuple[Any, Any]:
+    if not isinstance(returned, tuple) or len(returned) != 2:
+        raise fail(f"returned a {type(returned).__name__}, not a pair ({what})")
+    return returned
+
+
+def _check_normalization(returned: Any, args: tuple, fail: Callable[[str], StageError], finite: bool) -> None:
+    values = args[0]
+    if not isinstance(returned, (list, tuple)) or len(returned) != len(values):
+        count = len(returned) if isinstance(returned, (list, tuple)) else type(returned).__name__
+        raise fail(f"returned {count} demonstrations' values for {len(values)}, not a list of as many arrays")
+    for k, (before, after) in enumerate(zip(values, returned)):
+        _array(after, f"values of demonstration {k + 1}", 2, fail, finite)
+        if after.shape != before.shape:
+            raise fail(f"returned values of demonstration {k + 1} of shape {after.shape}, not {before.shape}")
+
+
+def _check_reduction(returned: Any, args: tuple, fail: Callable[[str], StageError], finite: bool) -> None:
+    series = _array(returned, "a series", 2, fail, finite)
+    if series.shape[0] < 1 or series.shape[1] < 1:
+        raise fail(f"returned an empty series of shape {series.shape}")
+
+
+def _check_dissimilarity(returned: Any, args: tuple, fail: Callable[[str], StageError], finite: bool) -> None:
+    count = len(args[0])
+    matrix = _array(returned, "a dissimilarity matrix", 2, fail, finite)
+    if matrix.shape != (count, count):
+        raise fail(f"returned a dissimilarity matrix of shape {matrix.shape} for {count} series, not square")
+    if not np.all(np.isfinite(matrix)):
+        return  # a built-in stage's overflow: the selection refuses it as such
+    if np.any(matrix < 0):
+        raise fail(f"returned a dissimilarity matrix with negative entries (smallest {matrix.min():g})")
+    tolerance = _MATRIX_TOLERANCE * float(matrix.max(initial=0.0))
+    if np.any(np.abs(matrix - matrix.T) > tolerance):
+        raise fail("returned a dissimilarity matrix that is not symmetric")
+    if np.any(np.abs(np.diag(matrix)) > tolerance):
+        raise fail("returned a dissimilarity matrix whose diagonal is not zero")
+
+
+def _check_mapping(returned: Any, args: tuple, fail: Callable[[str], StageError], finite: bool) -> None:
+    count = len(args[0])
+    scores, embedding = _pair(returned, "scores and an embedding or None", fail)
+    if _array(scores, "scores", 1, fail, finite).shape != (count,):
+        raise fail(f"returned {scores.shape[0]} scores for {count} items")
+    if embedding is not None and _array(embedding, "an embedding", 2, fail, finite).shape[0] != count:
+        raise fail(f"returned an embedding of {embedding.shape[0]} points for {count} items")
+
+
+def _check_filter(returned: Any, args: tuple, fail: Callable[[str], StageError], finite: bool) -> None:
+    count = len(args[0])
+    z, discard = _pair(returned, "z-scores and a boolean discard mask", fail)
+    if _array(z, "z-scores", 1, fail, finite).shape != (count,):
+        raise fail(f"returned {z.shape[0]} z-scores for {count} items")
+    if not isinstance(discard, np.ndarray) or discard.dtype != bool:
+        what = f"dtype {discard.dtype}" if isinstance(discard, np.ndarray) else f"a {type(discard).__name__}"
+        raise fail(f"returned a discard mask of {what}, not a numpy array of bool")
+    if discard.shape != (count,):
+        raise fail(f"returned a discard mask of shape {discard.shape} for {count} items")
+
+
+_CHECKS: dict[str, Callable[[Any, tuple, Callable[[str], StageError], bool], None]] = {
+    "normalization": _check_normalization,
+    "reduction": _check_reduction,
+    "dissimilarity": _check_dissimilarity,
+    "mapping": _check_mapping,
+    "filter": _check_filter,
+}

@@ -26,7 +26,7 @@ from cgda.plugins import load_plugins
 from cgda.registry import Registry
 from cgda.runner.engines import ENGINES, run_job
 from cgda.runner.steps import STEPS, Step, ordered
-from cgda.stages import STAGES
+from cgda.stages import STAGES, call
 from cgda.tasks import TASKS, Task
 
 PLUGINS = Path(__file__).resolve().parent / "plugins"
@@ -120,6 +120,27 @@ def test_every_filter_gives_floats_and_bools(name):
     zscores, discard = STAGES["filter"].choose(name)(scores, None, 0.5)
     assert zscores.shape == discard.shape == (5,)
     assert zscores.dtype.kind == "f" and discard.dtype == bool
+
+
+def boundary_arguments(kind: str) -> tuple[tuple, dict]:
+    """What the selection gives a stage of ``kind``: arguments and keywords, from five series (R = 5)."""
+    matrix = STAGES["dissimilarity"].choose("euclidean")(series(), band=None, n_jobs=1)
+    return {
+        "normalization": ((series(), np.array([[-10.0] * 3, [10.0] * 3])), {}),
+        "reduction": ((series()[0],), {}),
+        "dissimilarity": ((series(),), {"band": None, "n_jobs": 1}),
+        "mapping": ((matrix,), {}),
+        "filter": ((np.array([1.0, 1.1, 9.0, 0.9, 1.05]), None, 0.5), {}),
+    }[kind]
+
+
+@pytest.mark.parametrize(
+    "kind, name", [(kind, name) for kind, registry in STAGES.items() for name in members(registry)]
+)
+def test_every_stage_passes_the_registry_boundary(kind, name):
+    # The selection calls every stage through cgda.stages.call, which refuses what breaks the kind's contract.
+    args, keywords = boundary_arguments(kind)
+    assert call(kind, name, *args, **keywords) is not None
 
 
 # ------------------------------------------------------------------------------------------ generalizers

@@ -367,8 +367,7 @@ def test_case_5_a_device_is_written_through_and_stays_a_device(scratch):
     assert stat.S_ISCHR((scratch / "null").lstat().st_mode) and (scratch / "sel" / ".cgda-output").exists()
 
 
-# ------------------------------------------------------------------ case 8, at a plugin's import only
-# (a stage's output at the registry boundary is cgda/stages.py's, which the runner's refactoring rewrites)
+# ------------------------------------------------------------------ case 8, at a plugin's import
 
 
 def test_case_8_a_plugin_that_exits_or_is_interrupted_while_it_imports(scratch):
@@ -392,6 +391,89 @@ def test_case_8_a_plugin_that_exits_or_is_interrupted_while_it_imports(scratch):
     _, error = process.communicate(timeout=30)
     assert process.returncode == 130 and error == "cgda: interrupted\n"
     assert not (scratch / "sel").exists()
+
+
+# ------------------------------------------------------------ case 8, a stage's output at the registry boundary
+
+GARBAGE = """
+import sys
+import numpy as np
+import cgda.stages as s
+
+@s.register("filter", "integers")
+def integers(scores, embedding, alpha):
+    z = s.zscores(scores)
+    return z, (z > alpha).astype(int)
+
+@s.register("filter", "short")
+def short(scores, embedding, alpha):
+    z = s.zscores(scores)
+    return z, (z > alpha)[:-1]
+
+@s.register("filter", "quits")
+def quits(scores, embedding, alpha):
+    sys.exit(0)
+
+@s.register("filter", "raises")
+def raises(scores, embedding, alpha):
+    return {}["no such key"]
+
+@s.register("dissimilarity", "wide")
+def wide(series, band=None, n_jobs=-1):
+    return np.ones((len(series), len(series) + 1))
+
+@s.register("dissimilarity", "negative")
+def negative(series, band=None, n_jobs=-1):
+    matrix = np.ones((len(series), len(series)))
+    np.fill_diagonal(matrix, 0.0)
+    return -matrix
+
+@s.register("dissimilarity", "lopsided")
+def lopsided(series, band=None, n_jobs=-1):
+    return np.triu(np.ones((len(series), len(series))), 1)
+
+@s.register("dissimilarity", "diagonal")
+def diagonal(series, band=None, n_jobs=-1):
+    return np.ones((len(series), len(series)))
+
+@s.register("mapping", "nan")
+def nan(matrix):
+    return np.full(len(matrix), np.nan), None
+
+@s.register("normalization", "drops")
+def drops(values, limits=None):
+    return list(values)[1:]
+
+@s.register("reduction", "words")
+def words(values):
+    return np.array([["a"]])
+"""
+
+
+@pytest.mark.parametrize(
+    "option, fragment",
+    [
+        ("--filter=integers", "filter 'integers' (from garbage) returned a discard mask of dtype int64, not"),
+        ("--filter=short", "filter 'short' (from garbage) returned a discard mask of shape (3,) for 4 items"),
+        ("--filter=quits", "filter 'quits' (from garbage) called sys.exit(0)"),
+        ("--filter=raises", "filter 'raises' (from garbage) failed: KeyError: 'no such key'"),
+        ("--dissimilarity=wide", "dissimilarity 'wide' (from garbage) returned a dissimilarity matrix of shape (4, 5)"),
+        ("--dissimilarity=negative", "returned a dissimilarity matrix with negative entries (smallest -1)"),
+        ("--dissimilarity=lopsided", "returned a dissimilarity matrix that is not symmetric"),
+        ("--dissimilarity=diagonal", "returned a dissimilarity matrix whose diagonal is not zero"),
+        ("--mapping=nan", "mapping 'nan' (from garbage) returned scores with 4 values not finite (NaN or inf)"),
+        ("--normalization=drops", "normalization 'drops' (from garbage) returned 3 demonstrations' values for 4"),
+        ("--reduction=words", "reduction 'words' (from garbage) returned a series of dtype <U1, not real numbers"),
+    ],
+)
+def test_case_8_a_stages_garbage_is_refused_naming_the_stage(scratch, option, fragment):
+    (scratch / "garbage.py").write_text(GARBAGE)
+    before = tree(scratch)
+    result = cgda(
+        "select", "demos", "--plugin", "./garbage.py", option, "--out", "sel", "--json", "s.json", cwd=scratch
+    )
+    refused(result, fragment)
+    assert tree(scratch) == before  # no selection folder, no JSON that keeps and discards the same one
 
 
 def test_case_4_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path):
