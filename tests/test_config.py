@@ -86,7 +86,7 @@ BAD_CONFIGS = [
     ("[teach]\ndemos = 0\n", "[teach] demos: 0 is too small (valid: an integer >= 1)"),
     ("[teach]\nincorrect = 12\n", "[teach] incorrect: 12 is more than demos = 10 (valid: 0 to 10)"),
     ('[teach]\ntask = "pant"\n', "[teach] task: unknown task 'pant' (valid: block-moving, paint)"),
-    ("[teach]\nwidth = 100000\n", "[teach] width: 100000 is too large (valid: an integer from 16 to 4096)"),
+    ("[teach]\nwidth = 100000\n", "[teach] width: 100000 is too large (valid: an integer from 64 to 4096)"),
     ("[teach]\ndemos = 1\nincorrect = 0\n", "demonstration selection compares at least 2"),
     ("[experiment]\nseed = -1\n", "[experiment] seed: -1 is too small (valid: an integer from 0 to"),
     ('[experiment]\nname = "../elsewhere"\n', "[experiment] name: '../elsewhere' cannot name a folder inside runs/"),
@@ -133,7 +133,7 @@ BAD_CONFIGS = [
         "[execute] final_evaluations: 1000 must leave a generation of 16 to every waypoint (valid: from 16 to 936)",
     ),
     ('[execute]\ngoal_points = "all"\n', "[execute] goal_points: 'all' is not an integer"),
-    ("[verify]\nheight = 8\n", "[verify] height: 8 is too small (valid: an integer from 16 to 4096)"),
+    ("[verify]\nheight = 8\n", "[verify] height: 8 is too small (valid: an integer from 48 to 4096)"),
     ("[teach\n", "not valid TOML"),
     (b"\xff\xfe[teach]\n", "not valid TOML"),
 ]

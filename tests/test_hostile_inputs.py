@@ -490,3 +490,47 @@ def test_case_4_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+# ---------------------------------------------------------------------------------------------- case 9
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+@pytest.mark.parametrize(
+    "body, fragment",
+    [
+        ('[teach]\nrobot = "r2d2"\n', "[teach] robot: unknown robot 'r2d2' (valid: icub, romeo, talos)"),
+        ('[execute]\nrobot = "r2d2"\n', "[execute] robot: unknown robot 'r2d2' (valid: icub, romeo, talos)"),
+        ('[teach]\ntask = "juggling"\n', "[teach] task: unknown task 'juggling' (valid: "),
+        ('[select]\nfilter = "sieve"\n', "[select] filter: unknown filter 'sieve' (valid: "),
+        ('[execute]\nstrategy = "guess"\n', "[execute] strategy: unknown strategy 'guess' (valid: "),
+        ("[teach]\nwidth = 16\n", "[teach] width: 16 is too small (valid: an integer from 64 to 4096)"),
+        ("[verify]\nheight = 24\n", "[verify] height: 24 is too small (valid: an integer from 48 to 4096)"),
+        ('[select]\nalpha = "1.0"\n', "[select] alpha: '1.0' is not a number (valid: a finite number > 0)"),
+        ("[execute]\npopulation = true\n", "[execute] population: True is not an integer (valid: an integer >= 2)"),
+        ("[teach]\ndemos = 4.0\n", "[teach] demos: 4.0 is not an integer (valid: an integer >= 1)"),
+    ],
+)
+def test_case_9_an_experiment_is_refused_when_it_is_loaded(tmp_path, body, fragment):
+    (tmp_path / "exp.toml").write_text(body)
+    result = cgda("run", "exp.toml", "--out", "k", cwd=tmp_path)
+    refused(result, f"exp.toml: {fragment}", "run")
+    assert result[4] < SECONDS_LIMIT  # before any teaching
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exp.toml"]
+
+
+@pytest.mark.parametrize(
+    "grid, fragment",
+    [
+        ('"execute.robot" = ["talos", "r2d2"]', "\"execute.robot\": 'r2d2': [execute] robot: unknown robot 'r2d2'"),
+        ('"select.alpha" = ["0.5"]', "\"select.alpha\": '0.5': [select] alpha: '0.5' is not a number"),
+        ('"execute.population" = [true, 8]', '"execute.population": True: [execute] population: True is not an'),
+    ],
+)
+def test_case_9_a_sweep_grid_value_is_refused_before_any_cell_runs(tmp_path, grid, fragment):
+    base = (EXPERIMENTS / "block_moving.toml").resolve()
+    (tmp_path / "s.toml").write_text(f'base = "{base}"\n[sweep]\nseeds = [0]\n[sweep.grid]\n{grid}\n')
+    result = cgda("sweep", "s.toml", "--out", "lab", cwd=tmp_path)
+    refused(result, f"s.toml: [sweep.grid] {fragment}", "sweep")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]

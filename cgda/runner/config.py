@@ -41,6 +41,9 @@ from cgda.errors import InputError, SettingsError
 
 # Camera images the renderers can allocate: PyBullet's tiny renderer and EGL both handle 4096 x 4096.
 MAX_PIXELS = 4096
+# The smallest camera image the perception finds the tasks' objects in: both shipped tasks were taught at
+# 64 x 48; at 32 x 24 (and 16 x 16) the blocks cover too few pixels and teaching or the replay stops part way.
+MIN_WIDTH, MIN_HEIGHT = 64, 48
 # Seeds feed numpy's SeedSequence and cma; both take any integer below 2**32 the same way everywhere.
 MAX_SEED = 2**32 - 1
 
@@ -58,6 +61,13 @@ def _stages(kind: str) -> Callable[[], Iterable[str]]:
         return STAGES[kind]
 
     return names
+
+
+def _robots() -> Iterable[str]:
+    # The humanoids the robots package can build (their URDFs); imported only when a robot is checked.
+    from robots.humanoid import MODELS
+
+    return MODELS
 
 
 def _generalizers() -> Iterable[str]:
@@ -79,6 +89,7 @@ CHOICES: dict[str, Callable[[], Iterable[str]]] = {
     **{kind: _stages(kind) for kind in ("normalization", "reduction", "dissimilarity", "mapping", "filter")},
     "method": _generalizers,
     "strategy": _strategies,
+    "robot": _robots,
 }
 
 
@@ -181,10 +192,9 @@ class TeachSection(Section):
     task: str = choice("block-moving", "task")
     demos: int = integer(10, 1)
     incorrect: int = integer(2, 0)
-    width: int = integer(640, 16, MAX_PIXELS)
-    height: int = integer(480, 16, MAX_PIXELS)
-    # The robot is checked when the task builds it (its URDF, by yourdfpy): cgda does not know the robots.
-    robot: str = Field("talos", description="the humanoid whose head camera watches (talos, icub, romeo)")
+    width: int = integer(640, MIN_WIDTH, MAX_PIXELS)
+    height: int = integer(480, MIN_HEIGHT, MAX_PIXELS)
+    robot: str = choice("talos", "robot")
 
     @model_validator(mode="after")
     def _incorrect_among_demos(self) -> TeachSection:
@@ -269,7 +279,7 @@ class ExecuteSection(Section):
     # OET: evaluations kept for the last waypoint's search; the other waypoints share the rest.
     final_evaluations: int | None = integer(None, 1)
     goal_points: int | None = integer(None, 2)
-    robot: str = Field("talos", description="the humanoid that executes (talos, icub, romeo)")
+    robot: str = choice("talos", "robot")
 
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:
@@ -300,8 +310,8 @@ class PerturbSection(Section):
 
 
 class VerifySection(Section):
-    width: int = integer(640, 16, MAX_PIXELS)
-    height: int = integer(480, 16, MAX_PIXELS)
+    width: int = integer(640, MIN_WIDTH, MAX_PIXELS)
+    height: int = integer(480, MIN_HEIGHT, MAX_PIXELS)
 
 
 class Experiment(BaseModel):
