@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import signal
 import sys
@@ -214,15 +215,22 @@ def _generalize(args: argparse.Namespace) -> int:
 
 
 def _generalized(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from cgda.demonstrations import check_point_count, load_demonstrations
-    from cgda.generalization import generalize
+    from cgda.errors import InputError
+    from cgda.generalization import NotFiniteError, generalize
     from cgda.runner.goal_files import save_goal
 
+    names = [name.strip() for name in args.features.split(",")] if args.features else []
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise SettingsError(f"--features {args.features}: {', '.join(map(repr, repeated))} named twice")
     demonstrations = load_demonstrations(
         args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
     )
-    if args.features:
-        demonstrations = demonstrations.select_features([name.strip() for name in args.features.split(",")])
+    if names:
+        demonstrations = demonstrations.select_features(names)
     if args.intervals is not None:
         check_point_count(demonstrations, args.intervals, "--intervals")
     if args.method == "lab":
@@ -235,13 +243,35 @@ def _generalized(args: argparse.Namespace) -> int:
             options["interval_seconds"] = args.interval_seconds
     else:
         options = {"n_points": args.intervals}
-    goal = generalize(demonstrations, args.method, **options)
+    # Overflow in huge values is not silent: the goal refuses values that are not finite, named here.
+    with np.errstate(all="ignore"):
+        try:
+            goal = generalize(demonstrations, args.method, **options)
+        except NotFiniteError:
+            goal = None
+    # DBA's alignment costs overflow before its goal does: then it aligned nothing and the goal is wrong.
+    if goal is None or not all(map(math.isfinite, _numbers(goal.details))):
+        largest = max(float(np.abs(d.values).max()) for d in demonstrations)
+        raise InputError(
+            args.path,
+            f"the {args.method} generalization overflowed: the values (largest |value| {largest:g}) are too "
+            "large for its sums; rescale them (smaller units)",
+        )
     save_goal(goal, args.out)
     print(
         f"goal of {goal.n_points} points ({', '.join(goal.feature_names)}) from {len(demonstrations)} "
         f"demonstrations written to {args.out}"
     )
     return 0
+
+
+def _numbers(value: object) -> list[float]:
+    """Every number (not a bool) in a JSON-like value of dicts, lists and tuples."""
+    if isinstance(value, dict):
+        return [number for item in value.values() for number in _numbers(item)]
+    if isinstance(value, (list, tuple)):
+        return [number for item in value for number in _numbers(item)]
+    return [float(value)] if isinstance(value, (int, float)) and not isinstance(value, bool) else []
 
 
 def _add_recognize(commands) -> None:

@@ -476,6 +476,11 @@ def _check_times(path: Path, times: np.ndarray, lines: Sequence[int] | None = No
         if lines is None:
             raise InputError(path, f"row {k}: {problem}")
         raise InputError(path, problem, lines[k])
+    with np.errstate(over="ignore"):
+        span = times[-1] - times[0] if times.size else 0.0
+    if not np.isfinite(span):
+        # Finite times whose span overflows: rescaled to [0, 1], every one would become NaN.
+        raise InputError(path, f"times from {float(times[0])!r} to {float(times[-1])!r}: their span overflows")
 
 
 def _check_values(path: Path, times: np.ndarray, values: np.ndarray) -> None:

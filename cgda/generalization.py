@@ -30,6 +30,10 @@ from cgda.errors import InputError, SettingsError, UnknownChoiceError
 from cgda.registry import Registry
 
 
+class NotFiniteError(SettingsError):
+    """A goal whose times or values are not finite: the sums it was made of overflowed (a ValueError too)."""
+
+
 @dataclass(frozen=True)
 class GoalTrajectory:
     """The generalized feature trajectory of one action.
@@ -66,7 +70,7 @@ class GoalTrajectory:
         if values.shape[0] < 2:
             raise ValueError(f"a goal needs at least 2 points, not {values.shape[0]}")
         if not (np.isfinite(times).all() and np.isfinite(values).all()):
-            raise ValueError("times and values must be finite numbers")
+            raise NotFiniteError("times and values must be finite numbers")
         if times[0] != 0.0 or times[-1] != 1.0 or np.any(np.diff(times) <= 0):
             raise ValueError("times must increase strictly from 0 to 1 (normalized time)")
         object.__setattr__(self, "times", times)

@@ -534,3 +534,61 @@ def test_case_9_a_sweep_grid_value_is_refused_before_any_cell_runs(tmp_path, gri
     result = cgda("sweep", "s.toml", "--out", "lab", cwd=tmp_path)
     refused(result, f"s.toml: [sweep.grid] {fragment}", "sweep")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+# --------------------------------------------------------------------------------------------- case 10
+
+
+COLUMNS = ("--time-column", "0", "--first-feature-column", "1")
+
+
+def write_csvs(folder: Path, rows: dict[int, list[tuple[float, float]]]) -> None:
+    """demo-1.csv ... as `cgda generalize` reads them: time, then one feature; ``rows`` replaces a demo's rows."""
+    folder.mkdir()
+    for k in (1, 2, 3):
+        lines = rows.get(k, [(0.1 * t, float(t * k)) for t in range(10)])
+        (folder / f"demo-{k}.csv").write_text("".join(f"{t!r},{x!r}\n" for t, x in lines))
+
+
+@pytest.mark.parametrize("method", ["lab", "dba"])
+def test_case_10_values_that_overflow_the_generalization_name_the_input(tmp_path, method):
+    write_csvs(tmp_path / "in", {2: [(0.1 * t, 1.7e308 if t > 5 else float(t)) for t in range(10)]})
+    result = cgda("generalize", "in", "--out", "goal.json", "--method", method, *COLUMNS, cwd=tmp_path)
+    refused(result, f"in: the {method} generalization overflowed: the values (largest |value| 1.7e+308)", "generalize")
+    assert "Warning" not in result[2] and not (tmp_path / "goal.json").exists()
+
+
+def test_case_10_times_whose_span_overflows_and_repeated_features(tmp_path):
+    write_csvs(tmp_path / "in", {2: [(t, 1.0) for t in (-1e308, 0.0, 1.0, 1e308)]})
+    refused(
+        cgda("generalize", "in", "--out", "goal.json", *COLUMNS, cwd=tmp_path),
+        "in/demo-2.csv: times from -1e+308 to 1e+308: their span overflows",
+        "generalize",
+    )
+    refused(
+        cgda("generalize", "in", "--out", "goal.json", *COLUMNS, "--features", "x0,x0", cwd=tmp_path),
+        "--features x0,x0: 'x0' named twice",
+        "generalize",
+    )
+    assert not (tmp_path / "goal.json").exists()
+
+
+@pytest.mark.parametrize(
+    "name, content, fragment",
+    [
+        ("sweep.json", '{"a": 1\n', "lab/sweep.json: not valid JSON (Expecting ',' delimiter"),
+        ("sweep.json", b"\xff\xfe", "lab/sweep.json: not valid JSON ("),
+        ("results.jsonl", "[1, 2]\n", "lab/results.jsonl:1: not a cell's record (an object with its settings and"),
+        ("results.jsonl", '{"settings": {}, "seed": 1e999}\n', "lab/results.jsonl:1: not a line of JSON"),
+        ("results.jsonl", "garbage\n", "lab/results.jsonl:1: not a line of JSON"),
+    ],
+)
+def test_case_10_a_corrupt_sweep_folder_is_refused_on_resume(tmp_path, name, content, fragment):
+    base = (EXPERIMENTS / "block_moving.toml").resolve()
+    (tmp_path / "s.toml").write_text(f'base = "{base}"\n[sweep]\nseeds = [0]\n')
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab" / ".cgda-output").touch()
+    path = tmp_path / "lab" / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    refused(cgda("sweep", "s.toml", "--out", "lab", "--resume", cwd=tmp_path), fragment, "sweep")
+    assert path.read_bytes() == (content if isinstance(content, bytes) else content.encode())  # not rewritten

@@ -77,10 +77,11 @@ def test_discard_scores():
 
 def test_a_line_cut_short_by_a_kill_is_dropped(tmp_path):
     path = tmp_path / "results.jsonl"
-    path.write_text('{"seed": 0}\n{"seed": 1}\n{"se')
-    assert read_results(path) == [{"seed": 0}, {"seed": 1}]
-    assert path.read_text() == '{"seed": 0}\n{"seed": 1}\n'
-    path.write_text('{"seed": 0}\nnot json\n{"seed": 1}\n')
+    first, second = '{"settings": {}, "seed": 0}\n', '{"settings": {}, "seed": 1}\n'
+    path.write_text(first + second + '{"se')
+    assert read_results(path) == [{"settings": {}, "seed": 0}, {"settings": {}, "seed": 1}]
+    assert path.read_text() == first + second
+    path.write_text(first + "not json\n" + second)
     with pytest.raises(Exception, match="results.jsonl:2: not a line of JSON"):
         read_results(path)
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import copy
 import itertools
 import json
+import math
 import os
 import sys
 import time
@@ -251,22 +252,56 @@ def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: S
 # ------------------------------------------------------------------------------------------- results
 
 
+def _json_file(path: Path) -> object:
+    """A JSON file's content, or an InputError naming it (a folder's ``sweep.json`` someone rewrote)."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as error:  # ValueError: bad JSON, or a number beyond int's digits
+        raise InputError(path, f"not valid JSON ({str(error).splitlines()[0]})") from None
+
+
 def read_results(path: Path) -> list[dict]:
     """The finished cells in ``results.jsonl``; a last line cut short by a kill is dropped (and the file
     rewritten without it, so that appending goes on from whole lines)."""
     if not path.exists():
         return []
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise InputError(path, f"not UTF-8 text ({error.reason} at byte {error.start})") from None
     lines = text.splitlines(keepends=True)
     records = []
     for number, line in enumerate(lines, 1):
         try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            if number < len(lines):
+            record = json.loads(line, parse_float=_finite)
+        except ValueError:
+            if number < len(lines) or line.endswith("\n"):
                 raise InputError(path, "not a line of JSON", number) from None
-            atomic_write(path, "".join(lines[:-1]))
+            atomic_write(path, "".join(lines[:-1]))  # a last line cut short by a kill
+            continue
+        if not _is_record(record):
+            raise InputError(path, "not a cell's record (an object with its settings and seed)", number)
+        records.append(record)
     return records
+
+
+def _finite(text: str) -> float:
+    """A JSON number as a float; one beyond float's range (1e999) is refused, not read as inf (the records
+    write inf as Infinity)."""
+    number = float(text)
+    if not math.isfinite(number):
+        raise ValueError(f"{text} is out of range")
+    return number
+
+
+def _is_record(record: object) -> bool:
+    """Whether ``record`` holds what resuming a sweep reads of a finished cell (its settings and seed)."""
+    return (
+        isinstance(record, dict)
+        and isinstance(record.get("settings"), dict)
+        and isinstance(record.get("seed"), int)
+        and not isinstance(record.get("seed"), bool)
+    )
 
 
 class _Results:
@@ -335,9 +370,7 @@ def prepare_output(sweep: Sweep, out: Path, resume: bool) -> list[dict]:
             )
         return []
     resolved = out / RESOLVED
-    if resolved.exists() and json.loads(resolved.read_text(encoding="utf-8")) != json.loads(
-        json.dumps(sweep.resolved())
-    ):
+    if resolved.exists() and _json_file(resolved) != json.loads(json.dumps(sweep.resolved())):
         raise SettingsError(f"{out} holds the results of another sweep ({RESOLVED} differs); choose another --out")
     return read_results(results)
 
