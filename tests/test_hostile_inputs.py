@@ -592,3 +592,22 @@ def test_case_10_a_corrupt_sweep_folder_is_refused_on_resume(tmp_path, name, con
     path.write_bytes(content if isinstance(content, bytes) else content.encode())
     refused(cgda("sweep", "s.toml", "--out", "lab", "--resume", cwd=tmp_path), fragment, "sweep")
     assert path.read_bytes() == (content if isinstance(content, bytes) else content.encode())  # not rewritten
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        ({"values": [[10**400], [1.0]]}, '"times" and "values" hold a number too large for a float (above 1.8e308)'),
+        ({"values": [[1e400], [1.0]]}, "goal.json: times and values must be finite numbers"),
+        ({"feature_names": ["a", "a"], "values": [[0.0, 1.0], [1.0, 2.0]]}, "'a' appears twice"),
+    ],
+)
+def test_case_10_a_goal_file_with_a_huge_number_or_a_name_twice_is_refused_naming_it(tmp_path, change, fragment):
+    from cgda.errors import InputError
+    from cgda.runner.goal_files import load_goal
+
+    goal = {"format": "cgda-goal-trajectory", "method": "lab", "feature_names": ["a"], "times": [0.0, 1.0]}
+    (tmp_path / "goal.json").write_text(json.dumps({**goal, **change}))
+    with pytest.raises(InputError, match="goal.json") as raised:
+        load_goal(tmp_path / "goal.json")
+    assert fragment in str(raised.value)

@@ -101,6 +101,8 @@ def goal_from_json(where: object, content: bytes) -> GoalTrajectory:
         values = np.array(document["values"], dtype=float)
     except (TypeError, ValueError):
         raise InputError(where, '"times" and "values" must be a list and a table of numbers') from None
+    except OverflowError:  # an integer such as 10**400, beyond any float
+        raise InputError(where, '"times" and "values" hold a number too large for a float (above 1.8e308)') from None
     try:
         return GoalTrajectory(tuple(names), times, values, document["method"], tuple(sources), details)
     except ValueError as error:
