@@ -382,8 +382,7 @@ def test_case_5_a_device_is_written_through_and_stays_a_device(scratch):
     assert stat.S_ISCHR((scratch / "null").lstat().st_mode) and (scratch / "sel" / ".cgda-output").exists()
 
 
-# ------------------------------------------------------------------ case 8, at a plugin's import only
-# (a stage's output at the registry boundary is cgda/stages.py's, which the runner's refactoring rewrites)
+# ------------------------------------------------------------------ case 8, at a plugin's import
 
 
 def test_case_8_a_plugin_that_exits_or_is_interrupted_while_it_imports(scratch):
@@ -409,6 +408,89 @@ def test_case_8_a_plugin_that_exits_or_is_interrupted_while_it_imports(scratch):
     assert not (scratch / "sel").exists()
 
 
+# ------------------------------------------------------------ case 8, a stage's output at the registry boundary
+
+GARBAGE = """
+import sys
+import numpy as np
+import cgda.stages as s
+
+@s.register("filter", "integers")
+def integers(scores, embedding, alpha):
+    z = s.zscores(scores)
+    return z, (z > alpha).astype(int)
+
+@s.register("filter", "short")
+def short(scores, embedding, alpha):
+    z = s.zscores(scores)
+    return z, (z > alpha)[:-1]
+
+@s.register("filter", "quits")
+def quits(scores, embedding, alpha):
+    sys.exit(0)
+
+@s.register("filter", "raises")
+def raises(scores, embedding, alpha):
+    return {}["no such key"]
+
+@s.register("dissimilarity", "wide")
+def wide(series, band=None, n_jobs=-1):
+    return np.ones((len(series), len(series) + 1))
+
+@s.register("dissimilarity", "negative")
+def negative(series, band=None, n_jobs=-1):
+    matrix = np.ones((len(series), len(series)))
+    np.fill_diagonal(matrix, 0.0)
+    return -matrix
+
+@s.register("dissimilarity", "lopsided")
+def lopsided(series, band=None, n_jobs=-1):
+    return np.triu(np.ones((len(series), len(series))), 1)
+
+@s.register("dissimilarity", "diagonal")
+def diagonal(series, band=None, n_jobs=-1):
+    return np.ones((len(series), len(series)))
+
+@s.register("mapping", "nan")
+def nan(matrix):
+    return np.full(len(matrix), np.nan), None
+
+@s.register("normalization", "drops")
+def drops(values, limits=None):
+    return list(values)[1:]
+
+@s.register("reduction", "words")
+def words(values):
+    return np.array([["a"]])
+"""
+
+
+@pytest.mark.parametrize(
+    "option, fragment",
+    [
+        ("--filter=integers", "filter 'integers' (from garbage) returned a discard mask of dtype int64, not"),
+        ("--filter=short", "filter 'short' (from garbage) returned a discard mask of shape (3,) for 4 items"),
+        ("--filter=quits", "filter 'quits' (from garbage) called sys.exit(0)"),
+        ("--filter=raises", "filter 'raises' (from garbage) failed: KeyError: 'no such key'"),
+        ("--dissimilarity=wide", "dissimilarity 'wide' (from garbage) returned a dissimilarity matrix of shape (4, 5)"),
+        ("--dissimilarity=negative", "returned a dissimilarity matrix with negative entries (smallest -1)"),
+        ("--dissimilarity=lopsided", "returned a dissimilarity matrix that is not symmetric"),
+        ("--dissimilarity=diagonal", "returned a dissimilarity matrix whose diagonal is not zero"),
+        ("--mapping=nan", "mapping 'nan' (from garbage) returned scores with 4 values not finite (NaN or inf)"),
+        ("--normalization=drops", "normalization 'drops' (from garbage) returned 3 demonstrations' values for 4"),
+        ("--reduction=words", "reduction 'words' (from garbage) returned a series of dtype <U1, not real numbers"),
+    ],
+)
+def test_case_8_a_stages_garbage_is_refused_naming_the_stage(scratch, option, fragment):
+    (scratch / "garbage.py").write_text(GARBAGE)
+    before = tree(scratch)
+    result = cgda(
+        "select", "demos", "--plugin", "./garbage.py", option, "--out", "sel", "--json", "s.json", cwd=scratch
+    )
+    refused(result, fragment)
+    assert tree(scratch) == before  # no selection folder, no JSON that keeps and discards the same one
+
+
 def test_case_4_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path):
     folder = tmp_path / "sweeps" / "s"
     holder = subprocess.Popen([sys.executable, "-c", HOLD, str(folder)], stdout=subprocess.PIPE, text=True)
@@ -423,3 +505,124 @@ def test_case_4_a_second_sweep_into_a_folder_being_written_is_refused(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+# ---------------------------------------------------------------------------------------------- case 9
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+@pytest.mark.parametrize(
+    "body, fragment",
+    [
+        ('[teach]\nrobot = "r2d2"\n', "[teach] robot: unknown robot 'r2d2' (valid: icub, romeo, talos)"),
+        ('[execute]\nrobot = "r2d2"\n', "[execute] robot: unknown robot 'r2d2' (valid: icub, romeo, talos)"),
+        ('[teach]\ntask = "juggling"\n', "[teach] task: unknown task 'juggling' (valid: "),
+        ('[select]\nfilter = "sieve"\n', "[select] filter: unknown filter 'sieve' (valid: "),
+        ('[execute]\nstrategy = "guess"\n', "[execute] strategy: unknown strategy 'guess' (valid: "),
+        ("[teach]\nwidth = 16\n", "[teach] width: 16 is too small (valid: an integer from 64 to 4096)"),
+        ("[verify]\nheight = 24\n", "[verify] height: 24 is too small (valid: an integer from 48 to 4096)"),
+        ('[select]\nalpha = "1.0"\n', "[select] alpha: '1.0' is not a number (valid: a finite number > 0)"),
+        ("[execute]\npopulation = true\n", "[execute] population: True is not an integer (valid: an integer >= 2)"),
+        ("[teach]\ndemos = 4.0\n", "[teach] demos: 4.0 is not an integer (valid: an integer >= 1)"),
+    ],
+)
+def test_case_9_an_experiment_is_refused_when_it_is_loaded(tmp_path, body, fragment):
+    (tmp_path / "exp.toml").write_text(body)
+    result = cgda("run", "exp.toml", "--out", "k", cwd=tmp_path)
+    refused(result, f"exp.toml: {fragment}", "run")
+    assert result[4] < SECONDS_LIMIT  # before any teaching
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exp.toml"]
+
+
+@pytest.mark.parametrize(
+    "grid, fragment",
+    [
+        ('"execute.robot" = ["talos", "r2d2"]', "\"execute.robot\": 'r2d2': [execute] robot: unknown robot 'r2d2'"),
+        ('"select.alpha" = ["0.5"]', "\"select.alpha\": '0.5': [select] alpha: '0.5' is not a number"),
+        ('"execute.population" = [true, 8]', '"execute.population": True: [execute] population: True is not an'),
+    ],
+)
+def test_case_9_a_sweep_grid_value_is_refused_before_any_cell_runs(tmp_path, grid, fragment):
+    base = (EXPERIMENTS / "block_moving.toml").resolve()
+    (tmp_path / "s.toml").write_text(f'base = "{base}"\n[sweep]\nseeds = [0]\n[sweep.grid]\n{grid}\n')
+    result = cgda("sweep", "s.toml", "--out", "lab", cwd=tmp_path)
+    refused(result, f"s.toml: [sweep.grid] {fragment}", "sweep")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+# --------------------------------------------------------------------------------------------- case 10
+
+
+COLUMNS = ("--time-column", "0", "--first-feature-column", "1")
+
+
+def write_csvs(folder: Path, rows: dict[int, list[tuple[float, float]]]) -> None:
+    """demo-1.csv ... as `cgda generalize` reads them: time, then one feature; ``rows`` replaces a demo's rows."""
+    folder.mkdir()
+    for k in (1, 2, 3):
+        lines = rows.get(k, [(0.1 * t, float(t * k)) for t in range(10)])
+        (folder / f"demo-{k}.csv").write_text("".join(f"{t!r},{x!r}\n" for t, x in lines))
+
+
+@pytest.mark.parametrize("method", ["lab", "dba"])
+def test_case_10_values_that_overflow_the_generalization_name_the_input(tmp_path, method):
+    write_csvs(tmp_path / "in", {2: [(0.1 * t, 1.7e308 if t > 5 else float(t)) for t in range(10)]})
+    result = cgda("generalize", "in", "--out", "goal.json", "--method", method, *COLUMNS, cwd=tmp_path)
+    refused(result, f"in: the {method} generalization overflowed: the values (largest |value| 1.7e+308)", "generalize")
+    assert "Warning" not in result[2] and not (tmp_path / "goal.json").exists()
+
+
+def test_case_10_times_whose_span_overflows_and_repeated_features(tmp_path):
+    write_csvs(tmp_path / "in", {2: [(t, 1.0) for t in (-1e308, 0.0, 1.0, 1e308)]})
+    refused(
+        cgda("generalize", "in", "--out", "goal.json", *COLUMNS, cwd=tmp_path),
+        "in/demo-2.csv: times from -1e+308 to 1e+308: their span overflows",
+        "generalize",
+    )
+    refused(
+        cgda("generalize", "in", "--out", "goal.json", *COLUMNS, "--features", "x0,x0", cwd=tmp_path),
+        "--features x0,x0: 'x0' named twice",
+        "generalize",
+    )
+    assert not (tmp_path / "goal.json").exists()
+
+
+@pytest.mark.parametrize(
+    "name, content, fragment",
+    [
+        ("sweep.json", '{"a": 1\n', "lab/sweep.json: not valid JSON (Expecting ',' delimiter"),
+        ("sweep.json", b"\xff\xfe", "lab/sweep.json: not valid JSON ("),
+        ("results.jsonl", "[1, 2]\n", "lab/results.jsonl:1: not a cell's record (an object with its settings and"),
+        ("results.jsonl", '{"settings": {}, "seed": 1e999}\n', "lab/results.jsonl:1: not a line of JSON"),
+        ("results.jsonl", "garbage\n", "lab/results.jsonl:1: not a line of JSON"),
+    ],
+)
+def test_case_10_a_corrupt_sweep_folder_is_refused_on_resume(tmp_path, name, content, fragment):
+    base = (EXPERIMENTS / "block_moving.toml").resolve()
+    (tmp_path / "s.toml").write_text(f'base = "{base}"\n[sweep]\nseeds = [0]\n')
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab" / ".cgda-output").touch()
+    path = tmp_path / "lab" / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    refused(cgda("sweep", "s.toml", "--out", "lab", "--resume", cwd=tmp_path), fragment, "sweep")
+    assert path.read_bytes() == (content if isinstance(content, bytes) else content.encode())  # not rewritten
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        ({"values": [[10**400], [1.0]]}, '"times" and "values" hold a number too large for a float (above 1.8e308)'),
+        ({"values": [[1e400], [1.0]]}, "goal.json: times and values must be finite numbers"),
+        ({"feature_names": ["a", "a"], "values": [[0.0, 1.0], [1.0, 2.0]]}, "'a' appears twice"),
+    ],
+)
+def test_case_10_a_goal_file_with_a_huge_number_or_a_name_twice_is_refused_naming_it(tmp_path, change, fragment):
+    from cgda.errors import InputError
+    from cgda.runner.goal_files import load_goal
+
+    goal = {"format": "cgda-goal-trajectory", "method": "lab", "feature_names": ["a"], "times": [0.0, 1.0]}
+    (tmp_path / "goal.json").write_text(json.dumps({**goal, **change}))
+    with pytest.raises(InputError, match="goal.json") as raised:
+        load_goal(tmp_path / "goal.json")
+    assert fragment in str(raised.value)
