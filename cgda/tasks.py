@@ -42,8 +42,12 @@ class Task(ABC):
         normalization).
     success_criterion : str
         One line saying what :meth:`success` checks.
+    robots : tuple of str
+        The robots that can perform it: the names ``[teach] robot`` and ``[execute] robot`` may take (checked
+        when an experiment file is loaded).
     """
 
+    robots: tuple[str, ...] = ()
     name: str
     feature_names: tuple[str, ...]
     irrelevant_features: tuple[str, ...]

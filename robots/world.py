@@ -18,6 +18,7 @@ import numpy as np
 
 from cgda.errors import SettingsError
 from cgda.tasks import Task, get_task
+from robots.humanoid import MODELS
 from robots.simulation import GRIP_FORCE
 
 
@@ -47,8 +48,10 @@ class TaskWorld(Task):
     ----------------------------------------------------
     units : dict of str to str
         Every feature's unit (``"m"``, ``"%"``), written into a taught set's metadata.
+    robots : tuple of str
+        Every humanoid :data:`robots.humanoid.MODELS` builds: each can perform a task of the PyBullet world.
     default_robot : str
-        The robot when a configuration names none (a key of :data:`robots.humanoid.MODELS`).
+        The robot when a configuration names none (one of ``robots``).
     held_object : str
         The scene's body the robot holds while it executes the task.
     lets_go : bool
@@ -64,6 +67,7 @@ class TaskWorld(Task):
     """
 
     units: Mapping[str, str]
+    robots: tuple[str, ...] = tuple(MODELS)
     default_robot: str = "talos"
     held_object: str
     lets_go: bool

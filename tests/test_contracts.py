@@ -309,6 +309,8 @@ def test_every_task_is_a_task_of_its_name(name):
     assert set(task.irrelevant_features) <= set(task.feature_names)
     assert set(task.physical_limits) == set(task.feature_names)
     assert all(lo < hi for lo, hi in task.physical_limits.values())
+    # The robots a config may name for it: checked at load, so each must be a plain name.
+    assert isinstance(task.robots, tuple) and all(isinstance(robot, str) and robot for robot in task.robots)
 
 
 def a_set(feature_names: tuple[str, ...], limits: np.ndarray, count: int = 3) -> DemonstrationSet:

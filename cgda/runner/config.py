@@ -64,10 +64,10 @@ def _stages(kind: str) -> Callable[[], Iterable[str]]:
 
 
 def _robots() -> Iterable[str]:
-    # The humanoids the robots package can build (their URDFs); imported only when a robot is checked.
-    from robots.humanoid import MODELS
+    # The robots some registered task can be performed by: cgda knows no robot itself, the tasks do.
+    from cgda.tasks import TASKS
 
-    return MODELS
+    return sorted({robot for name in TASKS for robot in TASKS.choose(name).robots})
 
 
 def _generalizers() -> Iterable[str]:
