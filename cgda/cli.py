@@ -477,7 +477,7 @@ def _run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
     recorded = config["demonstrations"]["from"]
     refuse_overlap(
-        {"the run folder": out},
+        {"the run folder": out, "--cache": args.cache},
         {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))},
     )
     if not args.resume:  # a resumed run continues its own folder, config.toml included

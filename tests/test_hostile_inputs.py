@@ -626,3 +626,52 @@ def test_case_10_a_goal_file_with_a_huge_number_or_a_name_twice_is_refused_namin
     with pytest.raises(InputError, match="goal.json") as raised:
         load_goal(tmp_path / "goal.json")
     assert fragment in str(raised.value)
+
+
+# ---------------------------------------------------------------------------------------------- case 2
+
+
+def sweep_over_recordings(scratch: Path) -> Path:
+    """A sweep of one cell taught from the recordings in ``scratch/demos`` (paint's one feature, named so)."""
+    save_demonstrations(
+        DemonstrationSet(
+            [
+                Demonstration(f"d{k}", np.linspace(0, 1, 20), np.linspace(0, 100, 20)[:, None], ("painted",))
+                for k in (1, 2, 3)
+            ]
+        ),
+        scratch / "recorded",
+        file_format="csv",
+    )
+    (scratch / "exp.toml").write_text(
+        '[experiment]\nname = "e"\n\n[demonstrations]\nfrom = "recorded"\n\n[teach]\ntask = "paint"\n\n'
+        "[select]\nfeature_selection = false\n"
+    )
+    (scratch / "s.toml").write_text('base = "exp.toml"\n\n[sweep]\nseeds = [0]\n')
+    return scratch / "s.toml"
+
+
+def test_case_2_a_sweeps_outputs_are_checked_against_what_it_reads(scratch):
+    sweep_over_recordings(scratch)
+    before = tree(scratch)
+    for args, fragment in [
+        (("--out", "recorded/lab"), "--out recorded/lab is inside the recorded demonstrations"),
+        (("--out", "lab", "--cache", "recorded/cache"), "--cache recorded/cache is inside the recorded demonstrations"),
+        (("--out", "."), "--out . holds the sweep file"),
+    ]:
+        result = cgda("sweep", "s.toml", *args, cwd=scratch)
+        refused(result, fragment, "sweep")
+        assert tree(scratch) == before, args
+    result = cgda("run", "exp.toml", "--cache", "recorded/cache", cwd=scratch)
+    refused(result, "--cache recorded/cache is inside the recorded demonstrations", "run")
+    assert tree(scratch) == before
+
+
+def test_case_2_a_sweep_refuses_a_folder_of_someone_elses_files(scratch):
+    sweep_over_recordings(scratch)
+    (scratch / "notes").mkdir()
+    (scratch / "notes" / "mine.txt").write_text("not cgda's")
+    before = tree(scratch)
+    result = cgda("sweep", "s.toml", "--out", "notes", cwd=scratch)
+    refused(result, "--out notes holds files that cgda did not write", "sweep")
+    assert tree(scratch) == before

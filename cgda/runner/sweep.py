@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cgda._io import atomic_write, output_lock
+from cgda._io import OUTPUT_MARK, atomic_write, output_lock, refuse_overlap
 from cgda.errors import CGDAError, InputError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
@@ -83,6 +83,19 @@ class Sweep:
             (settings, seed, config if isinstance(config, str) else Cell(config, self.verify))
             for settings, seed, config in self.checked
         ]
+
+    def inputs(self) -> dict[str, Path]:
+        """What the sweep reads, which none of its outputs may be, hold or lie in: the sweep file and every set
+        of recorded demonstrations a cell is taught from ({what it is: its path})."""
+        found = {"the sweep file": self.path}
+        sources = {
+            Path(config["demonstrations"]["from"])
+            for _, _, config in self.checked
+            if not isinstance(config, str) and config.get("demonstrations", {}).get("from") is not None
+        }
+        for number, source in enumerate(sorted(sources), 1):
+            found["the recorded demonstrations" + (f" #{number}" if len(sources) > 1 else "")] = source
+        return found
 
     def resolved(self) -> dict:
         """What decides the sweep's results, as JSON: a resumed sweep must match it."""
@@ -336,11 +349,23 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
 # ------------------------------------------------------------------------------------------ the sweep
 
 
-def prepare_output(sweep: Sweep, out: Path, resume: bool) -> list[dict]:
-    """Check the output folder against the sweep before anything is written; the records to keep."""
+def _foreign(out: Path, cache: Path | None) -> bool:
+    """Whether ``out`` holds anything but the cache it was given (a cache filled beforehand is the user's
+    to place there)."""
+    mine = None if cache is None else Path(os.path.realpath(cache))
+    return any(Path(os.path.realpath(entry)) != mine for entry in out.iterdir())
+
+
+def prepare_output(sweep: Sweep, out: Path, resume: bool, cache: Path | None = None) -> list[dict]:
+    """Check the output folder (and ``cache``) against the sweep before anything is written; the records to
+    keep. A sweep's folder is cgda's own (it holds :data:`~cgda._io.OUTPUT_MARK`, or an earlier sweep's
+    results): a folder with other files is refused, so a sweep never writes among a user's files."""
+    refuse_overlap({"--out": out, "--cache": cache}, sweep.inputs())
     if out.exists() and not out.is_dir():
         raise SettingsError(f"--out {out} exists and is not a folder")
     results = out / RESULTS
+    if out.is_dir() and not ((out / OUTPUT_MARK).exists() or results.exists()) and _foreign(out, cache):
+        raise SettingsError(f"--out {out} holds files that cgda did not write; choose a new or empty folder")
     if not resume:
         if results.exists():
             raise SettingsError(
@@ -374,12 +399,13 @@ def run_sweep(
     out = Path(out)
     # One writer: a second sweep into the same folder would record every cell twice.
     with output_lock(out, "the sweep folder"):
-        previous = prepare_output(sweep, out, resume)
+        previous = prepare_output(sweep, out, resume, None if cache is None else Path(cache))
         finished = {cell_id(r["settings"], r["seed"]) for r in previous}
         cells = sweep.cells()
         todo = [(s, seed, cell) for s, seed, cell in cells if cell_id(s, seed) not in finished]
         truth = truth or get_task
         out.mkdir(parents=True, exist_ok=True)
+        (out / OUTPUT_MARK).write_text("a sweep's folder, written by cgda\n")
         atomic_write(out / RESOLVED, json.dumps(sweep.resolved(), indent=1) + "\n")
         counts = {"cells": len(cells), "resumed": len(cells) - len(todo), "run": 0, "failed": 0, "cached": 0}
         line = ProgressLine(progress, sys.stderr)
