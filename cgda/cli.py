@@ -1,4 +1,4 @@
-"""The ``cgda`` command: select, generalize, recognize, teach, run, sweep, datasets.
+"""The ``cgda`` command: select, generalize, recognize, teach, run, sweep, datasets, join.
 
 Bad input ends with one line on standard error naming the file (and line) and exit status 2.
 The simulator is imported only by the commands that need it, so ``cgda select`` starts fast without it.
@@ -67,6 +67,7 @@ def _add_select(commands) -> None:
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
     parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
+    _add_join_options(parser)
     _add_plugin_option(parser)
     parser.set_defaults(run=_select)
 
@@ -109,7 +110,7 @@ def _select(args: argparse.Namespace) -> int:
     from cgda.runner.config import check_options
 
     check_options("select", {"alpha": args.alpha, "band": args.band})
-    inputs = {"the input folder": _input_folder(args.path), "the limits file": args.limits}
+    inputs = {"the input folder": _input_folder(args.path), **_join_inputs(args.join), "the limits file": args.limits}
     _check_outputs(inputs, {"--out": args.out}, {"--json": args.json_path})
     # Held from before the work: a second `cgda select --out` of the same folder is refused at once.
     with output_lock(args.out) if args.out is not None else contextlib.nullcontext():
@@ -118,13 +119,10 @@ def _select(args: argparse.Namespace) -> int:
 
 def _selected(args: argparse.Namespace) -> int:
     from cgda._io import assembled_folder, atomic_write
-    from cgda.demonstrations import load_demonstrations
     from cgda.report import json_text, write_selection
     from cgda.selection import dmf
 
-    demonstrations = load_demonstrations(
-        args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
-    )
+    demonstrations = _read_sets(args, [args.path, *args.join]).demonstrations
     result = dmf(
         demonstrations,
         demonstration_selection=not args.no_demonstration_selection,
@@ -197,6 +195,7 @@ def _add_generalize(commands) -> None:
     )
     parser.add_argument("--features", help="comma-separated features to keep, in this order")
     _add_columns(parser)
+    _add_join_options(parser)
     parser.add_argument("--out", type=Path, required=True, help="GOAL.csv or GOAL.json")
     parser.set_defaults(run=_generalize)
 
@@ -209,7 +208,7 @@ def _generalize(args: argparse.Namespace) -> int:
         raise SettingsError(f"--out {args.out}: a goal is written as {' or '.join(GOAL_SUFFIXES)}")
     if args.method == "dba" and (args.lab_compatible or args.demonstrated_ends or args.interval_seconds is not None):
         raise SettingsError("--lab-compatible, --demonstrated-ends and --interval-seconds are for --method lab")
-    _check_outputs({"the input folder": _input_folder(args.path)}, {}, {"--out": args.out})
+    _check_outputs({"the input folder": _input_folder(args.path), **_join_inputs(args.join)}, {}, {"--out": args.out})
     with output_lock(args.out):
         return _generalized(args)
 
@@ -217,7 +216,7 @@ def _generalize(args: argparse.Namespace) -> int:
 def _generalized(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from cgda.demonstrations import check_point_count, load_demonstrations
+    from cgda.demonstrations import check_point_count
     from cgda.errors import InputError
     from cgda.generalization import NotFiniteError, generalize
     from cgda.runner.goal_files import save_goal
@@ -226,9 +225,7 @@ def _generalized(args: argparse.Namespace) -> int:
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise SettingsError(f"--features {args.features}: {', '.join(map(repr, repeated))} named twice")
-    demonstrations = load_demonstrations(
-        args.path, time_column=args.time_column, first_feature_column=args.first_feature_column
-    )
+    demonstrations = _read_sets(args, [args.path, *args.join]).demonstrations
     if names:
         demonstrations = demonstrations.select_features(names)
     if args.intervals is not None:
@@ -476,10 +473,7 @@ def _run(args: argparse.Namespace) -> int:
     name, strategy, seed = config["experiment"]["name"], config["execute"]["strategy"], config["experiment"]["seed"]
     out = args.out or Path("runs") / f"{name}-{strategy}-seed{seed}"
     recorded = config["demonstrations"]["from"]
-    refuse_overlap(
-        {"the run folder": out, "--cache": args.cache},
-        {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))},
-    )
+    refuse_overlap({"the run folder": out, "--cache": args.cache}, _recorded_inputs(recorded))
     if not args.resume:  # a resumed run continues its own folder, config.toml included
         refuse_overlap({"the run folder": out}, {"the config": config_file})
     from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
@@ -575,6 +569,91 @@ def _datasets(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------------------------- join (issue 20)
+
+
+def _add_join(commands) -> None:
+    parser = commands.add_parser(
+        "join",
+        help="join the same demonstrations seen by several sensors into one folder",
+        description="Join folders that hold the same demonstrations (files matched by name) recorded by different "
+        "sensors: each file of a later folder is aligned with the first folder's by its start (or by --offset) "
+        "and interpolated at the first folder's times; the features are the folders' in order.",
+    )
+    parser.add_argument("paths", type=Path, nargs="+", metavar="FOLDER", help="two or more folders (or archives)")
+    _add_offset_option(parser)
+    _add_columns(parser)
+    parser.add_argument("--out", type=Path, required=True, help="the joined demonstration folder")
+    parser.set_defaults(run=_join)
+
+
+def _add_offset_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--offset",
+        type=float,
+        action="append",
+        metavar="SECONDS",
+        help="how far a later folder's clock reads ahead of the first's, one per later folder in order "
+        "(default: each file aligned by its start)",
+    )
+
+
+def _add_join_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--join",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="FOLDER",
+        help="a folder of the same demonstrations seen by another sensor, joined to PATH's (cgda join; repeatable)",
+    )
+    _add_offset_option(parser)
+
+
+def _recorded_inputs(recorded: str | list[str] | None) -> dict:
+    """What ``[demonstrations] from`` reads: none, one folder, or the folders of a join."""
+    if isinstance(recorded, list):
+        return {f"the recorded demonstrations {path}": _input_folder(Path(path)) for path in recorded}
+    return {"the recorded demonstrations": None if recorded is None else _input_folder(Path(recorded))}
+
+
+def _join_inputs(paths: Sequence[Path]) -> dict:
+    """The folders a join reads, by what the error messages call them."""
+    return {f"the input folder {path}": _input_folder(path) for path in paths}
+
+
+def _read_sets(args: argparse.Namespace, paths: Sequence[Path]):
+    """The demonstrations of ``paths`` (several: joined), with the join's warnings printed."""
+    from cgda.demonstrations import read_demonstrations
+
+    joined = read_demonstrations(
+        paths, offsets=args.offset, time_column=args.time_column, first_feature_column=args.first_feature_column
+    )
+    for warning in joined.warnings:
+        print(f"cgda {args.command}: warning: {warning}", file=sys.stderr)
+    return joined
+
+
+def _join(args: argparse.Namespace) -> int:
+    from cgda._io import assembled_folder
+    from cgda.demonstrations import save_demonstrations
+
+    if len(args.paths) < 2:
+        raise SettingsError("cgda join needs at least two folders")
+    _check_outputs(_join_inputs(args.paths), {"--out": args.out}, {})
+    joined = _read_sets(args, args.paths)
+    with assembled_folder(args.out) as folder:
+        save_demonstrations(joined.demonstrations, folder, file_format="csv")
+    for name, offsets in joined.offsets.items():
+        print(f"{name}: clock offset{'s' if len(offsets) > 1 else ''} {', '.join(f'{o:.3f} s' for o in offsets)}")
+    demonstrations = joined.demonstrations
+    print(
+        f"wrote {len(demonstrations)} demonstrations of {len(demonstrations.feature_names)} features "
+        f"({', '.join(demonstrations.feature_names)}) to {args.out}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from cgda import __version__
 
@@ -591,6 +670,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(commands)
     _add_sweep(commands)
     _add_datasets(commands)
+    _add_join(commands)
     return parser
 
 

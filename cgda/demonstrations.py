@@ -709,3 +709,221 @@ def save_archive(demonstrations: DemonstrationSet, path: str | os.PathLike) -> P
     path = Path(path)
     atomic_write(path, _npz_bytes(arrays))
     return path
+
+
+# ---------------------------------------------------------------------------------------------- joining sensors
+
+# Durations of one demonstration seen by two sensors that differ by more than this fraction get a warning: a
+# clock that ran at another rate, or recordings that were started or stopped apart.
+DURATION_TOLERANCE = 0.05
+
+
+@dataclass(frozen=True)
+class JoinedSet:
+    """Demonstrations joined from several sensors' folders (:func:`join_demonstrations`).
+
+    Attributes
+    ----------
+    demonstrations : DemonstrationSet
+        One demonstration per name, on the first folder's time base, its features the folders' in order.
+    offsets : dict of str to tuple of float
+        Per demonstration, per folder after the first: how far that folder's clock reads ahead of the first's
+        [s], as found from the starts or as given.
+    warnings : tuple of str
+        One per pair of files whose durations differ by more than :data:`DURATION_TOLERANCE`.
+    """
+
+    demonstrations: DemonstrationSet
+    offsets: dict[str, tuple[float, ...]]
+    warnings: tuple[str, ...]
+
+
+def join_demonstrations(
+    sets: Sequence[DemonstrationSet],
+    *,
+    offsets: Sequence[float] | None = None,
+    sources: Sequence[object] | None = None,
+    files: Sequence[dict[str, object]] | None = None,
+) -> JoinedSet:
+    """Join the same demonstrations seen by several sensors, matched by name, into one set.
+
+    Each later set's demonstration is put on the first one's clock, by its start (the two starts made equal)
+    or by the given offset, then interpolated linearly at the first one's times: the first set's samples and
+    times are kept exactly, so anything computed from its features alone (the lab's interval means) is
+    unchanged by the join. A sample of the first set that lies beyond a later sensor's recording is kept
+    within one of that sensor's sample periods (it holds its last reading for that long) and dropped beyond.
+
+    Parameters
+    ----------
+    sets : sequence of DemonstrationSet
+        At least two, with the same demonstration names and different feature names.
+    offsets : sequence of float, optional
+        Per set after the first: how far its clock reads ahead of the first's [s]. None: align by the starts.
+    sources : sequence, optional
+        Per set, where it was read from (its folder), to name it in errors; by default ``set 1``, ``set 2`` ...
+    files : sequence of dict, optional
+        Per set, the file each demonstration was read from, to name it in errors and warnings.
+
+    Raises
+    ------
+    InputError
+        Sets whose demonstrations differ, features named twice, or recordings that do not overlap.
+    """
+    if len(sets) < 2:
+        raise SettingsError(f"a join needs at least 2 sets of demonstrations, not {len(sets)}")
+    if offsets is not None and len(offsets) != len(sets) - 1:
+        raise SettingsError(f"{len(offsets)} offset(s) for {len(sets) - 1} folder(s) after the first: give one each")
+    sources = list(sources) if sources is not None else [f"set {k + 1}" for k in range(len(sets))]
+    where: list[dict[str, object]] = (
+        list(files) if files is not None else [{d.name: f"{src}[{d.name}]" for d in s} for s, src in zip(sets, sources)]
+    )
+    _check_same_names(sets, sources)
+    names = _joined_feature_names(sets, sources)
+    joined, found, warnings = [], {}, []
+    for base in sets[0]:
+        pieces = [(s[s.names.index(base.name)], w[base.name]) for s, w in zip(sets[1:], where[1:])]
+        demonstration, found[base.name], found_warnings = _join_one(base, where[0][base.name], pieces, offsets, names)
+        joined.append(demonstration)
+        warnings += found_warnings
+    metadata = {k: v for k, v in sets[0].metadata.items() if k != "features"}
+    metadata["clock_offsets"] = {name: list(shifts) for name, shifts in found.items()}
+    return JoinedSet(DemonstrationSet(tuple(joined), metadata, "csv"), found, tuple(warnings))
+
+
+def _join_one(
+    base: Demonstration,
+    base_file: object,
+    pieces: Sequence[tuple[Demonstration, object]],
+    offsets: Sequence[float] | None,
+    names: tuple[str, ...],
+) -> tuple[Demonstration, tuple[float, ...], list[str]]:
+    """One demonstration joined: ``base`` and the later sensors' (demonstration, file) ``pieces`` on its times;
+    the offsets found (or given) and the warnings."""
+    keep = np.ones(base.n_steps, dtype=bool)
+    columns, shifts, warnings = [base.values], [], []
+    for k, (other, file) in enumerate(pieces):
+        shift = float(other.times[0] - base.times[0]) if offsets is None else float(offsets[k])
+        values, inside = _on_times(other, base.times + shift)
+        if inside.sum() < 2:
+            raise InputError(
+                file, f"overlaps {base_file} in {int(inside.sum())} sample(s) at offset {shift:g} s; a join needs 2"
+            )
+        columns.append(values)
+        keep &= inside
+        shifts.append(shift)
+        warning = _duration_warning(base, base_file, other, file)
+        if warning:
+            warnings.append(warning)
+    if keep.sum() < 2:
+        raise InputError(base_file, f"the folders' recordings overlap in {int(keep.sum())} sample(s); a join needs 2")
+    return Demonstration(base.name, base.times[keep], np.hstack(columns)[keep], names), tuple(shifts), warnings
+
+
+def _check_same_names(sets: Sequence[DemonstrationSet], sources: Sequence[object]) -> None:
+    """Every set holds the demonstrations of the first, no more and no fewer (files are matched by name)."""
+    first = set(sets[0].names)
+    for s, source in zip(sets[1:], sources[1:]):
+        missing = sorted(first - set(s.names), key=natural_key)
+        extra = sorted(set(s.names) - first, key=natural_key)
+        if missing or extra:
+            detail = [f"missing {', '.join(missing)}"] if missing else []
+            detail += [f"{', '.join(extra)} not in {sources[0]}"] if extra else []
+            raise InputError(
+                source,
+                f"{len(s)} demonstrations where {sources[0]} has {len(sets[0])} ({'; '.join(detail)}): the folders "
+                "of a join must hold the same demonstrations, matched by name",
+            )
+
+
+def _joined_feature_names(sets: Sequence[DemonstrationSet], sources: Sequence[object]) -> tuple[str, ...]:
+    """The folders' feature names in order; a name in two folders would make two columns of one name."""
+    owner: dict[str, object] = {}
+    for s, source in zip(sets, sources):
+        for name in s.feature_names:
+            if name in owner:
+                raise InputError(
+                    source,
+                    f"feature {name!r} is also a feature of {owner[name]}: name each folder's features apart "
+                    f'({METADATA_FILE} "features", or a CSV header)',
+                )
+            owner[name] = source
+    return tuple(owner)
+
+
+def _on_times(demonstration: Demonstration, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A demonstration's values interpolated linearly at ``times`` (n,) of its own clock: values (n, F), and
+    which times lie within its recording, one sample period beyond its ends included (n,) bools."""
+    period = float(np.median(np.diff(demonstration.times)))
+    inside = (times >= demonstration.times[0] - period) & (times <= demonstration.times[-1] + period)
+    values = np.column_stack([np.interp(times, demonstration.times, column) for column in demonstration.values.T])
+    return values, inside
+
+
+def _duration_warning(base: Demonstration, base_file: object, other: Demonstration, other_file: object) -> str:
+    longer = max(base.duration, other.duration)
+    difference = abs(base.duration - other.duration) / longer if longer > 0 else 0.0
+    if difference <= DURATION_TOLERANCE:
+        return ""
+    return (
+        f"{base_file} lasts {base.duration:.3f} s and {other_file} {other.duration:.3f} s: their durations differ by "
+        f"{100 * difference:.1f} % (more than {100 * DURATION_TOLERANCE:.0f} %); check that they record the same "
+        "demonstration"
+    )
+
+
+def load_joined(
+    paths: Sequence[str | os.PathLike],
+    *,
+    offsets: Sequence[float] | None = None,
+    time_column: int = 1,
+    first_feature_column: int = 2,
+) -> JoinedSet:
+    """Read several folders that hold the same demonstrations seen by different sensors, and join them
+    (:func:`join_demonstrations`).
+
+    A headerless folder of the lab's shipped recordings without names of its own takes its sensor's
+    (:func:`cgda.datasets.sensor_features`: ``Fx .. Tz`` for ``icra2018/iron/jr3``).
+    """
+    sets, files = [], []
+    for path in paths:
+        demonstrations = load_demonstrations(path, time_column=time_column, first_feature_column=first_feature_column)
+        sets.append(_sensor_named(Path(path), demonstrations))
+        files.append(_files_of(Path(path), demonstrations))
+    return join_demonstrations(sets, offsets=offsets, sources=list(paths), files=files)
+
+
+def _sensor_named(path: Path, demonstrations: DemonstrationSet) -> DemonstrationSet:
+    from cgda.datasets import sensor_features
+
+    names = sensor_features(path) if "features" not in demonstrations.metadata else None
+    if names is None or demonstrations.file_format != "lab" or len(names) != len(demonstrations.feature_names):
+        return demonstrations
+    renamed = tuple(Demonstration(d.name, d.times, d.values, names) for d in demonstrations)
+    return DemonstrationSet(renamed, demonstrations.metadata, demonstrations.file_format)
+
+
+def _files_of(path: Path, demonstrations: DemonstrationSet) -> dict[str, object]:
+    """Each demonstration's file: in a folder, the file of that name; in an archive, ``archive[name]``."""
+    if path.is_dir():
+        return {file.stem: file for file in _demonstration_files(path)}
+    if len(demonstrations) == 1 and not _is_archive(path):
+        return {demonstrations[0].name: path}
+    return {name: f"{path}[{name}]" for name in demonstrations.names}
+
+
+def read_demonstrations(
+    source: str | os.PathLike | Sequence[str | os.PathLike],
+    *,
+    offsets: Sequence[float] | None = None,
+    time_column: int = 1,
+    first_feature_column: int = 2,
+) -> JoinedSet:
+    """One folder (or archive) as :func:`load_demonstrations` reads it, or several joined (:func:`load_joined`);
+    the ``[demonstrations] from`` of an experiment and the commands' inputs take either."""
+    columns = {"time_column": time_column, "first_feature_column": first_feature_column}
+    sources = [source] if isinstance(source, (str, os.PathLike)) else list(source)
+    if len(sources) == 1:
+        if offsets:
+            raise SettingsError("an offset is for a join of several folders; one folder was given")
+        return JoinedSet(load_demonstrations(sources[0], **columns), {}, ())
+    return load_joined(sources, offsets=offsets, **columns)

@@ -61,6 +61,28 @@ DATASETS = {
 }
 
 
+# The features of the lab's headerless recordings (icra2018/<action>/<sensor>, the README beside them): the lab's
+# files carry no names, and its programs call them so (xgnitive's CgdaIronFitnessFunction: X, Y, Z and Fz). The
+# JR3 gives forces [N] and torques [N m] in its own frame; the arm's Cartesian state is the hand's position [m]
+# and its orientation as a unit axis and an angle [deg] (KDL's axis-angle, as YARP's cartesian "stat" sends it).
+SENSOR_FEATURES = {
+    "jr3": ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"),
+    "teo/rightArm": ("X", "Y", "Z", "AxisX", "AxisY", "AxisZ", "Angle"),
+    "teo/leftArm": ("X", "Y", "Z", "AxisX", "AxisY", "AxisZ", "Angle"),
+    "paintSquaresOnScreen": ("painted",),
+}
+
+
+def sensor_features(folder: Path) -> tuple[str, ...] | None:
+    """The feature names of a shipped sensor folder (``icra2018/iron/jr3``: Fx .. Tz), or None for any other
+    folder (a user's own names its features in demonstrations.json or a header)."""
+    try:
+        inside = Path(folder).resolve().relative_to(HERE / "icra2018")
+    except ValueError:
+        return None
+    return SENSOR_FEATURES.get("/".join(inside.parts[1:]))
+
+
 def path(name: str) -> Path:
     """The shipped dataset ``name``, or a file or folder inside it (``"icra2018/paint/jr3"``).
 

@@ -254,16 +254,51 @@ class GeneralizeSection(Section):
 
 class DemonstrationsSection(Section):
     """Recorded demonstrations instead of teaching: ``from`` a folder (or .npz archive), relative to the config
-    file; the columns as cgda select reads them; ``feature_names`` names the recorded columns as the executing
-    task's features (the lab's files carry none)."""
+    file, or a list of folders that hold the same demonstrations seen by different sensors, joined file by file
+    (:func:`cgda.demonstrations.load_joined`; ``offsets``: how far each later folder's clock reads ahead of the
+    first's [s], one each, else each file is aligned by its start); the columns as cgda select reads them;
+    ``feature_names`` names the recorded columns as the executing task's features (the lab's files carry none)."""
 
     # "from" is a Python keyword: its field is declared through the class body's namespace (read it with
     # getattr(section, "from")).
-    __annotations__["from"] = "str | None"
-    vars()["from"] = existing_path(None)
+    __annotations__["from"] = "str | list[str] | None"
+    vars()["from"] = Field(
+        None,
+        description="the path of an existing file or folder, or dataset:NAME/... (cgda datasets), or a list of "
+        "2 or more folders to join; leave the key out for none",
+        json_schema_extra={"path": True},
+    )
+    offsets: list[float] | None = Field(None, min_length=1, description="a list of finite numbers [s]")
     time_column: int = integer(1, 0)
     first_feature_column: int = integer(2, 0)
     feature_names: list[str] | None = Field(None, min_length=1, description="a list of feature names")
+
+    @field_validator("from")
+    @classmethod
+    def _folders_to_join(cls, value: object, info: ValidationInfo) -> object:
+        """Each folder of a join resolved and checked as a single ``from`` is (:meth:`Section._registered`)."""
+        if not isinstance(value, list):
+            return value
+        if len(value) < 2:
+            raise problem(f"a list of {len(value)} folder(s): a join needs 2 or more (one folder: give its path)")
+        resolved = []
+        for folder in value:
+            path = resolve(folder, Path((info.context or {}).get("folder", ".")))
+            if not path.exists():
+                raise problem(f"{folder!r}: no such file or folder (from {path.parent})")
+            resolved.append(str(path.resolve()))
+        return resolved
+
+    @model_validator(mode="after")
+    def _an_offset_per_joined_folder(self) -> DemonstrationsSection:
+        joined = getattr(self, "from")
+        if self.offsets is not None:
+            later = len(joined) - 1 if isinstance(joined, list) else 0
+            if later == 0:
+                raise problem("offsets: an offset is for a join; from names one folder (valid: from = [A, B, ...])")
+            if len(self.offsets) != later:
+                raise problem(f"offsets: {len(self.offsets)} for {later} folder(s) after the first (valid: one each)")
+        return self
 
 
 class ExecuteSection(Section):

@@ -89,9 +89,11 @@ class Sweep:
         of recorded demonstrations a cell is taught from ({what it is: its path})."""
         found = {"the sweep file": self.path}
         sources = {
-            Path(config["demonstrations"]["from"])
+            Path(source)
             for _, _, config in self.checked
             if not isinstance(config, str) and config.get("demonstrations", {}).get("from") is not None
+            # A join reads several folders.
+            for source in _as_list(config["demonstrations"]["from"])
         }
         for number, source in enumerate(sorted(sources), 1):
             found["the recorded demonstrations" + (f" #{number}" if len(sources) > 1 else "")] = source
@@ -461,3 +463,7 @@ def _duration(seconds: float) -> str:
         return "?"
     minutes, seconds = divmod(int(round(seconds)), 60)
     return f"{minutes} min {seconds:02d} s" if minutes else f"{seconds} s"
+
+
+def _as_list(value: str | list[str]) -> list[str]:
+    return value if isinstance(value, list) else [value]

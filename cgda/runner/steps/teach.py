@@ -19,6 +19,7 @@ from cgda.demonstrations import (
     DemonstrationSet,
     load_demonstrations,
     name_problem,
+    read_demonstrations,
     save_demonstrations,
 )
 from cgda.errors import SettingsError
@@ -87,9 +88,19 @@ def teach_parts(task: str, seed: int, settings: TeachSection) -> Parts:
 
 def recorded_set(settings: dict) -> Taught:
     """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
-    demonstrations = load_demonstrations(
-        settings["from"], time_column=settings["time_column"], first_feature_column=settings["first_feature_column"]
+    joined = read_demonstrations(
+        settings["from"],
+        offsets=settings.get("offsets"),
+        time_column=settings["time_column"],
+        first_feature_column=settings["first_feature_column"],
     )
+    demonstrations = joined.demonstrations
+    if joined.warnings:
+        demonstrations = DemonstrationSet(
+            demonstrations.demonstrations,
+            {**demonstrations.metadata, "join_warnings": list(joined.warnings)},
+            demonstrations.file_format,
+        )
     names = settings["feature_names"]
     if names is not None:
         if len(names) != len(demonstrations.feature_names):
@@ -119,14 +130,17 @@ def teach_key(cell: Cell) -> str:
 
 def recorded_key(settings: dict) -> str:
     """The key of recorded demonstrations: how they are read, and the content of every file they are read from."""
-    source = Path(settings["from"])
-    files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+    sources = settings["from"] if isinstance(settings["from"], list) else [settings["from"]]
     digest = sha256()
-    for path in files:
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return step_key(
-        "teach", VERSION, recorded={k: v for k, v in settings.items() if k != "from"}, content=digest.hexdigest()
-    )
+    for number, source in enumerate(map(Path, sources)):
+        if number:  # a joined folder's files apart from the first's (one folder: the key as before joins existed)
+            digest.update(f"\0folder {number}\0".encode())
+        files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+        for path in files:
+            digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    # Without offsets the key is the one of a set read before they existed.
+    recorded = {k: v for k, v in settings.items() if k != "from" and not (k == "offsets" and v is None)}
+    return step_key("teach", VERSION, recorded=recorded, content=digest.hexdigest())
 
 
 class TeachStep:
@@ -158,7 +172,11 @@ class TeachStep:
             for name, content in result.files.items():
                 _write_unless_same(where.out / "demonstrations" / name, content)
         else:
-            where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {recorded['from']}")
+            sources = recorded["from"] if isinstance(recorded["from"], list) else [recorded["from"]]
+            joined = f" (joined from {len(sources)} folders)" if len(sources) > 1 else ""
+            where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {', '.join(sources)}{joined}")
+            for warning in result.demonstrations.metadata.get("join_warnings", []):
+                where.say.line(f"warning: {warning}")
         for name, figure in task_figures(where.cell.task, result).items():
             atomic_write(where.out / name, figure)
 
