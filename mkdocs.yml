@@ -67,6 +67,7 @@ nav:
       - Add a strategy: howto/add-a-strategy.md
       - Add an engine: howto/add-an-engine.md
       - Add a step: howto/add-a-step.md
+      - Join sensors: howto/join-sensors.md
       - Plugins in a sweep: howto/plugins-in-a-sweep.md
       - Run a sweep: howto/run-a-sweep.md
       - Use Ray: howto/use-ray.md
