@@ -635,15 +635,17 @@ def _read_sets(args: argparse.Namespace, paths: Sequence[Path]):
 
 
 def _join(args: argparse.Namespace) -> int:
-    from cgda._io import assembled_folder
+    from cgda._io import assembled_folder, output_lock
     from cgda.demonstrations import save_demonstrations
 
     if len(args.paths) < 2:
         raise SettingsError("cgda join needs at least two folders")
     _check_outputs(_join_inputs(args.paths), {"--out": args.out}, {})
-    joined = _read_sets(args, args.paths)
-    with assembled_folder(args.out) as folder:
-        save_demonstrations(joined.demonstrations, folder, file_format="csv")
+    # Held from before the work, as cgda select --out holds its folder's.
+    with output_lock(args.out):
+        joined = _read_sets(args, args.paths)
+        with assembled_folder(args.out) as folder:
+            save_demonstrations(joined.demonstrations, folder, file_format="csv")
     for name, offsets in joined.offsets.items():
         print(f"{name}: clock offset{'s' if len(offsets) > 1 else ''} {', '.join(f'{o:.3f} s' for o in offsets)}")
     demonstrations = joined.demonstrations

@@ -239,3 +239,42 @@ def test_an_experiment_joins_the_folders_its_from_lists(iron, tmp_path):
         config_file.write_text(f'[demonstrations]\n{bad}\n[teach]\ntask = "paint"\n')
         with pytest.raises(InputError, match=fragment):
             load_config(config_file)
+
+
+def test_a_run_or_a_sweep_may_not_write_into_a_folder_it_joins(sensors, tmp_path, capsys):
+    """Every joined folder is an input: an output inside the second one is refused before any work."""
+    (tmp_path / "joined.toml").write_text(
+        f'[demonstrations]\nfrom = ["{sensors[0]}", "{sensors[1]}"]\n[teach]\ntask = "paint"\n'
+    )
+    before = digest(sensors[1])
+    assert main(["run", str(tmp_path / "joined.toml"), "--out", str(sensors[1] / "run")]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and f"the recorded demonstrations {sensors[1]}" in error
+    from cgda.runner.sweep import load_sweep
+
+    (tmp_path / "sweep.toml").write_text('base = "joined.toml"\n[sweep]\nseeds = [0]\n')
+    inputs = load_sweep(tmp_path / "sweep.toml").inputs()
+    assert {str(path) for path in inputs.values()} >= {str(sensors[0]), str(sensors[1])}
+    assert digest(sensors[1]) == before
+
+
+def test_an_archive_of_a_set_joins_a_folder(sensors, tmp_path):
+    from cgda.demonstrations import save_archive
+
+    archive = save_archive(load_demonstrations(sensors[1]), tmp_path / "arm.npz")
+    from_archive = load_joined([sensors[0], archive]).demonstrations
+    from_folder = load_joined(sensors).demonstrations
+    for a, b in zip(from_archive, from_folder):
+        assert np.array_equal(a.values, b.values) and np.array_equal(a.times, b.times)
+
+
+def test_a_recorded_join_keeps_its_warnings_for_the_run_to_say(sensors):
+    t = np.linspace(0.0, 10.0, 51)
+    for folder, scale in zip(sensors, (1.0, 1.2)):
+        names = load_demonstrations(folder).feature_names
+        demonstrations = [Demonstration(f"demo-{k}", t * scale, np.ones((51, len(names))), names) for k in (1, 2, 3)]
+        save_demonstrations(DemonstrationSet(tuple(demonstrations)), folder, file_format="lab")
+    settings = {"from": [str(f) for f in sensors], "offsets": None, "time_column": 1, "first_feature_column": 2}
+    taught = recorded_set({**settings, "feature_names": None})
+    warnings = taught.demonstrations.metadata["join_warnings"]
+    assert len(warnings) == 3 and "differ by 16.7 %" in warnings[0]
