@@ -582,7 +582,8 @@ def _is_archive(path: Path) -> bool:
     try:
         with zipfile.ZipFile(path) as archive:
             return "names.npy" in archive.namelist()
-    except (zipfile.BadZipFile, OSError, ValueError):
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError):
+        # NotImplementedError: a damaged header that declares a zip version Python cannot read.
         return False  # read as one demonstration's archive, whose reader says what is wrong
 
 
