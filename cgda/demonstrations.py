@@ -24,11 +24,12 @@ the sizes its members declare.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import unicodedata
 import zipfile
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -742,7 +743,7 @@ class JoinedSet:
 def join_demonstrations(
     sets: Sequence[DemonstrationSet],
     *,
-    offsets: Sequence[float] | None = None,
+    offsets: Sequence[float | Mapping[str, float] | None] | None = None,
     sources: Sequence[object] | None = None,
     files: Sequence[dict[str, object]] | None = None,
 ) -> JoinedSet:
@@ -758,8 +759,10 @@ def join_demonstrations(
     ----------
     sets : sequence of DemonstrationSet
         At least two, with the same demonstration names and different feature names.
-    offsets : sequence of float, optional
-        Per set after the first: how far its clock reads ahead of the first's [s]. None: align by the starts.
+    offsets : sequence, optional
+        Per set after the first: how far its clock reads ahead of the first's [s], for all its demonstrations or
+        per demonstration name (a mapping; the names it leaves out, and a None, are aligned by their starts).
+        None: every one aligned by its start.
     sources : sequence, optional
         Per set, where it was read from (its folder), to name it in errors; by default ``set 1``, ``set 2`` ...
     files : sequence of dict, optional
@@ -786,7 +789,7 @@ def join_demonstrations(
         demonstration, found[base.name], found_warnings = _join_one(base, where[0][base.name], pieces, offsets, names)
         joined.append(demonstration)
         warnings += found_warnings
-    metadata = {k: v for k, v in sets[0].metadata.items() if k != "features"}
+    metadata = {k: v for k, v in sets[0].metadata.items() if k not in ("features", OFFSET_KEY)}
     metadata["clock_offsets"] = {name: list(shifts) for name, shifts in found.items()}
     return JoinedSet(DemonstrationSet(tuple(joined), metadata, "csv"), found, tuple(warnings))
 
@@ -795,7 +798,7 @@ def _join_one(
     base: Demonstration,
     base_file: object,
     pieces: Sequence[tuple[Demonstration, object]],
-    offsets: Sequence[float] | None,
+    offsets: Sequence[float | Mapping[str, float] | None] | None,
     names: tuple[str, ...],
 ) -> tuple[Demonstration, tuple[float, ...], list[str]]:
     """One demonstration joined: ``base`` and the later sensors' (demonstration, file) ``pieces`` on its times;
@@ -803,7 +806,10 @@ def _join_one(
     keep = np.ones(base.n_steps, dtype=bool)
     columns, shifts, warnings = [base.values], [], []
     for k, (other, file) in enumerate(pieces):
-        shift = float(other.times[0] - base.times[0]) if offsets is None else float(offsets[k])
+        given = None if offsets is None else offsets[k]
+        if isinstance(given, Mapping):
+            given = given.get(base.name)
+        shift = float(other.times[0] - base.times[0]) if given is None else float(given)
         values, inside = _on_times(other, base.times + shift)
         if inside.sum() < 2:
             raise InputError(
@@ -883,14 +889,46 @@ def load_joined(
     (:func:`join_demonstrations`).
 
     A headerless folder of the lab's shipped recordings without names of its own takes its sensor's
-    (:func:`cgda.datasets.sensor_features`: ``Fx .. Tz`` for ``icra2018/iron/jr3``).
+    (:func:`cgda.datasets.sensor_features`: ``Fx .. Tz`` for ``icra2018/iron/jr3``). Without ``offsets``, a
+    later folder's ``demonstrations.json`` may give its own: ``"clock_offset_s"``, how far its clock reads ahead
+    of the first folder's [s], a number or ``{"demonstration name": number, ...}``.
     """
     sets, files = [], []
     for path in paths:
         demonstrations = load_demonstrations(path, time_column=time_column, first_feature_column=first_feature_column)
         sets.append(_sensor_named(Path(path), demonstrations))
         files.append(_files_of(Path(path), demonstrations))
+    if offsets is None:
+        found = [_offset_of(Path(path), s) for path, s in zip(paths[1:], sets[1:])]
+        return join_demonstrations(sets, offsets=found, sources=list(paths), files=files)
     return join_demonstrations(sets, offsets=offsets, sources=list(paths), files=files)
+
+
+# The key of demonstrations.json by which a folder gives its clock's offset from the first folder's of a join.
+OFFSET_KEY = "clock_offset_s"
+
+
+def _offset_of(path: Path, demonstrations: DemonstrationSet) -> float | dict[str, float] | None:
+    """The clock offset a folder's ``demonstrations.json`` gives (:func:`load_joined`), checked; None if none."""
+    given = demonstrations.metadata.get(OFFSET_KEY)
+    where = (path if path.is_dir() else path.parent) / METADATA_FILE
+    expected = f'"{OFFSET_KEY}" must be a number of seconds or {{"demonstration name": seconds, ...}}'
+    if given is None:
+        return None
+    if isinstance(given, dict):
+        unknown = sorted(set(given) - set(demonstrations.names), key=natural_key)
+        if unknown:
+            raise InputError(where, f'"{OFFSET_KEY}" names {", ".join(unknown)}, not demonstrations of this folder')
+        if not all(_is_finite_number(value) for value in given.values()):
+            raise InputError(where, expected)
+        return {name: float(value) for name, value in given.items()}
+    if not _is_finite_number(given):
+        raise InputError(where, expected)
+    return float(given)
+
+
+def _is_finite_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _sensor_named(path: Path, demonstrations: DemonstrationSet) -> DemonstrationSet:

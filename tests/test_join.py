@@ -278,3 +278,31 @@ def test_a_recorded_join_keeps_its_warnings_for_the_run_to_say(sensors):
     taught = recorded_set({**settings, "feature_names": None})
     warnings = taught.demonstrations.metadata["join_warnings"]
     assert len(warnings) == 3 and "differ by 16.7 %" in warnings[0]
+
+
+def _give_offset(folder, offset):
+    path = folder / "demonstrations.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), "clock_offset_s": offset}))
+
+
+def test_a_folder_may_give_its_clocks_offset_in_its_demonstrations_json(sensors, tmp_path, capsys):
+    by_start = load_joined(sensors)
+    _give_offset(sensors[1], 608.6)
+    given = load_joined(sensors)
+    assert all(shifts == (608.6,) for shifts in given.offsets.values())
+    # Per demonstration; the names left out are aligned by their starts.
+    _give_offset(sensors[1], {"demo-1": 608.5})
+    mixed = load_joined(sensors)
+    assert mixed.offsets["demo-1"] == (608.5,) and mixed.offsets["demo-2"] == by_start.offsets["demo-2"]
+    # An offset given on the command line wins over the file's.
+    assert load_joined(sensors, offsets=[608.7]).offsets["demo-1"] == (608.7,)
+    for bad, fragment in (
+        ("soon", '"clock_offset_s" must be a number of seconds'),
+        ({"demo-7": 1.0}, '"clock_offset_s" names demo-7, not demonstrations of this folder'),
+        ({"demo-1": True}, '"clock_offset_s" must be a number'),
+    ):
+        _give_offset(sensors[1], bad)
+        assert main(["join", *map(str, sensors), "--out", str(tmp_path / "out")]) == 2
+        error = capsys.readouterr().err
+        assert error.count("\n") == 1 and fragment in error and "demonstrations.json" in error
+        assert not (tmp_path / "out").exists()
