@@ -30,7 +30,7 @@ from cgda.runner.steps.teach import recorded_key, recorded_set
 
 LAB_OUTPUTS = datasets.path("xgnitive-generalization")
 JR3 = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
-ARM = ("X", "Y", "Z", "AxisX", "AxisY", "AxisZ", "Angle")
+ARM = ("X", "Y", "Z", "axis_x", "axis_y", "axis_z", "angle")
 
 
 def digest(folder):

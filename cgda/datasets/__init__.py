@@ -65,10 +65,12 @@ DATASETS = {
 # files carry no names, and its programs call them so (xgnitive's CgdaIronFitnessFunction: X, Y, Z and Fz). The
 # JR3 gives forces [N] and torques [N m] in its own frame; the arm's Cartesian state is the hand's position [m]
 # and its orientation as a unit axis and an angle [deg] (KDL's axis-angle, as YARP's cartesian "stat" sends it).
+# The names are those of the simulated humanoid's wrist sensor and hand pose (issue 20's iron task), so that the
+# lab's recordings are that task's features without renaming.
 SENSOR_FEATURES = {
     "jr3": ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"),
-    "teo/rightArm": ("X", "Y", "Z", "AxisX", "AxisY", "AxisZ", "Angle"),
-    "teo/leftArm": ("X", "Y", "Z", "AxisX", "AxisY", "AxisZ", "Angle"),
+    "teo/rightArm": ("X", "Y", "Z", "axis_x", "axis_y", "axis_z", "angle"),
+    "teo/leftArm": ("X", "Y", "Z", "axis_x", "axis_y", "axis_z", "angle"),
     "paintSquaresOnScreen": ("painted",),
 }
 
