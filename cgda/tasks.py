@@ -10,20 +10,60 @@ package that implements it by name: tasks are registered under the entry-point g
 
 The entry point names a :class:`Task` subclass (instantiated without arguments) or a ready instance; its
 ``name`` must equal the entry point's.
+
+Besides its abstract methods a task may declare, each with a default, what the runner checks and reports of it:
+
+- ``perturbation_schema``: its ``[perturb]`` keys (a :class:`TaskSettings` model; the runner adds ``enabled``
+  and ``at``), checked when an experiment or sweep file is read;
+- ``world_schema``: its ``[world]`` keys (a :class:`TaskSettings` model whose defaults are the task's own
+  world), checked at load; ``[world.randomize]`` draws any number of it per seed
+  (:func:`cgda.runner.world.drawn_world`), and the values a cell ran in reach :meth:`Task.environments`,
+  :meth:`Task.teach`, :meth:`Task.record_demonstration` and :meth:`Task.world_outcome` as ``world``;
+- ``outcome_keys`` and ``ranking``: the numbers of its outcome a sweep tabulates, and the one it ranks by;
+- ``units`` and :meth:`Task.figures`.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict
 
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from cgda.registry import Registry
 
 ENTRY_POINT_GROUP = "cgda.tasks"
+
+
+class TaskSettings(BaseModel):
+    """What a task's own section of an experiment file (``[perturb]``, ``[world]``) is declared with: a pydantic
+    model whose fields are the keys, with their defaults, as strict as the runner's sections (unknown keys
+    refused, no "10" for 10, no true for 1, finite numbers only). Declare a field's range with pydantic's
+    ``Field(default, gt=..., ge=..., le=..., description="a number > 0")``: the description is what an error
+    names as valid. A field may be another :class:`TaskSettings` (a table: ``masses = {green = 0.1}``)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+
+
+@dataclass(frozen=True)
+class Ranking:
+    """The outcome's number a sweep ranks a task's settings by, after their success rate.
+
+    Attributes
+    ----------
+    key : str
+        A key of :meth:`Task.outcome`'s dict (as perceived; the ``true_`` and ``predicted_`` ones follow it).
+    better : {"lower", "higher"}
+        Which way is better.
+    """
+
+    key: str
+    better: Literal["lower", "higher"] = "lower"
 
 
 class Task(ABC):
@@ -45,9 +85,26 @@ class Task(ABC):
     robots : tuple of str
         The robots that can perform it: the names ``[teach] robot`` and ``[execute] robot`` may take (checked
         when an experiment file is loaded).
+    units : dict of str to str
+        Every feature's unit (``"m"``, ``"%"``, ``"N"``); empty by default.
+    perturbation_schema : type of TaskSettings or None
+        The task's ``[perturb]`` keys beside the runner's ``enabled`` and ``at``; None (the default): only those.
+        A perturbation reaches :meth:`environments` with these keys filled in.
+    world_schema : type of TaskSettings or None
+        The task's ``[world]`` keys, their defaults the world as the task builds it without a configuration;
+        None (the default): the task's world cannot be varied (only an empty ``[world]`` is valid).
+    outcome_keys : tuple of str
+        The numbers of :meth:`outcome`'s dict (as perceived) a sweep's results name; empty by default.
+    ranking : Ranking or None
+        The outcome's number a sweep ranks settings by after their success rate (None: by fitness alone).
     """
 
     robots: tuple[str, ...] = ()
+    units: Mapping[str, str] = {}
+    perturbation_schema: ClassVar[type[TaskSettings] | None] = None
+    world_schema: ClassVar[type[TaskSettings] | None] = None
+    outcome_keys: tuple[str, ...] = ()
+    ranking: Ranking | None = None
     name: str
     feature_names: tuple[str, ...]
     irrelevant_features: tuple[str, ...]
@@ -76,7 +133,9 @@ class Task(ABC):
         the other in this process; return it. The files are those of :meth:`save_taught` over every
         :meth:`record_demonstration`.
 
-        ``robot`` names the demonstrating scene's robot (the task's default if None).
+        ``robot`` names the demonstrating scene's robot (the task's default if None). A task with a
+        :attr:`world_schema` also takes ``world`` (a dict of its values, or None for its defaults): the runner
+        passes it only when the world is not the default one.
         """
 
     @abstractmethod
@@ -116,6 +175,12 @@ class Task(ABC):
         """The task's outcome from the final features (F,) as perceived, as they truly are and as predicted: a
         dict of numbers, its keys for the true and predicted ones prefixed ``true_`` and ``predicted_``."""
 
+    def world_outcome(self, perceived: Any, true: Any, predicted: Any, world: Mapping | None = None) -> dict:
+        """:meth:`outcome` in the world ``world`` (the ``[world]`` values a cell ran in, as
+        :attr:`world_schema` dumps them; None for the task's defaults): by default the same, for a task whose
+        outcome does not depend on its world."""
+        return self.outcome(perceived, true, predicted)
+
     @abstractmethod
     def environments(
         self,
@@ -134,6 +199,8 @@ class Task(ABC):
         world to drive online (a :class:`cgda.execution.OnlineEnvironment`, at the start), and ``close()``.
         ``perturbation``, if given, changes the sensed world at sample ``perturbation["frame"]`` of a motion
         (the other keys are the experiment's ``[perturb]`` settings and ``seed``); the executor is not told.
+        A task with a :attr:`world_schema` also takes ``world`` (its values, as for :meth:`teach`): both
+        environments are then of that world, the kinematic prediction of the same geometry as the physical one.
         """
 
 

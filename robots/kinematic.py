@@ -13,6 +13,7 @@ fixed one of TEO's joints.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,6 +99,9 @@ class TaskSetup:
     hand_points : array, shape (m, 3)
         The corners of the convex hull of the hand's collision shapes (wrist and gripper) in the grasp frame [m]
         (:func:`hand_hull`): how low the hand reaches, for the prediction to know when it meets a table.
+    world : dict or None
+        The task's ``[world]`` values the scene was made from (:meth:`robots.world.TaskWorld.world_scene`);
+        None for its defaults.
     """
 
     task: TaskWorld
@@ -113,6 +117,7 @@ class TaskSetup:
     evolved: np.ndarray = field(repr=False)
     arm_withdrawn: np.ndarray = field(repr=False)
     hand_points: np.ndarray = field(repr=False)
+    world: Mapping | None = None
 
     def arm_trajectories(self, trajectories: np.ndarray) -> np.ndarray:
         """Evolved-joint trajectories (..., n_steps, J) -> whole-arm trajectories (..., n_steps, n_arm_joints)."""
@@ -174,11 +179,19 @@ def hand_hull(humanoid: Humanoid) -> np.ndarray:
     return _HULLS[key]
 
 
-def task_setup(task: TaskWorld | str, *, seed: int = 0, robot: str | None = None, span: float = SPAN) -> TaskSetup:
+def task_setup(
+    task: TaskWorld | str,
+    *,
+    seed: int = 0,
+    robot: str | None = None,
+    span: float = SPAN,
+    world: Mapping | None = None,
+) -> TaskSetup:
     """The start and the search space of ``task`` (a task or its registered name) on ``robot`` (the task's
-    default if None); the task may choose its start from ``seed``."""
+    default if None), in the scene of its ``world`` values (None: its defaults); the task may choose its start
+    from ``seed``."""
     task = task_world(task)
-    scene = task.scene()
+    scene = task.world_scene(world)
     robot = robot or task.default_robot
     check_urdf(robot)
     humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
@@ -207,6 +220,7 @@ def task_setup(task: TaskWorld | str, *, seed: int = 0, robot: str | None = None
         evolved,
         arm_start if withdrawn is None else np.asarray(withdrawn, dtype=float),
         hand_hull(humanoid),
+        world,
     )
 
 

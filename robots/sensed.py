@@ -307,7 +307,7 @@ class SensedEnvironment:
             predicted,
             np.array(truth),
             np.array(perceived),
-            task.outcome(looked, self.truth(), predicted[-1]),
+            task.world_outcome(looked, self.truth(), predicted[-1], self.setup.world),
             physics,
             look.rgb,
         )

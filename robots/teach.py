@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -104,6 +104,7 @@ def teach(
     height: int = 480,
     renderer: str = "auto",
     robot: str = "talos",
+    world: Mapping | None = None,
 ) -> Path:
     """Record ``demos`` demonstrations of ``task`` through the humanoid's head camera, one after the other
     in this process (each in a world of its own: :func:`record_demonstration`), and save them.
@@ -126,6 +127,8 @@ def teach(
     renderer : {"auto", "egl", "tiny"}
     robot : str
         The humanoid whose head camera watches (a key of :data:`robots.humanoid.MODELS`).
+    world : dict or None
+        The task's ``[world]`` values (:meth:`robots.world.TaskWorld.world_scene`); None for its defaults.
 
     Returns
     -------
@@ -142,7 +145,7 @@ def teach(
     task = task_world(task)
     out = Path(out)
     _validate(demos, incorrect, width, height, out)
-    frames = sum(len(m.times) for m in _motions(task, task.scene(), demos, incorrect, seed)[1])
+    frames = sum(len(m.times) for m in _motions(task, task.world_scene(world), demos, incorrect, seed)[1])
     bar = _Progress(f"teach {task.name}", frames, progress)
     try:
         recorded = [
@@ -156,6 +159,7 @@ def teach(
                 height=height,
                 renderer=renderer,
                 robot=robot,
+                world=world,
                 advance=partial(bar.advance, k + 1, demos),
             )
             for k in range(demos)
@@ -202,6 +206,7 @@ def record_demonstration(
     height: int = 480,
     renderer: str = "auto",
     robot: str = "talos",
+    world: Mapping | None = None,
     advance: Callable[[], None] = lambda: None,
 ) -> Recorded:
     """Demonstration ``index`` (from 0) of a taught set of ``demos``, recorded in a world of its own.
@@ -214,7 +219,7 @@ def record_demonstration(
     task = task_world(task)
     if not 0 <= index < demos:
         raise SettingsError(f"demonstration index {index} is outside 0 to {demos - 1}")
-    scene = task.scene()
+    scene = task.world_scene(world)
     wrong, motions = _motions(task, scene, demos, incorrect, seed)
     motion = motions[index]
     check_urdf(robot)

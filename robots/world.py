@@ -82,6 +82,17 @@ class TaskWorld(Task):
     def scene(self):
         """A new scene: ``posture`` (joint overrides for the robot to see it) and ``build(simulation)``."""
 
+    def world_scene(self, world: Mapping | None = None):
+        """The scene of the task's ``[world]`` values ``world`` (a dict as :attr:`world_schema` dumps it), the
+        one teaching, the kinematic prediction and the physical verification all use; None for the defaults.
+
+        By default :meth:`scene` (a task without a :attr:`world_schema` has no values to take); a task with one
+        overrides this, so that its prediction's geometry (table, blocks, board) is the physical scene's.
+        """
+        if world is not None and self.world_schema is None:
+            raise SettingsError(f"the task {self.name!r} has no [world] settings")
+        return self.scene()
+
     def reset_world(self, simulation, scene) -> None:
         """Put the scene's objects back where a verification starts them (the held one is placed by the hand)."""
 

@@ -297,16 +297,31 @@ class ExecuteSection(Section):
         return self
 
 
-class PerturbSection(Section):
-    """A world that changes under the robot while it executes (the executor is not told: it only senses)."""
+class TaskSection(Section):
+    """A table whose keys are partly the task's own (its schema, :class:`cgda.tasks.TaskSettings`): the runner's
+    keys are fields here, the task's are checked against its schema once the task is known
+    (:meth:`Experiment._task_sections`) and kept in ``model_extra``."""
+
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+
+    def task_values(self) -> dict:
+        """The task's keys (every one, its defaults filled in, once checked)."""
+        return dict(self.model_extra or {})
+
+
+class PerturbSection(TaskSection):
+    """A world that changes under the robot while it executes (the executor is not told: it only senses); what
+    changes, and how much, are the task's keys (:attr:`cgda.tasks.Task.perturbation_schema`)."""
 
     enabled: bool = flag(False)
     at: float = Field(0.4, ge=0.0, le=1.0, description="a number from 0 to 1: the fraction of the motion")
-    # Block moving: the red block is pushed this far [m], in this direction [deg] (none: drawn from the seed).
-    displacement: float = number(0.06, above=0)
-    direction: float | None = number(None)
-    # Paint: this many painted squares are wiped clean.
-    squares: int = integer(3, 1)
+
+
+class WorldSection(TaskSection):
+    """The task's world (:attr:`cgda.tasks.Task.world_schema`: masses, friction, geometry, with the task's
+    defaults), and ``randomize``: ``{key: [lo, hi]}`` for any number of it, drawn per seed (:mod:`cgda.runner.world`)."""
+
+    randomize: dict[str, Any] = Field({}, description="a table of world keys to [lo, hi] ranges")
 
 
 class VerifySection(Section):
@@ -327,6 +342,21 @@ class Experiment(BaseModel):
     verify: VerifySection = Field(default_factory=VerifySection)
     demonstrations: DemonstrationsSection = Field(default_factory=DemonstrationsSection)
     perturb: PerturbSection = Field(default_factory=PerturbSection)
+    world: WorldSection = Field(default_factory=WorldSection)
+
+    @model_validator(mode="after")
+    def _task_sections(self) -> Experiment:
+        """``[perturb]``'s and ``[world]``'s keys against the task's schemas (its defaults filled in)."""
+        from cgda.tasks import get_task
+
+        task = get_task(self.teach.task)
+        perturb = self.perturb.model_dump(exclude=set(self.perturb.task_values()))
+        perturb.update(_task_keys("perturb", PerturbSection, task.perturbation_schema, self.perturb.task_values()))
+        world = _task_keys("world", WorldSection, task.world_schema, self.world.task_values())
+        randomize = _randomize(task.world_schema, world, self.world.randomize)
+        self.perturb = PerturbSection(**perturb)
+        self.world = WorldSection(randomize=randomize, **world)
+        return self
 
     @model_validator(mode="after")
     def _enough_demonstrations(self) -> Experiment:
@@ -336,6 +366,51 @@ class Experiment(BaseModel):
                 "(valid: demos >= 2, or [select] demonstration_selection = false)"
             )
         return self
+
+
+def _task_keys(section: str, runner: type[Section], schema: type[BaseModel] | None, values: Mapping) -> dict:
+    """The task's keys of ``section`` checked against its ``schema`` (None: it has none), defaults filled in."""
+    if schema is None:
+        if values:
+            valid = ", ".join(runner.model_fields)
+            raise problem(f"[{section}] unknown key {next(iter(values))!r} (valid: {valid}; the task has no others)")
+        return {}
+    try:
+        return schema.model_validate(dict(values)).model_dump()
+    except ValidationError as error:
+        first = error.errors(include_url=False)[0]
+        dotted = ".".join(str(part) for part in first["loc"])
+        raise problem(_message({**first, "loc": (section, dotted)}, models={section: (runner, schema)})) from None
+
+
+def _randomize(schema: type[BaseModel] | None, world: Mapping, ranges: Mapping) -> dict:
+    """``[world.randomize]`` as ``{dotted key: [lo, hi]}``: each key a number of the task's world, each range two
+    finite numbers lo <= hi, both of which the world's schema accepts there."""
+    from cgda.runner.world import flat_keys, number_keys, set_dotted
+
+    numbers = number_keys(schema) if schema is not None else {}
+    flat = flat_keys(ranges)
+    for dotted, pair in flat.items():
+        where = f"[world.randomize] {dotted}"
+        if dotted not in numbers:
+            raise problem(f"{where}: not a number of the task's world (valid: {', '.join(numbers) or 'none'})")
+        if not (
+            isinstance(pair, list)
+            and len(pair) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+            and pair[0] <= pair[1]
+        ):
+            raise problem(f"{where}: {pair!r} is not a range (valid: [lo, hi], two finite numbers, lo <= hi)")
+        for value in pair:
+            probe = copy.deepcopy(dict(world))
+            set_dotted(probe, dotted, float(value))
+            assert schema is not None
+            try:
+                schema.model_validate(probe)
+            except ValidationError:
+                valid = numbers[dotted].description or "the task's range"
+                raise problem(f"{where}: {value!r} is out of the world's range (valid: {valid})") from None
+    return {dotted: [float(v) for v in pair] for dotted, pair in sorted(flat.items())}
 
 
 # Every section and key an experiment understands, with its default (None: optional, no value).
@@ -349,6 +424,7 @@ SECTIONS: dict[str, type[Section]] = {
     "verify": VerifySection,
     "demonstrations": DemonstrationsSection,
     "perturb": PerturbSection,
+    "world": WorldSection,
 }
 DEFAULTS: dict[str, dict] = {
     section: {key: field.default for key, field in model.model_fields.items()} for section, model in SECTIONS.items()
@@ -363,15 +439,34 @@ def defaults(section: str) -> dict:
 # ---------------------------------------------------------------------------------------------- errors
 
 
-def _section_model(section: str) -> type[Section] | None:
-    return SECTIONS.get(section)
+def _field(model: type[BaseModel], dotted: str) -> FieldInfo | None:
+    """The field of ``model`` a dotted key names (in its tables too), or None."""
+    *parents, last = dotted.split(".")
+    for part in parents:
+        annotation = model.model_fields[part].annotation if part in model.model_fields else None
+        if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+            return None
+        model = annotation
+    return model.model_fields.get(last)
 
 
-def _valid(section: str, key: str) -> str:
-    model = _section_model(section)
-    if model is None or key not in model.model_fields:
+def _keys(models: tuple[type[BaseModel], ...], dotted: str) -> list[str]:
+    """The keys valid beside ``dotted`` (at its level of the tables) in any of ``models``."""
+    prefix = dotted.rpartition(".")[0]
+    found: list[str] = []
+    for model in models:
+        for part in prefix.split(".") if prefix else []:
+            annotation = model.model_fields[part].annotation if part in model.model_fields else None
+            model = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else BaseModel
+        found += [f"{prefix}.{key}" if prefix else key for key in model.model_fields]
+    return found
+
+
+def _valid(section: str, key: str, models: Mapping[str, tuple] | None = None) -> str:
+    candidates = (models or {}).get(section) or ((SECTIONS[section],) if section in SECTIONS else ())
+    field = next((f for f in (_field(model, key) for model in candidates) if f is not None), None)
+    if field is None:
         return ""
-    field = model.model_fields[key]
     extra = _extra(field)
     if "choices" in extra:
         return ", ".join(sorted(CHOICES[extra["choices"]]()))
@@ -385,14 +480,16 @@ _SAID = {
     "string_type": "not a string",
     "finite_number": "not a finite number",
     "model_type": "not a table",
+    "dict_type": "not a table",
     "greater_than_equal": "too small",
     "greater_than": "too small",
     "less_than_equal": "too large",
 }
 
 
-def _message(error: Mapping, options: bool = False) -> str:
-    """One pydantic error as ``[section] key: problem (valid: ...)`` (or ``--key: ...`` for ``options``)."""
+def _message(error: Mapping, options: bool = False, models: Mapping[str, tuple] | None = None) -> str:
+    """One pydantic error as ``[section] key: problem (valid: ...)`` (or ``--key: ...`` for ``options``);
+    ``models`` gives, per section, the models its keys come from (by default :data:`SECTIONS`')."""
     location = [str(part) for part in error["loc"]]
     kind, value = error["type"], error.get("input")
     if not location:  # a rule across sections: the message names them
@@ -406,9 +503,10 @@ def _message(error: Mapping, options: bool = False) -> str:
         return f"[{section}]: {_SAID.get(kind, error['msg'])} (valid: a table of keys)"
     key = location[1]
     if kind == "extra_forbidden":
-        return f"[{section}] unknown key {key!r} (valid: {', '.join(DEFAULTS[section])})"
+        known = _keys((models or {}).get(section) or (SECTIONS[section],), key)
+        return f"[{section}] unknown key {key!r} (valid: {', '.join(known)})"
     problem = error["msg"] if kind == "cgda" else f"{value!r} is {_SAID.get(kind, error['msg'])}"
-    valid = _valid(section, key)
+    valid = _valid(section, key, models)
     where = "--" + key.replace("_", "-") if options else f"[{section}] {key}"
     return f"{where}: {problem}" + (f" (valid: {valid})" if valid else "")
 
@@ -512,7 +610,10 @@ def override(config: dict, section: str, key: str, value: object) -> dict:
 
 
 def toml_value(value: object) -> str:
-    """A checked value (bool, str, number or list of them) as TOML."""
+    """A checked value (bool, str, number, a list or a table of them) as TOML."""
+    if isinstance(value, Mapping):
+        items = [f"{_toml_key(str(key))} = {toml_value(item)}" for key, item in value.items() if item is not None]
+        return "{" + ", ".join(items) + "}"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):

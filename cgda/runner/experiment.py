@@ -40,6 +40,7 @@ from cgda.runner.pipeline import Done, Stored, inputs_of, run_cell
 from cgda.runner.steps import STEPS, Cell, Hooks, Say, ordered
 from cgda.runner.steps.base import Published
 from cgda.runner.steps.verify import perturbation_report
+from cgda.runner.world import world_report
 from cgda.tasks import get_task
 
 
@@ -64,7 +65,9 @@ def run_experiment(
     what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
     predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
     tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
-    prediction, simulated truth and perception per feature), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
+    prediction, simulated truth and perception per feature), ``world`` (the task's ``[world]`` values the run
+    was in, the randomized ones drawn from its seed, and the ranges drawn from; None for a task without a
+    world), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
     results were stored already). With ``resume``, the run continues in its folder's cache, and an
     interrupted execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a
     cache to use instead of the one in the run folder (to share results between runs).
@@ -174,6 +177,7 @@ def _report(cell: Cell, done: Done, stored: Stored) -> dict:
             "waypoints": [record.to_dict() for record in execution.waypoint_log],
         },
         "perturbation": perturbation_report(cell, verified["perturbation"]),
+        "world": world_report(cell.config),
         "verification": {
             **perceived["physics"],
             "success": task.success(perceived),

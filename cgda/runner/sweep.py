@@ -9,9 +9,11 @@ A sweep file names a base experiment and a grid::
     seeds = [0, 1, 2]
     verify = "kinematic"             # or "camera"
     plugins = ["my_stages"]          # imported first, in every worker (found beside the sweep file too)
-    [sweep.grid]                     # the cross product of these lists: any [select], [generalize], [execute] key
-    "select.normalization" = ["none", "minmax"]
-    "select.alpha" = [0.5, 1.0]
+    [sweep.grid]                     # the cross product of these lists: any [select], [generalize], [execute] key,
+    "select.normalization" = ["none", "minmax"]      # or one of the task's [perturb] and [world] (dotted within
+    "select.alpha" = [0.5, 1.0]                      # a table: "world.masses.green")
+    [world.randomize]                # the task's world drawn per seed (cgda.runner.world)
+    friction = [0.4, 1.0]
 
 Everything is checked before any work starts: a bad file ends with one line naming it and the key.
 The output folder holds ``sweep.json`` (the sweep as resolved), ``results.jsonl`` (one line per finished
@@ -41,9 +43,13 @@ from cgda.runner.config import DEFAULTS, MAX_SEED, check, config_text, load_conf
 from cgda.runner.engines import check_engine, make_engine
 from cgda.runner.pipeline import Done, Pipeline, inputs_of
 from cgda.runner.steps import VERIFY_MODES, Cell
+from cgda.runner.world import set_dotted, world_report
 from cgda.tasks import Task, get_task
 
-GRID_SECTIONS = ("select", "generalize", "execute")
+GRID_SECTIONS = ("select", "generalize", "execute", "perturb", "world")
+# Sections whose keys the task declares (cgda.tasks.Task.perturbation_schema, world_schema): a grid's key there is
+# checked in each cell's configuration, against the task's schema.
+TASK_SECTIONS = ("perturb", "world")
 SWEEP_KEYS = ("seeds", "verify", "plugins", "grid")
 RESULTS = "results.jsonl"
 RESOLVED = "sweep.json"
@@ -219,7 +225,7 @@ def _grid_values(path: Path, dotted: str, values: object) -> list:
     section, _, key = dotted.partition(".")
     if section not in GRID_SECTIONS or not key:
         raise InputError(path, f"{where}: a grid key is section.key (valid sections: {', '.join(GRID_SECTIONS)})")
-    if key not in DEFAULTS[section]:
+    if key not in DEFAULTS[section] and section not in TASK_SECTIONS:
         raise InputError(path, f"{where}: unknown key {key!r} in [{section}] (valid: {', '.join(DEFAULTS[section])})")
     if not isinstance(values, list):
         raise InputError(path, f"{where}: a list of values expected, not {values!r}")
@@ -242,13 +248,15 @@ def _checked_cells(path: Path, base: Mapping, grid: Mapping[str, list], seeds: S
         for seed in seeds:
             config = copy.deepcopy(base)
             config["experiment"]["seed"] = seed
-            for dotted, value in settings.items():
-                section, key = dotted.split(".", 1)
-                config[section][key] = value
             try:
+                for dotted, value in settings.items():
+                    section, key = dotted.split(".", 1)
+                    set_dotted(config[section], key, value)
                 cells.append((settings, seed, check(config, path, path.parent)))
             except InputError as error:
                 cells.append((settings, seed, str(error).split(": ", 1)[1]))
+            except KeyError:
+                cells.append((settings, seed, f"[{section}] {key}: a key inside a value that is not a table"))
     unusable = []
     for dotted, tried in grid.items():
         for value in tried:
@@ -335,15 +343,28 @@ class _Results:
 def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, truth: Task) -> dict:
     """One line of ``results.jsonl``: the cell's settings (the grid's), seed, ``error`` (None, or one line),
     ``success`` (None until a step judges it), what each step the cell reached adds (:meth:`Step.record`, in
-    the steps' order: the selection's settings and its scores against ``truth``, the execution, the outcome)
-    and ``timing`` [s] of each of its steps."""
+    the steps' order: the selection's settings and its scores against ``truth``, the execution, the outcome),
+    ``score`` (the task's ranking number, :func:`task_score`), ``world`` (the task's world values the cell ran
+    in, :func:`cgda.runner.world.world_report`) and ``timing`` [s] of each of its steps."""
     record: dict = {"settings": dict(settings), "seed": seed, "error": done.error, "success": None}
     for step in pipeline.steps:
         if step.name in done.keys:
             result = pipeline.stored.result(step.name, done.keys[step.name])
             record.update(step.record(result, inputs_of(step, done, pipeline.stored), truth))
+    record["score"] = task_score(truth, record.get("outcome"))
+    record["world"] = world_report(done.cell.config)
     record["timing"] = {step: pipeline.stored.seconds(step, key) for step, key in done.keys.items()}
     return record
+
+
+def task_score(task: Task, outcome: Mapping | None) -> dict | None:
+    """The number ``task`` ranks settings by (:attr:`cgda.tasks.Task.ranking`) in a cell's ``outcome``, as
+    ``{"key", "better", "value"}``: the perceived one where the camera looked, else the prediction's; None for
+    a task without a ranking or a cell without an outcome."""
+    judged = (outcome or {}).get("perceived") or (outcome or {}).get("predicted") or {}
+    if task.ranking is None or task.ranking.key not in judged:
+        return None
+    return {"key": task.ranking.key, "better": task.ranking.better, "value": judged[task.ranking.key]}
 
 
 # ------------------------------------------------------------------------------------------ the sweep

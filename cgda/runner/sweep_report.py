@@ -155,23 +155,32 @@ def _groups(records: Sequence[Mapping], keys: Sequence[str]) -> dict[str, list[M
     return groups
 
 
-def _error(record: Mapping) -> float | None:
-    """The task's outcome as a number to rank by: the perceived one where there is one, else the prediction."""
-    outcome = record.get("outcome") or {}
-    judged = outcome.get("perceived") or outcome.get("predicted") or {}
-    for key in ("green_on_red_error_m", "final_painted_percent"):
-        if key in judged:
-            return judged[key]
+def _score(record: Mapping) -> float | None:
+    """The task's number to rank by (the record's ``score``: the perceived one where there is one, else the
+    prediction's; :func:`cgda.runner.sweep.task_score`), or None."""
+    score = record.get("score")
+    return None if not isinstance(score, Mapping) else score.get("value")
+
+
+def score_name(records: Sequence[Mapping]) -> tuple[str, str] | None:
+    """(key, "lower" or "higher") of the number the records' task ranks by, or None (no record has one)."""
+    for record in records:
+        score = record.get("score")
+        if isinstance(score, Mapping):
+            return str(score["key"]), str(score["better"])
     return None
 
 
 def ranking(records: Sequence[Mapping], keys: Sequence[str]) -> list[dict]:
-    """Per setting: success rate, right demonstrations and features, mean fitness and outcome; ranked by
-    success rate (high first), then mean best fitness (low first)."""
+    """Per setting: success rate, right demonstrations and features, mean fitness and the task's mean score;
+    ranked by success rate (high first), then the task's mean score (the better first, by its ranking), then
+    mean best fitness (low first)."""
+    named = score_name(records)
+    sign = -1.0 if named is not None and named[1] == "higher" else 1.0
     rows: list[dict[str, Any]] = []
     for label, group in _groups(records, keys).items():
         fitness = [r["execution"]["best_fitness"] for r in group if "execution" in r]
-        outcome = [e for e in (_error(r) for r in group) if e is not None]
+        outcome = [e for e in (_score(r) for r in group) if e is not None]
         rows.append(
             {
                 "settings": label,
@@ -191,6 +200,7 @@ def ranking(records: Sequence[Mapping], keys: Sequence[str]) -> list[dict]:
     rows.sort(
         key=lambda row: (
             -row["success"] / row["cells"],
+            sign * row["mean_outcome"] if row["mean_outcome"] is not None else np.inf,
             row["mean_fitness"] if row["mean_fitness"] is not None else np.inf,
         )
     )
@@ -203,14 +213,21 @@ def _number(value: float | None, digits: int = 4) -> str:
 
 def summary_markdown(records: Sequence[Mapping], keys: Sequence[str], counts: Mapping | None = None) -> str:
     rows = ranking(records, keys)
+    named = score_name(records)
+    by_score = "" if named is None else f"the task's mean {named[0]} ({named[1]} is better), then by "
+    succeeded = sum(bool(r["success"]) for r in records)
     lines = [
         "# Sweep summary",
         "",
-        f"{len(records)} cells, {len(rows)} settings; ranked by success rate, then by "
+        f"{len(records)} cells, {len(rows)} settings; ranked by success rate, then by {by_score}"
         "mean best fitness (the execution's DTW to the goal; lower is better).",
         "",
+        f"Success rate over every cell: {succeeded}/{len(records)}"
+        + (f" ({100.0 * succeeded / len(records):.0f} %)" if records else "")
+        + ".",
+        "",
         "| rank | settings | success | demonstrations right | features right | degenerate | failed | "
-        "mean best fitness | mean outcome |",
+        f"mean best fitness | mean {'outcome' if named is None else named[0]} |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for rank, row in enumerate(rows, 1):
@@ -220,6 +237,7 @@ def summary_markdown(records: Sequence[Mapping], keys: Sequence[str], counts: Ma
             f"{row['features_right']}/{n} | {row['degenerate']} | {row['failed']} | "
             f"{_number(row['mean_fitness'])} | {_number(row['mean_outcome'])} |"
         )
+    lines += _randomized_worlds(records, keys)
     failed = [r for r in records if r["error"] is not None]
     if failed:
         lines += ["", "## Failed cells", ""]
@@ -241,6 +259,35 @@ def summary_markdown(records: Sequence[Mapping], keys: Sequence[str], counts: Ma
             for step in counts["requested"]
         ]
     return "\n".join(lines) + "\n"
+
+
+def _randomized_worlds(records: Sequence[Mapping], keys: Sequence[str]) -> list[str]:
+    """The summary's table of the worlds drawn per cell (``[world.randomize]``), if any were: each cell's drawn
+    values, its success and score."""
+    from cgda.runner.world import flat_keys
+
+    drawn = [r for r in records if isinstance(r.get("world"), Mapping) and r["world"].get("randomized")]
+    if not drawn:
+        return []
+    names = sorted({key for r in drawn for key in r["world"]["randomized"]})
+    lines = [
+        "",
+        "## The worlds drawn per cell",
+        "",
+        "Ranges: " + ", ".join(f"{name} in {drawn[0]['world']['randomized'].get(name)}" for name in names) + ".",
+        "",
+        "| settings | seed | " + " | ".join(names) + " | success | score |",
+        "|---|---|" + "---|" * len(names) + "---|---|",
+    ]
+    for record in sorted(drawn, key=lambda r: (_label(r["settings"], keys), r["seed"])):
+        values = flat_keys(record["world"]["values"])
+        cells = [_number(values.get(name)) for name in names]
+        lines.append(
+            f"| {_label(record['settings'], keys)} | {record['seed']} | "
+            + " | ".join(cells)
+            + f" | {'yes' if record['success'] else 'no'} | {_number(_score(record))} |"
+        )
+    return lines
 
 
 def success_heatmap(records: Sequence[Mapping], keys: Sequence[str]) -> bytes:

@@ -33,6 +33,7 @@ class SimulatedTask(TaskWorld):
         height: int = 480,
         renderer: str = "auto",
         robot: str | None = None,
+        world: Mapping | None = None,
     ) -> Path:
         return teach(
             self,
@@ -45,6 +46,7 @@ class SimulatedTask(TaskWorld):
             height=height,
             renderer=renderer,
             robot=robot or self.default_robot,
+            world=world,
         )
 
     def record_demonstration(
@@ -58,6 +60,7 @@ class SimulatedTask(TaskWorld):
         height: int = 480,
         renderer: str = "auto",
         robot: str | None = None,
+        world: Mapping | None = None,
     ) -> Recorded:
         return record_demonstration(
             self,
@@ -69,6 +72,7 @@ class SimulatedTask(TaskWorld):
             height=height,
             renderer=renderer,
             robot=robot or self.default_robot,
+            world=world,
         )
 
     def save_taught(self, recorded: Sequence[object], *, seed: int, out: str | Path) -> Path:
@@ -88,15 +92,17 @@ class SimulatedTask(TaskWorld):
         renderer: str = "auto",
         robot: str | None = None,
         perturbation: Mapping | None = None,
+        world: Mapping | None = None,
     ) -> tuple[KinematicEnvironment, SensedEnvironment]:
         """The kinematic and the sensed environment, on one shared setup (:func:`robots.kinematic.task_setup`).
 
         ``perturbation`` (``frame``, ``seed`` and the task's ``[perturb]`` settings) changes the sensed world at
-        that sample of every motion it runs (:class:`robots.world.Perturbation`).
+        that sample of every motion it runs (:class:`robots.world.Perturbation`). ``world`` (the task's
+        ``[world]`` values, None for its defaults) is the scene both are of (:meth:`world_scene`).
         """
         if width < 16 or height < 16:
             raise SettingsError(f"image size {width} x {height}: both must be >= 16 pixels")
-        setup = task_setup(self, seed=seed, robot=robot)
+        setup = task_setup(self, seed=seed, robot=robot, world=world)
         change = None
         if perturbation is not None:
             settings = dict(perturbation)

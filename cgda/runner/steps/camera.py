@@ -1,9 +1,11 @@
 """What the execute and verify steps share: the task's environments (made once per worker process), the sensed
-world a motion runs in (the head camera's size, the perturbation), and a camera verification's files.
+world a motion runs in (the head camera's size, the perturbation, the task's ``[world]``), and a camera
+verification's files.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -17,6 +19,7 @@ from cgda.report import json_text, png_image
 from cgda.runner.cache import Files
 from cgda.runner.config import Experiment
 from cgda.runner.steps.base import SAMPLE_PERIOD, Cell
+from cgda.runner.world import cell_world
 from cgda.tasks import get_task
 
 
@@ -32,24 +35,40 @@ def perturbation_settings(config: Experiment) -> dict | None:
 
 @dataclass(frozen=True)
 class World:
-    """The sensed world a motion runs in: the head camera's image size [px] and the perturbation (or None)."""
+    """The sensed world a motion runs in: the head camera's image size [px], the perturbation (or None) and the
+    task's ``[world]`` values (None for its defaults: :func:`cgda.runner.world.cell_world`)."""
 
     width: int
     height: int
     perturbation: dict | None
+    values: dict | None = None
 
     def describe(self) -> dict:
-        """The world as a step's key holds it."""
-        return {"width": self.width, "height": self.height, "perturbation": self.perturbation}
+        """The world as a step's key holds it (``values`` only where they are not the task's defaults)."""
+        described = {"width": self.width, "height": self.height, "perturbation": self.perturbation}
+        return described if self.values is None else {**described, "values": self.values}
 
     def sensed(self, task: str, seed: int, robot: str) -> Any:
         """The task's sensed environment in this world (made once per process)."""
-        return environments(task, seed, robot, self.width, self.height, _hashable(self.perturbation))[1]
+        return environments(
+            task, seed, robot, self.width, self.height, _hashable(self.perturbation), world_key(self.values)
+        )[1]
+
+    def kinematic(self, task: str, seed: int, robot: str) -> Any:
+        """The task's kinematic environment of this world's ``values`` (made once per process)."""
+        return environments(task, seed, robot, world=world_key(self.values))[0]
 
 
 def world_of(cell: Cell) -> World:
-    """The sensed world of a cell: ``[verify]``'s camera and ``[perturb]``."""
-    return World(cell.config.verify.width, cell.config.verify.height, perturbation_settings(cell.config))
+    """The sensed world of a cell: ``[verify]``'s camera, ``[perturb]`` and ``[world]``."""
+    return World(
+        cell.config.verify.width, cell.config.verify.height, perturbation_settings(cell.config), cell_world(cell.config)
+    )
+
+
+def world_key(values: dict | None) -> str | None:
+    """The task's world values as :func:`environments` takes them (hashable: JSON), or None for the defaults."""
+    return None if values is None else json.dumps(values, sort_keys=True)
 
 
 def _hashable(perturbation: dict | None) -> tuple | None:
@@ -58,17 +77,25 @@ def _hashable(perturbation: dict | None) -> tuple | None:
 
 @lru_cache(maxsize=8)
 def environments(
-    task: str, seed: int, robot: str, width: int = 640, height: int = 480, perturbation: tuple | None = None
+    task: str,
+    seed: int,
+    robot: str,
+    width: int = 640,
+    height: int = 480,
+    perturbation: tuple | None = None,
+    world: str | None = None,
 ) -> tuple[Any, Any]:
     """The task's kinematic and sensed environments (the sensed one perturbed as the items of ``perturbation``
-    say), made once per worker process: loading the robot's model costs seconds, a search on it a fraction of
-    one."""
+    say; both of the task's world ``world``, :func:`world_key`'s JSON, None for its defaults), made once per
+    worker process: loading the robot's model costs seconds, a search on it a fraction of one."""
+    extra = {} if world is None else {"world": json.loads(world)}
     return get_task(task).environments(
         seed=seed,
         width=width,
         height=height,
         robot=robot,
         perturbation=None if perturbation is None else dict(perturbation),
+        **extra,
     )
 
 

@@ -22,7 +22,8 @@ from cgda.report import json_text, plot_fitness
 from cgda.runner.cache import Files, folder_files, step_key
 from cgda.runner.config import ExecuteSection
 from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
-from cgda.runner.steps.camera import World, camera_files, environments, world_of
+from cgda.runner.steps.camera import World, camera_files, environments, world_key, world_of
+from cgda.runner.world import cell_world
 from cgda.tasks import Task
 
 # 3: OET senses online.
@@ -58,11 +59,17 @@ def search_settings(settings: ExecuteSection, seed: int) -> SearchSettings:
 
 
 def execute_job(
-    task: str, seed: int, goal: GoalTrajectory, settings: ExecuteSection, world: World | None, hooks: Hooks
+    task: str,
+    seed: int,
+    goal: GoalTrajectory,
+    settings: ExecuteSection,
+    world: World | None,
+    hooks: Hooks,
+    values: dict | None = None,
 ) -> Executed:
-    """The search towards the goal: FTE and IET in the task's kinematic environment, OET online in the sensed
-    world ``world`` describes (its verification with it)."""
-    kinematic = environments(task, seed, settings.robot)[0]
+    """The search towards the goal: FTE and IET in the task's kinematic environment (of its world's ``values``,
+    None for the defaults), OET online in the sensed world ``world`` describes (its verification with it)."""
+    kinematic = environments(task, seed, settings.robot, world=world_key(values))[0]
     goal_values = goal.values if settings.goal_points is None else goal.resample(settings.goal_points)
     search = search_settings(settings, seed)
     online: Files = {}
@@ -104,11 +111,13 @@ class ExecuteStep:
             seed=cell.seed,
             settings=cell.config.execute.model_dump(),
             **({"world": world.describe()} if world is not None else {}),
+            **({"world_values": values} if (values := cell_world(cell.config)) is not None else {}),
         )
 
     def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:
         world = world_of(cell) if is_online(cell.config.execute.strategy) else None
-        return Job(execute_job, (cell.task, cell.seed, inputs.result("generalize"), cell.config.execute, world, hooks))
+        args = (cell.task, cell.seed, inputs.result("generalize"), cell.config.execute, world, hooks)
+        return Job(execute_job, (*args, cell_world(cell.config)))
 
     def store(self, result: Executed) -> Files:
         document = {**result.execution.to_dict(), "goal_values": result.goal_values.tolist()}

@@ -1,7 +1,8 @@
 """teach: the taught set of (task, seed, ``[teach]``), one job per demonstration; or recorded demonstrations
 (``[demonstrations] from``) read as a taught set.
 
-Key: the task, the seed, the ``[teach]`` settings; for recorded demonstrations, how they are read and the
+Key: the task, the seed, the ``[teach]`` settings (and the task's ``[world]`` values, where they are not its
+defaults: the person teaches in the world the robot acts in); for recorded demonstrations, how they are read and the
 content of every file they are read from. Files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``.
 """
 
@@ -25,6 +26,7 @@ from cgda.errors import SettingsError
 from cgda.runner.cache import Files, folder_files, step_key, write_files
 from cgda.runner.config import TeachSection
 from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
+from cgda.runner.world import cell_world
 from cgda.tasks import Task, get_task
 
 # 2: each demonstration recorded in a world of its own.
@@ -52,9 +54,9 @@ class Taught:
         return [d["name"] for d in described if d.get("incorrect")]
 
 
-def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int) -> object:
+def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int, world: dict | None = None) -> object:
     """Demonstration ``index`` (from 0) of the taught set of (task, seed, ``[teach]`` settings), recorded in a
-    world of its own: one job."""
+    world of its own (of the task's ``world`` values; None: its defaults): one job."""
     return get_task(task).record_demonstration(
         index,
         demos=settings.demos,
@@ -63,6 +65,7 @@ def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int
         width=settings.width,
         height=settings.height,
         robot=settings.robot,
+        **({} if world is None else {"world": world}),
     )
 
 
@@ -74,11 +77,11 @@ def taught_set(task: str, seed: int, recorded: list) -> Taught:
         )
 
 
-def teach_parts(task: str, seed: int, settings: TeachSection) -> Parts:
+def teach_parts(task: str, seed: int, settings: TeachSection, world: dict | None = None) -> Parts:
     """Teaching as one job per demonstration (each records in a world of its own, one simulation)."""
     demos = settings.demos
     return Parts(
-        tuple((teach_demonstration, task, seed, settings, index) for index in range(demos)),
+        tuple((teach_demonstration, task, seed, settings, index, world) for index in range(demos)),
         partial(taught_set, task, seed),
         tuple(f"demo-{index + 1:02d}" for index in range(demos)),
         lambda done, total: f"teach {task}: {done}/{total} demonstrations recorded",
@@ -114,7 +117,15 @@ def recorded_settings(cell: Cell) -> dict | None:
 
 
 def teach_key(cell: Cell) -> str:
-    return step_key("teach", VERSION, task=cell.task, seed=cell.seed, settings=cell.config.teach.model_dump())
+    world = cell_world(cell.config)
+    return step_key(
+        "teach",
+        VERSION,
+        task=cell.task,
+        seed=cell.seed,
+        settings=cell.config.teach.model_dump(),
+        **({} if world is None else {"world": world}),
+    )
 
 
 def recorded_key(settings: dict) -> str:
@@ -142,7 +153,7 @@ class TeachStep:
         recorded = recorded_settings(cell)
         if recorded is not None:
             return Job(recorded_set, (recorded,))
-        return teach_parts(cell.task, cell.seed, cell.config.teach)
+        return teach_parts(cell.task, cell.seed, cell.config.teach, cell_world(cell.config))
 
     def store(self, result: Taught) -> Files:
         return result.files

@@ -22,8 +22,9 @@ from cgda.report import json_text, plot_goal_comparison
 from cgda.runner.cache import Files, folder_files, step_key, write_files
 from cgda.runner.config import VerifySection
 from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
-from cgda.runner.steps.camera import World, camera_files, environments, perturbation_settings, world_of
+from cgda.runner.steps.camera import World, camera_files, perturbation_settings, world_of
 from cgda.runner.steps.execute import Executed
+from cgda.runner.world import cell_world
 from cgda.tasks import Task, get_task
 
 # 2: the robot's sensing knows a turned block and where something in front cuts its view off.
@@ -47,10 +48,10 @@ class Verified:
 
 def verify_job(task: str, seed: int, robot: str, executed: Executed, mode: str, world: World) -> Verified:
     """The outcome predicted from the motion's final features and, with ``camera``, as perceived."""
-    kinematic = environments(task, seed, robot)[0]
+    kinematic = world.kinematic(task, seed, robot)
     execution = executed.execution
     final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
-    outcome = get_task(task).outcome(final, final, final)
+    outcome = get_task(task).world_outcome(final, final, final, world.values)
     predicted = {key: value for key, value in outcome.items() if not key.startswith(("true_", "predicted_"))}
     if mode != "camera":
         return Verified({"mode": mode, "predicted": predicted, "perceived": None, "perturbation": None}, {})
@@ -94,6 +95,7 @@ class VerifyStep:
             mode=cell.verify,
             settings=settings.model_dump() if camera else None,
             **({"perturbation": perturbation_settings(cell.config)} if camera else {}),
+            **({"world": values} if (values := cell_world(cell.config)) is not None else {}),
         )
 
     def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:

@@ -17,6 +17,7 @@ TABLE_GREY = (0.80, 0.80, 0.76, 1.0)
 RED = (0.85, 0.07, 0.07, 1.0)
 GREEN = (0.08, 0.70, 0.15, 1.0)
 BLOCK_MASS = 0.1  # [kg] a 5 cm cube of wood
+FRICTION = 0.6  # every body's lateral friction (PyBullet's default; it multiplies two bodies' at a contact)
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,10 @@ class BlockScene:
         (x, y) where the red block rests [m].
     workspace : tuple of two 3-tuples
         Lower and upper corners of the box the blocks move in [m]: inside the camera's view and the hand's reach.
+    red_mass, green_mass : float
+        [kg]
+    friction : float
+        The lateral friction coefficient of the table and both blocks.
     """
 
     name: str = "block-moving"
@@ -53,6 +58,9 @@ class BlockScene:
         (0.38, -0.40, -0.12),
         (0.68, 0.02, 0.10),
     )
+    red_mass: float = BLOCK_MASS
+    green_mass: float = BLOCK_MASS
+    friction: float = FRICTION
 
     @property
     def rest_height(self) -> float:
@@ -74,8 +82,14 @@ class BlockScene:
             (0.5 * self.table_size[0], 0.5 * self.table_size[1], 0.5 * self.table_thickness),
             (*self.table_centre, self.table_top - 0.5 * self.table_thickness),
             TABLE_GREY,
+            friction=self.friction,
         )
-        simulation.add_box("red", (half, half, half), self.red_start, RED, mass=BLOCK_MASS)
+        simulation.add_box("red", (half, half, half), self.red_start, RED, mass=self.red_mass, friction=self.friction)
         simulation.add_box(
-            "green", (half, half, half), self.red_start + [0.0, 0.0, self.block_size], GREEN, mass=BLOCK_MASS
+            "green",
+            (half, half, half),
+            self.red_start + [0.0, 0.0, self.block_size],
+            GREEN,
+            mass=self.green_mass,
+            friction=self.friction,
         )

@@ -12,12 +12,13 @@ block resting on the red one. The kinematic prediction: :mod:`.prediction`; the 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
+from cgda.tasks import Ranking
 from robots.kinematic import hand_hull, reach
 from robots.simulation import TIME_STEP
 from robots.tasks.base import SimulatedTask
@@ -27,6 +28,7 @@ from robots.tasks.block_moving.perception import BlockPerception, BlockSensor, t
 from robots.tasks.block_moving.prediction import blocks_meeting, hand_clearance
 from robots.tasks.block_moving.scene import BlockScene
 from robots.tasks.block_moving.teacher import BlockTeacher
+from robots.tasks.block_moving.world import BlockPerturbation, BlockWorld, world_scene
 from robots.world import Perturbation
 
 LIFT = 0.03  # [m] the held green block starts this far above the table
@@ -69,12 +71,20 @@ class BlockMoving(SimulatedTask):
     # point, and would otherwise hang below the green block into the red one it is put on.
     reach = 0.07
     truth_columns = ("red_x", "red_y", "red_z", "green_x", "green_y", "green_z")
+    perturbation_schema = BlockPerturbation
+    world_schema = BlockWorld
+    outcome_keys = ("green_on_red_error_m",)
+    ranking = Ranking("green_on_red_error_m", "lower")
 
     def success(self, outcome) -> bool:
         return float(outcome["green_on_red_error_m"]) <= GREEN_ON_RED_TOLERANCE
 
     def scene(self) -> BlockScene:
         return BlockScene()
+
+    def world_scene(self, world: Mapping | None = None) -> BlockScene:
+        """The scene of ``[world]``'s values (:func:`.world.world_scene`), the defaults' for None."""
+        return self.scene() if world is None else world_scene(world)
 
     def reset_world(self, simulation, scene: BlockScene) -> None:
         simulation.set_position("red", scene.red_start)
@@ -216,7 +226,11 @@ class BlockMoving(SimulatedTask):
         return block_features(red, green)
 
     def outcome(self, perceived, true, predicted) -> dict:
-        on_top = np.array([0.0, 0.0, BlockScene().block_size])
+        return self.world_outcome(perceived, true, predicted)
+
+    def world_outcome(self, perceived, true, predicted, world: Mapping | None = None) -> dict:
+        """How far the green block's centre is from the top of the red one (one block's side above its centre)."""
+        on_top = np.array([0.0, 0.0, self.world_scene(world).block_size])
 
         def gap(features: np.ndarray) -> float:
             return float(np.linalg.norm(features[3:6] - (features[0:3] + on_top)))

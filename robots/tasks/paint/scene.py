@@ -107,6 +107,8 @@ class PaintScene:
         on the edge, which the prediction does not model).
     painted_start : tuple of bool
         The squares painted before the motion starts, for a model started from a sensed wall (empty: none).
+    brush_friction : float
+        The brush's lateral friction coefficient.
     """
 
     name: str = "paint"
@@ -116,6 +118,7 @@ class PaintScene:
     thickness: float = 0.05  # thicker than the brush's radius: a brush pressed hard is not pushed out behind
     board_margin: float = 0.4
     painted_start: tuple[bool, ...] = ()
+    brush_friction: float = BRUSH_FRICTION
 
     def square_name(self, square: int) -> str:
         return f"square-{square:02d}"
@@ -152,7 +155,7 @@ class PaintScene:
             self.wall.centres.mean(axis=0) - [0.15, 0.0, 0.0],
             BRUSH_GREY,
             mass=BRUSH_MASS,
-            friction=BRUSH_FRICTION,
+            friction=self.brush_friction,
         )
 
     def show_painted(self, simulation: Simulation, painted: np.ndarray) -> None:

@@ -18,10 +18,12 @@ where the hand presses the brush into the wall.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 import numpy as np
 
 from cgda.errors import SettingsError
+from cgda.tasks import Ranking
 from robots.kinematic import reach
 from robots.perception import hold_last_seen
 from robots.tasks.base import SimulatedTask
@@ -30,6 +32,7 @@ from robots.tasks.paint.perception import WallPerception, WallSensor
 from robots.tasks.paint.prediction import in_front, predicted_painted
 from robots.tasks.paint.scene import TALOS_WALL, PaintScene
 from robots.tasks.paint.teacher import PaintTeacher
+from robots.tasks.paint.world import PaintPerturbation, paint_world, world_scene
 from robots.world import Perturbation
 
 BACK_OFF = 0.10  # [m] off the wall, before the arm withdraws
@@ -37,6 +40,8 @@ CONTACT = 0.005  # [m] a brush nearer a square than this touches it (its bristle
 BOX_GRID = 40  # poses per joint, to find the search's box (Paint.search_box)
 BOX_DEPTH = 0.03  # [m]
 BOX_PAD = 0.05  # [rad]
+REACH = 0.10  # [m] the brush's head beyond the grasp point (Paint.reach)
+SCENE = PaintScene(wall=TALOS_WALL.scaled(1.0, (-REACH, 0.0, 0.0)))
 
 
 class Paint(SimulatedTask):
@@ -53,18 +58,29 @@ class Paint(SimulatedTask):
     evolved_joints = (1, 2, 3)  # the shoulder's roll and yaw, and the elbow
     # The brush's head is on a handle, 10 cm beyond the grasp point, so that the fingers stay off the wall; the
     # wall is as much nearer than the lab's (TALOS_WALL), which leaves the hand where it was.
-    reach = 0.10
+    reach = REACH
     # A compliant grip: the brush gives (it slides in the hand, and comes back) beyond 4 N, as spring-loaded
     # bristles would; pressed on the wall, 17 cm from the wrist, it loads the wrist with at most ~0.7 N m, under
     # its 3 N m (with 10 N the wrist yielded); 4 N still carries the 0.05 kg brush's weight and the arm's swings.
     grip_force = 4.0
     truth_columns = ("brush_x", "brush_y", "brush_z", "painted")
+    perturbation_schema = PaintPerturbation
+    world_schema = paint_world(SCENE)
+    outcome_keys = ("final_painted_percent",)
+    ranking = Ranking("final_painted_percent", "higher")
 
     def success(self, outcome) -> bool:
         return float(outcome["final_painted_percent"]) >= 100.0
 
     def scene(self) -> PaintScene:
         return PaintScene(wall=TALOS_WALL.scaled(1.0, (-self.reach, 0.0, 0.0)))
+
+    def world_scene(self, world: Mapping | None = None) -> PaintScene:
+        """The scene with the board where ``[world]``'s values put it (:func:`.world.world_scene`)."""
+        if world is None:
+            return self.scene()
+        assert self.world_schema is not None
+        return world_scene(self.scene(), self.world_schema, world)
 
     def reset_world(self, simulation, scene: PaintScene) -> None:
         scene.show_painted(simulation, np.zeros(len(scene.wall.centres), dtype=bool))
