@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from functools import partial
 from hashlib import sha256
 from pathlib import Path
+from typing import Any
 
 from cgda._io import atomic_write
 from cgda.demonstrations import (
@@ -57,6 +58,8 @@ class Taught:
 def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int, world: dict | None = None) -> object:
     """Demonstration ``index`` (from 0) of the taught set of (task, seed, ``[teach]`` settings), recorded in a
     world of its own (of the task's ``world`` values; None: its defaults): one job."""
+    # A task whose world is its default is called as one without a world schema is (no ``world`` argument).
+    extra: dict[str, Any] = {} if world is None else {"world": world}
     return get_task(task).record_demonstration(
         index,
         demos=settings.demos,
@@ -65,7 +68,7 @@ def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int
         width=settings.width,
         height=settings.height,
         robot=settings.robot,
-        **({} if world is None else {"world": world}),
+        **extra,
     )
 
 
