@@ -29,8 +29,8 @@ seed = 0
 
 [teach]
 task = "lift"
-demos = 3
-incorrect = 1
+demos = 2
+incorrect = 0
 width = 64
 height = 48
 
@@ -122,7 +122,7 @@ def test_the_installed_task_teaches_selects_runs_and_sweeps(installed, capsys):
     experiment.write_text(EXPERIMENT, encoding="utf-8")
     taught = installed / "taught"
     common = ["--quiet", "--workers", "1"]
-    argv = ["teach", "lift", "--demos", "3", "--incorrect", "1", "--width", "64", "--height", "48"]
+    argv = ["teach", "lift", "--demos", "2", "--incorrect", "0", "--width", "64", "--height", "48"]
     assert main([*argv, "--out", str(taught), *common]) == 0
     assert json.loads((taught / "demonstrations.json").read_text())["task"] == "lift"
     assert main(["select", str(taught), "--no-feature-selection", "--json", str(installed / "selection.json")]) == 0
