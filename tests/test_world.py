@@ -3,16 +3,15 @@ for teaching, the kinematic prediction and the physical verification."""
 
 from __future__ import annotations
 
-import tomllib
-
 import numpy as np
 import pytest
+import tomllib
 
 from cgda.errors import InputError
 from cgda.runner.config import check, config_text, load_config
+from cgda.runner.steps import Cell
 from cgda.runner.sweep import load_sweep
 from cgda.runner.world import cell_world, drawn_world, world_report
-from cgda.runner.steps import Cell
 from robots.tasks.block_moving.scene import BlockScene
 from robots.tasks.block_moving.world import BlockWorld, world_scene
 from robots.world import task_world
@@ -60,7 +59,10 @@ def test_the_saved_configuration_reads_back_the_same_world(tmp_path):
     ("text", "said"),
     [
         ("[world]\nmasses = {blue = 0.2}\n", "[world] unknown key 'masses.blue' (valid: masses.red, masses.green)"),
-        ("[world]\nfriction = -0.5\n", "[world] friction: -0.5 is too small (valid: a friction coefficient from 0 to 2)"),
+        (
+            "[world]\nfriction = -0.5\n",
+            "[world] friction: -0.5 is too small (valid: a friction coefficient from 0 to 2)",
+        ),
         ("[world]\nmasses = 0.1\n", "[world] masses: 0.1 is not a table"),
         ("[world]\ntable_top = 0.2\n", "[world] table_top: 0.2 is too large (valid: a height from -0.17 to -0.07 [m])"),
         ("[world.randomize]\nmasses.green = [0.3, 0.1]\n", "[world.randomize] masses.green: [0.3, 0.1] is not a range"),
@@ -115,3 +117,14 @@ def test_the_prediction_and_the_physical_scene_are_one_scene():
     assert free == pytest.approx(-0.085) and stopped != pytest.approx(-0.085)
     outcome = task.world_outcome(*[np.r_[0.5, -0.2, -0.075, 0.5, -0.2, -0.025, np.zeros(7)]] * 3, world)
     assert outcome["green_on_red_error_m"] == pytest.approx(0.0)
+
+
+def test_the_paint_board_moves_where_its_world_says_and_the_default_is_todays():
+    paint = task_world("paint")
+    schema = paint.world_schema
+    assert schema is not None
+    defaults = schema().model_dump()
+    assert paint.world_scene(defaults) == paint.scene()
+    moved = paint.world_scene({**defaults, "board_distance": defaults["board_distance"] + 0.03, "friction": 0.5})
+    assert moved.wall.x == pytest.approx(paint.scene().wall.x + 0.03) and moved.brush_friction == 0.5
+    np.testing.assert_allclose(moved.wall.centres[:, 1:], paint.scene().wall.centres[:, 1:])
