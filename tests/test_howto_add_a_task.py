@@ -48,6 +48,7 @@ def test_the_page_gives_every_file_of_the_package_it_lists():
         "perception.py",
         "features.py",
         "prediction.py",
+        "world.py",
         "task.py",
     }
 
