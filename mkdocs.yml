@@ -91,5 +91,6 @@ nav:
       - OET in a changing world: results/oet.md
       - Recognition: results/recognition.md
       - Perception: results/perception.md
+      - A world you can vary: results/world.md
       - Benchmarks: results/benchmarks.md
   - Changelog: changelog.md
