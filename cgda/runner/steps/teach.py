@@ -84,7 +84,11 @@ def teach_parts(task: str, seed: int, settings: TeachSection, world: dict | None
     """Teaching as one job per demonstration (each records in a world of its own, one simulation)."""
     demos = settings.demos
     return Parts(
-        tuple((teach_demonstration, task, seed, settings, index, world) for index in range(demos)),
+        # A default world is no argument: the jobs are those of a task without a world schema.
+        tuple(
+            (teach_demonstration, task, seed, settings, index, *(() if world is None else (world,)))
+            for index in range(demos)
+        ),
         partial(taught_set, task, seed),
         tuple(f"demo-{index + 1:02d}" for index in range(demos)),
         lambda done, total: f"teach {task}: {done}/{total} demonstrations recorded",
