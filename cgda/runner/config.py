@@ -9,6 +9,11 @@ to add a section, add a class and a field of :class:`Experiment`; cross-field ru
 methods that raise :func:`problem`. Names that a registry lists (tasks, stages, methods, strategies) are
 looked up in :data:`CHOICES` when checked, so a plug-in's names are valid too.
 
+``[perturb]`` and ``[world]`` are partly the task's: the runner's keys are fields of :class:`PerturbSection` and
+:class:`WorldSection`, the task's are checked against its :attr:`cgda.tasks.Task.perturbation_schema` and
+:attr:`~cgda.tasks.Task.world_schema` once ``[teach] task`` is known (:meth:`Experiment._task_sections`), with
+the same one-line errors; ``[world.randomize]``'s ranges must name numbers of the task's world.
+
 A run saves the configuration it used (after command-line overrides) beside its results, so that it can
 be repeated exactly with ``cgda run OUT/config.toml``.
 """
