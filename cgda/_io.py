@@ -191,11 +191,14 @@ def check_output_file(path: str | os.PathLike, option: str) -> None:
 OUTPUT_MARK = ".cgda-output"
 
 
-def check_output_folder(out: str | os.PathLike, option: str = "--out") -> None:
+def check_output_folder(
+    out: str | os.PathLike, option: str = "--out", *, except_for: str | os.PathLike | None = None
+) -> None:
     """Refuse an output folder that cgda may not replace: not a folder, or one with files cgda did not write.
 
-    The rule: an existing output folder is replaced whole (no file of an earlier run or selection stays),
-    so it must be empty or one that cgda assembled (it holds :data:`OUTPUT_MARK`).
+    The rule: an existing output folder is replaced whole (no file of an earlier run or selection stays), or
+    written into (a sweep's), so it must be empty or one that cgda assembled (it holds :data:`OUTPUT_MARK`).
+    ``except_for`` names a path inside it that does not count as another's file (a cache the user placed there).
     """
     out = Path(out)
     try:
@@ -206,13 +209,15 @@ def check_output_folder(out: str | os.PathLike, option: str = "--out") -> None:
         raise SettingsError(f"{option} {out} {_stat_problem(error)}") from None
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise SettingsError(f"{option} {out} exists and is not a folder")
-    if out.is_dir() and not (out / OUTPUT_MARK).exists() and any(out.iterdir()):
-        raise SettingsError(
-            f"{option} {out} holds files that cgda did not write; choose a new or empty folder "
-            "(cgda replaces an output folder whole)"
-        )
+    mine = None if except_for is None else Path(os.path.realpath(except_for))
+    if out.is_dir() and not (out / OUTPUT_MARK).exists() and any(_not(mine, entry) for entry in out.iterdir()):
+        raise SettingsError(f"{option} {out} holds files that cgda did not write; choose a new or empty folder")
     if Path(os.path.realpath(out)).parent == Path(os.path.realpath(out)):
         raise SettingsError(f"{option} {out} is a root folder; choose a new or empty folder")
+
+
+def _not(mine: Path | None, entry: Path) -> bool:
+    return mine is None or Path(os.path.realpath(entry)) != mine
 
 
 def _beside(out: Path, role: str) -> Path:
@@ -327,13 +332,21 @@ def _assemble(out: Path, resume: bool, keep_partial: bool, option: str) -> Itera
 def read_json(path: str | os.PathLike) -> object:
     """A file's JSON, or an InputError naming the file (also for nesting too deep to parse)."""
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
+        content = Path(path).read_bytes()
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
+    return parse_json(path, content)
+
+
+def parse_json(where: object, content: bytes | str) -> object:
+    """The JSON value of ``content`` (UTF-8 bytes, or text), or an InputError naming ``where`` (also for nesting
+    too deep to parse)."""
+    try:
+        return json.loads(content.decode("utf-8") if isinstance(content, bytes) else content)
     except RecursionError:
-        raise InputError(path, "not valid JSON (nested too deeply)") from None
+        raise InputError(where, "not valid JSON (nested too deeply)") from None
     except (ValueError, UnicodeDecodeError) as error:  # JSONDecodeError is a ValueError
-        raise InputError(path, f"not valid JSON ({error})") from None
+        raise InputError(where, f"not valid JSON ({error})") from None
 
 
 def read_json_object(path: Path, shape: str = "a JSON object") -> dict:

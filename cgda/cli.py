@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -27,6 +28,25 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+def integer(text: str) -> int:
+    """An option's integer as a person writes it: ASCII digits with a sign at most (Python's ``int`` also takes
+    ``1_000``, spaces around it and other scripts' digits, which argparse then reports as this ValueError)."""
+    if not _INTEGER.fullmatch(text):
+        raise ValueError(text)
+    return int(text)
+
+
+def number(text: str) -> float:
+    """An option's finite number, written plainly (no ``1_000``, ``nan``, ``inf``; ``1e-3`` is fine)."""
+    if not _NUMBER.fullmatch(text) or not math.isfinite(value := float(text)):
+        raise ValueError(text)
+    return value
 
 
 def _add_plugin_option(parser: argparse.ArgumentParser) -> None:
@@ -59,14 +79,14 @@ def _add_select(commands) -> None:
     parser.add_argument("--dissimilarity", choices=list(DISSIMILARITIES), default="dtw")
     parser.add_argument("--mapping", choices=list(MAPPINGS), default="sum")
     parser.add_argument("--filter", choices=list(FILTERS), default="zscore")
-    parser.add_argument("--alpha", type=float, default=0.5, help="discard where z > alpha (default 0.5)")
-    parser.add_argument("--band", type=int, help="Sakoe-Chiba half-width of the DTW (default: no window)")
+    parser.add_argument("--alpha", type=number, default=0.5, help="discard where z > alpha (default 0.5)")
+    parser.add_argument("--band", type=integer, help="Sakoe-Chiba half-width of the DTW (default: no window)")
     parser.add_argument("--no-demonstration-selection", action="store_true")
     parser.add_argument("--no-feature-selection", action="store_true")
     _add_columns(parser)
     parser.add_argument("--json", dest="json_path", help="write the selection JSON to FILE ('-': stdout)")
     parser.add_argument("--out", type=Path, help="write the kept demonstrations, the JSON and the plots here")
-    parser.add_argument("--n-jobs", type=int, default=-1, help="threads for the DTW matrices (-1: all cores)")
+    parser.add_argument("--n-jobs", type=integer, default=-1, help="threads for the DTW matrices (-1: all cores)")
     _add_plugin_option(parser)
     parser.set_defaults(run=_select)
 
@@ -164,9 +184,9 @@ def _summary(result) -> None:
 
 
 def _add_columns(parser) -> None:
-    parser.add_argument("--time-column", type=int, default=1, help="headerless files: the time column (1)")
+    parser.add_argument("--time-column", type=integer, default=1, help="headerless files: the time column (1)")
     parser.add_argument(
-        "--first-feature-column", type=int, default=2, help="headerless files: the first feature column (2)"
+        "--first-feature-column", type=integer, default=2, help="headerless files: the first feature column (2)"
     )
 
 
@@ -179,10 +199,10 @@ def _add_generalize(commands) -> None:
     parser.add_argument("path", type=Path, help="folder of demonstration files, or one .npz archive")
     parser.add_argument("--method", choices=("lab", "dba"), default="lab")
     points = parser.add_mutually_exclusive_group()
-    points.add_argument("--intervals", type=int, help="K goal points (dba: resampled to K)")
+    points.add_argument("--intervals", type=integer, help="K goal points (dba: resampled to K)")
     points.add_argument(
         "--interval-seconds",
-        type=float,
+        type=number,
         help="lab: K from the durations, one point per T seconds (10, the lab's paint)",
     )
     parser.add_argument(
@@ -290,7 +310,7 @@ def _add_recognize(commands) -> None:
         help="an action: a folder of its demonstrations or a goal file (.csv, .json); repeat for "
         "each action. All are compared over the features DMF keeps for every taught one",
     )
-    parser.add_argument("--intervals", type=int, help="goal points of actions given as folders (default: T = 10 s)")
+    parser.add_argument("--intervals", type=integer, help="goal points of actions given as folders (default: T = 10 s)")
     parser.add_argument(
         "--normalization",
         choices=list(NORMALIZATIONS),
@@ -377,12 +397,12 @@ def _add_teach(commands) -> None:
     )
     # Defaults (None here) come from the experiment schema's [teach] section, the one source of them.
     parser.add_argument("task", help="a registered task, for example block-moving or paint")
-    parser.add_argument("--demos", type=int, help="number of demonstrations (10)")
-    parser.add_argument("--incorrect", type=int, help="how many of them are performed wrongly (2)")
-    parser.add_argument("--seed", type=int, help="(0)")
+    parser.add_argument("--demos", type=integer, help="number of demonstrations (10)")
+    parser.add_argument("--incorrect", type=integer, help="how many of them are performed wrongly (2)")
+    parser.add_argument("--seed", type=integer, help="(0)")
     parser.add_argument("--out", type=Path, required=True, help="folder for demo-01.csv ... and the metadata")
-    parser.add_argument("--width", type=int, help="camera image width [px] (640)")
-    parser.add_argument("--height", type=int, help="camera image height [px] (480)")
+    parser.add_argument("--width", type=integer, help="camera image width [px] (640)")
+    parser.add_argument("--height", type=integer, help="camera image height [px] (480)")
     parser.add_argument("--robot", help="the humanoid whose head camera watches (talos)")
     _add_engine_options(parser, "the demonstrations are recorded in parallel, one job each")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -436,13 +456,13 @@ def _add_run(commands) -> None:
         help="experiment configuration, e.g. experiments/block_moving.toml, or the name of one that ships "
         "with cgda, e.g. block_moving (cgda datasets lists them)",
     )
-    parser.add_argument("--seed", type=int)
+    parser.add_argument("--seed", type=integer)
     parser.add_argument("--strategy", help="an execution strategy: fte, iet or oet (online)")
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<name>-<strategy>-seed<S>)")
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.pkl",
+        help="continue an interrupted run: its stored steps, its execution from OUT/checkpoint.npz",
     )
     parser.add_argument(
         "--cache", type=Path, help="the steps' cache, to share results between runs and sweeps (default: OUT/cache)"
@@ -462,7 +482,7 @@ def _add_engine_options(parser: argparse.ArgumentParser, what: str) -> None:
         default="local",
         help=f"{what}: local: a process pool here (default); ray: Ray tasks (pip install -e '.[ray]')",
     )
-    parser.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    parser.add_argument("--workers", type=integer, help="worker processes (default: every core)")
     parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
 
 

@@ -441,7 +441,10 @@ def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
         if len(cells) != n_columns:
             raise InputError(path, f"ragged row: {len(cells)} columns, expected {n_columns}", number)
     try:
-        # All cells at once (numpy parses as float() does); the cell-by-cell pass below only names a bad one.
+        # All cells at once (numpy parses as float() does, so what float takes and a file does not write is
+        # looked for in the lines); the cell-by-cell pass below only names a bad one.
+        if any(not line.isascii() or "_" in line for _, line in numbered[len(numbered) - len(split) :]):
+            raise ValueError
         rows = np.array([cells for _, cells in split], dtype=float)
     except ValueError:
         _raise_first_bad_cell(path, split)
@@ -460,11 +463,13 @@ def _raise_first_bad_cell(path: Path, split: Sequence[tuple[int, list[str]]]) ->
 
 
 def _is_number(cell: str) -> bool:
+    """Whether a cell is a number as a file writes one: what ``float`` reads, in ASCII, without ``_``
+    (``float`` also takes ``1_000`` and other scripts' digits)."""
     try:
         float(cell)
     except ValueError:
         return False
-    return True
+    return cell.isascii() and "_" not in cell
 
 
 def _check_times(path: Path, times: np.ndarray, lines: Sequence[int] | None = None) -> None:
@@ -532,7 +537,9 @@ def _npy_header(stream: IO[bytes]) -> tuple[tuple[int, ...], np.dtype]:
     return shape, dtype
 
 
-def _open_npz(path: Path) -> dict:
+def open_npz(path: Path) -> dict:
+    """The arrays of an ``.npz`` file by name, read without unpickling anything, after checking the sizes its
+    members declare (:func:`max_file_bytes`); an InputError naming the file for anything else."""
     _check_declared_sizes(path)
     try:
         with np.load(path, allow_pickle=False) as archive:
@@ -565,7 +572,7 @@ def _names(path: object, content: dict, key: str, kind: str) -> tuple[str, ...]:
 
 
 def _load_npz(path: Path) -> Demonstration:
-    content = _open_npz(path)
+    content = open_npz(path)
     missing = {"times", "values", "feature_names"} - content.keys()
     if missing:
         raise InputError(path, f"missing arrays: {', '.join(sorted(missing))}")
@@ -587,7 +594,7 @@ def _is_archive(path: Path) -> bool:
 
 
 def _load_archive(path: Path) -> DemonstrationSet:
-    content = _open_npz(path)
+    content = open_npz(path)
     names = _names(path, content, "names", "demonstration name")
     features = _names(path, content, "feature_names", "feature name") if "feature_names" in content else ()
     demonstrations = []

@@ -353,13 +353,22 @@ class SensedEnvironment:
 
 @dataclasses.dataclass(frozen=True)
 class WorldState:
-    """A picklable snapshot of an :class:`OnlineWorld` between two segments."""
+    """A snapshot of an :class:`OnlineWorld` between two segments (as data, :meth:`to_data`, in a checkpoint)."""
 
     bullet: bytes
     snapshot: SimulatorState  # the SensedEnvironment's, without its in-memory physics
     perceived: tuple
     truth: tuple
     perturbed: dict | None
+
+    def to_data(self) -> dict:
+        """The snapshot as plain data (dicts, tuples, bytes, arrays), for :meth:`from_data`."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_data(cls, data: dict) -> WorldState:
+        snapshot = SimulatorState(**data["snapshot"])
+        return cls(data["bullet"], snapshot, data["perceived"], data["truth"], data["perturbed"])
 
 
 class OnlineWorld:
@@ -419,7 +428,8 @@ class OnlineWorld:
         """After the whole motion ``trajectory`` (n_steps, J) [rad] was driven: let go, withdraw, look."""
         return self.sensed.conclude(trajectory, self.perceived, self.truth)
 
-    def save_state(self) -> WorldState:
+    def save_state(self) -> dict:
+        """A :class:`WorldState` as data (what a checkpoint holds)."""
         simulation = self.sensed.simulation
         snapshot = self.sensed.save_state()
         pybullet.removeState(snapshot.bullet, physicsClientId=simulation.client)
@@ -438,10 +448,13 @@ class OnlineWorld:
             tuple(self.truth),
             self.sensed.perturbed,
         )
-        self.restore_state(state)
-        return state
+        data = state.to_data()
+        self.restore_state(data)
+        return data
 
-    def restore_state(self, state: WorldState) -> None:
+    def restore_state(self, data: dict) -> None:
+        """Back to a :meth:`save_state` snapshot, in a world built anew."""
+        state = WorldState.from_data(data)
         # A new world, built as at the start, then the physics read back: no solver cache, contact or constraint
         # of the old one survives, so that a resumed run and an uninterrupted one go on alike.
         self.sensed.close()

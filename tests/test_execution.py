@@ -27,7 +27,7 @@ from cgda.execution import (
 )
 from cgda.execution.search import StageSearch, _Normal
 from cgda.progress import ProgressLine
-from cgda.runner.checkpoint import FileCheckpoint
+from cgda.runner.checkpoint import FileCheckpoint, checkpoint_bytes, read_checkpoint
 
 STEPS = 8  # samples per segment
 KNOWN_WAYPOINTS = np.array([[-0.6, 0.2, 0.1], [0.0, 0.4, 0.3], [0.6, 0.1, 0.0]])  # [rad]
@@ -327,8 +327,53 @@ def test_a_checkpoint_refuses_other_settings_other_goals_and_foreign_files(arm, 
     with pytest.raises(InputError, match="different goal"):
         _run(arm, goal[:, :2] + 0.1, max_evaluations=60, checkpoint=path, resume=True)
     path.write_bytes(b"not a pickle")
-    with pytest.raises(InputError, match="not a readable execution checkpoint"):
+    with pytest.raises(InputError, match="run.checkpoint: not a readable .npz archive"):
         _run(arm, goal[:, :2], max_evaluations=60, checkpoint=path, resume=True)
+
+
+@pytest.mark.parametrize("strategy", ["fte", "iet"])
+def test_a_checkpoint_of_any_generation_rebuilds_the_optimizer_to_the_same_bytes(arm, goal, tmp_path, strategy):
+    # Saved after every generation (interval 0) and killed in the middle of a stage: the optimizer is rebuilt
+    # from the data alone, by asking and telling it again its 28 generations so far, to the same result.
+    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 5, "n_waypoints": 3, "steps_per_segment": STEPS}
+    straight = _run(arm, goal[:, :2], **settings)
+    path = tmp_path / "run.checkpoint"
+    with pytest.raises(Interrupted):
+        search = SearchSettings(**settings)
+        execute(
+            InterruptedArm(arm.targets, after=29),
+            goal[:, :2],
+            ("x", "y"),
+            search,
+            checkpoint=FileCheckpoint(path, interval=0.0),
+        )
+    state = read_checkpoint(path)["state"]
+    # FTE: 28 generations of 10 in its one stage; IET: 20 of 7 in the first stage (its 140), 8 in the second.
+    assert (state["stage"], state["search"]["genotypes"].shape) == (
+        (0, (28, 10, 9)) if strategy == "fte" else (1, (8, 7, 3))
+    )
+    resumed = _run(arm, goal[:, :2], checkpoint=path, resume=True, **settings)
+    assert json.dumps(resumed.to_dict()) == json.dumps(straight.to_dict())
+
+
+def test_a_checkpoint_whose_generations_do_not_replay_is_refused(arm, goal, tmp_path):
+    path = tmp_path / "run.checkpoint"
+    with pytest.raises(Interrupted):
+        search = SearchSettings(max_evaluations=420, seed=5, n_waypoints=3, steps_per_segment=STEPS)
+        execute(
+            InterruptedArm(arm.targets, after=10),
+            goal[:, :2],
+            ("x", "y"),
+            search,
+            checkpoint=FileCheckpoint(path, interval=0.0),
+        )
+    content = read_checkpoint(path)
+    content["state"]["search"]["genotypes"][3, 0, 0] += 1e-12  # one candidate of one generation, altered
+    path.write_bytes(checkpoint_bytes(content))
+    with pytest.raises(
+        InputError, match=r"run.checkpoint: not an execution checkpoint of this version \(its generations do not replay"
+    ):
+        _run(arm, goal[:, :2], max_evaluations=420, seed=5, checkpoint=path, resume=True)
 
 
 # ------------------------------------------------------------------------------------------- interface

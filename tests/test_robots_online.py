@@ -3,14 +3,12 @@ re-based on what is sensed, and OET resumed between waypoints. Small images (160
 
 from __future__ import annotations
 
-import pickle
-
 import numpy as np
 import pybullet
 import pytest
 
 from cgda.execution import OnlineEnvironment, SearchSettings, execute, execute_online, waypoints_to_trajectory
-from cgda.runner.checkpoint import FileCheckpoint
+from cgda.runner.checkpoint import FileCheckpoint, read_checkpoint
 from cgda.tasks import get_task
 from robots.tasks.block_moving.prediction import _tilt_extent
 
@@ -103,10 +101,10 @@ def test_oet_in_the_pushed_block_world_resumed_between_waypoints_ends_as_an_unin
     push = {"frame": 5, "displacement": 0.06, "direction": None}
     with _world("block-moving", **push) as sensed:
         straight = execute_online(sensed.online(), goal, names, settings)
-    path = tmp_path / "oet.pkl"
+    path = tmp_path / "oet.npz"
     with _world("block-moving", **push) as sensed, pytest.raises(KeyboardInterrupt):
         execute_online(KilledWorld(sensed.online(), after=2), goal, names, settings, checkpoint=FileCheckpoint(path))
-    assert pickle.loads(path.read_bytes())["state"].waypoint == 1
+    assert read_checkpoint(path)["state"]["waypoint"] == 1
     with _world("block-moving", **push) as sensed:  # a new world, as a new process would build
         resumed = execute_online(sensed.online(), goal, names, settings, checkpoint=FileCheckpoint(path, resume=True))
         assert sensed.perturbed is not None

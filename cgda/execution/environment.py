@@ -89,7 +89,9 @@ class OnlineEnvironment(Protocol):
         ...
 
     def save_state(self) -> object:
-        """Everything needed to put the world back as it is now (picklable: it goes into a checkpoint)."""
+        """Everything needed to put the world back as it is now, as data: dicts, lists, tuples, str, numbers,
+        bool, None, bytes and numpy arrays, no other objects (it goes into a checkpoint, which holds only data:
+        :mod:`cgda.runner.checkpoint`)."""
         ...
 
     def restore_state(self, state: object) -> None:

@@ -40,7 +40,7 @@ from cgda.execution.search import Resumable, StageSearch, population_fitness
 from cgda.execution.settings import Checkpointer, Progress, SearchSettings, no_progress
 from cgda.execution.strategies import STRATEGIES, Stage
 
-_CHECKPOINT_FORMAT = "cgda-execution-checkpoint-2"
+_CHECKPOINT_FORMAT = "cgda-execution-checkpoint-3"
 # Settings that may change when a run is resumed: raising the budget continues a finished run.
 _RESUMABLE_CHANGES = ("max_evaluations",)
 
@@ -54,6 +54,26 @@ class _State:
     fixed: list[np.ndarray] = field(default_factory=list)  # best waypoints of finished stages, (J,) [rad]
     evaluations: int = 0
     history: list[tuple[int, float, int]] = field(default_factory=list)  # (evaluations, best, stage)
+
+    def to_data(self) -> dict:
+        """The state as a data tree (what the checkpoint holds), for :meth:`from_data`."""
+        return {
+            "stage": self.stage,
+            "search": None if self.search is None else self.search.to_data(),
+            "fixed": list(self.fixed),
+            "evaluations": self.evaluations,
+            "history": [list(entry) for entry in self.history],
+        }
+
+    @classmethod
+    def from_data(cls, data: dict) -> _State:
+        return cls(
+            stage=int(data["stage"]),
+            search=None if data["search"] is None else StageSearch.from_data(data["search"]),
+            fixed=[np.asarray(pose, dtype=float) for pose in data["fixed"]],
+            evaluations=int(data["evaluations"]),
+            history=[(int(done), float(best), int(stage)) for done, best, stage in data["history"]],
+        )
 
 
 class _Planner:
@@ -134,16 +154,16 @@ class _Planner:
             if reason is None:
                 search.generation(self._evaluate)
                 state.history.append((state.evaluations, search.best_fitness, state.stage))
-                self.checkpoint.save(state)
+                self.checkpoint.save(state.to_data())
                 self.progress(self._line(search.best_fitness), False)
                 continue
             if state.stage == len(self.stages) - 1 or reason == "budget":
-                self.checkpoint.save(state, force=True)
+                self.checkpoint.save(state.to_data(), force=True)
                 return reason
             state.fixed.extend(self._evolved(search))
             state.stage += 1
             state.search = None
-            self.checkpoint.save(state, force=True)
+            self.checkpoint.save(state.to_data(), force=True)
 
     def _evolved(self, search: StageSearch) -> list[np.ndarray]:
         """The stage's best waypoints, (J,) each [rad]; none before its first generation."""
@@ -239,7 +259,7 @@ def execute(
         checkpoint, _CHECKPOINT_FORMAT, resolved, goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES
     )
     planner = _Planner(env, goal_values, columns, stages, names, resolved, limits, saved, progress)
-    planner.state = saved.load() or planner.state
+    planner.state = saved.load(_State.from_data) or planner.state
     return planner.result(planner.run())
 
 

@@ -34,6 +34,7 @@ the next waypoint, to the uninterrupted run's result.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -57,7 +58,7 @@ from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import Resumable, StageSearch
 from cgda.execution.settings import Checkpointer, Progress, SearchSettings, no_progress
 
-_CHECKPOINT_FORMAT = "cgda-online-execution-checkpoint-1"
+_CHECKPOINT_FORMAT = "cgda-online-execution-checkpoint-2"
 _RESUMABLE_CHANGES = ("max_evaluations",)
 
 
@@ -72,6 +73,44 @@ class _State:
     history: list[tuple[int, float, int]] = field(default_factory=list)  # (evaluations, best, waypoint)
     log: list[WaypointRecord] = field(default_factory=list)
     world: object = None  # env.save_state() after the last waypoint driven
+
+    def to_data(self) -> dict:
+        """The state as a data tree (what the checkpoint holds), for :meth:`from_data`."""
+        return {
+            "waypoint": self.waypoint,
+            "evaluations": self.evaluations,
+            "trajectory": list(self.trajectory),
+            "perceived": list(self.perceived),
+            "history": [list(entry) for entry in self.history],
+            "log": [dataclasses.asdict(record) for record in self.log],
+            "world": self.world,
+        }
+
+    @classmethod
+    def from_data(cls, data: dict) -> _State:
+        return cls(
+            waypoint=int(data["waypoint"]),
+            evaluations=int(data["evaluations"]),
+            trajectory=[np.asarray(joints, dtype=float) for joints in data["trajectory"]],
+            perceived=[np.asarray(features, dtype=float) for features in data["perceived"]],
+            history=[(int(done), float(best), int(waypoint)) for done, best, waypoint in data["history"]],
+            log=[_record(entry) for entry in data["log"]],
+            world=data["world"],
+        )
+
+
+def _record(data: dict) -> WaypointRecord:
+    """A :class:`WaypointRecord` from its fields' data."""
+    return WaypointRecord(
+        np.asarray(data["sensed_joints"], dtype=float),
+        np.asarray(data["sensed_features"], dtype=float),
+        np.asarray(data["waypoint"], dtype=float),
+        int(data["evaluations"]),
+        float(data["fitness"]),
+        float(data["perceived_fitness"]),
+        int(data["goal_points"]),
+        str(data["stop_reason"]),
+    )
 
 
 class _OnlineRun:
@@ -217,7 +256,7 @@ class _OnlineRun:
             )
             state.waypoint += 1
             state.world = self.env.save_state()
-            self.checkpoint.save(state, force=True)
+            self.checkpoint.save(state.to_data(), force=True)
         return self._result()
 
     def _result(self) -> ExecutionResult:
@@ -280,7 +319,7 @@ def execute_online(
         checkpoint, _CHECKPOINT_FORMAT, resolved, goal_digest(goal_values, names), resumable=_RESUMABLE_CHANGES
     )
     run = _OnlineRun(env, goal_values, names, columns, resolved, saved, progress)
-    run.state = saved.load() or run.state
+    run.state = saved.load(_State.from_data) or run.state
     return run.run()
 
 

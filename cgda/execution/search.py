@@ -7,8 +7,10 @@
   (``tests/test_execution.py`` checks it against that option); the step size is capped at a third of the box,
   as that option caps it.
 - **Reproducibility**: each stage's optimizer draws its normal samples from its own generator seeded from
-  ``(seed, stage)``, never from numpy's global one; the generator pickles with the optimizer, so a checkpoint
-  resumes the same random stream.
+  ``(seed, stage)``, never from numpy's global one. So the optimizer is a function of where it started and what
+  it was told: a checkpoint holds only those (data, :meth:`StageSearch.to_data`), and resuming rebuilds it by
+  asking and telling it again (:meth:`StageSearch.from_data`), checking that every population it asks is the
+  one it had asked; it resumes the same random stream.
 - **Restarts** (:meth:`StageSearch.restart`): on a plateau, where every candidate ties (a painted percentage that
   no candidate raises), CMA-ES's selection is blind and its covariance shrinks in some direction until it samples
   only a sliver of the box; a search that has not improved for a while can start afresh from another mean with
@@ -22,8 +24,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -34,6 +36,8 @@ from cgda.execution.settings import Checkpointer
 if TYPE_CHECKING:
     import cma
     from cma.transformations import BoxConstraintsLinQuadTransformation
+
+T = TypeVar("T")
 
 # cma's ``bounds`` option caps every coordinate's standard deviation at this fraction of its range.
 _MAX_STD = 1.0 / 3.0
@@ -55,10 +59,8 @@ def population_fitness(features: np.ndarray, goal_values: np.ndarray) -> np.ndar
 
 
 class _Normal:
-    """Standard normal draws for CMA-ES from a private generator (cma's ``randn`` option).
-
-    It pickles with its generator's state, so a checkpointed optimizer resumes the same random stream.
-    """
+    """Standard normal draws for CMA-ES from a private generator (cma's ``randn`` option), a stream of the
+    seed, the stage and the restart alone."""
 
     def __init__(self, seed: int, stage: int, restart: int = 0):
         # A restart draws from a stream of its own; the first run's stream is the one it always was.
@@ -105,6 +107,11 @@ class StageSearch:
     optimizer : cma.CMAEvolutionStrategy
     box : BoxConstraintsLinQuadTransformation
         Genotypes -> genes in [0, 1].
+    origin : dict
+        The arguments of :func:`new_optimizer` the optimizer was made with (``mean``, ``sigma0``, ``population``,
+        ``seed``, ``stage``, ``restart``).
+    told : list of (array, shape (population, N), array, shape (population,))
+        Every population asked since then (genotypes) and the fitness told: with ``origin``, the optimizer.
     best_fitness : float
     best_genes : array, shape (N,), or None before the first generation
     best_features : array, or None
@@ -116,6 +123,8 @@ class StageSearch:
 
     optimizer: cma.CMAEvolutionStrategy
     box: BoxConstraintsLinQuadTransformation
+    origin: dict[str, Any]
+    told: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     best_fitness: float = math.inf
     best_genes: np.ndarray | None = None
     best_features: np.ndarray | None = None
@@ -126,9 +135,15 @@ class StageSearch:
     def start(cls, mean: np.ndarray, sigma0: float, population: int | None, seed: int, stage: int) -> StageSearch:
         from cma.transformations import BoxConstraintsLinQuadTransformation
 
-        return cls(
-            new_optimizer(mean, sigma0, population, seed, stage), BoxConstraintsLinQuadTransformation([[0.0, 1.0]])
-        )
+        origin: dict[str, Any] = {
+            "mean": mean,
+            "sigma0": sigma0,
+            "population": population,
+            "seed": seed,
+            "stage": stage,
+            "restart": 0,
+        }
+        return cls(new_optimizer(**origin), BoxConstraintsLinQuadTransformation([[0.0, 1.0]]), origin)
 
     @property
     def population(self) -> int:
@@ -152,6 +167,7 @@ class StageSearch:
         genes = np.asarray(self.box(genotypes.ravel())).reshape(genotypes.shape)
         fitness, features = evaluate(genes)
         self.optimizer.tell(list(genotypes), fitness.tolist())
+        self.told.append((genotypes, np.array(fitness, dtype=float)))
         best = int(np.argmin(fitness))
         self.stalled += 1
         if fitness[best] < self.best_fitness:
@@ -166,16 +182,76 @@ class StageSearch:
         if mean is None:
             mean = np.random.default_rng([seed, stage, self.restarts]).uniform(0.0, 1.0, self.optimizer.N)
         self.restarts += 1
-        self.optimizer = new_optimizer(mean, sigma0, self.population, seed, stage, self.restarts)
-        self.stalled = 0
+        self.origin = {
+            "mean": mean,
+            "sigma0": sigma0,
+            "population": self.population,
+            "seed": seed,
+            "stage": stage,
+            "restart": self.restarts,
+        }
+        self.optimizer = new_optimizer(**self.origin)
+        self.told, self.stalled = [], 0
+
+    def to_data(self) -> dict:
+        """The search as a data tree (:mod:`cgda.runner.checkpoint`), for :meth:`from_data`."""
+        shape = (len(self.told), self.population, self.optimizer.N)
+        return {
+            "origin": self.origin,
+            "genotypes": np.array([entry[0] for entry in self.told], dtype=float).reshape(shape),
+            "fitness": np.array([entry[1] for entry in self.told], dtype=float).reshape(shape[:2]),
+            "best_fitness": self.best_fitness,
+            "best_genes": self.best_genes,
+            "best_features": self.best_features,
+            "stalled": self.stalled,
+            "restarts": self.restarts,
+        }
+
+    @classmethod
+    def from_data(cls, data: dict) -> StageSearch:
+        """The search :meth:`to_data` saw, its optimizer rebuilt by asking and telling it what it was told; a
+        ValueError if what it asks is not what was saved (another version of cma, or a file altered)."""
+        from cma.transformations import BoxConstraintsLinQuadTransformation
+
+        saved = data["origin"]
+        origin: dict[str, Any] = {
+            "mean": np.asarray(saved["mean"], dtype=float),
+            "sigma0": float(saved["sigma0"]),
+            "population": None if saved["population"] is None else int(saved["population"]),
+            "seed": int(saved["seed"]),
+            "stage": int(saved["stage"]),
+            "restart": int(saved["restart"]),
+        }
+        search = cls(new_optimizer(**origin), BoxConstraintsLinQuadTransformation([[0.0, 1.0]]), origin)
+        genotypes, fitness = np.asarray(data["genotypes"], dtype=float), np.asarray(data["fitness"], dtype=float)
+        if genotypes.shape != (len(fitness), search.population, search.optimizer.N) or fitness.ndim != 2:
+            raise ValueError(f"its generations have the shapes {genotypes.shape} and {fitness.shape}")
+        for asked, told in zip(genotypes, fitness, strict=True):
+            again = np.asarray(search.optimizer.ask())
+            if not np.array_equal(again, asked):
+                raise ValueError("its generations do not replay (made with another version of cma?)")
+            search.optimizer.tell(list(again), told.tolist())
+            search.told.append((again, told))
+        search.best_fitness, search.stalled = float(data["best_fitness"]), int(data["stalled"])
+        search.restarts = int(data["restarts"])
+        search.best_genes, search.best_features = (
+            _array_or_none(data["best_genes"]),
+            _array_or_none(data["best_features"]),
+        )
+        return search
+
+
+def _array_or_none(value: object) -> np.ndarray | None:
+    return None if value is None else np.asarray(value, dtype=float)
 
 
 class Resumable:
     """A run's state kept by the caller's :class:`~cgda.execution.settings.Checkpointer`, with what it belongs to.
 
-    Saved with the run's ``format``, ``settings`` and goal ``digest``; on loading, a state of another format,
-    goal or settings (except those in ``resumable``, which may change when a run is resumed) is refused.
-    Without a checkpointer nothing is saved or loaded.
+    The state is a data tree (no objects: :mod:`cgda.runner.checkpoint`), saved with the run's ``format``,
+    ``settings`` and goal ``digest``; on loading, a state of another format, goal or settings (except those in
+    ``resumable``, which may change when a run is resumed) is refused, and so is one its ``restore`` cannot
+    rebuild the run from. Without a checkpointer nothing is saved or loaded.
     """
 
     def __init__(
@@ -190,22 +266,24 @@ class Resumable:
         self.checkpointer, self.format, self.settings, self.digest = checkpointer, format, settings, digest
         self.resumable = resumable
 
-    def save(self, state: object, force: bool = False) -> None:
+    def save(self, state: dict, force: bool = False) -> None:
         if self.checkpointer is not None:
             content = {"format": self.format, "settings": self.settings, "goal": self.digest, "state": state}
             self.checkpointer.save(content, force)
 
-    def load(self) -> Any:
-        """The saved state, after checking it belongs to this run; None if there is none."""
+    def load(self, restore: Callable[[dict], T]) -> T | None:
+        """``restore`` of the saved state, after checking it belongs to this run; None if there is none."""
         content = None if self.checkpointer is None else self.checkpointer.load()
         if content is None or self.checkpointer is None:
             return None
         where = self.checkpointer.where
         if not isinstance(content, dict) or content.get("format") != self.format:
             raise InputError(where, "not an execution checkpoint of this version")
-        if content["goal"] != self.digest:
+        if content.get("goal") != self.digest:
             raise InputError(where, "the checkpoint was made for a different goal")
-        saved = content["settings"]
+        saved = content.get("settings")
+        if not isinstance(saved, dict) or not isinstance(content.get("state"), dict):
+            raise InputError(where, "not an execution checkpoint of this version")
         changed = [
             f"{key}={saved.get(key)!r} (now {value!r})"
             for key, value in self.settings.items()
@@ -213,4 +291,7 @@ class Resumable:
         ]
         if changed:
             raise InputError(where, f"the checkpoint was made with other settings: {', '.join(changed)}")
-        return content["state"]
+        try:
+            return restore(content["state"])
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
+            raise InputError(where, f"not an execution checkpoint of this version ({error})") from None

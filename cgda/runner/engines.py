@@ -15,6 +15,7 @@ from __future__ import annotations
 import inspect
 import multiprocessing
 import os
+import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
@@ -97,7 +98,12 @@ class Engine(ABC):
 
 class LocalEngine(Engine):
     """A process pool on this machine. Workers are spawned, not forked: a fork of a process that holds
-    PyBullet, EGL or numba's threads is not safe."""
+    PyBullet, EGL or numba's threads is not safe.
+
+    The workers die with the process that made the pool, even one killed with SIGKILL, which can clean up
+    nothing (:func:`_die_with_parent`); multiprocessing's resource tracker, which the workers keep alive, then
+    ends too. Nothing of a killed command stays behind.
+    """
 
     name = "local"
 
@@ -108,7 +114,12 @@ class LocalEngine(Engine):
         self._pool = self._new_pool()
 
     def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        return ProcessPoolExecutor(
+            self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_die_with_parent,
+            initargs=(os.getpid(),),
+        )
 
     def submit(self, function: Callable, *args: object) -> Future:
         try:
@@ -125,6 +136,29 @@ class LocalEngine(Engine):
             for process in list(getattr(self._pool, "_processes", {}).values()):
                 process.terminate()
         self._pool.shutdown(wait=not abandon, cancel_futures=True)
+
+
+# How often a worker looks whether the process that made it is still there [s].
+_PARENT_POLL = 0.2
+
+
+def _die_with_parent(parent: int) -> None:
+    """A local worker's first act: end when ``parent`` (the pid of the process that made the pool) ends.
+
+    A daemon thread polls the worker's parent: once it is not ``parent`` (the parent died and the worker was
+    handed to init or a subreaper), the worker exits at once. A thread, not Linux's ``PR_SET_PDEATHSIG``: that
+    signal comes when the *thread* that spawned the worker ends, and the pool spawns its workers from whichever
+    thread submits, which may end long before the pool does.
+    """
+    if os.getppid() != parent:  # it died while this worker started
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="cgda-watch-parent", daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(_PARENT_POLL)
+    os._exit(1)
 
 
 class RayEngine(Engine):

@@ -13,7 +13,7 @@ The output folder holds::
     selection.json         the cgda select JSON;  zscores-*.png  its plots
     goal.json, goal.csv    the generalized goal (kept features)
     motion.csv             the best motion: time [s] and joint angles [rad]
-    checkpoint.pkl         the executor's state, from which a run resumes
+    checkpoint.npz         the executor's state, from which a run resumes (data only: arrays and JSON)
     perceived/             the features the head camera perceived during the replay
     report.json            the summary (see :func:`run_experiment`)
     *.png                  trajectories, goal against executed and perceived features, fitness, and the
@@ -29,7 +29,7 @@ from typing import Any
 
 from cgda._io import assembled_folder, atomic_write, check_output_folder, read_json_object, resumed_folder
 from cgda.demonstrations import METADATA_FILE
-from cgda.errors import SettingsError
+from cgda.errors import InputError, SettingsError
 from cgda.progress import ProgressLine
 from cgda.report import json_text
 from cgda.runner.cache import Cache
@@ -66,7 +66,7 @@ def run_experiment(
     tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
     prediction, simulated truth and perception per feature), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
     results were stored already). With ``resume``, the run continues in its folder's cache, and an
-    interrupted execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a
+    interrupted execution from ``out/checkpoint.npz``; otherwise it starts afresh. ``cache`` names a
     cache to use instead of the one in the run folder (to share results between runs).
 
     The demonstrations are recorded in parallel, one job each (one simulation each) on the engine ``engine``
@@ -120,11 +120,9 @@ def _run_into(
 ) -> dict:
     """The steps (:func:`cgda.runner.pipeline.run_cell`, over the cache), then the run folder: each step's
     ``publish``, and the report."""
+    checkpoint = _checkpoint(out, resume)
     atomic_write(out / "config.toml", config_text(config.model_dump()))
     cell = Cell(config, verify="camera")
-    checkpoint = out / "checkpoint.pkl"
-    if not resume:
-        checkpoint.unlink(missing_ok=True)
     store = Cache(cache or out / "cache")
     say = Say(progress)
     teach = cell.config.teach
@@ -136,7 +134,7 @@ def _run_into(
             say.line(f"{step}: stored already, with these inputs ({store.path(step, done.keys[step])})")
         STEPS[step].summary(cell, result, say)
 
-    hooks = Hooks(ProgressLine(progress, sys.stderr).show, FileCheckpoint(checkpoint, resume), n_jobs=-1)
+    hooks = Hooks(ProgressLine(progress, sys.stderr).show, checkpoint, n_jobs=-1)
     parts_line = ProgressLine(progress, sys.stderr)
     try:
         done, stored = run_cell(
@@ -150,6 +148,17 @@ def _run_into(
     report = _report(cell, done, stored)
     atomic_write(out / "report.json", json_text(report))
     return report
+
+
+def _checkpoint(out: Path, resume: bool) -> FileCheckpoint:
+    """The run's execution checkpoint, read and checked now when resuming (before any work); afresh, none."""
+    # cgda before the data-only checkpoint pickled its search: such a file is never opened, as it could run code.
+    pickled = out / "checkpoint.pkl"
+    if resume and pickled.exists():
+        raise InputError(pickled, "a pickled checkpoint of an older cgda, never loaded (it could run code); delete it")
+    if not resume:
+        (out / "checkpoint.npz").unlink(missing_ok=True)
+    return FileCheckpoint(out / "checkpoint.npz", resume)
 
 
 def _report(cell: Cell, done: Done, stored: Stored) -> dict:

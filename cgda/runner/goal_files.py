@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cgda._io import atomic_write
+from cgda._io import atomic_write, parse_json
 from cgda.demonstrations import check_names, load_demonstrations
 from cgda.errors import InputError, SettingsError
 from cgda.generalization import GoalTrajectory
@@ -75,12 +75,7 @@ def load_goal(path: str | os.PathLike) -> GoalTrajectory:
 
 def goal_from_json(where: object, content: bytes) -> GoalTrajectory:
     """The goal of a ``.json`` goal file's ``content``; errors name ``where``."""
-    try:
-        document = json.loads(content.decode("utf-8"))
-    except RecursionError:
-        raise InputError(where, "not valid JSON (nested too deeply)") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise InputError(where, f"not valid JSON ({error})") from None
+    document = parse_json(where, content)
     if not isinstance(document, dict) or document.get("format") != GOAL_FORMAT:
         raise InputError(where, f'not a goal trajectory (expected a JSON object with "format": "{GOAL_FORMAT}")')
     missing = {"method", "feature_names", "times", "values"} - document.keys()
@@ -97,9 +92,12 @@ def goal_from_json(where: object, content: bytes) -> GoalTrajectory:
     if not isinstance(document["method"], str) or not isinstance(details, dict):
         raise InputError(where, '"method" must be a string and "details" an object')
     try:
+        # Numbers only: numpy would also make floats of "1.0" and true.
+        if not all(map(_numbers_only, (document["times"], document["values"]))):
+            raise TypeError
         times = np.array(document["times"], dtype=float)
         values = np.array(document["values"], dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):
         raise InputError(where, '"times" and "values" must be a list and a table of numbers') from None
     except OverflowError:  # an integer such as 10**400, beyond any float
         raise InputError(where, '"times" and "values" hold a number too large for a float (above 1.8e308)') from None
@@ -107,6 +105,13 @@ def goal_from_json(where: object, content: bytes) -> GoalTrajectory:
         return GoalTrajectory(tuple(names), times, values, document["method"], tuple(sources), details)
     except ValueError as error:
         raise InputError(where, str(error)) from None
+
+
+def _numbers_only(value: object) -> bool:
+    """Whether a JSON value is a number (not a bool), or a list of such values (nested as deep as it is)."""
+    if isinstance(value, list):
+        return all(map(_numbers_only, value))
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _load_csv_goal(path: Path) -> GoalTrajectory:

@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from cgda._io import OUTPUT_MARK, atomic_write, output_lock, refuse_overlap
+from cgda._io import OUTPUT_MARK, atomic_write, check_output_folder, output_lock, refuse_overlap
 from cgda.errors import CGDAError, InputError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.progress import ProgressLine
@@ -349,23 +349,14 @@ def cell_record(settings: Mapping, seed: int, done: Done, pipeline: Pipeline, tr
 # ------------------------------------------------------------------------------------------ the sweep
 
 
-def _foreign(out: Path, cache: Path | None) -> bool:
-    """Whether ``out`` holds anything but the cache it was given (a cache filled beforehand is the user's
-    to place there)."""
-    mine = None if cache is None else Path(os.path.realpath(cache))
-    return any(Path(os.path.realpath(entry)) != mine for entry in out.iterdir())
-
-
 def prepare_output(sweep: Sweep, out: Path, resume: bool, cache: Path | None = None) -> list[dict]:
     """Check the output folder (and ``cache``) against the sweep before anything is written; the records to
     keep. A sweep's folder is cgda's own (it holds :data:`~cgda._io.OUTPUT_MARK`, or an earlier sweep's
     results): a folder with other files is refused, so a sweep never writes among a user's files."""
     refuse_overlap({"--out": out, "--cache": cache}, sweep.inputs())
-    if out.exists() and not out.is_dir():
-        raise SettingsError(f"--out {out} exists and is not a folder")
     results = out / RESULTS
-    if out.is_dir() and not ((out / OUTPUT_MARK).exists() or results.exists()) and _foreign(out, cache):
-        raise SettingsError(f"--out {out} holds files that cgda did not write; choose a new or empty folder")
+    if not results.exists():  # a sweep's results (of a cgda before OUTPUT_MARK) make the folder cgda's
+        check_output_folder(out, except_for=cache)
     if not resume:
         if results.exists():
             raise SettingsError(
