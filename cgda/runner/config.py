@@ -400,7 +400,9 @@ def _message(error: Mapping, options: bool = False) -> str:
     section = location[0]
     if len(location) == 1:
         if kind == "extra_forbidden":
-            return f"unknown section [{section}] (valid: {', '.join(DEFAULTS)})"
+            # A name that cannot be shown as it is (a line break in it) is quoted, so the error stays one line.
+            shown = section if section.isprintable() else repr(section)
+            return f"unknown section [{shown}] (valid: {', '.join(DEFAULTS)})"
         if kind == "cgda":
             return f"[{section}] {error['msg']}"
         return f"[{section}]: {_SAID.get(kind, error['msg'])} (valid: a table of keys)"
