@@ -10,6 +10,7 @@ import os
 import pickle
 import signal
 import subprocess
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -286,3 +287,16 @@ def test_case_11_no_process_of_a_killed_sweep_stays(scratch, capsys):
     with capsys.disabled():
         print(f"\nbefore SIGKILL:\n{shown}after it: {left or 'none'} ({took:.1f} s after the kill)")
     assert left == []
+
+
+# ---------------------------------------------------------------------------------------------- case 3
+
+
+def test_case_3_python_m_cgda_imports_nothing_from_the_working_folder(scratch):
+    for planted in ("numba", "json", "argparse", "scipy"):
+        (scratch / f"{planted}.py").write_text(f"import pathlib; pathlib.Path('RAN-{planted}').write_text('run')\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "cgda", "select", "demos", "--json", "-"], cwd=scratch, capture_output=True, text=True
+    )
+    assert done.returncode == 0 and json.loads(done.stdout)["demonstrations"]["kept"], done.stderr
+    assert not list(scratch.glob("RAN-*"))
