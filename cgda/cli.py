@@ -31,7 +31,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 _INTEGER = re.compile(r"[+-]?[0-9]+")
-_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
 
 
 def integer(text: str) -> int:
@@ -43,10 +42,11 @@ def integer(text: str) -> int:
 
 
 def number(text: str) -> float:
-    """An option's finite number, written plainly (no ``1_000``, ``nan``, ``inf``; ``1e-3`` is fine)."""
-    if not _NUMBER.fullmatch(text) or not math.isfinite(value := float(text)):
+    """An option's number as ``float`` reads it, but written plainly: ASCII, no ``1_000``, no spaces around it
+    (``nan`` and ``inf`` pass here, for the option's own check to say they are not finite)."""
+    if "_" in text or not text.isascii() or text != text.strip():
         raise ValueError(text)
-    return value
+    return float(text)
 
 
 def _add_plugin_option(parser: argparse.ArgumentParser) -> None:

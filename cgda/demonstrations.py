@@ -23,15 +23,18 @@ the sizes its members declare.
 
 from __future__ import annotations
 
+import array
+import itertools
 import json
 import os
 import re
 import unicodedata
+import warnings
 import zipfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, NoReturn
 
 import numpy as np
 from numpy.lib import format as npy_format
@@ -415,8 +418,13 @@ def _load_file(path: Path, metadata: dict, time_column: int, first_feature_colum
     return Demonstration(path.stem, times, rows[:, feature_columns], tuple(names)), file_format
 
 
-def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
-    """Parse a text table: its header (or None), rows ``(n_rows, n_columns)`` and each row's line number."""
+def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, Sequence[int]]:
+    """Parse a text table: its header (or None), rows ``(n_rows, n_columns)`` and each row's line number.
+
+    In one pass over the lines, numpy's parser reading them as they come (as ``float`` reads a number): the
+    memory is the text and the rows' array, not a Python object per cell (a 46 MB file of short cells took
+    1.1 GB that way). Only a file found bad is read again, cell by cell, to name the first bad cell.
+    """
     try:
         # utf-8-sig: a byte order mark (as Excel writes) is not part of the first column's name.
         text = path.read_text(encoding="utf-8-sig")
@@ -424,42 +432,93 @@ def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
         raise InputError(path, "not a text file (not UTF-8)") from None
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
-    numbered = [(number, line.strip()) for number, line in enumerate(text.splitlines(), 1)]
-    numbered = [(number, line) for number, line in numbered if line and not line.startswith("#")]
-    if not numbered:
+    numbered = _content_lines(text)
+    first = next(numbered, None)
+    if first is None:
         raise InputError(path, "empty file")
-    delimiter = "," if "," in numbered[0][1] else None
-    split = [(number, [cell.strip() for cell in line.split(delimiter)]) for number, line in numbered]
-    header = None
-    if any(not _is_number(cell) for cell in split[0][1]):
-        header = split[0][1]
-        split = split[1:]
-    if len(split) < 2:
-        raise InputError(path, f"{len(split)} data row(s); a demonstration needs at least 2")
-    n_columns = len(header) if header is not None else len(split[0][1])
-    for number, cells in split:
-        if len(cells) != n_columns:
-            raise InputError(path, f"ragged row: {len(cells)} columns, expected {n_columns}", number)
+    delimiter = "," if "," in first[1] else None
+    cells = [cell.strip() for cell in first[1].split(delimiter)]
+    header = None if all(map(_is_number, cells)) else cells
+    lines = array.array("q")  # each data row's line number, as the parser takes it
+    data = _data_lines(path, itertools.chain([] if header is not None else [first], numbered), delimiter, len(cells))
     try:
-        # All cells at once (numpy parses as float() does, so what float takes and a file does not write is
-        # looked for in the lines); the cell-by-cell pass below only names a bad one.
-        if any(not line.isascii() or "_" in line for _, line in numbered[len(numbered) - len(split) :]):
-            raise ValueError
-        rows = np.array([cells for _, cells in split], dtype=float)
-    except ValueError:
-        _raise_first_bad_cell(path, split)
+        with warnings.catch_warnings():  # numpy warns of a table with no rows; the count below says it
+            warnings.simplefilter("ignore", UserWarning)
+            rows = np.loadtxt(_recorded(data, lines), delimiter=delimiter, comments=None, dtype=float, ndmin=2)
+    except ValueError:  # a cell that is not a number (or a line _data_lines stopped at)
+        _raise_first_bad_row(path, text, header is not None, delimiter)
+    if rows.shape[0] < 2:
+        raise InputError(path, f"{rows.shape[0]} data row(s); a demonstration needs at least 2")
     finite = np.isfinite(rows)
     if not finite.all():
         r, c = np.argwhere(~finite)[0]
-        raise InputError(path, f"column {c}: not a finite number: {split[r][1][c]!r}", split[r][0])
-    return header, rows, [number for number, _ in split]
+        cell = _cells(text, lines[r], delimiter)[c]
+        raise InputError(path, f"column {c}: not a finite number: {cell!r}", lines[r])
+    return header, rows, lines
 
 
-def _raise_first_bad_cell(path: Path, split: Sequence[tuple[int, list[str]]]) -> None:
-    for number, cells in split:
+# Line breaks of str.splitlines but "\n" (and "\r\n"): seldom in a table, they take the slower way.
+_OTHER_BREAKS = re.compile("\r(?!\n)|[\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
+
+
+def _content_lines(text: str) -> Iterator[tuple[int, str]]:
+    """(line number, stripped line) of every line (as ``str.splitlines`` splits them) that is not empty or a
+    comment (``#`` first); one line at a time, not a list of them all (nor io.StringIO's copy, 4 bytes a
+    character)."""
+    if _OTHER_BREAKS.search(text):
+        lines: Iterable[str] = text.splitlines()
+    else:
+        lines = _split_at_newlines(text)
+    for number, line in enumerate(lines, 1):
+        line = line.strip()
+        if line and not line.startswith("#"):
+            yield number, line
+
+
+def _split_at_newlines(text: str) -> Iterator[str]:
+    start = 0
+    while start < len(text):
+        end = text.find("\n", start)
+        end = len(text) if end < 0 else end
+        yield text[start:end]
+        start = end + 1
+
+
+def _data_lines(path: Path, numbered: Iterable[tuple[int, str]], delimiter: str | None, n_columns: int) -> Iterator:
+    """The data lines, each checked for its number of cells and for what ``float`` takes and a file does not write
+    (``1_000``, other scripts' digits): such a line ends the parse (a ValueError), to be named by the slow pass."""
+    for number, line in numbered:
+        count = line.count(delimiter) + 1 if delimiter else len(line.split())
+        if count != n_columns:
+            raise InputError(path, f"ragged row: {count} columns, expected {n_columns}", number)
+        if "_" in line or not line.isascii():
+            raise ValueError(number)
+        yield number, line
+
+
+def _recorded(data: Iterator[tuple[int, str]], lines: array.array) -> Iterator[str]:
+    for number, line in data:
+        lines.append(number)
+        yield line
+
+
+def _cells(text: str, number: int, delimiter: str | None) -> list[str]:
+    """The cells of line ``number`` of ``text``."""
+    line = next(line for at, line in _content_lines(text) if at == number)
+    return [cell.strip() for cell in line.split(delimiter)]
+
+
+def _raise_first_bad_row(path: Path, text: str, header: bool, delimiter: str | None) -> NoReturn:
+    """Name the first cell that is not a number."""
+    numbered = _content_lines(text)
+    if header:
+        next(numbered)
+    for number, line in numbered:
+        cells = [cell.strip() for cell in line.split(delimiter)]
         for c, cell in enumerate(cells):
             if not _is_number(cell):
                 raise InputError(path, f"column {c}: not a number: {cell!r}", number)
+    raise InputError(path, "not a table of numbers")
 
 
 def _is_number(cell: str) -> bool:
@@ -589,7 +648,7 @@ def _is_archive(path: Path) -> bool:
     try:
         with zipfile.ZipFile(path) as archive:
             return "names.npy" in archive.namelist()
-    except (zipfile.BadZipFile, OSError, ValueError):
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError):  # a zip version or method unknown
         return False  # read as one demonstration's archive, whose reader says what is wrong
 
 

@@ -194,7 +194,7 @@ def test_case_8_ctrl_c_or_sys_exit_inside_a_stage(scratch, stage, status, line):
         ),
         (("generalize", "demos", "--intervals", "١٢", "--out", "g.json"), "--intervals: invalid integer value"),
         (("select", "demos", "--alpha", "1_0.5"), "--alpha: invalid number value: '1_0.5'"),
-        (("select", "demos", "--alpha", "nan"), "--alpha: invalid number value: 'nan'"),
+        (("select", "demos", "--alpha", "1.5 "), "--alpha: invalid number value: '1.5 '"),
         (("select", "demos", "--band", " 3"), "--band: invalid integer value: ' 3'"),
     ],
 )
