@@ -331,23 +331,25 @@ def test_a_checkpoint_refuses_other_settings_other_goals_and_foreign_files(arm, 
         _run(arm, goal[:, :2], max_evaluations=60, checkpoint=path, resume=True)
 
 
+def _killed_saving_every_generation(arm: PlanarArm, goal: np.ndarray, path, after: int, **settings) -> dict:
+    """A search killed at its ``after``-th rollout, its checkpoint saved after every generation (interval 0): the
+    checkpoint's content."""
+    search = SearchSettings(**{"n_waypoints": 3, "steps_per_segment": STEPS, **settings})
+    with pytest.raises(Interrupted):
+        execute(
+            InterruptedArm(arm.targets, after), goal, ("x", "y"), search, checkpoint=FileCheckpoint(path, interval=0)
+        )
+    return read_checkpoint(path)
+
+
 @pytest.mark.parametrize("strategy", ["fte", "iet"])
 def test_a_checkpoint_of_any_generation_rebuilds_the_optimizer_to_the_same_bytes(arm, goal, tmp_path, strategy):
-    # Saved after every generation (interval 0) and killed in the middle of a stage: the optimizer is rebuilt
-    # from the data alone, by asking and telling it again its 28 generations so far, to the same result.
-    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 5, "n_waypoints": 3, "steps_per_segment": STEPS}
+    # Killed in the middle of a stage: the optimizer is rebuilt from the data alone, by asking and telling it
+    # again its generations so far, to the uninterrupted run's result.
+    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 5}
     straight = _run(arm, goal[:, :2], **settings)
     path = tmp_path / "run.checkpoint"
-    with pytest.raises(Interrupted):
-        search = SearchSettings(**settings)
-        execute(
-            InterruptedArm(arm.targets, after=29),
-            goal[:, :2],
-            ("x", "y"),
-            search,
-            checkpoint=FileCheckpoint(path, interval=0.0),
-        )
-    state = read_checkpoint(path)["state"]
+    state = _killed_saving_every_generation(arm, goal[:, :2], path, after=29, **settings)["state"]
     # FTE: 28 generations of 10 in its one stage; IET: 20 of 7 in the first stage (its 140), 8 in the second.
     assert (state["stage"], state["search"]["genotypes"].shape) == (
         (0, (28, 10, 9)) if strategy == "fte" else (1, (8, 7, 3))
@@ -358,16 +360,7 @@ def test_a_checkpoint_of_any_generation_rebuilds_the_optimizer_to_the_same_bytes
 
 def test_a_checkpoint_whose_generations_do_not_replay_is_refused(arm, goal, tmp_path):
     path = tmp_path / "run.checkpoint"
-    with pytest.raises(Interrupted):
-        search = SearchSettings(max_evaluations=420, seed=5, n_waypoints=3, steps_per_segment=STEPS)
-        execute(
-            InterruptedArm(arm.targets, after=10),
-            goal[:, :2],
-            ("x", "y"),
-            search,
-            checkpoint=FileCheckpoint(path, interval=0.0),
-        )
-    content = read_checkpoint(path)
+    content = _killed_saving_every_generation(arm, goal[:, :2], path, after=10, max_evaluations=420, seed=5)
     content["state"]["search"]["genotypes"][3, 0, 0] += 1e-12  # one candidate of one generation, altered
     path.write_bytes(checkpoint_bytes(content))
     with pytest.raises(
