@@ -30,6 +30,12 @@ class SettingsError(CGDAError, ValueError):
     """Settings that cannot work together (for example limits with hi <= lo)."""
 
 
+class BadInputLine(str):
+    """The one line of a :class:`CGDAError` raised in a worker process (an exception need not survive pickling):
+    a job's result says so, and the command that ran it ends with that line and exit status 2, as for its own
+    bad input, where any other failure of a job is its failure (exit 1)."""
+
+
 class StageError(CGDAError):
     """A registered stage (often a plugin's) that raised or broke its kind's contract; the message names it."""
 

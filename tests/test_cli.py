@@ -110,7 +110,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(demos, tmp_path, capsy
     [
         (["--normalization", "maxmin"], "invalid choice: 'maxmin' (choose from 'none', 'minmax'"),
         (["--reduction", "diagonal"], "invalid choice: 'diagonal'"),
-        (["--alpha", "half"], "invalid float value: 'half'"),
+        (["--alpha", "half"], "invalid number value: 'half'"),
         (["--colour", "red"], "unrecognized arguments: --colour red"),
         (["--normalization", "physical"], "needs --limits"),
     ],

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import pickle
 import signal
@@ -19,9 +20,12 @@ import numpy as np
 import pytest
 from test_hostile_inputs import CGDA, cgda, demonstration_set, refused, sweep_over_recordings, tree
 
-from cgda.demonstrations import save_demonstrations
-from cgda.errors import InputError
+from cgda.demonstrations import load_demonstrations, save_demonstrations
+from cgda.errors import CGDAError, InputError
 from cgda.runner.checkpoint import FileCheckpoint, checkpoint_bytes, read_checkpoint
+from cgda.runner.engines import LocalEngine
+from cgda.runner.pipeline import run_parts
+from cgda.runner.steps import Parts
 
 
 @pytest.fixture
@@ -300,3 +304,22 @@ def test_case_3_python_m_cgda_imports_nothing_from_the_working_folder(scratch):
     )
     assert done.returncode == 0 and json.loads(done.stdout)["demonstrations"]["kept"], done.stderr
     assert not list(scratch.glob("RAN-*"))
+
+
+# ------------------------------------------------------------------------ a worker's bad input, case 10
+
+
+@pytest.mark.parametrize(
+    "job, raised, line",
+    [
+        ((load_demonstrations, "no-such-folder"), CGDAError, "demo-2: no-such-folder: no such file or folder"),
+        ((math.sqrt, -1.0), RuntimeError, "demo-2: ValueError: math domain error"),
+    ],
+)
+def test_a_part_that_fails_in_a_worker_is_bad_input_only_if_it_was_there(job, raised, line):
+    # A step's parts (teaching's demonstrations) run in the local engine's workers, where a CGDAError becomes a
+    # line: the command still ends with exit 2 for it (cgda run, cgda teach), and 1 for any other failure.
+    parts = Parts(((math.sqrt, 4.0), job), list, ("demo-1", "demo-2"), lambda done, total: f"{done}/{total}")
+    with LocalEngine(1) as engine, pytest.raises(raised) as failure:
+        run_parts(parts, engine)
+    assert type(failure.value) is raised and str(failure.value).startswith(line), failure.value

@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from threadpoolctl import threadpool_limits
 
-from cgda.errors import CGDAError, SettingsError
+from cgda.errors import BadInputLine, CGDAError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.registry import Registry
 
@@ -48,7 +48,7 @@ def run_job(plugins: Sequence[str], search: Sequence[str], function: Callable, a
         with threadpool_limits(1):
             value = function(*args)
     except CGDAError as error:
-        return False, str(error), time.perf_counter() - start
+        return False, BadInputLine(error), time.perf_counter() - start
     except Exception as error:  # a crash in one job is that job's result, not the whole run's end
         return False, f"{type(error).__name__}: {error}", time.perf_counter() - start
     return True, value, time.perf_counter() - start

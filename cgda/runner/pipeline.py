@@ -25,6 +25,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass, field
 from typing import Any
 
+from cgda.errors import BadInputLine, CGDAError
 from cgda.execution.settings import Progress, no_progress
 from cgda.progress import ProgressLine
 from cgda.report import json_text
@@ -98,6 +99,8 @@ class Done:
     def failed(self, step: str, error: BaseException | str) -> None:
         message = error if isinstance(error, str) else f"{type(error).__name__}: {error}"
         self.error = f"{step}: {message}"
+        if isinstance(error, BadInputLine):
+            self.error = BadInputLine(self.error)
         self.exception = None if isinstance(error, str) else error
 
 
@@ -203,7 +206,7 @@ class Pipeline:
             self.stored.put(step, key, value, seconds)
             self.computed[step] += 1
         for then in self._waiting.pop((step, key)):
-            then(None if ok else str(value))
+            then(None if ok else value if isinstance(value, str) else str(value))  # a BadInputLine stays one
 
     def _part_done(self, step: str, key: str, part: int, ok: bool, value: object, seconds: float) -> tuple:
         """(ok, the step's result or error, seconds) once its last part is done; (None, ...) before."""
@@ -340,8 +343,14 @@ def run_cell(
     if done.exception is not None:
         raise done.exception
     if done.error is not None:
-        raise RuntimeError(done.error)
+        raise _failure(done.error)
     return done, pipeline.stored
+
+
+def _failure(line: str) -> Exception:
+    """What a job's one-line error raises here: the bad input a worker found is this command's (exit 2); any
+    other failure of a job, its failure (exit 1)."""
+    return CGDAError(line) if isinstance(line, BadInputLine) else RuntimeError(line)
 
 
 def run_parts(parts: Parts, engine: Engine | None, progress: bool = False) -> Any:
@@ -362,7 +371,7 @@ def run_parts(parts: Parts, engine: Engine | None, progress: bool = False) -> An
             outcomes = ((jobs[job], job.result()) for job in as_completed(jobs))
         for done, (index, (ok, value, _)) in enumerate(outcomes, 1):
             if not ok:
-                raise RuntimeError(parts.error(index, value))
+                raise _failure(parts.error(index, value))
             values[index] = value
             elapsed = time.monotonic() - start
             line.show(

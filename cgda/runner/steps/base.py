@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TextIO, runtime_checkable
 
-from cgda.errors import SettingsError
+from cgda.errors import BadInputLine, SettingsError
 from cgda.execution.settings import Checkpointer, Progress, no_progress
 from cgda.registry import Registry
 from cgda.runner.cache import Files
@@ -75,8 +75,10 @@ class Parts:
     progress: Callable[[int, int], str]
 
     def error(self, index: int, message: object) -> str:
-        """Job ``index``'s one-line error as the step's: the job named, then its own line."""
-        return f"{self.names[index]}: {message}"
+        """Job ``index``'s one-line error as the step's: the job named, then its own line (still a
+        :class:`~cgda.errors.BadInputLine` if it was one)."""
+        line = f"{self.names[index]}: {message}"
+        return BadInputLine(line) if isinstance(message, BadInputLine) else line
 
 
 @dataclass(frozen=True)
