@@ -191,7 +191,7 @@ def _unnamed(folder):
         (None, ["--ofset", "3"], "unrecognized arguments: --ofset 3"),
         (None, ["--offset", "1", "--offset", "2"], "2 offset(s) for 1 folder(s)"),
         (None, ["--offset", "1e6"], "overlaps"),
-        (None, ["--offset", "half"], "invalid float value: 'half'"),
+        (None, ["--offset", "half"], "invalid number value: 'half'"),
     ],
 )
 def test_bad_joins_are_one_line_exit_2_and_nothing_written(sensors, tmp_path, capsys, spoil, argv, fragment):
