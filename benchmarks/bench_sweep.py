@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from cgda.runner.engines import LocalEngine, import_ray, start_local_ray
+from cgda.runner.ray_cluster import stop_local_ray
 from cgda.runner.sweep import load_sweep, run_sweep, sweep_text
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
@@ -240,14 +241,13 @@ def timed_run(folder: Path, taught: Path, label: str, engine: str, workers: int)
     as ``cgda sweep --engine ray`` starts one without an address (its start-up not timed, as a cluster's)."""
     if engine == "local":
         return timed_sweep(folder, taught, label, engine, workers)
-    ray = import_ray()
     start = time.perf_counter()
-    start_local_ray(workers)
+    ray_folder = start_local_ray(workers)
     print(f"  (ray start-up {time.perf_counter() - start:.1f} s, not timed)", file=sys.stderr)
     try:
         return timed_sweep(folder, taught, label, engine, workers)
     finally:
-        ray.shutdown()
+        stop_local_ray(ray_folder)
 
 
 def report(rounds: list[dict[str, dict]], ceilings: list[float], names: list[str], cells: int, workers: int) -> None:

@@ -26,8 +26,7 @@ from threadpoolctl import threadpool_limits
 from cgda.errors import CGDAError, SettingsError
 from cgda.plugins import load_plugins
 from cgda.registry import Registry
-
-RAY_MISSING = 'Ray is not installed; install the extra: pip install -e ".[ray]"'
+from cgda.runner.ray_cluster import check_address, connect, import_ray, say, start_local_ray, stop_local_ray
 
 Outcome = tuple[bool, object, float]
 
@@ -128,18 +127,27 @@ class LocalEngine(Engine):
 
 
 class RayEngine(Engine):
-    """Ray tasks of one CPU each, on the cluster at ``address`` or on a local Ray started here (with
-    ``workers`` CPUs). A Ray already initialized in this process is used as it is, and left running.
+    """Ray tasks of one CPU each, on the cluster at ``address`` (or ``RAY_ADDRESS``) or, with neither, on a Ray
+    started here for this engine alone (with ``workers`` CPUs; :func:`~cgda.runner.ray_cluster.start_local_ray`:
+    token authentication, the loopback only), even when another Ray runs on the machine. A Ray already
+    initialized in this process is used as it is, and left running. Which Ray is used is said on one line of
+    standard error.
 
-    The nodes of a cluster need cgda, and the plugin modules, installed as on this machine.
+    A job lost with its worker or node is sent again once by the pipeline, so a cluster that loses a node
+    finishes its sweep on the others. The nodes of a cluster need cgda, and the plugin modules, installed as on
+    this machine.
     """
 
     name = "ray"
 
     @classmethod
     def check_options(cls, address: str | None) -> None:
-        """Ray must be installed; any address (or none: RAY_ADDRESS, else a local Ray)."""
-        import_ray()
+        """Ray must be installed, and something must answer at the address (if there is one) within
+        :data:`~cgda.runner.ray_cluster.PROBE_SECONDS`."""
+        ray = import_ray()
+        address = address or os.environ.get("RAY_ADDRESS")
+        if address and not ray.is_initialized():
+            check_address(address)
 
     def __init__(
         self, workers: int, plugins: Sequence[str] = (), search: Sequence[str] = (), address: str | None = None
@@ -148,13 +156,22 @@ class RayEngine(Engine):
         ray = import_ray()
         address = address or os.environ.get("RAY_ADDRESS")
         self._started = not ray.is_initialized()
-        if self._started:
-            if address:
-                ray.init(address=address, log_to_driver=False)
-            else:
-                start_local_ray(workers)
+        self._folder: str | None = None
+        if not self._started:
+            say(f"Ray: the one this process runs already ({ray.get_runtime_context().gcs_address})")
+        elif address:
+            connect(address)
+            say(f"Ray: the cluster at {address} ({ray.get_runtime_context().gcs_address})")
+        else:
+            self._folder = start_local_ray(workers)
+            say(
+                f"Ray: a new local Ray of {workers} CPUs for this command alone, at "
+                f"{ray.get_runtime_context().gcs_address} (loopback only, token authentication)"
+            )
         self._ray = ray
         self._submitted: list = []
+        # No retries by Ray: a job whose worker or node died is sent again once by the pipeline, which then
+        # records the job's error (a job that crashes its worker is not run again and again).
         self._job = ray.remote(num_cpus=1, max_retries=0)(run_job)
 
     def submit(self, function: Callable, *args: object) -> Future:
@@ -166,29 +183,10 @@ class RayEngine(Engine):
         if abandon and not self._started:  # a cluster of someone else's: stop only our tasks
             for reference in self._submitted:
                 self._ray.cancel(reference, force=True)
-        if self._started and self._ray.is_initialized():
+        if self._folder is not None:
+            stop_local_ray(self._folder)
+        elif self._started and self._ray.is_initialized():
             self._ray.shutdown()
-
-
-def import_ray():
-    """The ``ray`` module, or a one-line error saying how to install it."""
-    try:
-        import ray
-    except ImportError:
-        raise SettingsError(RAY_MISSING) from None
-    return ray
-
-
-def start_local_ray(workers: int) -> None:
-    """Start a Ray on this machine of ``workers`` CPUs, as :class:`RayEngine` does without an address."""
-    # Ray runs its workers at niceness +15, below its own processes and everything else on the machine: on a
-    # cluster's nodes, there for Ray alone, that keeps its control plane responsive; on the machine a sweep runs
-    # on, every job yielded to whatever else ran (bench_sweep, 2 cores, under load: jobs took 1.5-1.7 times as
-    # long as in the local engine's workers). A Ray of ours runs its workers as the local engine's run: at this
-    # process's priority. (A new dict at every start: ray.init adds keys of its own to it.)
-    import_ray().init(
-        num_cpus=workers, include_dashboard=False, log_to_driver=False, _system_config={"worker_niceness": 0}
-    )
 
 
 def _check_engine(name: str, engine: type[Engine]) -> None:
