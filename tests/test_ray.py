@@ -148,10 +148,12 @@ def test_cgdas_local_ray_takes_only_its_token_and_listens_on_the_loopback(ray_tm
         assert engine.submit(os.getpid).result()[0]
         assert get_authentication_mode() == AuthenticationMode.TOKEN
         folder = Path(engine._folder)
-        assert folder.stat().st_mode & 0o777 == 0o700
+        assert folder.stat().st_mode & 0o777 == 0o700 and ray.get_runtime_context().get_node_id()
+        assert list(folder.iterdir()) == [folder / "ray"] and any((folder / "ray").glob("session_*/sockets"))
         pids = {os.getpid()} | {p.pid for p in psutil.Process().children(recursive=True)}
         sockets = listening(pids)
-        print("listening:", *sorted(sockets, key=lambda s: s[1]), sep="\n  ")
+        with capsys.disabled():  # for the record (-s)
+            print("\nlistening:", *sorted(sockets, key=lambda s: s[1]), sep="\n  ")
         # Ray's own: its GCS at the address it gave, its raylet, and this driver's and its worker's servers
         assert ("gcs_server", int(gcs.rsplit(":", 1)[1])) in {(name, port) for _, name, _, port in sockets}
         assert "raylet" in {name for _, name, _, _ in sockets} and gcs.startswith("127.0.0.1:")

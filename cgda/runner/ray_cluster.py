@@ -10,8 +10,9 @@ It is started
 - on the loopback: its node's address is 127.0.0.1, so its GCS, raylet, object manager, runtime-environment agent
   and workers listen on 127.0.0.1 only (Ray binds them to the node's address when it is the loopback, and to
   every interface otherwise), and without the dashboard;
-- in a temporary folder of its own (mode 0700), not the world-writable ``/tmp/ray``: its Unix sockets (the
-  object store's, the raylet's) and logs are this user's alone. The folder is removed when the Ray stops.
+- in a temporary folder of its own (mode 0700; Ray's folder inside it), not the world-writable ``/tmp/ray``: its
+  Unix sockets (the object store's, the raylet's) and logs are this user's alone. The folder is removed when the
+  Ray stops.
 
 Whoever else is on the machine or the network cannot reach it: the loopback keeps the network out, the token and
 the folder's mode other users of the machine.
@@ -76,7 +77,8 @@ def start_local_ray(workers: int) -> str:
             log_to_driver=False,
             logging_level=logging.WARNING,
             _node_ip_address=LOOPBACK,
-            _temp_dir=folder,
+            # Ray makes its folder readable and writable by all (0777): inside one of this user's alone
+            _temp_dir=os.path.join(folder, "ray"),
             _system_config={"worker_niceness": 0},
         )
     except BaseException:
