@@ -265,8 +265,8 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
         second = cluster.add_node(num_cpus=1)
         cluster.wait_for_nodes()
         raylet = psutil.Process(second.all_processes[ray_constants.PROCESS_TYPE_RAYLET][0].process.pid)
-        path, out = lab_sweep(tmp_path, 4, evaluations=40), tmp_path / "out"
-        command = [*CGDA, "sweep", str(path), "--engine", "ray", "--address", cluster.address, "--out", str(out)]
+        path, out, address = lab_sweep(tmp_path, 4, evaluations=40), tmp_path / "out", cluster.address
+        command = [*CGDA, "sweep", str(path), "--engine", "ray", "--address", address, "--out", str(out)]
         sweep = subprocess.Popen([*command, "--workers", "2", "--quiet"], stderr=subprocess.PIPE, text=True)
         # The second node dies while it runs one of the sweep's jobs.
         wait_for(lambda: running_a_job(raylet.children(recursive=True)), 300, "a job on the second node")
@@ -275,7 +275,7 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
     finally:
         cluster.shutdown()
     assert sweep.returncode == 0, stderr
-    assert f"cgda: Ray: the cluster at {cluster.address}" in stderr
+    assert stderr.splitlines() == [f"cgda: Ray: the cluster at {address}"]
     done = records(out)
     cells = [cell_id(settings, seed) for settings, seed, _ in load_sweep(path).cells()]
     assert sorted(cell_id(r["settings"], r["seed"]) for r in done) == sorted(cells) and len(done) == 8

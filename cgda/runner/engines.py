@@ -161,7 +161,8 @@ class RayEngine(Engine):
             say(f"Ray: the one this process runs already ({ray.get_runtime_context().gcs_address})")
         elif address:
             connect(address)
-            say(f"Ray: the cluster at {address} ({ray.get_runtime_context().gcs_address})")
+            gcs = ray.get_runtime_context().gcs_address
+            say(f"Ray: the cluster at {address}" + ("" if gcs == address else f" (its GCS at {gcs})"))
         else:
             self._folder = start_local_ray(workers)
             say(
