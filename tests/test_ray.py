@@ -12,6 +12,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -288,6 +289,7 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
 
 @pytest.mark.slow
 def test_a_killed_sweep_takes_its_local_ray_along(ray_tmpdir, marked, tmp_path):
+    folders = set(Path(tempfile.gettempdir()).glob("cgda-ray-*"))
     sweep = subprocess.Popen(
         [*CGDA, "sweep", str(lab_sweep(tmp_path, 4, evaluations=400)), "--engine", "ray", "--workers", "1",
          "--out", str(tmp_path / "out"), "--quiet"],
@@ -301,5 +303,8 @@ def test_a_killed_sweep_takes_its_local_ray_along(ray_tmpdir, marked, tmp_path):
         sweep.wait()
     assert sweep.returncode == -signal.SIGKILL
     left = none_left(marked)
-    print(f"{before} processes of the sweep's Ray before the kill; left after it:", left or "none")
+    print(f"{before} processes (cgda and its Ray) before the kill; left after it:", left or "none")
     assert left == ""
+    # What a killed cgda cannot remove: its Ray's folder (logs, a few hundred kB), not in use any more.
+    [folder] = set(Path(tempfile.gettempdir()).glob("cgda-ray-*")) - folders
+    shutil.rmtree(folder)
