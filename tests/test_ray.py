@@ -137,11 +137,16 @@ def records(out: Path) -> list[dict]:
 
 
 @pytest.mark.slow
-def test_cgdas_local_ray_takes_only_its_token_and_listens_on_the_loopback(ray_tmpdir, capsys):
+def test_cgdas_local_ray_takes_only_its_token_and_listens_on_the_loopback(ray_tmpdir, capsys, monkeypatch):
+    from ray._private.authentication_test_utils import reset_auth_token_state
     from ray._raylet import AuthenticationMode, get_authentication_mode
 
     from cgda.runner.engines import RayEngine
 
+    # Ray imported with authentication off: cgda's Ray has it on all the same.
+    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
+    reset_auth_token_state()
+    assert get_authentication_mode() == AuthenticationMode.DISABLED
     # A dead cluster's address where Ray looks for the last one started: a new Ray must not care.
     (ray_tmpdir / "ray" / "ray_current_cluster").write_text("127.0.0.1:9")
     with RayEngine(1) as engine:
@@ -164,7 +169,7 @@ def test_cgdas_local_ray_takes_only_its_token_and_listens_on_the_loopback(ray_tm
     assert refused == [True, True]
     assert not folder.exists() and not ray.is_initialized()
     line = capsys.readouterr().err
-    assert line.count("\n") == 1 and f"a new local Ray of 1 CPUs for this command alone, at {gcs}" in line, line
+    assert line.count("\n") == 1 and f"a new local Ray of 1 CPU for this command alone, at {gcs}" in line, line
 
 
 def client_refused(gcs: str, env: dict) -> bool:
@@ -205,7 +210,7 @@ def test_a_sweep_starts_a_ray_of_its_own_beside_one_started_by_ray_start(ray_tmp
     assert sweep.returncode == 0, sweep.stderr
     # One line says which Ray the sweep used: a new one, on the loopback, not the one at `address`.
     lines = [line for line in sweep.stderr.splitlines() if line.startswith("cgda: Ray:")]
-    assert len(lines) == 1 and "a new local Ray of 1 CPUs for this command alone, at 127.0.0.1:" in lines[0]
+    assert len(lines) == 1 and "a new local Ray of 1 CPU for this command alone, at 127.0.0.1:" in lines[0]
     assert address not in sweep.stderr and f":{port} " not in lines[0]
     assert [r["error"] for r in records(out)] == [None, None]
     assert none_left(marked) == ""

@@ -166,7 +166,7 @@ class RayEngine(Engine):
         else:
             self._folder = start_local_ray(workers)
             say(
-                f"Ray: a new local Ray of {workers} CPUs for this command alone, at "
+                f"Ray: a new local Ray of {workers} CPU{'' if workers == 1 else 's'} for this command alone, at "
                 f"{ray.get_runtime_context().gcs_address} (loopback only, token authentication)"
             )
         self._ray = ray

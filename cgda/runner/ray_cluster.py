@@ -101,19 +101,19 @@ def require_token_auth() -> None:
     """Token authentication on for the Ray this process starts (and its processes, which inherit the
     environment), or a one-line error for a Ray without it."""
     try:
-        from ray._raylet import AuthenticationMode, get_authentication_mode
+        from ray._private.authentication.authentication_utils import is_token_auth_enabled
     except ImportError:
         raise SettingsError(
             f"Ray {import_ray().__version__} has no token authentication: a local Ray of it would run code for "
             f"anyone who reaches its ports; install ray>={RAY_FLOOR}"
         ) from None
     os.environ["RAY_AUTH_MODE"] = "token"
-    if get_authentication_mode() != AuthenticationMode.TOKEN:
+    if not is_token_auth_enabled():
         # Ray read RAY_AUTH_MODE (disabled) when it was imported; read it again, as Ray's own test clusters do.
         from ray._private.authentication_test_utils import reset_auth_token_state
 
         reset_auth_token_state()
-    if get_authentication_mode() != AuthenticationMode.TOKEN:
+    if not is_token_auth_enabled():
         raise SettingsError("Ray does not take RAY_AUTH_MODE=token: cgda starts no Ray without authentication")
 
 
