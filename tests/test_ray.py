@@ -278,6 +278,12 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
         wait_for(lambda: running_a_job(raylet.children(recursive=True)), 300, "a job on the second node")
         cluster.remove_node(second, allow_graceful=False)
         _, stderr = sweep.communicate(timeout=900)
+        # cgda killed while its job runs on the cluster: Ray ends the job's tasks, and the cluster stays.
+        killed = tmp_path / "killed"
+        kill_while_running([*CGDA, "sweep", str(lab_sweep(killed, 4, 400)), "--engine", "ray", "--address", address,
+                            "--workers", "1", "--out", str(killed / "out"), "--quiet"], marked)  # fmt: skip
+        wait_for(lambda: not running_a_job(marked_processes(marked)), 60, "the killed sweep's job ended")
+        assert cluster.head_node.remaining_processes_alive()
     finally:
         cluster.shutdown()
     assert sweep.returncode == 0, stderr
@@ -295,21 +301,28 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
 @pytest.mark.slow
 def test_a_killed_sweep_takes_its_local_ray_along(ray_tmpdir, marked, tmp_path):
     folders = set(Path(tempfile.gettempdir()).glob("cgda-ray-*"))
-    sweep = subprocess.Popen(
+    before = kill_while_running(
         [*CGDA, "sweep", str(lab_sweep(tmp_path, 4, evaluations=400)), "--engine", "ray", "--workers", "1",
          "--out", str(tmp_path / "out"), "--quiet"],
-        stderr=subprocess.DEVNULL,
+        marked,
     )  # fmt: skip
-    try:
-        wait_for(lambda: running_a_job(marked_processes(marked)), 300, "a job running on the sweep's Ray")
-        before = len(marked_processes(marked))
-    finally:
-        sweep.kill()  # SIGKILL: cgda has no say in what follows
-        sweep.wait()
-    assert sweep.returncode == -signal.SIGKILL
     left = none_left(marked)
     print(f"{before} processes (cgda and its Ray) before the kill; left after it:", left or "none")
     assert left == ""
     # What a killed cgda cannot remove: its Ray's folder (logs, a few hundred kB), not in use any more.
     [folder] = set(Path(tempfile.gettempdir()).glob("cgda-ray-*")) - folders
     shutil.rmtree(folder)
+
+
+def kill_while_running(command: list[str], mark: str) -> int:
+    """Start ``command``, SIGKILL it once a Ray worker of ``mark`` runs one of its jobs; the number of processes
+    of ``mark`` just before."""
+    process = subprocess.Popen(command, stderr=subprocess.DEVNULL)
+    try:
+        wait_for(lambda: running_a_job(marked_processes(mark)), 300, "a job running on Ray")
+        before = len(marked_processes(mark))
+    finally:
+        process.kill()  # SIGKILL: cgda has no say in what follows
+        process.wait()
+    assert process.returncode == -signal.SIGKILL
+    return before
