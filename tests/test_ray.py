@@ -69,26 +69,39 @@ def ray_tmpdir(monkeypatch) -> Path:
 
 
 def marked_processes(mark: str) -> list[psutil.Process]:
-    """The processes that carry ``mark`` in their environment, but this one."""
+    """The processes that carry ``mark`` in their environment, but this one.
+
+    (Read from /proc whole: a Ray process that retitles itself, ``ray::DashboardAgent``, writes its long title
+    over the start of its environment, where psutil's ``environ()`` then finds nothing.)"""
+    entry = f"{MARK}={mark}".encode()
     found = []
-    for process in psutil.process_iter(["pid", "name"]):
+    for process in psutil.process_iter():
         try:
-            if process.pid != os.getpid() and process.environ().get(MARK) == mark:
-                found.append(process)
-        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            with open(f"/proc/{process.pid}/environ", "rb") as file:
+                if process.pid != os.getpid() and entry in file.read().split(b"\0"):
+                    found.append(process)
+        except OSError:  # gone, or not ours to read
             continue
     return found
 
 
-def none_left(mark: str, seconds: float = 60.0) -> str:
-    """Wait until no process carries ``mark``; the `ps` lines of those left (empty when none is)."""
-    deadline = time.monotonic() + seconds
-    while marked_processes(mark) and time.monotonic() < deadline:
+def none_left(mark: str, seconds: float = 180.0) -> str:
+    """Wait until no process carries ``mark``; the `ps` lines of those left (empty when none is). What is
+    there when the wait starts, and how long it took, is printed (-s) for the record."""
+    start = time.monotonic()
+    print(f"\nprocesses of the test's Ray at first:\n{ps(marked_processes(mark))}")
+    while marked_processes(mark) and time.monotonic() < start + seconds:
         time.sleep(1.0)
-    left = [p.pid for p in marked_processes(mark)]
-    if not left:
+    left = ps(marked_processes(mark))
+    print(f"after {time.monotonic() - start:.0f} s:\n{left or 'none left'}")
+    return left
+
+
+def ps(processes: list[psutil.Process]) -> str:
+    if not processes:
         return ""
-    return subprocess.run(["ps", "-o", "pid,ppid,etime,args", "-p", ",".join(map(str, left))], **TEXT).stdout
+    pids = ",".join(str(p.pid) for p in processes)
+    return subprocess.run(["ps", "-o", "pid,ppid,etime,args", "-p", pids], **TEXT).stdout.strip()
 
 
 TEXT = {"capture_output": True, "text": True}
