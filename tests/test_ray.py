@@ -12,7 +12,6 @@ from __future__ import annotations
 import ipaddress
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -61,38 +60,56 @@ def marked(monkeypatch) -> str:
 @pytest.fixture
 def ray_tmpdir(monkeypatch) -> Path:
     """Ray's default folder (RAY_TMPDIR/ray) in a short temporary folder (Unix socket paths are short), not
-    the machine's /tmp/ray: what a test plants or `ray start` leaves there is seen by no one else."""
-    with tempfile.TemporaryDirectory(prefix="cgda-t-") as folder:
+    the machine's /tmp/ray: what a test plants or `ray start` leaves there is seen by no one else. It is the
+    temporary folder (TMPDIR) of the commands a test starts too, so every Ray of a test has its files in it."""
+    with tempfile.TemporaryDirectory(prefix="cgt-") as folder:
         monkeypatch.setenv("RAY_TMPDIR", folder)
+        monkeypatch.setenv("TMPDIR", folder)
         (Path(folder) / "ray").mkdir()
         yield Path(folder)
 
 
-def marked_processes(mark: str) -> list[psutil.Process]:
-    """The processes that carry ``mark`` in their environment, but this one.
+def marked_processes(mark: str, folders: tuple[Path, ...] = ()) -> list[psutil.Process]:
+    """The processes, but this one, that carry ``mark`` in their environment or hold a file open in one of
+    ``folders`` (a Ray's folder: every one of its processes writes its logs there).
 
-    (Read from /proc whole: a Ray process that retitles itself, ``ray::DashboardAgent``, writes its long title
-    over the start of its environment, where psutil's ``environ()`` then finds nothing.)"""
+    (Both: a Ray process that retitles itself, ``ray::DashboardAgent``, writes its long title over its
+    environment, where /proc then shows only zeros.)"""
     entry = f"{MARK}={mark}".encode()
+    prefixes = tuple(f"{folder}/" for folder in folders)
     found = []
     for process in psutil.process_iter():
+        if process.pid == os.getpid():
+            continue
         try:
             with open(f"/proc/{process.pid}/environ", "rb") as file:
-                if process.pid != os.getpid() and entry in file.read().split(b"\0"):
-                    found.append(process)
+                marked = entry in file.read().split(b"\0")
+            if marked or any(_open_in(process.pid, prefixes)):
+                found.append(process)
         except OSError:  # gone, or not ours to read
             continue
     return found
 
 
-def none_left(mark: str, seconds: float = 180.0) -> str:
-    """Wait until no process carries ``mark``; the `ps` lines of those left (empty when none is). What is
-    there when the wait starts, and how long it took, is printed (-s) for the record."""
+def _open_in(pid: int, prefixes: tuple[str, ...]):
+    if not prefixes:
+        return
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            yield os.readlink(f"/proc/{pid}/fd/{fd}").startswith(prefixes)
+        except OSError:
+            continue
+
+
+def none_left(mark: str, folders: tuple[Path, ...] = (), seconds: float = 180.0) -> str:
+    """Wait until no process is of ``mark`` or ``folders`` (:func:`marked_processes`); the `ps` lines of those
+    left (empty when none is). What is there when the wait starts, and how long it took, is printed (-s) for
+    the record."""
     start = time.monotonic()
-    print(f"\nprocesses of the test's Ray at first:\n{ps(marked_processes(mark))}")
-    while marked_processes(mark) and time.monotonic() < start + seconds:
+    print(f"\nprocesses of the test's Ray at first:\n{ps(marked_processes(mark, folders))}")
+    while marked_processes(mark, folders) and time.monotonic() < start + seconds:
         time.sleep(1.0)
-    left = ps(marked_processes(mark))
+    left = ps(marked_processes(mark, folders))
     print(f"after {time.monotonic() - start:.0f} s:\n{left or 'none left'}")
     return left
 
@@ -226,7 +243,7 @@ def test_a_sweep_starts_a_ray_of_its_own_beside_one_started_by_ray_start(ray_tmp
     assert len(lines) == 1 and "a new local Ray of 1 CPU for this command alone, at 127.0.0.1:" in lines[0]
     assert address not in sweep.stderr and f":{port} " not in lines[0]
     assert [r["error"] for r in records(out)] == [None, None]
-    assert none_left(marked) == ""
+    assert none_left(marked, (ray_tmpdir,)) == ""
 
 
 def free_port() -> int:
@@ -295,7 +312,7 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
         killed = tmp_path / "killed"
         kill_while_running([*CGDA, "sweep", str(lab_sweep(killed, 4, 400)), "--engine", "ray", "--address", address,
                             "--workers", "1", "--out", str(killed / "out"), "--quiet"], marked)  # fmt: skip
-        wait_for(lambda: not running_a_job(marked_processes(marked)), 60, "the killed sweep's job ended")
+        wait_for(lambda: not running_a_job(marked_processes(marked, (ray_tmpdir,))), 60, "the killed sweep's job ended")
         assert cluster.head_node.remaining_processes_alive()
     finally:
         cluster.shutdown()
@@ -306,25 +323,23 @@ def test_a_sweep_on_a_cluster_that_loses_a_node_finishes_every_cell_once(ray_tmp
     assert sorted(cell_id(r["settings"], r["seed"]) for r in done) == sorted(cells) and len(done) == 8
     # The lost job was sent again, to the head: every cell ran (a cell that failed would say why).
     assert [r["error"] for r in done] == [None] * 8
-    left = none_left(marked)
+    left = none_left(marked, (ray_tmpdir,))
     print("ps after the cluster's shutdown:", left or "no process of the test's Ray left")
     assert left == ""
 
 
 @pytest.mark.slow
 def test_a_killed_sweep_takes_its_local_ray_along(ray_tmpdir, marked, tmp_path):
-    folders = set(Path(tempfile.gettempdir()).glob("cgda-ray-*"))
     before = kill_while_running(
         [*CGDA, "sweep", str(lab_sweep(tmp_path, 4, evaluations=400)), "--engine", "ray", "--workers", "1",
          "--out", str(tmp_path / "out"), "--quiet"],
         marked,
     )  # fmt: skip
-    left = none_left(marked)
+    left = none_left(marked, (ray_tmpdir,))
     print(f"{before} processes (cgda and its Ray) before the kill; left after it:", left or "none")
     assert left == ""
     # What a killed cgda cannot remove: its Ray's folder (logs, a few hundred kB), not in use any more.
-    [folder] = set(Path(tempfile.gettempdir()).glob("cgda-ray-*")) - folders
-    shutil.rmtree(folder)
+    assert len(list(ray_tmpdir.glob("cgda-ray-*/ray/session_2*"))) == 1
 
 
 def kill_while_running(command: list[str], mark: str) -> int:
@@ -332,8 +347,9 @@ def kill_while_running(command: list[str], mark: str) -> int:
     of ``mark`` just before."""
     process = subprocess.Popen(command, stderr=subprocess.DEVNULL)
     try:
-        wait_for(lambda: running_a_job(marked_processes(mark)), 300, "a job running on Ray")
-        before = len(marked_processes(mark))
+        folders = (Path(os.environ["TMPDIR"]),)  # the test's (ray_tmpdir)
+        wait_for(lambda: running_a_job(marked_processes(mark, folders)), 300, "a job running on Ray")
+        before = len(marked_processes(mark, folders))
     finally:
         process.kill()  # SIGKILL: cgda has no say in what follows
         process.wait()
