@@ -39,6 +39,7 @@ import pybullet
 
 from robots.camera import Camera
 from robots.kinematic import FRAME_PERIOD, KinematicEnvironment, TaskSetup
+from robots.perception import Seen, unknown_outcome
 from robots.simulation import TIME_STEP, Simulation
 from robots.world import Perturbation
 
@@ -70,6 +71,11 @@ class Verification:
         ``simulated_s``, the simulated time in all.
     last_look : array of uint8, shape (height, width, 3)
         The head camera's colour image of the last look.
+    seen : Seen
+        What the camera saw in each frame (:class:`robots.perception.Seen`): the motion's samples (the rows of
+        ``perceived``), then the last look; ``features`` (n_steps + 1, F), each of ``objects`` (n_steps + 1,).
+        Where it is False, ``perceived`` holds the tracker's estimate; a feature not seen at the last look makes
+        the perceived outcome unknown (its entries None, ``perceived_unknown`` the reason).
     """
 
     feature_names: tuple[str, ...]
@@ -79,6 +85,15 @@ class Verification:
     outcome: dict
     physics: dict
     last_look: np.ndarray
+    seen: Seen
+
+
+def perceived_outcome(task, sensed: list, looked: np.ndarray, true: np.ndarray, predicted: np.ndarray) -> tuple:
+    """The task's outcome from the final features (F,) as perceived, true and predicted, unknown as perceived where
+    the last of the run's raw measurements ``sensed`` (n_frames of (R,)) did not see a feature
+    (:func:`robots.perception.unknown_outcome`); and what each frame saw (:class:`robots.perception.Seen`)."""
+    seen = task.seen(np.array(sensed))
+    return unknown_outcome(task.outcome(looked, true, predicted), seen.unseen_at_last()), seen
 
 
 @dataclass(frozen=True)
@@ -302,14 +317,16 @@ class SensedEnvironment:
             "settled": settled,
             "simulated_s": round(simulation.time, 6),
         }
+        outcome, seen = perceived_outcome(task, self._sensed, looked, self.truth(), predicted[-1])
         return Verification(
             self.feature_names,
             predicted,
             np.array(truth),
             np.array(perceived),
-            task.outcome(looked, self.truth(), predicted[-1]),
+            outcome,
             physics,
             look.rgb,
+            seen,
         )
 
     def _finish(self, simulation: Simulation, target: np.ndarray) -> None:

@@ -12,7 +12,13 @@ every 40 ms the head camera renders a frame and perception turns it into feature
 - ``demonstrations.json``: task, feature names (CGDA.md's order), units, rate, each demonstration's name,
   whether it was done incorrectly and its duration, the camera and the seed;
 - ``truth/demo-01.csv`` ...: the simulator's ground truth per frame, read from its state (CSV with a header:
-  time and the task's truth columns, such as the objects' centres).
+  time and the task's truth columns, such as the objects' centres);
+- ``seen/demo-01.csv`` ...: per frame and feature, 1 where the camera measured it, 0 where it did not see it
+  and the value is the tracker's (the last sighting held: an object hidden for a moment behind another, say)
+  (CSV with a header: time and the features).
+
+A demonstration whose last frame did not see every feature is refused (:class:`cgda.errors.SettingsError`):
+its outcome, what the teacher achieved, would be a guess, and the taught goal would end on it.
 
 Everything follows from the seed: the same call writes the same files.
 """
@@ -46,6 +52,7 @@ from robots.teachers import RATE_HZ, Motion
 from robots.world import TaskWorld, task_world
 
 TRUTH_FOLDER = "truth"
+SEEN_FOLDER = "seen"
 
 
 class _Progress:
@@ -175,6 +182,8 @@ class Recorded:
         The features the camera perceived, (n_steps, F).
     truth : Demonstration
         The simulator's ground truth at the same frames, (n_steps, T).
+    seen : Demonstration
+        Where the camera saw each feature at those frames, (n_steps, F): 1 seen, 0 held from the last sighting.
     incorrect : bool
         Whether the teacher did it wrong on purpose.
     duration : float
@@ -186,6 +195,7 @@ class Recorded:
 
     demonstration: Demonstration
     truth: Demonstration
+    seen: Demonstration
     incorrect: bool
     duration: float
     recording: dict
@@ -244,6 +254,7 @@ def record_demonstration(
     return Recorded(
         Demonstration(name, motion.times, task.track(sensed, name), task.feature_names),
         Demonstration(name, motion.times, truth, task.truth_columns),
+        _seen(task, sensed, name, motion.times),
         motion.incorrect,
         motion.duration,
         recording,
@@ -257,6 +268,7 @@ def save_taught(task: TaskWorld | str, recorded: Sequence[Recorded], *, seed: in
     out = Path(out)
     for item in recorded:
         atomic_write(out / TRUTH_FOLDER / f"{item.truth.name}.csv", demonstration_text(item.truth, "csv"))
+        atomic_write(out / SEEN_FOLDER / f"{item.seen.name}.csv", demonstration_text(item.seen, "csv"))
     recording = recorded[0].recording
     metadata = {
         "task": task.name,
@@ -277,6 +289,19 @@ def save_taught(task: TaskWorld | str, recorded: Sequence[Recorded], *, seed: in
     demonstrations = DemonstrationSet(tuple(item.demonstration for item in recorded), metadata, "lab")
     save_demonstrations(demonstrations, out, file_format="lab", metadata=metadata)
     return out
+
+
+def _seen(task: TaskWorld, sensed: np.ndarray, name: str, times: np.ndarray) -> Demonstration:
+    """Where the camera saw each feature of a demonstration's raw measurements ``sensed`` (n_steps, R) at ``times``
+    (n_steps,) [s], (n_steps, F) of 1 and 0; a demonstration whose last frame missed one is refused."""
+    seen = task.seen(sensed)
+    unseen = seen.unseen_at_last(f"its end ({times[-1]:.2f} s)")
+    if unseen is not None:
+        raise SettingsError(
+            f"{task.name} {name}: {unseen}: the teacher's outcome is out of the camera's view, so the demonstration "
+            "would end on a guess (the last sighting); the scene must keep it in view"
+        )
+    return Demonstration(name, times, seen.features.astype(float), task.feature_names)
 
 
 def _motions(task: TaskWorld, scene, demos: int, incorrect: int, seed: int) -> tuple[set[int], list[Motion]]:

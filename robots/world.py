@@ -19,6 +19,7 @@ import numpy as np
 from cgda.errors import SettingsError
 from cgda.tasks import Task, get_task
 from robots.humanoid import MODELS
+from robots.perception import Seen, seen_as_scene
 from robots.simulation import GRIP_FORCE
 
 
@@ -140,6 +141,11 @@ class TaskWorld(Task):
     @abstractmethod
     def track(self, sensed: np.ndarray, name: str) -> np.ndarray:
         """Raw measurements (n_steps, R) -> features (n_steps, F), filling what a frame missed."""
+
+    def seen(self, sensed: np.ndarray) -> Seen:
+        """Which features and objects each frame saw, from the raw measurements (n_steps, R): by default an object
+        ``scene`` seen where all of a frame's measurements are finite, and every feature with it."""
+        return seen_as_scene(sensed, tuple(self.feature_names))
 
     @abstractmethod
     def truth(self, simulation, scene, state: dict) -> np.ndarray:

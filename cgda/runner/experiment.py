@@ -39,7 +39,7 @@ from cgda.runner.engines import Engine, check_engine, make_engine
 from cgda.runner.pipeline import Done, Stored, inputs_of, run_cell
 from cgda.runner.steps import STEPS, Cell, Hooks, Say, ordered
 from cgda.runner.steps.base import Published
-from cgda.runner.steps.verify import perturbation_report
+from cgda.runner.steps.verify import judged_success, perturbation_report, seen_report
 from cgda.tasks import get_task
 
 
@@ -64,7 +64,8 @@ def run_experiment(
     what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
     predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
     tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
-    prediction, simulated truth and perception per feature), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
+    prediction, simulated truth and perception per feature; ``seen``, the fraction of frames that saw each object,
+    and ``perceived_unknown``, why the camera did not see the outcome, or None), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
     results were stored already). With ``resume``, the run continues in its folder's cache, and an
     interrupted execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a
     cache to use instead of the one in the run folder (to share results between runs).
@@ -170,15 +171,16 @@ def _report(cell: Cell, done: Done, stored: Stored) -> dict:
             "evaluations": execution.evaluations,
             "best_fitness": execution.best_fitness,
             "stop_reason": execution.stop_reason,
-            **{k: v for k, v in perceived.items() if k not in ("physics", "gaps")},
+            **{k: v for k, v in perceived.items() if k not in ("physics", "gaps", "seen")},
             "waypoints": [record.to_dict() for record in execution.waypoint_log],
         },
         "perturbation": perturbation_report(cell, verified["perturbation"]),
         "verification": {
             **perceived["physics"],
-            "success": task.success(perceived),
+            "success": judged_success(task, perceived),
             "success_criterion": task.success_criterion,
             "gaps": perceived["gaps"],
+            **seen_report(perceived),
         },
         "timing": done.timing,
         "cached": [step.name for step in ordered() if step.name not in done.computed],

@@ -77,7 +77,7 @@ def camera_files(
 ) -> Files:
     """A camera verification's files: ``verification.json`` (``perceived``: the outcome as perceived, true and
     predicted, the DTW of the perceived features (n_steps, F) to the goal (K, F) and to the prediction,
-    ``physics`` and the largest ``gaps``; ``perturbation``: what the world's perturbation did, or None),
+    ``physics``, the largest ``gaps`` and ``seen``, the fraction of frames that saw each object; ``perturbation``: what the world's perturbation did, or None),
     ``perceived.csv``, ``truth.csv`` and ``last-look.png``."""
     columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
     perceived = verification.perceived[:, columns]
@@ -89,6 +89,7 @@ def camera_files(
             "predicted_vs_perceived": dtw_cost(perceived, predicted),
             "physics": verification.physics,
             "gaps": _gaps(verification),
+            "seen": verification.seen.fractions(),
         },
         "perturbation": perturbed,
     }

@@ -25,8 +25,8 @@ from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Jo
 from cgda.runner.steps.camera import World, camera_files, environments, world_of
 from cgda.tasks import Task
 
-# 3: OET senses online.
-VERSION = 3
+# 3: OET senses online. 4: its verification says what the camera saw (seen, perceived_unknown).
+VERSION = 4
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ from cgda.runner.steps.execute import Executed
 from cgda.tasks import Task, get_task
 
 # 2: the robot's sensing knows a turned block and where something in front cuts its view off.
-VERSION = 2
+# 3: what the camera saw (seen, perceived_unknown): an outcome it did not see is unknown.
+VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -137,13 +138,25 @@ class VerifyStep:
 
     def record(self, result: Verified, inputs: Inputs, task: Task) -> dict:
         """``outcome`` (predicted; perceived, or None without the camera) and ``success`` by the task's
-        criterion, judged on what the camera perceived where it looked, else on the prediction."""
+        criterion, judged on what the camera perceived where it looked (false where it did not see the outcome),
+        else on the prediction."""
         document = result.document
         judged = document["perceived"] if document["perceived"] is not None else document["predicted"]
         return {
             "outcome": {"predicted": document["predicted"], "perceived": document["perceived"]},
-            "success": bool(task.success(judged)),
+            "success": judged_success(task, judged),
         }
+
+
+def seen_report(perceived: dict) -> dict:
+    """What the camera saw of a run, for the report: ``seen`` (the fraction of frames that saw each object) and
+    ``perceived_unknown`` (why the outcome was not seen, or None)."""
+    return {"seen": perceived["seen"], "perceived_unknown": perceived["perceived_unknown"]}
+
+
+def judged_success(task: Task, outcome: dict) -> bool:
+    """Success by the task's criterion; never for an outcome the camera did not see (``perceived_unknown``: why)."""
+    return outcome.get("perceived_unknown") is None and bool(task.success(outcome))
 
 
 STEPS.register("verify")(VerifyStep())

@@ -9,7 +9,7 @@ camera's side is a face, and the centre lies half a block behind it; where the o
 the far edge of a face spanning the block gives it (:func:`cube_centre`). An extreme that borders something
 nearer the camera (the other block held above it, the robot's hand) is where the view is cut off, not an edge
 of the block, and is not used; with both extremes of an axis cut off, that coordinate is not seen (NaN: a
-tracker holds its last estimate). The cubes stand square to the table, as the teachers leave them, but may be
+tracker holds its last estimate, and :func:`block_seen` says it was not seen). The cubes stand square to the table, as the teachers leave them, but may be
 turned about the vertical (a hand that grazed one): the turn is read from the outline first (:func:`square_yaw`),
 and the extremes taken in the cube's own frame.
 
@@ -24,8 +24,8 @@ import cv2
 import numpy as np
 
 from robots.camera import Frame, back_project_pixels, project
-from robots.perception import ColourRange, hold_last_seen, to_hsv
-from robots.tasks.block_moving.features import block_features
+from robots.perception import ColourRange, Seen, hold_last_seen, objects_seen, to_hsv
+from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
 
 RED = ColourRange(hue=(170, 8))
 GREEN = ColourRange(hue=(45, 85))
@@ -337,6 +337,28 @@ def tracked_block_features(located: np.ndarray, name: str) -> np.ndarray:
     """
     held = hold_last_seen(located, name)
     return block_features(held[:, :3], held[:, 3:])
+
+
+def block_seen(located: np.ndarray) -> Seen:
+    """Which blocks, and which of the 13 features, each frame saw.
+
+    A block is seen where all three coordinates of its centre were; a feature where every coordinate it is
+    computed from was (x1 on the red block's x, x1-x2 on both blocks' x, the distance on all six).
+
+    Parameters
+    ----------
+    located : array, shape (n_frames, 6)
+        Red then green centre per frame [m] (:meth:`BlockPerception.locate`), NaN where not seen.
+
+    Returns
+    -------
+    Seen
+        ``features`` (n_frames, 13); ``objects`` ``red`` and ``green``, (n_frames,) each.
+    """
+    located = np.atleast_2d(np.asarray(located, dtype=float))
+    # NaN goes through the features' arithmetic exactly as far as each feature depends on it.
+    features = np.isfinite(block_features(located[:, :3], located[:, 3:]))
+    return Seen(BLOCK_FEATURES, features, objects_seen(located, {"red": slice(0, 3), "green": slice(3, 6)}))
 
 
 class BlockSensor:

@@ -19,11 +19,12 @@ import numpy as np
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from robots.kinematic import hand_hull, reach
+from robots.perception import Seen
 from robots.simulation import TIME_STEP
 from robots.tasks.base import SimulatedTask
 from robots.tasks.block_moving.features import BLOCK_FEATURES, UNITS, block_features
 from robots.tasks.block_moving.figures import trajectory_figures
-from robots.tasks.block_moving.perception import BlockPerception, BlockSensor, tracked_block_features
+from robots.tasks.block_moving.perception import BlockPerception, BlockSensor, block_seen, tracked_block_features
 from robots.tasks.block_moving.prediction import blocks_meeting, hand_clearance
 from robots.tasks.block_moving.scene import BlockScene
 from robots.tasks.block_moving.teacher import BlockTeacher
@@ -167,6 +168,9 @@ class BlockMoving(SimulatedTask):
 
     def track(self, sensed, name):
         return tracked_block_features(sensed, name)
+
+    def seen(self, sensed) -> Seen:
+        return block_seen(sensed)
 
     def truth(self, simulation, scene, state) -> np.ndarray:
         return np.concatenate([simulation.position("red"), simulation.position("green")])

@@ -2,7 +2,9 @@
 
 Wall: each square's inner part is projected into the image and its pixels vote by colour (painted blue or
 unpainted white; anything else, such as an arm in front of it, abstains); the percentage painted is
-100 x painted squares / squares, the lab's measure.
+100 x painted squares / squares, the lab's measure. A square is seen where at least ``min_votes`` of its inner
+pixels vote; the percentage is a measurement only where every square is (:func:`wall_seen`): where the arm hides a
+square, the lab's measure counts it unpainted, and that is an estimate.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ import cv2
 import numpy as np
 
 from robots.camera import Frame, project
-from robots.perception import ColourRange, to_hsv
+from robots.perception import ColourRange, Seen, to_hsv
+from robots.tasks.paint.features import PAINT_FEATURES
 from robots.tasks.paint.scene import PaintWall
 
 BLUE = ColourRange(hue=(100, 130))
@@ -28,12 +31,21 @@ class WallPerception:
     inset : float
         Fraction of a square's side left out at each border, so that a square's vote never samples its
         neighbours [-].
+    min_votes : float
+        A square is seen where at least this fraction of its inner pixels vote (look painted or unpainted) [-].
     """
 
     def __init__(
-        self, wall: PaintWall, *, painted: ColourRange = BLUE, unpainted: ColourRange = WHITE, inset: float = 0.2
+        self,
+        wall: PaintWall,
+        *,
+        painted: ColourRange = BLUE,
+        unpainted: ColourRange = WHITE,
+        inset: float = 0.2,
+        min_votes: float = 0.5,
     ):
         self.wall, self.painted, self.unpainted, self.inset = wall, painted, unpainted, inset
+        self.min_votes = min_votes
         self._masks_for: tuple | None = None
         self._pixels: list[tuple[np.ndarray, np.ndarray]] = []
 
@@ -54,16 +66,20 @@ class WallPerception:
             self._masks_for = key
         return self._pixels
 
-    def painted_squares(self, frame: Frame) -> np.ndarray:
-        """Which squares look painted, bool of shape (n_squares,)."""
+    def votes(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        """Which squares look painted (more painted than unpainted votes; a hidden one does not), and which were
+        seen (:attr:`min_votes`): bool arrays of shape (n_squares,) each."""
         hsv = to_hsv(frame.rgb)
         painted, unpainted = self.painted.mask(hsv), self.unpainted.mask(hsv)
-        return np.array(
-            [
-                painted[rows, columns].sum() > unpainted[rows, columns].sum()
-                for rows, columns in self._square_pixels(frame)
-            ]
-        )
+        pixels = self._square_pixels(frame)
+        blue = np.array([painted[rows, columns].sum() for rows, columns in pixels])
+        white = np.array([unpainted[rows, columns].sum() for rows, columns in pixels])
+        inner = np.array([len(rows) for rows, _ in pixels])
+        return blue > white, (inner > 0) & (blue + white >= self.min_votes * inner)
+
+    def painted_squares(self, frame: Frame) -> np.ndarray:
+        """Which squares look painted, bool of shape (n_squares,)."""
+        return self.votes(frame)[0]
 
     def percentage(self, frame: Frame) -> float:
         """Percentage of the wall painted [%]."""
@@ -71,12 +87,29 @@ class WallPerception:
 
 
 class WallSensor:
-    """A frame's raw measurements for the paint task: the percentage painted, then each square."""
+    """A frame's raw measurements for the paint task: the percentage painted, each square's look, each square seen."""
 
     def __init__(self, perception: WallPerception):
         self.perception = perception
 
     def sense(self, frame) -> np.ndarray:
-        """The percentage painted, then each square (1 painted, 0 not), shape (1 + n_squares,)."""
-        squares = self.perception.painted_squares(frame)
-        return np.concatenate([[100.0 * squares.mean()], squares.astype(float)])
+        """The percentage painted (as the lab measured: a square counts by the votes of what shows of it, a hidden one
+        as unpainted), each square (1 painted, 0 not) and whether each was seen (1 seen, 0 not), shape
+        (1 + 2 n_squares,)."""
+        squares, seen = self.perception.votes(frame)
+        return np.concatenate([[100.0 * squares.mean()], squares, seen]).astype(float)
+
+
+def wall_seen(sensed: np.ndarray) -> Seen:
+    """Which frames saw the whole wall, from their raw measurements (n_frames, 1 + 2 n_squares)
+    (:meth:`WallSensor.sense`): the percentage painted is measured where every square was seen.
+
+    Returns
+    -------
+    Seen
+        ``features`` (n_frames, 1); ``objects`` ``wall`` (n_frames,).
+    """
+    sensed = np.atleast_2d(np.asarray(sensed, dtype=float))
+    squares = (sensed.shape[1] - 1) // 2
+    wall = np.all(sensed[:, 1 + squares :] > 0.5, axis=1).reshape(-1)
+    return Seen(PAINT_FEATURES, wall[:, None].copy(), {"wall": wall})

@@ -23,10 +23,10 @@ import numpy as np
 
 from cgda.errors import SettingsError
 from robots.kinematic import reach
-from robots.perception import hold_last_seen
+from robots.perception import Seen, hold_last_seen
 from robots.tasks.base import SimulatedTask
 from robots.tasks.paint.features import PAINT_FEATURES, UNITS
-from robots.tasks.paint.perception import WallPerception, WallSensor
+from robots.tasks.paint.perception import WallPerception, WallSensor, wall_seen
 from robots.tasks.paint.prediction import in_front, predicted_painted
 from robots.tasks.paint.scene import TALOS_WALL, PaintScene
 from robots.tasks.paint.teacher import PaintTeacher
@@ -105,7 +105,8 @@ class Paint(SimulatedTask):
 
     def rebased(self, scene: PaintScene, sensed, perceived) -> PaintScene:
         """The squares the camera sees painted now count as painted from the start."""
-        return dataclasses.replace(scene, painted_start=tuple(bool(v) for v in sensed[-1, 1:] > 0.5))
+        squares = sensed[-1, 1 : 1 + len(scene.wall.centres)]  # each square's look (WallSensor.sense)
+        return dataclasses.replace(scene, painted_start=tuple(bool(v) for v in squares > 0.5))
 
     # ------------------------------------------------------------------ teaching
 
@@ -127,6 +128,9 @@ class Paint(SimulatedTask):
 
     def track(self, sensed, name):
         return hold_last_seen(np.asarray(sensed)[:, :1], name)
+
+    def seen(self, sensed) -> Seen:
+        return wall_seen(sensed)
 
     def truth(self, simulation, scene, state) -> np.ndarray:
         painted = state.get("painted", np.zeros(len(scene.wall.centres), dtype=bool))
