@@ -2,7 +2,8 @@
 
 Wall: each square's inner part is projected into the image and its pixels vote by colour (painted blue or
 unpainted white; anything else, such as an arm in front of it, abstains); the percentage painted is
-100 x painted squares / squares, the lab's measure. A square is seen where at least ``min_votes`` of its inner
+100 x painted squares / squares, the lab's measure. The squares are taken on the wall's plane where the depth
+camera finds it (a board moved back shows its squares elsewhere in the image). A square is seen where at least ``min_votes`` of its inner
 pixels vote; the percentage is a measurement only where every square is (:func:`wall_seen`): where the arm hides a
 square, the lab's measure counts it unpainted, and that is an estimate.
 """
@@ -12,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from robots.camera import Frame, project
+from robots.camera import Frame, back_project_pixels, project
 from robots.perception import ColourRange, Seen, to_hsv
 from robots.tasks.paint.features import PAINT_FEATURES
 from robots.tasks.paint.scene import PaintWall
@@ -33,6 +34,9 @@ class WallPerception:
         neighbours [-].
     min_votes : float
         A square is seen where at least this fraction of its inner pixels vote (look painted or unpainted) [-].
+    tolerance : float
+        The wall is taken where it is expected unless the depth camera finds it farther than this off its plane
+        [m] (:meth:`located_wall`).
     """
 
     def __init__(
@@ -43,35 +47,57 @@ class WallPerception:
         unpainted: ColourRange = WHITE,
         inset: float = 0.2,
         min_votes: float = 0.5,
+        tolerance: float = 0.005,
     ):
         self.wall, self.painted, self.unpainted, self.inset = wall, painted, unpainted, inset
-        self.min_votes = min_votes
-        self._masks_for: tuple | None = None
-        self._pixels: list[tuple[np.ndarray, np.ndarray]] = []
+        self.min_votes, self.tolerance = min_votes, tolerance
+        self._pixels_for: tuple | None = None
+        self._pixels: dict[PaintWall, list[tuple[np.ndarray, np.ndarray]]] = {}
 
-    def _square_pixels(self, frame: Frame) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Rows and columns of each square's inner part in the image (cached while the camera stands still)."""
+    def _square_pixels(self, frame: Frame, wall: PaintWall) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Rows and columns of each square's inner part in the image, for the wall where it is taken to be (cached
+        while the camera stands still)."""
         key = (frame.pose.tobytes(), frame.intrinsics)
-        if self._masks_for != key:
+        if self._pixels_for != key:
+            self._pixels_for, self._pixels = key, {}
+        if wall not in self._pixels:
             k = frame.intrinsics
-            self._pixels = []
-            for square in range(len(self.wall.centres)):
-                corners = self.wall.corners(square, inset=self.inset * self.wall.square)
+            squares = []
+            for square in range(len(wall.centres)):
+                corners = wall.corners(square, inset=self.inset * wall.square)
                 pixels, depth = project(corners, k, frame.pose)
                 mask = np.zeros((k.height, k.width), dtype=np.uint8)
                 if np.all(depth > 0.0):
                     cv2.fillConvexPoly(mask, np.round(pixels).astype(np.int32), 1)
                 rows, columns = np.nonzero(mask)
-                self._pixels.append((rows, columns))
-            self._masks_for = key
-        return self._pixels
+                squares.append((rows, columns))
+            self._pixels[wall] = squares
+        return self._pixels[wall]
+
+    def located_wall(self, frame: Frame, voting: np.ndarray) -> PaintWall:
+        """The wall where the depth camera finds it: moved along its normal (x) by the median of how far behind its
+        expected plane the pixels that look like wall (``voting``, bool (height, width): painted or unpainted)
+        inside the expected squares lie, to the millimetre, where that is more than :attr:`tolerance`; else where
+        it is expected (a board moved back shows its squares elsewhere in the image)."""
+        pixels = self._square_pixels(frame, self.wall)
+        rows = np.concatenate([r for r, _ in pixels])
+        columns = np.concatenate([c for _, c in pixels])
+        wall = voting[rows, columns]
+        points = back_project_pixels(frame.depth, frame.intrinsics, frame.pose, rows[wall], columns[wall])
+        if len(points) == 0:
+            return self.wall
+        offset = float(np.median(points[:, 0])) - self.wall.x
+        if abs(offset) <= self.tolerance:
+            return self.wall
+        return self.wall.scaled(1.0, (round(offset, 3), 0.0, 0.0))
 
     def votes(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         """Which squares look painted (more painted than unpainted votes; a hidden one does not), and which were
-        seen (:attr:`min_votes`): bool arrays of shape (n_squares,) each."""
+        seen (:attr:`min_votes`), on the wall where the camera finds it (:meth:`located_wall`): bool arrays of
+        shape (n_squares,) each."""
         hsv = to_hsv(frame.rgb)
         painted, unpainted = self.painted.mask(hsv), self.unpainted.mask(hsv)
-        pixels = self._square_pixels(frame)
+        pixels = self._square_pixels(frame, self.located_wall(frame, painted | unpainted))
         blue = np.array([painted[rows, columns].sum() for rows, columns in pixels])
         white = np.array([unpainted[rows, columns].sum() for rows, columns in pixels])
         inner = np.array([len(rows) for rows, _ in pixels])
