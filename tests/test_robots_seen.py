@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cgda.runner.steps.verify import judged_success, seen_report
+from cgda.tasks import get_task
 from robots.kinematic import reach, task_setup
 from robots.perception import Seen, hold_last_seen, unknown_outcome
 from robots.sensed import SensedEnvironment
@@ -46,6 +48,16 @@ def test_an_outcome_not_seen_is_unknown_and_one_seen_is_kept():
         "perceived_unknown": "green not seen at the last look",
     }
     assert unknown_outcome(outcome, None) == {**outcome, "perceived_unknown": None}
+
+
+def test_an_unknown_outcome_is_no_success_and_the_report_says_why():
+    task = get_task("block-moving")
+    outcome = {"green_on_red_error_m": 0.004, "true_green_on_red_error_m": 0.003}
+    assert judged_success(task, outcome) and judged_success(task, unknown_outcome(outcome, None))
+    unknown = unknown_outcome({**outcome, "true_green_on_red_error_m": 0.004}, "green not seen at the last look")
+    assert not judged_success(task, unknown)  # the truth succeeded: perception cannot say so
+    report = seen_report({**unknown, "seen": {"red": 1.0, "green": 0.5}})
+    assert report == {"seen": {"red": 1.0, "green": 0.5}, "perceived_unknown": "green not seen at the last look"}
 
 
 def test_a_wall_is_seen_only_where_every_square_is():
