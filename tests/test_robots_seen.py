@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cgda.errors import SettingsError
 from cgda.runner.steps.verify import judged_success, seen_report
 from cgda.tasks import get_task
 from robots.kinematic import reach, task_setup
@@ -20,6 +21,7 @@ from robots.sensed import SensedEnvironment
 from robots.tasks.block_moving.perception import block_seen
 from robots.tasks.paint.perception import wall_seen
 from robots.tasks.paint.scene import PaintScene
+from robots.teach import _seen as teach_seen
 
 SCENE = PaintScene()
 
@@ -69,6 +71,18 @@ def test_a_wall_is_seen_only_where_every_square_is():
     assert isinstance(seen, Seen) and seen.objects["wall"].tolist() == [True, False]
     assert seen.features[:, 0].tolist() == [True, False]
     assert seen.unseen_at_last() == "wall not seen at the last look"
+
+
+def test_teaching_records_what_was_seen_and_refuses_an_end_not_seen():
+    task = get_task("block-moving")
+    red, green = [0.53, -0.19, -0.095], [0.60, -0.30, -0.06]
+    times = np.array([0.0, 0.04, 0.08])
+    hidden_a_moment = np.array([[*red, *green], [*red, np.nan, np.nan, np.nan], [*red, *green]])
+    seen = teach_seen(task, hidden_a_moment, "demo-01", times)
+    assert seen.values[:, 3].tolist() == [1.0, 0.0, 1.0] and seen.values[:, 0].tolist() == [1.0, 1.0, 1.0]
+    gone_at_the_end = hidden_a_moment[[0, 2, 1]]
+    with pytest.raises(SettingsError, match="demo-02: green not seen at its end \\(0.08 s\\)"):
+        teach_seen(task, gone_at_the_end, "demo-02", times)
 
 
 # ---------------------------------------------------------------------------------------- in the physical world
