@@ -77,8 +77,8 @@ def camera_files(
 ) -> Files:
     """A camera verification's files: ``verification.json`` (``perceived``: the outcome as perceived, true and
     predicted, the DTW of the perceived features (n_steps, F) to the goal (K, F) and to the prediction,
-    ``physics``, the largest ``gaps`` and ``seen``, the fraction of frames that saw each object; ``perturbation``: what the world's perturbation did, or None),
-    ``perceived.csv``, ``truth.csv`` and ``last-look.png``."""
+    ``physics``, the largest ``gaps`` and ``seen``, the fraction of frames that saw each object; ``perturbation``:
+    what the world's perturbation did, or None), ``perceived.csv``, ``truth.csv`` and ``last-look.png``."""
     columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
     perceived = verification.perceived[:, columns]
     predicted = verification.predicted[:, columns]

@@ -9,9 +9,9 @@ camera's side is a face, and the centre lies half a block behind it; where the o
 the far edge of a face spanning the block gives it (:func:`cube_centre`). An extreme that borders something
 nearer the camera (the other block held above it, the robot's hand) is where the view is cut off, not an edge
 of the block, and is not used; with both extremes of an axis cut off, that coordinate is not seen (NaN: a
-tracker holds its last estimate, and :func:`block_seen` says it was not seen). The cubes stand square to the table, as the teachers leave them, but may be
-turned about the vertical (a hand that grazed one): the turn is read from the outline first (:func:`square_yaw`),
-and the extremes taken in the cube's own frame.
+tracker holds its last estimate, and :func:`block_seen` says it was not seen). The cubes stand square to the
+table, as the teachers leave them, but may be turned about the vertical (a hand that grazed one): the turn is read
+from the outline first (:func:`square_yaw`), and the extremes taken in the cube's own frame.
 
 Positions are in the robot's base frame [m].
 """

@@ -3,9 +3,9 @@
 Wall: each square's inner part is projected into the image and its pixels vote by colour (painted blue or
 unpainted white; anything else, such as an arm in front of it, abstains); the percentage painted is
 100 x painted squares / squares, the lab's measure. The squares are taken on the wall's plane where the depth
-camera finds it (a board moved back shows its squares elsewhere in the image). A square is seen where at least ``min_votes`` of its inner
-pixels vote; the percentage is a measurement only where every square is (:func:`wall_seen`): where the arm hides a
-square, the lab's measure counts it unpainted, and that is an estimate.
+camera finds it (a board moved back shows its squares elsewhere in the image). A square is seen where at least
+``min_votes`` of its inner pixels vote; the percentage is a measurement only where every square is
+(:func:`wall_seen`): where the arm hides a square, the lab's measure counts it unpainted, and that is an estimate.
 """
 
 from __future__ import annotations
