@@ -59,16 +59,16 @@ def run_experiment(
     The folder is assembled aside and moved into place when the run completes (:func:`assembled_folder`):
     an interrupted run leaves ``out`` as it was, its own files aside for ``resume``.
 
-    The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy,
-    evaluations, best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of
-    what the camera perceived in the replay to the goal, and the task's own outcome as perceived, true and
-    predicted, such as final_painted_percent), ``verification`` (the physical run: time_step,
-    tracking_error_rad, contacts, settled, simulated_s; success by the task's criterion; the gaps between
-    prediction, simulated truth and perception per feature; ``seen``, the fraction of frames that saw each object,
-    and ``perceived_unknown``, why the camera did not see the outcome, or None), ``timing`` [s] per step (as spent
-    in this run) and ``cached`` (the steps whose results were stored already). With ``resume``, the run continues
-    in its folder's cache, and an interrupted execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a
-    cache to use instead of the one in the run folder (to share results between runs).
+    The report holds ``selection`` (the ``cgda select`` JSON), ``goal``, ``execution`` (strategy, evaluations,
+    best_fitness: the kinematic prediction's DTW to the goal, perceived_error: the DTW of what the camera perceived
+    in the replay to the goal, and the task's own outcome as perceived, true and predicted, such as
+    final_painted_percent), ``verification`` (the physical run: time_step, tracking_error_rad, contacts, settled,
+    simulated_s; success by the task's criterion; the gaps between prediction, simulated truth and perception per
+    feature; ``seen``, the fraction of frames that saw each object, and ``perceived_unknown``, why the camera did
+    not see the outcome, or None), ``timing`` [s] per step (as spent in this run) and ``cached`` (the steps whose
+    results were stored already). With ``resume``, the run continues in its folder's cache, and an interrupted
+    execution from ``out/checkpoint.pkl``; otherwise it starts afresh. ``cache`` names a cache to use instead of the
+    one in the run folder (to share results between runs).
 
     The demonstrations are recorded in parallel, one job each (one simulation each) on the engine ``engine``
     (:func:`cgda.runner.engines.make_engine`: ``workers`` processes, every core by default but no more than
