@@ -554,6 +554,62 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_reproduce(commands) -> None:
+    parser = commands.add_parser(
+        "reproduce",
+        help="a published result made again on 20 unseen seeds, each rate with its 95 %% interval",
+        description="Run a reproduction's sweeps (experiments/reproduce/), then write its results.md and "
+        "results.json: the rates with their intervals, the paper's values beside them, the seeds, the commit, "
+        "the machine and the wall time. --publish copies them into the documentation instead.",
+    )
+    parser.add_argument("name", help="dmf-2015, paint, oet-2018")
+    parser.add_argument("--seeds", type=int, help="the first N of the 20 reproduction seeds 1000-1019 (default: all)")
+    _add_engine_options(parser, "the cells' steps run as jobs")
+    parser.add_argument("--out", type=Path, help="output folder (default: reproductions/NAME)")
+    parser.add_argument(
+        "--cache", type=Path, help="the step cache, to share taught sets between reproductions (default: OUT/cache)"
+    )
+    parser.add_argument("--resume", action="store_true", help="continue: compute only the cells not yet recorded")
+    parser.add_argument(
+        "--publish",
+        action="store_true",
+        help="copy OUT's results into docs/results/data/NAME and rewrite the documentation's generated figures",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.set_defaults(run=_reproduce)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from cgda.runner.reproduce import get_reproduction
+
+    get_reproduction(args.name)  # an unknown name fails before anything runs
+    out = args.out or Path("reproductions") / args.name
+    if args.publish:
+        from cgda.runner.publish import publish
+
+        for path in publish(args.name, out):
+            print(f"wrote {path}")
+        return 0
+    from cgda.runner.reproduce import run_reproduction
+
+    results = run_reproduction(
+        args.name,
+        out,
+        seeds=args.seeds,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+        resume=args.resume,
+        cache=args.cache,
+        progress=not args.quiet,
+    )
+    failed = sum(part["failed"] for part in results["parts"].values())
+    cells = sum(part["cells"] for part in results["parts"].values())
+    print(f"{args.name}: {cells} cells on {len(results['seeds'])} seeds ({failed} failed)")
+    print(f"results in {out / 'results.md'}")
+    return 0
+
+
 def _add_datasets(commands) -> None:
     parser = commands.add_parser(
         "datasets",
@@ -590,6 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_teach(commands)
     _add_run(commands)
     _add_sweep(commands)
+    _add_reproduce(commands)
     _add_datasets(commands)
     return parser
 

@@ -1,0 +1,291 @@
+"""``cgda reproduce NAME``: a published result made again, on seeds development never used, with its uncertainty.
+
+A reproduction is one or more sweep files under ``experiments/reproduce/`` (its *parts*), each run by
+:func:`cgda.runner.sweep.run_sweep` (the same cache, engines and ``--resume``) into ``OUT/<part>/``, then its
+figures, made from the parts' ``results.jsonl`` alone (:mod:`cgda.runner.reproductions`): every rate with its
+95 % Wilson interval, every median with its quartiles and bootstrap interval, the paper's values beside them.
+``OUT/results.json`` holds the figures and how they were made (the seeds, the commit, the machine, the wall
+time); ``OUT/results.md`` is written from it, with the figures it cites beside it.
+
+The parts of a reproduction share one step cache (``OUT/cache`` unless ``--cache`` names another): taught sets
+are taught once per seed, whichever part asks; one cache given to several reproductions shares them across.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from cgda._io import OUTPUT_MARK, atomic_write, check_output_folder, read_json_object
+from cgda.datasets import EXPERIMENTS
+from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.runner.sweep import RESULTS, Sweep, load_sweep, read_results, run_sweep
+
+# The reproductions' seeds: 20 that no test, documented figure or tuning uses (those take 0-199). A
+# reproduction's --seeds N takes the first N of them.
+SEEDS: tuple[int, ...] = tuple(range(1000, 1020))
+FOLDER = EXPERIMENTS / "reproduce"
+RESULTS_JSON = "results.json"
+RESULTS_MD = "results.md"
+WALL = "wall.json"
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """A published result to make again.
+
+    Attributes
+    ----------
+    name : str
+        ``cgda reproduce NAME``'s name.
+    title : str
+    source : str
+        The publication whose figures stand beside ours.
+    parts : tuple of str
+        Its sweep files, by name, in :data:`FOLDER` (``<part>.toml``).
+    analyse : callable
+        ``analyse({part: records}) -> figures``: the figures (JSON-ready) from each part's ``results.jsonl``.
+    render : callable
+        ``render(results) -> markdown``: the body of ``results.md`` from ``results.json``'s content.
+    snippets : callable
+        ``snippets(results) -> {key: markdown}``: the pieces the documentation cites, by key (see
+        :mod:`cgda.runner.publish`).
+    files : callable
+        ``files(out, records) -> {name: bytes}``: the figures (PNG) ``results.md`` cites; {} for none.
+    """
+
+    name: str
+    title: str
+    source: str
+    parts: tuple[str, ...]
+    analyse: Callable[[Mapping[str, list[dict]]], dict]
+    render: Callable[[Mapping], str]
+    snippets: Callable[[Mapping], dict[str, str]]
+    files: Callable[[Mapping[str, list[dict]]], dict[str, bytes]] = lambda records: {}
+
+    def sweep_file(self, part: str, folder: Path = FOLDER) -> Path:
+        return folder / f"{part}.toml"
+
+
+REPRODUCTIONS: dict[str, Reproduction] = {}
+
+
+def register(reproduction: Reproduction) -> Reproduction:
+    REPRODUCTIONS[reproduction.name] = reproduction
+    return reproduction
+
+
+def get_reproduction(name: str) -> Reproduction:
+    """The reproduction of that name; UnknownChoiceError listing the valid ones."""
+    import cgda.runner.reproductions  # noqa: F401  (registers the reproductions)
+
+    if name not in REPRODUCTIONS:
+        raise UnknownChoiceError("reproduction", name, sorted(REPRODUCTIONS))
+    return REPRODUCTIONS[name]
+
+
+def seeds_of(n: int | None) -> tuple[int, ...]:
+    """The first ``n`` of :data:`SEEDS` (all of them for None)."""
+    if n is None:
+        return SEEDS
+    if not 1 <= n <= len(SEEDS):
+        raise SettingsError(
+            f"--seeds {n}: from 1 to {len(SEEDS)} (the reproductions' seeds are {SEEDS[0]}-{SEEDS[-1]})"
+        )
+    return SEEDS[:n]
+
+
+def with_seeds(sweep: Sweep, seeds: Sequence[int]) -> Sweep:
+    """``sweep`` restricted to ``seeds`` (each one of its own): its cells of those seeds only."""
+    missing = sorted(set(seeds) - set(sweep.seeds))
+    if missing:
+        raise SettingsError(f"{sweep.path}: seed {missing[0]} is not among the sweep's seeds")
+    return dataclasses.replace(
+        sweep, seeds=tuple(seeds), checked=tuple(cell for cell in sweep.checked if cell[1] in seeds)
+    )
+
+
+def run_reproduction(
+    name: str,
+    out: str | os.PathLike,
+    *,
+    seeds: int | None = None,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    cache: str | os.PathLike | None = None,
+    progress: bool = True,
+    folder: Path = FOLDER,
+) -> dict:
+    """Run every part of reproduction ``name`` on its first ``seeds`` seeds into ``out``; write its results.
+
+    Returns the content of ``out/results.json``. Each part's sweep goes into ``out/<part>/`` and keeps its own
+    reports (:func:`cgda.runner.sweep_report.write_reports`); ``resume`` continues each part's
+    ``results.jsonl``. The parts' sweep files are read from ``folder``. The wall time is summed over the runs that made the results (``out/wall.json``).
+    """
+    from cgda.runner.sweep_report import write_reports
+
+    reproduction = get_reproduction(name)
+    chosen = seeds_of(seeds)
+    sweeps = {
+        part: with_seeds(load_sweep(reproduction.sweep_file(part, folder)), chosen) for part in reproduction.parts
+    }
+    out = Path(out)
+    cache = Path(cache) if cache is not None else out / "cache"
+    check_output_folder(out)
+    if not resume and any((out / part / RESULTS).exists() for part in sweeps):
+        raise SettingsError(f"{out} holds a reproduction's results: --resume continues it, or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / OUTPUT_MARK).write_text("a reproduction's folder, written by cgda\n")
+    start, started = time.monotonic(), datetime.now(timezone.utc)
+    load = os.getloadavg()[0]
+    counts = {}
+    for part, sweep in sweeps.items():
+        if progress:
+            print(f"reproduce {name}: {part} ({len(sweep.checked)} cells)", file=sys.stderr, flush=True)
+        counts[part] = run_sweep(
+            sweep,
+            out / part,
+            engine=engine,
+            workers=workers,
+            address=address,
+            resume=resume,
+            cache=cache,
+            progress=progress,
+        )
+        write_reports(out / part, counts[part])
+    wall = _add_wall(out, started, time.monotonic() - start, load, engine, workers, counts)
+    records = {part: read_results(out / part / RESULTS) for part in sweeps}
+    results = {
+        "name": name,
+        "title": reproduction.title,
+        "source": reproduction.source,
+        "seeds": list(chosen),
+        "parts": {part: _part_summary(sweeps[part], records[part]) for part in sweeps},
+        "provenance": {**provenance(), "runs": wall},
+        "figures": reproduction.analyse(records),
+    }
+    write_results(out, reproduction, results, reproduction.files(records))
+    return results
+
+
+def write_results(out: Path, reproduction: Reproduction, results: Mapping, files: Mapping[str, bytes]) -> None:
+    """``results.json``, ``results.md`` (made from it) and the figures it cites, into ``out``."""
+    for file_name, content in files.items():
+        atomic_write(out / file_name, content)
+    atomic_write(out / RESULTS_JSON, json.dumps(results, indent=1, allow_nan=False) + "\n")
+    atomic_write(out / RESULTS_MD, results_markdown(reproduction, results))
+
+
+def results_markdown(reproduction: Reproduction, results: Mapping) -> str:
+    """``results.md``: the title, the reproduction's own body, then how the figures were made."""
+    provenance = results["provenance"]
+    runs = provenance["runs"]
+    wall = sum(run["wall_s"] for run in runs)
+    seeds = results["seeds"]
+    lines = [
+        f"# {results['title']}",
+        "",
+        f"Made by `cgda reproduce {results['name']}` (generated: do not edit; `cgda reproduce "
+        f"{results['name']} --publish` copies it into the documentation). Beside: {results['source']}.",
+        "",
+        reproduction.render(results).rstrip(),
+        "",
+        "## How these figures were made",
+        "",
+        f"- seeds: {len(seeds)}, {_seed_text(seeds)} (cgda.runner.reproduce.SEEDS: never used in development)",
+        f"- commit: {provenance['commit']}",
+        f"- machine: {provenance['machine']}",
+        f"- wall time: {_hours(wall)} over {len(runs)} run(s) ({'; '.join(map(_run_text, runs))})",
+        "",
+        "| part | cells | failed | median seconds per cell by step (as computed; a taught set is shared per seed) |",
+        "|---|---|---|---|",
+    ]
+    for part, summary in results["parts"].items():
+        steps = ", ".join(f"{step} {seconds:.1f}" for step, seconds in summary["median_seconds"].items())
+        lines.append(f"| {part} | {summary['cells']} | {summary['failed']} | {steps or '-'} |")
+    return "\n".join(lines) + "\n"
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def _run_text(run: Mapping) -> str:
+    workers = "every core" if run["workers"] is None else f"{run['workers']} worker(s)"
+    return f"{_hours(run['wall_s'])} from {run['started']}, {run['engine']} on {workers}, load {run['load']:.1f}"
+
+
+def _hours(seconds: float) -> str:
+    minutes = seconds / 60
+    return f"{minutes / 60:.1f} h" if minutes >= 90 else f"{minutes:.1f} min"
+
+
+def _part_summary(sweep: Sweep, records: Sequence[Mapping]) -> dict:
+    """A part's sweep file, its cells and failures, and each step's median seconds over its cells."""
+    import numpy as np
+
+    steps: dict[str, list[float]] = {}
+    for record in records:
+        for step, seconds in record.get("timing", {}).items():
+            steps.setdefault(step, []).append(seconds)
+    return {
+        "sweep": f"experiments/reproduce/{sweep.path.name}",
+        "cells": len(records),
+        "failed": sum(record["error"] is not None for record in records),
+        "median_seconds": {step: float(np.median(values)) for step, values in steps.items()},
+    }
+
+
+def _add_wall(out: Path, started: datetime, seconds: float, load: float, engine: str, workers, counts) -> list:
+    """This run's wall time appended to ``out/wall.json``'s (an interrupted run's are lost: only whole runs)."""
+    path = out / WALL
+    runs = read_json_object(path).get("runs", []) if path.exists() else []
+    runs.append(
+        {
+            "started": started.strftime("%Y-%m-%d %H:%M UTC"),
+            "wall_s": round(seconds, 1),
+            "load": round(load, 2),
+            "engine": engine,
+            "workers": workers,
+            "cells_run": sum(c["run"] for c in counts.values()),
+        }
+    )
+    atomic_write(path, json.dumps({"runs": runs}, indent=1) + "\n")
+    return runs
+
+
+def provenance() -> dict:
+    """The commit cgda was run from (``+dirty`` with uncommitted changes; ``unknown`` outside a clone) and the
+    machine: its name, processor, cores and Python."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        commit += "+dirty" if dirty else ""
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    machine = (
+        f"{platform.node()}, {platform.machine()} {platform.processor() or platform.system()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}"
+    )
+    return {"commit": commit, "machine": machine}
