@@ -30,7 +30,7 @@ def test_every_part_is_a_sweep_over_the_reproduction_seeds(name):
     for part in reproduction.parts:
         sweep = load_sweep(reproduction.sweep_file(part))
         assert sweep.seeds == SEEDS
-        assert with_seeds(sweep, seeds_of(2)).seeds == (1000, 1001)
+        assert with_seeds(sweep, seeds_of(2)).resolved() == sweep.resolved()  # so that --resume may add seeds
         assert {seed for _, seed, _ in with_seeds(sweep, seeds_of(2)).checked} == {1000, 1001}
 
 
@@ -183,6 +183,12 @@ def test_a_small_reproduction_runs_resumes_and_publishes(tmp_path):
     again = run_reproduction("dmf-2015", out, seeds=2, workers=1, progress=False, folder=folder, resume=True)
     assert again["figures"] == results["figures"] and len(again["provenance"]["runs"]) == 2
     assert again["provenance"]["runs"][1]["cells_run"] == 0
+    # Grown by a seed: only its cells are computed.
+    grown = run_reproduction("dmf-2015", out, seeds=3, workers=2, progress=False, folder=folder, resume=True)
+    assert grown["seeds"] == [1000, 1001, 1002] and grown["provenance"]["runs"][2]["cells_run"] == 2
+    assert all(c["both"]["trials"] == 3 for c in grown["figures"]["cells"].values())
+    again = run_reproduction("dmf-2015", out, seeds=2, workers=1, progress=False, folder=folder, resume=True)
+    assert again["figures"] == results["figures"]
     with pytest.raises(Exception, match="--resume continues it"):
         run_reproduction("dmf-2015", out, seeds=2, progress=False, folder=folder)
     # Published into a documentation of one page: the page then holds these figures, and nothing is stale.

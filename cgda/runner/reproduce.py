@@ -105,13 +105,15 @@ def seeds_of(n: int | None) -> tuple[int, ...]:
 
 
 def with_seeds(sweep: Sweep, seeds: Sequence[int]) -> Sweep:
-    """``sweep`` restricted to ``seeds`` (each one of its own): its cells of those seeds only."""
+    """``sweep`` with the cells of ``seeds`` only (each one of its own seeds).
+
+    Its resolved form (``sweep.json``) keeps all its seeds, so that a reproduction run on a few seeds is
+    continued on more with ``--resume``; the figures are made from the chosen seeds' records only.
+    """
     missing = sorted(set(seeds) - set(sweep.seeds))
     if missing:
         raise SettingsError(f"{sweep.path}: seed {missing[0]} is not among the sweep's seeds")
-    return dataclasses.replace(
-        sweep, seeds=tuple(seeds), checked=tuple(cell for cell in sweep.checked if cell[1] in seeds)
-    )
+    return dataclasses.replace(sweep, checked=tuple(cell for cell in sweep.checked if cell[1] in seeds))
 
 
 def run_reproduction(
@@ -165,7 +167,9 @@ def run_reproduction(
         )
         write_reports(out / part, counts[part])
     wall = _add_wall(out, started, time.monotonic() - start, load, engine, workers, counts)
-    records = {part: read_results(out / part / RESULTS) for part in sweeps}
+    records = {
+        part: [r for r in read_results(out / part / RESULTS) if r["seed"] in chosen] for part in sweeps
+    }
     results = {
         "name": name,
         "title": reproduction.title,
@@ -218,7 +222,7 @@ def results_markdown(reproduction: Reproduction, results: Mapping) -> str:
 
 
 def _seed_text(seeds: Sequence[int]) -> str:
-    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+    if len(seeds) > 1 and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
         return f"{seeds[0]}-{seeds[-1]}"
     return ", ".join(map(str, seeds))
 

@@ -81,6 +81,34 @@ def _strategies(parts: Mapping[str, list[dict]]) -> dict:
     }
 
 
+def rates_figure(rates: Mapping[str, Mapping], title: str) -> bytes:
+    """Each rate (label: a stored :class:`~cgda.stats.Rate`) as a bar with its 95 % Wilson interval."""
+    from cgda.report import figure_bytes, pyplot
+
+    plt = pyplot()
+    labels = list(rates)
+    values = [100 * (r["rate"] or 0.0) for r in rates.values()]
+    below = [v - 100 * r["low"] for v, r in zip(values, rates.values())]
+    above = [100 * r["high"] - v for v, r in zip(values, rates.values())]
+    figure, axes = plt.subplots(figsize=(1.5 + 0.45 * len(labels), 3.2))
+    axes.bar(range(len(labels)), values, yerr=[below, above], color="#1f77b4", capsize=3)
+    axes.set_xticks(range(len(labels)), labels, rotation=45, ha="right", fontsize=7)
+    axes.set_ylim(0, 105)
+    axes.set_ylabel("rate [%] (95 % Wilson interval)")
+    axes.set_title(title, fontsize=9)
+    figure.tight_layout()
+    return figure_bytes(figure)
+
+
+def _strategy_files(parts: Mapping[str, list[dict]]) -> dict[str, bytes]:
+    rates = {
+        f"{part}: {strategy.upper()}": figures["success"]
+        for part, rows in _strategies(parts).items()
+        for strategy, figures in rows.items()
+    }
+    return {"success.png": rates_figure(rates, "success")} if rates else {}
+
+
 def _snippet_key(*names: str) -> str:
     return ".".join(names)
 
@@ -146,7 +174,11 @@ def _dmf_snippets(results: Mapping) -> dict[str, str]:
             if kind != "failed":
                 snippets[_snippet_key("rate", kind, *cell.split("/"))] = _text(rate)
     if figures["table_1"]:
-        snippets["table-1"] = table_1_markdown(figures["table_1"]).split("\n", 2)[2].strip()
+        table = table_1_markdown(figures["table_1"]).split("\n", 2)[2].strip()
+        names = next(iter(figures["table_1"].values()))["features"]
+        for name in (n for n in names if "|" in n):  # a bar inside a table's cell is escaped
+            table = table.replace(f"| {name} |", "| " + name.replace("|", "\\|") + " |")
+        snippets["table-1"] = table
         for normalization, entry in figures["table_1"].items():
             if "same_discards_as_paper" in entry:
                 snippets[_snippet_key("paper-discards", normalization)] = _text(entry["same_discards_as_paper"])
@@ -175,6 +207,8 @@ def _dmf_render(results: Mapping) -> str:
         "",
         snippets["features"],
         "",
+        "![both selectors right, per normalization/reduction](both.png)",
+        "",
     ]
     if "table-1" in snippets:
         lines += ["## Table I of the paper, ours beside it", "", snippets["table-1"], ""]
@@ -195,8 +229,12 @@ def _dmf_render(results: Mapping) -> str:
 
 
 def _dmf_files(parts: Mapping[str, list[dict]]) -> dict[str, bytes]:
+    cells = _dmf_analyse(parts)["cells"]
+    files = (
+        {"both.png": rates_figure({c: r["both"] for c, r in cells.items()}, "both selectors right")} if cells else {}
+    )
     table = table_1(parts["dmf-2015"])
-    return {"table-1.png": table_1_figure(table)} if table else {}
+    return {**files, "table-1.png": table_1_figure(table)} if table else files
 
 
 register(
@@ -268,7 +306,7 @@ def _paint_render(results: Mapping) -> str:
     for part in results["figures"]["strategies"]:
         lines += ["", f"## {titles.get(part, part)}", "", snippets[_snippet_key("table", part)], ""]
         lines += _outcome_lines(results, part)
-    return "\n".join(lines) + "\n"
+    return "\n".join([*lines, "", "![success per strategy](success.png)"]) + "\n"
 
 
 def _strategies_analyse(parts: Mapping[str, list[dict]]) -> dict:
@@ -285,6 +323,7 @@ register(
         analyse=_strategies_analyse,
         render=_paint_render,
         snippets=_paint_snippets,
+        files=_strategy_files,
     )
 )
 
@@ -305,7 +344,7 @@ def _oet_render(results: Mapping) -> str:
     for part in results["figures"]["strategies"]:
         lines += ["", f"## {titles.get(part, part)}", "", snippets[_snippet_key("table", part)], ""]
         lines += _outcome_lines(results, part)
-    return "\n".join(lines) + "\n"
+    return "\n".join([*lines, "", "![success per strategy](success.png)"]) + "\n"
 
 
 register(
@@ -317,5 +356,6 @@ register(
         analyse=_strategies_analyse,
         render=_oet_render,
         snippets=_oet_snippets,
+        files=_strategy_files,
     )
 )
