@@ -18,7 +18,7 @@ from cgda.runner.reproductions import LAB_PAINT
 from cgda.runner.sweep import load_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMES = ("dmf-2015", "paint", "oet-2018")
+NAMES = ("dmf-2015", "paint", "oet-2018")  # the sweeps; recognition is trials
 
 
 # ------------------------------------------------------------------------------------- what ships
@@ -47,7 +47,7 @@ def test_the_reproduction_seeds_are_unused_in_development():
 
 def test_unknown_names_and_seed_counts_are_one_line_and_exit_2(capsys):
     assert main(["reproduce", "iron-2019"]) == 2
-    assert "unknown reproduction 'iron-2019'; valid: dmf-2015, oet-2018, paint" in capsys.readouterr().err
+    assert "unknown reproduction 'iron-2019'; valid: dmf-2015, oet-2018, paint, recognition" in capsys.readouterr().err
     assert main(["reproduce", "dmf-2015", "--seeds", "21", "--out", "/nonexistent/x"]) == 2
     assert "--seeds 21: from 1 to 20" in capsys.readouterr().err
 
@@ -203,3 +203,23 @@ def test_a_small_reproduction_runs_resumes_and_publishes(tmp_path):
     assert root / publish.DATA / "dmf-2015" / "results.json" in written
     assert json.loads((root / publish.DATA / "dmf-2015" / "results.json").read_text()) == again
     assert list(publish.stale(root)) == []
+
+
+# ------------------------------------------------------------------------------------- recognition
+
+
+def test_recognition_is_registered_by_robots_and_its_trials_are_seeded():
+    from robots.tasks.block_moving.recognition import demonstration_seeds, recognition_trial
+
+    reproduction = get_reproduction("recognition")
+    assert reproduction.parts == () and set(reproduction.trials) == {"recognition"}
+    seeds = demonstration_seeds(1000)
+    assert seeds == demonstration_seeds(1000) and len(set(seeds)) == len(seeds) and min(seeds) >= 10_000
+    trial = recognition_trial(1000, {"starts": "default", "sensing": "true"})
+    assert trial["queries"] == 60 and trial["wrong"] == len(trial["misrecognized"])
+    assert "x2" not in trial["features"]  # where the green block starts varies: DMF drops it for every action
+    records = [{"settings": {"starts": "default", "sensing": "true"}, "seed": 1000, "error": None, **trial}]
+    figures = reproduction.analyse({"recognition": records})
+    assert figures["settings"]["default, true"]["error"]["trials"] == 60
+    snippets = reproduction.snippets({"seeds": [1000], "figures": figures})
+    assert snippets["error.default.true"].startswith(f"{trial['wrong']}/60 = ")

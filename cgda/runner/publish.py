@@ -27,7 +27,7 @@ from cgda.runner.reproduce import RESULTS_JSON, RESULTS_MD, get_reproduction, re
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = Path("docs") / "results" / "data"
-MARKER = re.compile(r"<!-- generated: (\S+) (\S+) -->(.*?)<!-- /generated -->", re.DOTALL)
+MARKER = re.compile(r"<!-- generated: ([a-z0-9][a-z0-9-]*) ([A-Za-z0-9.-]+) -->(.*?)<!-- /generated -->", re.DOTALL)
 _CITED = re.compile(r"\]\(([^)/]+\.png)\)")
 
 

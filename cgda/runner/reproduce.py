@@ -25,9 +25,10 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from cgda._io import OUTPUT_MARK, atomic_write, check_output_folder, read_json_object
+from cgda._io import OUTPUT_MARK, atomic_write, check_output_folder, output_lock, read_json_object
 from cgda.datasets import EXPERIMENTS
-from cgda.errors import SettingsError, UnknownChoiceError
+from cgda.errors import SettingsError
+from cgda.registry import Registry
 from cgda.runner.sweep import RESULTS, Sweep, load_sweep, read_results, run_sweep
 
 # The reproductions' seeds: 20 that no test, documented figure or tuning uses (those take 0-199). A
@@ -37,6 +38,24 @@ FOLDER = EXPERIMENTS / "reproduce"
 RESULTS_JSON = "results.json"
 RESULTS_MD = "results.md"
 WALL = "wall.json"
+
+
+@dataclass(frozen=True)
+class Trials:
+    """A part of a reproduction that is no sweep: independent trials, one job each on the engine, recorded as a
+    sweep's cells are (``results.jsonl``, one line each, ``--resume`` computing the missing ones).
+
+    Attributes
+    ----------
+    settings : tuple of dict
+        Each trial's settings (JSON-ready); every one runs on every seed.
+    function : callable
+        ``function(seed, settings) -> dict``: the trial's figures, JSON-ready, merged into its record. A
+        module-level function (the engine sends it to a worker by reference).
+    """
+
+    settings: tuple[dict, ...]
+    function: Callable[[int, dict], dict]
 
 
 @dataclass(frozen=True)
@@ -52,6 +71,8 @@ class Reproduction:
         The publication whose figures stand beside ours.
     parts : tuple of str
         Its sweep files, by name, in :data:`FOLDER` (``<part>.toml``).
+    trials : dict of str to Trials
+        Its parts that are no sweep (:class:`Trials`), by name; run after the sweeps.
     analyse : callable
         ``analyse({part: records}) -> figures``: the figures (JSON-ready) from each part's ``results.jsonl``.
     render : callable
@@ -71,26 +92,25 @@ class Reproduction:
     render: Callable[[Mapping], str]
     snippets: Callable[[Mapping], dict[str, str]]
     files: Callable[[Mapping[str, list[dict]]], dict[str, bytes]] = lambda records: {}
+    trials: Mapping[str, Trials] = dataclasses.field(default_factory=dict)
 
     def sweep_file(self, part: str, folder: Path = FOLDER) -> Path:
         return folder / f"{part}.toml"
 
 
-REPRODUCTIONS: dict[str, Reproduction] = {}
+# cgda's own, and those of installed distributions (entry points in "cgda.reproductions": robots' recognition).
+REPRODUCTIONS: Registry[Reproduction] = Registry("reproduction", "cgda.reproductions")
 
 
 def register(reproduction: Reproduction) -> Reproduction:
-    REPRODUCTIONS[reproduction.name] = reproduction
-    return reproduction
+    return REPRODUCTIONS.register(reproduction.name)(reproduction)
 
 
 def get_reproduction(name: str) -> Reproduction:
     """The reproduction of that name; UnknownChoiceError listing the valid ones."""
-    import cgda.runner.reproductions  # noqa: F401  (registers the reproductions)
+    import cgda.runner.reproductions  # noqa: F401  (registers cgda's own reproductions)
 
-    if name not in REPRODUCTIONS:
-        raise UnknownChoiceError("reproduction", name, sorted(REPRODUCTIONS))
-    return REPRODUCTIONS[name]
+    return REPRODUCTIONS.choose(name)
 
 
 def seeds_of(n: int | None) -> tuple[int, ...]:
@@ -145,7 +165,7 @@ def run_reproduction(
     out = Path(out)
     cache = Path(cache) if cache is not None else out / "cache"
     check_output_folder(out)
-    if not resume and any((out / part / RESULTS).exists() for part in sweeps):
+    if not resume and any((out / part / RESULTS).exists() for part in [*sweeps, *reproduction.trials]):
         raise SettingsError(f"{out} holds a reproduction's results: --resume continues it, or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     (out / OUTPUT_MARK).write_text("a reproduction's folder, written by cgda\n")
@@ -166,21 +186,73 @@ def run_reproduction(
             progress=progress,
         )
         write_reports(out / part, counts[part])
+    for part, trials in reproduction.trials.items():
+        if progress:
+            print(
+                f"reproduce {name}: {part} ({len(trials.settings) * len(chosen)} trials)", file=sys.stderr, flush=True
+            )
+        counts[part] = run_trials(trials, chosen, out / part, engine=engine, workers=workers, address=address)
     wall = _add_wall(out, started, time.monotonic() - start, load, engine, workers, counts)
     records = {
-        part: [r for r in read_results(out / part / RESULTS) if r["seed"] in chosen] for part in sweeps
+        part: [r for r in read_results(out / part / RESULTS) if r["seed"] in chosen]
+        for part in [*sweeps, *reproduction.trials]
     }
     results = {
         "name": name,
         "title": reproduction.title,
         "source": reproduction.source,
         "seeds": list(chosen),
-        "parts": {part: _part_summary(sweeps[part], records[part]) for part in sweeps},
+        "parts": {part: _part_summary(_sweep_name(part, sweeps), records[part]) for part in records},
         "provenance": {**provenance(), "runs": wall},
         "figures": reproduction.analyse(records),
     }
     write_results(out, reproduction, results, reproduction.files(records))
     return results
+
+
+def run_trials(
+    trials: Trials,
+    seeds: Sequence[int],
+    out: Path,
+    *,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+) -> dict:
+    """Run every (settings, seed) trial not yet in ``out/results.jsonl``, one job each; the counts.
+
+    Each record: ``settings``, ``seed``, ``error`` (None, or the job's one line), ``success`` (None: a trial
+    judges nothing), ``timing`` (``trial`` [s]) and the trial's figures.
+    """
+    from concurrent.futures import as_completed
+
+    from cgda.runner.engines import check_engine, make_engine
+    from cgda.runner.sweep import cell_id
+
+    workers = check_engine(engine, workers, address)
+    with output_lock(out, "the trials' folder"):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / OUTPUT_MARK).write_text("a reproduction's trials, written by cgda\n")
+        finished = {cell_id(r["settings"], r["seed"]) for r in read_results(out / RESULTS)}
+        todo = [(s, seed) for s in trials.settings for seed in seeds if cell_id(s, seed) not in finished]
+        counts = {"cells": len(trials.settings) * len(seeds), "resumed": 0, "run": 0, "failed": 0}
+        counts["resumed"] = counts["cells"] - len(todo)
+        with (
+            make_engine(engine, workers, plugins=(), search=(), address=address) as pool,
+            open(out / RESULTS, "a", encoding="utf-8") as stream,
+        ):
+            futures = {pool.submit(trials.function, seed, settings): (settings, seed) for settings, seed in todo}
+            for future in as_completed(futures):
+                settings, seed = futures[future]
+                ok, value, seconds = future.result()
+                record = {"settings": settings, "seed": seed, "error": None if ok else str(value), "success": None}
+                record.update({**(value if ok else {}), "timing": {"trial": seconds}})
+                stream.write(json.dumps(record) + "\n")
+                stream.flush()
+                os.fsync(stream.fileno())
+                counts["run"] += 1
+                counts["failed"] += not ok
+    return counts
 
 
 def write_results(out: Path, reproduction: Reproduction, results: Mapping, files: Mapping[str, bytes]) -> None:
@@ -237,7 +309,11 @@ def _hours(seconds: float) -> str:
     return f"{minutes / 60:.1f} h" if minutes >= 90 else f"{minutes:.1f} min"
 
 
-def _part_summary(sweep: Sweep, records: Sequence[Mapping]) -> dict:
+def _sweep_name(part: str, sweeps: Mapping[str, Sweep]) -> str:
+    return f"experiments/reproduce/{sweeps[part].path.name}" if part in sweeps else f"{part} (trials)"
+
+
+def _part_summary(sweep: str, records: Sequence[Mapping]) -> dict:
     """A part's sweep file, its cells and failures, and each step's median seconds over its cells."""
     import numpy as np
 
@@ -246,7 +322,7 @@ def _part_summary(sweep: Sweep, records: Sequence[Mapping]) -> dict:
         for step, seconds in record.get("timing", {}).items():
             steps.setdefault(step, []).append(seconds)
     return {
-        "sweep": f"experiments/reproduce/{sweep.path.name}",
+        "sweep": sweep,
         "cells": len(records),
         "failed": sum(record["error"] is not None for record in records),
         "median_seconds": {step: float(np.median(values)) for step, values in steps.items()},
