@@ -92,4 +92,6 @@ nav:
       - Recognition: results/recognition.md
       - Perception: results/perception.md
       - Benchmarks: results/benchmarks.md
+      - Reproduced, generated:
+          - Block moving (DMF 2015): results/data/dmf-2015/results.md
   - Changelog: changelog.md

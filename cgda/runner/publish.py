@@ -82,17 +82,24 @@ def stale(root: Path = ROOT) -> Iterator[str]:
 def publish(name: str, out: Path, root: Path = ROOT) -> list[Path]:
     """Copy reproduction ``name``'s results from ``out`` into the documentation's data, then rewrite every
     generated piece of the documentation; the files written."""
-    get_reproduction(name)
+    reproduction = get_reproduction(name)
     source = out / RESULTS_JSON
     if not source.is_file():
         raise SettingsError(f"{out}: no {RESULTS_JSON} (run cgda reproduce {name} --out {out} first)")
+    results = json.loads(source.read_text(encoding="utf-8"))
+    # results.md made again from the results, by this cgda: what the tests compare it with.
+    markdown = results_markdown(reproduction, results)
     target = root / DATA / name
-    target.mkdir(parents=True, exist_ok=True)
     written = []
-    markdown = (out / RESULTS_MD).read_text(encoding="utf-8")
-    for file_name in [RESULTS_JSON, RESULTS_MD, *_CITED.findall(markdown)]:
+    for file_name in _CITED.findall(markdown):
+        if not (out / file_name).is_file():
+            raise SettingsError(f"{out}: no {file_name}, which results.md cites (cgda reproduce {name} --resume)")
+        target.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(out / file_name, target / file_name)
         written.append(target / file_name)
+    atomic_write(target / RESULTS_JSON, source.read_bytes())
+    atomic_write(target / RESULTS_MD, markdown)
+    written += [target / RESULTS_JSON, target / RESULTS_MD]
     for page in documentation_files(root):
         text = page.read_text(encoding="utf-8")
         fresh = generated(text, page, root)

@@ -279,8 +279,8 @@ def results_markdown(reproduction: Reproduction, results: Mapping) -> str:
         "",
         "## How these figures were made",
         "",
-        f"- seeds: {len(seeds)}, {_seed_text(seeds)} (cgda.runner.reproduce.SEEDS: never used in development)",
-        f"- commit: {provenance['commit']}",
+        f"- seeds: {len(seeds)}, {seed_text(seeds)} (cgda.runner.reproduce.SEEDS: never used in development)",
+        f"- commit: {provenance['commit']} (the figures' analysis; each run's below)",
         f"- machine: {provenance['machine']}",
         f"- wall time: {_hours(wall)} over {len(runs)} run(s) ({'; '.join(map(_run_text, runs))})",
         "",
@@ -293,7 +293,7 @@ def results_markdown(reproduction: Reproduction, results: Mapping) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _seed_text(seeds: Sequence[int]) -> str:
+def seed_text(seeds: Sequence[int]) -> str:
     if len(seeds) > 1 and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
         return f"{seeds[0]}-{seeds[-1]}"
     return ", ".join(map(str, seeds))
@@ -301,7 +301,11 @@ def _seed_text(seeds: Sequence[int]) -> str:
 
 def _run_text(run: Mapping) -> str:
     workers = "every core" if run["workers"] is None else f"{run['workers']} worker(s)"
-    return f"{_hours(run['wall_s'])} from {run['started']}, {run['engine']} on {workers}, load {run['load']:.1f}"
+    commit = f", commit {run['commit']}" if "commit" in run else ""
+    return (
+        f"{_hours(run['wall_s'])} from {run['started']}, {run['cells_run']} cells run, {run['engine']} on {workers}, "
+        f"load {run['load']:.1f}{commit}"
+    )
 
 
 def _hours(seconds: float) -> str:
@@ -341,6 +345,7 @@ def _add_wall(out: Path, started: datetime, seconds: float, load: float, engine:
             "engine": engine,
             "workers": workers,
             "cells_run": sum(c["run"] for c in counts.values()),
+            "commit": provenance()["commit"],
         }
     )
     atomic_write(path, json.dumps({"runs": runs}, indent=1) + "\n")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from cgda.runner.reproduce import Reproduction, register
+from cgda.runner.reproduce import Reproduction, register, seed_text
 from cgda.runner.sweep_report import PAPER_TABLE_1, table_1, table_1_figure, table_1_markdown
 from cgda.stats import bootstrap_median, median_text, rate_text, wilson
 
@@ -109,6 +109,10 @@ def _strategy_files(parts: Mapping[str, list[dict]]) -> dict[str, bytes]:
     return {"success.png": rates_figure(rates, "success")} if rates else {}
 
 
+def _seeds(seeds: Sequence[int]) -> str:
+    return f"{len(seeds)} seed{'s' if len(seeds) > 1 else ''} ({seed_text(seeds)})"
+
+
 def _snippet_key(*names: str) -> str:
     return ".".join(names)
 
@@ -167,7 +171,7 @@ def _dmf_snippets(results: Mapping) -> dict[str, str]:
         "both": _dmf_rates_table(figures, "both"),
         "demonstrations": _dmf_rates_table(figures, "demonstrations"),
         "features": _dmf_rates_table(figures, "features"),
-        "seeds": f"{len(results['seeds'])} seeds ({results['seeds'][0]}-{results['seeds'][-1]})",
+        "seeds": _seeds(results["seeds"]),
     }
     for cell, rates in figures["cells"].items():
         for kind, rate in rates.items():
@@ -282,7 +286,7 @@ def _outcome_lines(results: Mapping, part: str) -> list[str]:
 
 
 def _strategy_snippets(results: Mapping, beside: Mapping[str, Mapping[str, str]], label: str) -> dict[str, str]:
-    snippets = {"seeds": f"{len(results['seeds'])} seeds ({results['seeds'][0]}-{results['seeds'][-1]})"}
+    snippets = {"seeds": _seeds(results["seeds"])}
     for part, rows in results["figures"]["strategies"].items():
         snippets[_snippet_key("table", part)] = _strategy_table(results, part, beside.get(part, {}), label)
         for strategy, figures in rows.items():
