@@ -153,61 +153,69 @@ def run_reproduction(
 
     Returns the content of ``out/results.json``. Each part's sweep goes into ``out/<part>/`` and keeps its own
     reports (:func:`cgda.runner.sweep_report.write_reports`); ``resume`` continues each part's
-    ``results.jsonl``. The parts' sweep files are read from ``folder``. The wall time is summed over the runs that made the results (``out/wall.json``).
+    ``results.jsonl``. The parts' sweep files are read from ``folder``. The wall time is summed over the runs
+    that made the results (``out/wall.json``). One run at a time writes into ``out`` (a lock beside it).
     """
-    from cgda.runner.sweep_report import write_reports
-
     reproduction = get_reproduction(name)
     chosen = seeds_of(seeds)
     sweeps = {
         part: with_seeds(load_sweep(reproduction.sweep_file(part, folder)), chosen) for part in reproduction.parts
     }
     out = Path(out)
-    cache = Path(cache) if cache is not None else out / "cache"
-    check_output_folder(out)
-    if not resume and any((out / part / RESULTS).exists() for part in [*sweeps, *reproduction.trials]):
-        raise SettingsError(f"{out} holds a reproduction's results: --resume continues it, or choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / OUTPUT_MARK).write_text("a reproduction's folder, written by cgda\n")
-    start, started = time.monotonic(), datetime.now(timezone.utc)
-    load = os.getloadavg()[0]
+    options = {"engine": engine, "workers": workers, "address": address}
+    with output_lock(out, "the reproduction folder"):
+        check_output_folder(out)
+        if not resume and any((out / part / RESULTS).exists() for part in [*sweeps, *reproduction.trials]):
+            raise SettingsError(f"{out} holds a reproduction's results: --resume continues it, or choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / OUTPUT_MARK).write_text("a reproduction's folder, written by cgda\n")
+        start, started, load = time.monotonic(), datetime.now(timezone.utc), os.getloadavg()[0]
+        counts = _run_parts(
+            reproduction, sweeps, chosen, out, Path(cache) if cache else out / "cache", resume, progress, options
+        )
+        wall = _add_wall(out, started, time.monotonic() - start, load, engine, workers, counts)
+        records = {
+            part: [r for r in read_results(out / part / RESULTS) if r["seed"] in chosen]
+            for part in [*sweeps, *reproduction.trials]
+        }
+        results = {
+            "name": name,
+            "title": reproduction.title,
+            "source": reproduction.source,
+            "seeds": list(chosen),
+            "parts": {part: _part_summary(_sweep_name(part, sweeps), records[part]) for part in records},
+            "provenance": {**provenance(), "runs": wall},
+            "figures": reproduction.analyse(records),
+        }
+        write_results(out, reproduction, results, reproduction.files(records))
+    return results
+
+
+def _run_parts(
+    reproduction: Reproduction,
+    sweeps: Mapping[str, Sweep],
+    seeds: Sequence[int],
+    out: Path,
+    cache: Path,
+    resume: bool,
+    progress: bool,
+    options: Mapping,
+) -> dict:
+    """Each part's sweep (then its reports), then each part's trials; their counts."""
+    from cgda.runner.sweep_report import write_reports
+
     counts = {}
     for part, sweep in sweeps.items():
         if progress:
-            print(f"reproduce {name}: {part} ({len(sweep.checked)} cells)", file=sys.stderr, flush=True)
-        counts[part] = run_sweep(
-            sweep,
-            out / part,
-            engine=engine,
-            workers=workers,
-            address=address,
-            resume=resume,
-            cache=cache,
-            progress=progress,
-        )
+            print(f"reproduce {reproduction.name}: {part} ({len(sweep.checked)} cells)", file=sys.stderr, flush=True)
+        counts[part] = run_sweep(sweep, out / part, resume=resume, cache=cache, progress=progress, **options)
         write_reports(out / part, counts[part])
     for part, trials in reproduction.trials.items():
         if progress:
-            print(
-                f"reproduce {name}: {part} ({len(trials.settings) * len(chosen)} trials)", file=sys.stderr, flush=True
-            )
-        counts[part] = run_trials(trials, chosen, out / part, engine=engine, workers=workers, address=address)
-    wall = _add_wall(out, started, time.monotonic() - start, load, engine, workers, counts)
-    records = {
-        part: [r for r in read_results(out / part / RESULTS) if r["seed"] in chosen]
-        for part in [*sweeps, *reproduction.trials]
-    }
-    results = {
-        "name": name,
-        "title": reproduction.title,
-        "source": reproduction.source,
-        "seeds": list(chosen),
-        "parts": {part: _part_summary(_sweep_name(part, sweeps), records[part]) for part in records},
-        "provenance": {**provenance(), "runs": wall},
-        "figures": reproduction.analyse(records),
-    }
-    write_results(out, reproduction, results, reproduction.files(records))
-    return results
+            total = len(trials.settings) * len(seeds)
+            print(f"reproduce {reproduction.name}: {part} ({total} trials)", file=sys.stderr, flush=True)
+        counts[part] = run_trials(trials, seeds, out / part, **options)
+    return counts
 
 
 def run_trials(
