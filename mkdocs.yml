@@ -94,4 +94,5 @@ nav:
       - Benchmarks: results/benchmarks.md
       - Reproduced, generated:
           - Block moving (DMF 2015): results/data/dmf-2015/results.md
+          - OET in a changing world: results/data/oet-2018/results.md
   - Changelog: changelog.md
