@@ -20,96 +20,26 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
 from cgda._io import OUTPUT_MARK, atomic_write, check_output_folder, output_lock, read_json_object
-from cgda.datasets import EXPERIMENTS
 from cgda.errors import SettingsError
-from cgda.registry import Registry
+from cgda.runner import reproductions  # noqa: F401  (registers cgda's own reproductions)
+from cgda.runner.reproduction import FOLDER, REPRODUCTIONS, Reproduction, Trials, seed_text
 from cgda.runner.sweep import RESULTS, Sweep, load_sweep, read_results, run_sweep
 
 # The reproductions' seeds: 20 that no test, documented figure or tuning uses (those take 0-199). A
 # reproduction's --seeds N takes the first N of them.
 SEEDS: tuple[int, ...] = tuple(range(1000, 1020))
-FOLDER = EXPERIMENTS / "reproduce"
 RESULTS_JSON = "results.json"
 RESULTS_MD = "results.md"
 WALL = "wall.json"
 
 
-@dataclass(frozen=True)
-class Trials:
-    """A part of a reproduction that is no sweep: independent trials, one job each on the engine, recorded as a
-    sweep's cells are (``results.jsonl``, one line each, ``--resume`` computing the missing ones).
-
-    Attributes
-    ----------
-    settings : tuple of dict
-        Each trial's settings (JSON-ready); every one runs on every seed.
-    function : callable
-        ``function(seed, settings) -> dict``: the trial's figures, JSON-ready, merged into its record. A
-        module-level function (the engine sends it to a worker by reference).
-    """
-
-    settings: tuple[dict, ...]
-    function: Callable[[int, dict], dict]
-
-
-@dataclass(frozen=True)
-class Reproduction:
-    """A published result to make again.
-
-    Attributes
-    ----------
-    name : str
-        ``cgda reproduce NAME``'s name.
-    title : str
-    source : str
-        The publication whose figures stand beside ours.
-    parts : tuple of str
-        Its sweep files, by name, in :data:`FOLDER` (``<part>.toml``).
-    trials : dict of str to Trials
-        Its parts that are no sweep (:class:`Trials`), by name; run after the sweeps.
-    analyse : callable
-        ``analyse({part: records}) -> figures``: the figures (JSON-ready) from each part's ``results.jsonl``.
-    render : callable
-        ``render(results) -> markdown``: the body of ``results.md`` from ``results.json``'s content.
-    snippets : callable
-        ``snippets(results) -> {key: markdown}``: the pieces the documentation cites, by key (see
-        :mod:`cgda.runner.publish`).
-    files : callable
-        ``files(out, records) -> {name: bytes}``: the figures (PNG) ``results.md`` cites; {} for none.
-    """
-
-    name: str
-    title: str
-    source: str
-    parts: tuple[str, ...]
-    analyse: Callable[[Mapping[str, list[dict]]], dict]
-    render: Callable[[Mapping], str]
-    snippets: Callable[[Mapping], dict[str, str]]
-    files: Callable[[Mapping[str, list[dict]]], dict[str, bytes]] = lambda records: {}
-    trials: Mapping[str, Trials] = dataclasses.field(default_factory=dict)
-
-    def sweep_file(self, part: str, folder: Path = FOLDER) -> Path:
-        return folder / f"{part}.toml"
-
-
-# cgda's own, and those of installed distributions (entry points in "cgda.reproductions": robots' recognition).
-REPRODUCTIONS: Registry[Reproduction] = Registry("reproduction", "cgda.reproductions")
-
-
-def register(reproduction: Reproduction) -> Reproduction:
-    return REPRODUCTIONS.register(reproduction.name)(reproduction)
-
-
 def get_reproduction(name: str) -> Reproduction:
     """The reproduction of that name; UnknownChoiceError listing the valid ones."""
-    import cgda.runner.reproductions  # noqa: F401  (registers cgda's own reproductions)
-
     return REPRODUCTIONS.choose(name)
 
 
@@ -299,12 +229,6 @@ def results_markdown(reproduction: Reproduction, results: Mapping) -> str:
         steps = ", ".join(f"{step} {seconds:.1f}" for step, seconds in summary["median_seconds"].items())
         lines.append(f"| {part} | {summary['cells']} | {summary['failed']} | {steps or '-'} |")
     return "\n".join(lines) + "\n"
-
-
-def seed_text(seeds: Sequence[int]) -> str:
-    if len(seeds) > 1 and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
-        return f"{seeds[0]}-{seeds[-1]}"
-    return ", ".join(map(str, seeds))
 
 
 def _run_text(run: Mapping) -> str:

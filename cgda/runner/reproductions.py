@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from cgda.runner.reproduce import Reproduction, register, seed_text
+from cgda.runner.reproduction import Reproduction, register, seed_text
 from cgda.runner.sweep_report import PAPER_TABLE_1, table_1, table_1_figure, table_1_markdown
 from cgda.stats import bootstrap_median, median_text, rate_text, wilson
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from cgda.demonstrations import Demonstration, DemonstrationSet
 from cgda.recognition import dmf_library, recognize
-from cgda.runner.reproduce import Reproduction, Trials
+from cgda.runner.reproduction import Reproduction, Trials
 from cgda.stats import rate_text, wilson
 from robots.tasks.block_moving.actions import ACTIONS, ActionTeacher, record_actions
 from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
