@@ -577,7 +577,9 @@ def _add_reproduce(commands) -> None:
         "the machine and the wall time. --publish copies them into the documentation instead.",
     )
     parser.add_argument("name", help="dmf-2015, paint, oet-2018, recognition")
-    parser.add_argument("--seeds", type=int, help="the first N of the 20 reproduction seeds 1000-1019 (default: all)")
+    parser.add_argument(
+        "--seeds", type=integer, help="the first N of the 20 reproduction seeds 1000-1019 (default: all)"
+    )
     _add_engine_options(parser, "the cells' steps run as jobs")
     parser.add_argument("--out", type=Path, help="output folder (default: reproductions/NAME)")
     parser.add_argument(
