@@ -299,18 +299,24 @@ def _paint_snippets(results: Mapping) -> dict[str, str]:
     return _strategy_snippets(results, {"paint": LAB_PAINT, "paint-from-lab": LAB_PAINT}, "the lab's logs")
 
 
-def _paint_render(results: Mapping) -> str:
-    snippets = _paint_snippets(results)
-    lines = [
-        "The lab's paint task: the 4 x 4 wall, the percentage painted as the one feature. Success: the camera sees "
-        "the whole wall painted after the arm withdrew. Evaluations: median (interquartile range; 95 % bootstrap "
-        "interval of the median), over the seeds whose run succeeded (to success) and over all.",
-    ]
-    titles = {"paint": "Taught in simulation (experiments/paint.toml)", "paint-from-lab": "From the lab's recordings"}
+def _strategies_render(results: Mapping, snippets: Mapping[str, str], intro: str, titles: Mapping[str, str]) -> str:
+    """A strategies reproduction's results.md: ``intro``, then per part its title, its table and its outcomes."""
+    lines = [intro]
     for part in results["figures"]["strategies"]:
         lines += ["", f"## {titles.get(part, part)}", "", snippets[_snippet_key("table", part)], ""]
         lines += _outcome_lines(results, part)
     return "\n".join([*lines, "", "![success per strategy](success.png)"]) + "\n"
+
+
+def _paint_render(results: Mapping) -> str:
+    return _strategies_render(
+        results,
+        _paint_snippets(results),
+        "The lab's paint task: the 4 x 4 wall, the percentage painted as the one feature. Success: the camera sees "
+        "the whole wall painted after the arm withdrew. Evaluations: median (interquartile range; 95 % bootstrap "
+        "interval of the median), over the seeds whose run succeeded (to success) and over all.",
+        {"paint": "Taught in simulation (experiments/paint.toml)", "paint-from-lab": "From the lab's recordings"},
+    )
 
 
 def _strategies_analyse(parts: Mapping[str, list[dict]]) -> dict:
@@ -337,18 +343,15 @@ def _oet_snippets(results: Mapping) -> dict[str, str]:
 
 
 def _oet_render(results: Mapping) -> str:
-    snippets = _oet_snippets(results)
-    lines = [
+    return _strategies_render(
+        results,
+        _oet_snippets(results),
         "The world changes under the robot, unknown to the executor: the red block pushed 6 cm 40 % of the way "
         "through the motion, or 3 painted squares wiped. OET (online) against the open-loop FTE and IET; success as "
         "the head camera judges it after the motion. The paper (Fernandez-Fernandez et al., IROS 2018) reports no "
         "rates to set beside these.",
-    ]
-    titles = {"block-perturbed": "Block moving, the red block pushed", "paint-perturbed": "Paint, 3 squares wiped"}
-    for part in results["figures"]["strategies"]:
-        lines += ["", f"## {titles.get(part, part)}", "", snippets[_snippet_key("table", part)], ""]
-        lines += _outcome_lines(results, part)
-    return "\n".join([*lines, "", "![success per strategy](success.png)"]) + "\n"
+        {"block-perturbed": "Block moving, the red block pushed", "paint-perturbed": "Paint, 3 squares wiped"},
+    )
 
 
 register(
