@@ -27,5 +27,6 @@ class Scene(Protocol):
 
 
 def add_floor(simulation: Simulation) -> None:
-    """Add the floor under the robot's soles (static, grey)."""
+    """Add the floor under the robot's soles (static, grey), which the robot stands on (:meth:`Simulation.ground`)."""
     simulation.add_box("floor", (2.5, 2.5, 0.01), (0.5, 0.0, FLOOR - 0.01), FLOOR_GREY)
+    simulation.ground("floor")

@@ -1,13 +1,20 @@
 """The sensed environment: a task's motions run in PyBullet's physics and seen by the head camera, whole or online.
 
 :class:`SensedEnvironment` (:class:`cgda.execution.Environment`) is verification, a physical experiment.
-PyBullet's motors drive the arm towards the planned joint trajectory within the URDF's limits, the held object
-hangs from the hand by a fixed constraint, everything collides, and every 40 ms the head camera renders a frame
+PyBullet's motors drive the arm towards the planned joint trajectory within the URDF's limits, the hand holds
+the object with its fingers (a grasp that can fail: :mod:`robots.simulation`), the whole robot collides with the
+world, and every 40 ms the head camera renders a frame
 that the task's perception (the code that sensed the demonstrations) turns into features. It runs a motion segment
 by segment (:meth:`SensedEnvironment.drive`), so an online executor can sense between waypoints and go back
 (:meth:`SensedEnvironment.save_state`, :meth:`SensedEnvironment.restore_state`); a whole verification
 (:meth:`SensedEnvironment.verify`) is one such drive, then the robot lets go (the object falls and settles)
 and withdraws its arm for a last look.
+
+At the start a person hands the robot the object: their hand holds it at its start while the robot's fingers
+close on it, then lets go; if the fingers closed on nothing, it falls. The report (:attr:`Verification.physics`)
+says how each grasp went, every contact as an interval with its largest normal force, the arm's tracking error
+at every physics step of every phase, and the success by prediction, truth and perception; the predicted
+outcome is taken, as the true one, after letting go (:meth:`robots.world.TaskWorld.let_go`).
 
 Three things are kept apart: the kinematic *prediction* (:mod:`robots.kinematic`), the simulator's *truth* (read
 from its state: body poses, contacts) and the camera's *perception*.
@@ -47,6 +54,14 @@ SETTLE_SECONDS = 2.0  # [s] at most, for what the robot let go of to come to res
 WITHDRAW_SECONDS = 1.0  # [s] the arm's move to its withdrawn pose
 
 
+def tracking_report(tracking: dict[str, list[float]]) -> dict:
+    """The arm's tracking error from :attr:`robots.simulation.Simulation.tracking` (phase -> [largest gap
+    [rad], when [s]]): the largest over every phase and when, and each phase's."""
+    phases = {phase: {"rad": worst[0], "at_s": worst[1]} for phase, worst in tracking.items()}
+    worst = max(phases.values(), key=lambda row: row["rad"], default={"rad": 0.0, "at_s": 0.0})
+    return {"tracking_error_rad": worst["rad"], "tracking_error_s": worst["at_s"], "tracking_error_phases": phases}
+
+
 @dataclass(frozen=True)
 class Verification:
     """One motion run in the physical world and sensed through the head camera.
@@ -62,11 +77,17 @@ class Verification:
         What perception made of each frame.
     outcome : dict
         The task's result (:meth:`robots.world.TaskWorld.outcome`) after the robot let go (where the
-        task does) and withdrew its arm: as perceived, true and predicted.
+        task does) and withdrew its arm: as perceived, true and predicted (the prediction's final features
+        after its own letting go, :meth:`robots.world.TaskWorld.let_go`).
     physics : dict
         ``time_step`` [s]; ``tracking_error_rad``, the largest gap between a commanded and the simulated arm
-        joint at a sample; ``contacts``, which bodies touched which and when first [s from the start];
+        joint at any physics step from the start to the last look, ``tracking_error_s`` when [s from the start]
+        and ``tracking_error_phases`` the same per phase (motion, finish, release, withdrawal, settling);
+        ``contacts``, every interval two bodies (or a robot link and a body) touched: ``bodies``, ``from_s``,
+        ``to_s``, ``max_normal_n``; ``grasps``, each closing of the hand (:class:`robots.simulation.Grasp`:
+        ``held``, ``closed_s``, ``slipped_s``, ``dropped_s``, ``released_s``, ``limit_n``, ``max_load_n``);
         ``settled``, whether what the robot let go of came to rest (None if it let go of nothing);
+        ``success``, the task's criterion on the prediction, the truth and the perception;
         ``simulated_s``, the simulated time in all.
     last_look : array of uint8, shape (height, width, 3)
         The head camera's colour image of the last look.
@@ -86,13 +107,10 @@ class SimulatorState:
     """A snapshot of a :class:`SensedEnvironment` (:meth:`SensedEnvironment.save_state`)."""
 
     bullet: int
-    held: str | None
+    notes: dict  # the simulation's (Simulation.notes): clock, contacts, tracking, grasps, the hold
     task_state: dict
     sensed: tuple
-    time: float
     frames: int
-    contacts: dict
-    tracking_error: float
     commanded: np.ndarray
 
 
@@ -130,12 +148,11 @@ class SensedEnvironment:
         self._task_state: dict = {}
         self._sensed: list[np.ndarray] = []
         self._frames = 0
-        self._tracking_error = 0.0
         self._commanded = setup.arm_start.copy()
 
     def _world(self) -> tuple[Simulation, Camera]:
         if self._live is None:
-            simulation = Simulation(self.setup.humanoid, renderer=self.renderer)
+            simulation = Simulation(self.setup.humanoid, renderer=self.renderer, acting=True)
             self.setup.scene.build(simulation)
             self._live = simulation, Camera(simulation, width=self.width, height=self.height)
         return self._live
@@ -153,17 +170,26 @@ class SensedEnvironment:
 
     # ------------------------------------------------------------------ segment by segment
 
-    def reset(self) -> None:
-        """The start: the arm at rest on the start pose, the task's objects in place, the held one in the hand."""
+    def reset(self, *, grasp: bool = True) -> None:
+        """The start: the arm at rest on the start pose, the task's objects in place, the held one handed to the
+        robot where it starts (a person holds it there while the fingers close on it, then lets go; without
+        ``grasp``, the fingers stay open: a snapshot restored next says how it is held)."""
         simulation, _ = self._world()
         setup, task = self.setup, self.setup.task
-        simulation.release()
+        simulation.open_hand()
         simulation.set_arm(setup.arm_start)
         task.reset_world(simulation, setup.scene)
+        simulation.set_pose(task.held_object, task.held_pose(setup.held_start, simulation.hand_pose()))
         simulation.set_position(task.held_object, setup.held_start)
-        simulation.hold(task.held_object, force=task.grip_force)
-        simulation.time, simulation.contacts = 0.0, {}
-        self._task_state, self._sensed, self._frames, self._tracking_error = {}, [], 0, 0.0
+        if grasp:
+            simulation.phase = "grasp"
+            simulation.carry(task.held_object, setup.held_start)
+            simulation.hold(task.held_object, force=task.grip_force)
+            simulation.put_down(task.held_object)
+        simulation.grasps = simulation.grasps[-1:] if grasp else []
+        simulation.restart_clock()
+        simulation.phase = "motion"
+        self._task_state, self._sensed, self._frames = {}, [], 0
         self._commanded = setup.arm_start.copy()
         self.perturbed = None
 
@@ -219,7 +245,6 @@ class SensedEnvironment:
                 simulation.command_arm(self._commanded + (target - self._commanded) * (k / steps), velocity)
                 self.setup.task.advance(simulation, self.setup.scene, self._task_state, 1)
             self._commanded = target
-            self._tracking_error = max(self._tracking_error, float(np.abs(simulation.arm() - target).max()))
             if sense:
                 perceived.append(self.perceive())
         return np.array(perceived).reshape(len(arm), -1)
@@ -229,29 +254,21 @@ class SensedEnvironment:
         simulation, _ = self._world()
         return SimulatorState(
             simulation.save_state(),
-            simulation.held,
+            simulation.notes(),
             {key: np.copy(value) for key, value in self._task_state.items()},
             tuple(self._sensed),
-            simulation.time,
             self._frames,
-            dict(simulation.contacts),
-            self._tracking_error,
             self._commanded.copy(),
         )
 
     def restore_state(self, state: SimulatorState) -> None:
-        """Return to a :meth:`save_state` snapshot (holding what was held then)."""
+        """Return to a :meth:`save_state` snapshot (holding what was held then, as it was held)."""
         simulation, _ = self._world()
-        if simulation.held != state.held:
-            simulation.release()
-            if state.held is not None:
-                simulation.hold(state.held, force=self.setup.task.grip_force)
         simulation.restore_state(state.bullet)
+        simulation.restore_notes(state.notes)
         self._task_state = {key: np.copy(value) for key, value in state.task_state.items()}
         self.setup.task.show_state(simulation, self.setup.scene, self._task_state)
         self._sensed, self._frames = list(state.sensed), state.frames
-        simulation.time, simulation.contacts = state.time, dict(state.contacts)
-        self._tracking_error = state.tracking_error
         self._commanded = state.commanded.copy()
         simulation.command_arm(self._commanded)
 
@@ -278,38 +295,42 @@ class SensedEnvironment:
         sample (n_steps, F): let the arm finish, let go, withdraw and look; the verification."""
         setup, task = self.setup, self.setup.task
         simulation, camera = self._world()
-        tracking_error = self._tracking_error
         # The last sample is a target the arm may still be on its way to: let it get there.
+        simulation.phase = "finish"
         self._finish(simulation, setup.arm_trajectories(trajectory[-1:])[0])
         settled = None
         if task.lets_go:
+            simulation.phase = "release"
             simulation.release()
             settled = simulation.settle(SETTLE_SECONDS)
+        simulation.phase = "withdrawal"
         self._withdraw(simulation)
         if task.lets_go:
+            simulation.phase = "settling"
             settled = simulation.settle(SETTLE_SECONDS) and settled
         look = camera.capture()
         self._sensed.append(self._sensor.sense(look))
         looked = task.track(np.array(self._sensed), "the last look")[-1]
         predicted = setup.predict(setup.arm_trajectories(trajectory))
+        # The prediction lets go too, so that its outcome is of the same moment as the true and perceived ones.
+        released = task.let_go(setup.scene, predicted[-1]) if task.lets_go else predicted[-1]
+        true = self.truth()
+        outcome = task.outcome(looked, true, released)
         physics = {
             "time_step": TIME_STEP,
-            "tracking_error_rad": tracking_error,
-            "contacts": [
-                {"bodies": list(pair), "first_s": first}
-                for pair, first in sorted(simulation.contacts.items(), key=lambda item: item[1])
-            ],
+            **tracking_report(simulation.tracking),
+            "contacts": simulation.contact_intervals(),
+            "grasps": [grasp.report() for grasp in simulation.grasps],
             "settled": settled,
+            "success": {
+                "prediction": bool(task.success(task.outcome(released, released, released))),
+                "truth": bool(task.success(task.outcome(true, true, true))),
+                "perception": bool(task.success(outcome)),
+            },
             "simulated_s": round(simulation.time, 6),
         }
         return Verification(
-            self.feature_names,
-            predicted,
-            np.array(truth),
-            np.array(perceived),
-            task.outcome(looked, self.truth(), predicted[-1]),
-            physics,
-            look.rgb,
+            self.feature_names, predicted, np.array(truth), np.array(perceived), outcome, physics, look.rgb
         )
 
     def _finish(self, simulation: Simulation, target: np.ndarray) -> None:
@@ -445,7 +466,7 @@ class OnlineWorld:
         # A new world, built as at the start, then the physics read back: no solver cache, contact or constraint
         # of the old one survives, so that a resumed run and an uninterrupted one go on alike.
         self.sensed.close()
-        self.sensed.reset()
+        self.sensed.reset(grasp=False)
         simulation = self.sensed.simulation
         descriptor, path = tempfile.mkstemp(suffix=".bullet")
         try:

@@ -3,12 +3,38 @@
 A physical world: gravity, a fixed time step (:data:`TIME_STEP`, PyBullet's 240 Hz), the humanoid's base
 fixed and every joint driven by PyBullet's position motors within the URDF's effort and velocity limits (the
 arm towards what :meth:`Simulation.command_arm` asks, the others held in the posture). Objects added with a
-mass are dynamic (they fall, slide, are pushed); without one they are static (table, wall, floor). A held object
-is attached to the hand by a fixed constraint at the grasp point (:meth:`Simulation.hold`); released, it falls
-and settles (:meth:`Simulation.settle`). The held object never collides with the hand holding it (the fingers
-would fight the constraint); the arm and the held object collide with everything else. The robot's links other
-than the moving arm's do not collide at all: they stand still, nothing reaches them, and leaving them out of
-the collision pairs makes a step several times cheaper.
+mass are dynamic (they fall, slide, are pushed); without one they are static (table, wall, floor).
+
+Two kinds of world. For teaching (the default) the robot is a backdrop: a person's hand moves the objects
+(:meth:`Simulation.carry`), and the robot's links other than the moving arm's do not collide (nothing reaches
+them; leaving them out makes a step several times cheaper). An *acting* world (``acting=True``, verification
+and OET) is the robot's own experiment: every link of the robot collides with the world (table, blocks, wall,
+board, floor), and the hand grasps with its fingers (:meth:`Simulation.hold`, a :class:`Grasp`):
+
+- PyBullet ignores URDF mimic joints, and Talos's reduced URDF fixes the fingers: the acting world loads a copy
+  of the URDF whose mimic joints are revolute, each driven by its own motor towards its multiple of the gripper
+  joint's angle, with the gripper joint's effort (1 N m on Talos). Pinocchio keeps the reduced model (the
+  fingers open, as before).
+- Holding closes the fingers (the motors, stepped, :data:`CLOSE_SECONDS` at most, until the fingers stop). The
+  object is held only if the closed fingers then touch it on both sides (contact points, within
+  :data:`TOUCH_DISTANCE`); a fixed constraint is then made *at that moment*, at the object's pose in the hand
+  as it is (nothing is moved into the hand). The constraint pulls with at most the grip's friction, the
+  friction coefficient between the fingers and the object times the fingers' normal force measured at that
+  moment (and never more than the task's grip force): beyond it, the object slides in the fingers (a *slip*,
+  once it moved :data:`SLIP_DISTANCE` from where it was taken), and once the fingers have not touched it on
+  both sides for :data:`DROP_STEPS` steps the hold gives way: the constraint goes and the object falls (a
+  *drop*). The constraint's force is read every step (the grasp's ``max_load_n``).
+- Letting go (:meth:`Simulation.release`) removes the constraint and opens the fingers; the hand and the object
+  collide throughout, before, while and after holding (no collision filter).
+
+Why a constraint made at contact rather than friction alone: PyBullet's friction between the gripper's mesh
+fingers and a box is a handful of contact points that come and go from step to step, and a friction-only grasp
+creeps, which would make the verification's outcome a property of the solver; the constraint holds exactly as
+far as the measured squeeze and friction allow, so a heavy object slips and falls, and a grasp closed beside an
+object holds nothing.
+
+Every step notes the contacts as intervals per pair of bodies (from, to [s], the largest normal force [N])
+and the gap between the arm's commanded and its simulated joints (:attr:`Simulation.tracking`, per phase).
 
 Placing things (:meth:`Simulation.set_arm`, :meth:`Simulation.set_position`) still teleports them: that is how
 a world is set up before it runs, and how the kinematic anchors read PyBullet's forward kinematics.
@@ -21,23 +47,33 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
+import hashlib
 import importlib.util
 import os
+import re
 import sys
+import tempfile
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from cgda.errors import SettingsError, UnknownChoiceError
-from robots.humanoid import Humanoid
+from robots.humanoid import Humanoid, share_directory
 
 RENDERERS = ("auto", "egl", "tiny")
 TIME_STEP = 1.0 / 240.0  # [s] PyBullet's default: its solver's contact and friction settings are tuned for it
 GRAVITY = 9.81  # [m/s^2]
 #: The fixed constraint of a grasp pulls with at most this force [N] (a firm grip of a light object).
 GRIP_FORCE = 60.0
+CLOSE_SECONDS = 1.2  # [s] at most, for the fingers to close (Talos's gripper closes 1.05 rad at 1 rad/s)
+TOUCH_DISTANCE = 0.002  # [m] a finger nearer the object than this touches it
+SLIP_DISTANCE = 0.003  # [m] a held object moved this far in the hand from where it was taken has slipped
+DROP_STEPS = 12  # physics steps (50 ms) without the fingers on both sides: the hold gives way
+SQUEEZE_STEPS = 10  # physics steps (42 ms) both jaws press on the object: the hand has closed
 _C_LIBRARY = ctypes.CDLL(None)
 
 
@@ -82,6 +118,80 @@ def pose_parts(pose: np.ndarray) -> tuple[list[float], list[float]]:
     return pose[:3, 3].tolist(), Rotation.from_matrix(pose[:3, :3]).as_quat().tolist()
 
 
+@dataclasses.dataclass
+class Grasp:
+    """One closing of the hand on an object, as it went (times [s] on the simulation's clock).
+
+    Attributes
+    ----------
+    body : str
+        The object the hand closed on.
+    closed_s : float
+        When the fingers had closed (stopped).
+    held : bool
+        Whether the closed fingers touched it on both sides, so that it was held.
+    limit_n : float
+        The most the hold pulls with [N]: the grip's friction (0 if not held).
+    slipped_s, dropped_s, released_s : float or None
+        When it first slid :data:`SLIP_DISTANCE` in the hand, when the hold gave way (it fell), when the hand let
+        go of it; None if it did not.
+    max_load_n : float
+        The largest force the hold pulled with [N] (PyBullet's constraint force, read every step).
+    """
+
+    body: str
+    closed_s: float
+    held: bool
+    limit_n: float = 0.0
+    slipped_s: float | None = None
+    dropped_s: float | None = None
+    released_s: float | None = None
+    max_load_n: float = 0.0
+
+    def report(self) -> dict:
+        """JSON-ready, times rounded to the microsecond."""
+        return {
+            key: (round(value, 6) if isinstance(value, float) else value)
+            for key, value in dataclasses.asdict(self).items()
+        }
+
+
+_MIMIC = re.compile(
+    r'(<joint name="([^"]+)" type=")fixed("(?:(?!</joint>).)*?<mimic joint="([^"]+)"'
+    r'(?:\s+multiplier="([^"]+)")?(?:\s+offset="([^"]+)")?)',
+    re.S,
+)
+
+
+def articulated_urdf(path: Path, drivers: set[str]) -> tuple[Path, dict[str, tuple[str, float, float]]]:
+    """A copy of the URDF at ``path`` whose fixed joints that mimic one of ``drivers`` are revolute (PyBullet
+    ignores mimic tags, and Talos's reduced URDF fixes its fingers), with its ``package://`` meshes made
+    absolute; and each such joint's (driving joint, multiplier, offset). Written once into the temporary folder.
+    """
+    text = Path(path).read_text()
+    mimics = {
+        m.group(2): (m.group(4), float(m.group(5) or 1.0), float(m.group(6) or 0.0))
+        for m in _MIMIC.finditer(text)
+        if m.group(4) in drivers
+    }
+    text = _MIMIC.sub(lambda m: m.group(1) + ("revolute" if m.group(4) in drivers else "fixed") + m.group(3), text)
+    text = text.replace("package://", f"{share_directory()}/")
+    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+    copy = Path(tempfile.gettempdir()) / f"cgda-{Path(path).stem}-articulated-{digest}.urdf"
+    if not copy.exists():
+        scratch = copy.with_suffix(f".{os.getpid()}.tmp")
+        scratch.write_text(text)
+        os.replace(scratch, copy)
+    return copy, mimics
+
+
+def _hand_joints(humanoid: Humanoid) -> set[str]:
+    """The joints that hang from the moving arm's last joint (the holding hand's gripper joints)."""
+    model = humanoid.model
+    last = model.getJointId(humanoid.arm_joint_names[-1])
+    return {model.names[joint] for joint in range(1, model.njoints) if model.parents[joint] == last}
+
+
 class Simulation:
     """A PyBullet world holding the humanoid in its posture.
 
@@ -92,6 +202,10 @@ class Simulation:
     renderer : {"auto", "egl", "tiny"}
         "egl" loads PyBullet's EGL plugin (OpenGL, on the CPU through Mesa where there is no GPU); "tiny" is
         PyBullet's software renderer; "auto" tries EGL and falls back to tiny.
+    acting : bool
+        The robot's own experiment (verification, OET): every link collides and the hand grasps with its
+        fingers (see the module's description). False (teaching): only the moving arm collides, the fingers are
+        fixed open, and :meth:`hold` is refused.
 
     Attributes
     ----------
@@ -109,9 +223,19 @@ class Simulation:
         Each link's parent link index.
     bodies : dict of str to int
         Body id of each object added by name.
+    contacts : dict of (str, str) to list of [float, float, float]
+        For each pair of bodies (or robot links) that touched, sorted by name: the intervals they touched,
+        [from, to [s], the largest normal force [N]].
+    grasps : list of Grasp
+        Every closing of the hand, in order.
+    tracking : dict of str to [float, float]
+        Per :attr:`phase`: the largest gap between the commanded and the simulated arm joints at a physics step
+        [rad], and when [s].
+    phase : str
+        What the robot is doing, for :attr:`tracking` ("motion" unless the caller says otherwise).
     """
 
-    def __init__(self, humanoid: Humanoid, *, renderer: str = "auto"):
+    def __init__(self, humanoid: Humanoid, *, renderer: str = "auto", acting: bool = False):
         if renderer not in RENDERERS:
             raise UnknownChoiceError("renderer", renderer, RENDERERS)
         self.humanoid = humanoid
@@ -119,8 +243,11 @@ class Simulation:
         try:
             # The EGL plugin only renders bodies created after it is loaded.
             self.renderer = self._load_renderer(renderer)
+            urdf, mimics = (
+                articulated_urdf(humanoid.urdf_path, _hand_joints(humanoid)) if acting else (humanoid.urdf_path, {})
+            )
             with quiet():
-                self.robot = pybullet.loadURDF(str(humanoid.urdf_path), useFixedBase=True, physicsClientId=self.client)
+                self.robot = pybullet.loadURDF(str(urdf), useFixedBase=True, physicsClientId=self.client)
         except BaseException:
             with quiet():
                 pybullet.disconnect(self.client)
@@ -137,12 +264,22 @@ class Simulation:
         self._grasp = np.eye(4)
         self._grasp[:3, 3] = humanoid.grasp_offset
         self.bodies: dict[str, int] = {}
-        self._held: tuple[int, int] | None = None  # (body, constraint)
+        self.acting = acting
+        self._held: tuple[int, int, np.ndarray, Grasp] | None = None  # (body, constraint, pose in hand, grasp)
+        self._apart = 0  # steps in a row the held object's fingers have not touched it on both sides
         self._carried: dict[int, int] = {}  # body -> constraint: objects a person's hand holds
         self.time = 0.0
-        self.contacts: dict[tuple[str, str], float] = {}
+        self.contacts: dict[tuple[str, str], list[list[float]]] = {}
+        self._touching: set[tuple[str, str]] = set()  # the pairs whose last interval is still open
+        self.grasps: list[Grasp] = []
+        self.tracking: dict[str, list[float]] = {}
+        self.phase = "motion"
         self._start_physics()
+        self._fingers = self._finger_joints(mimics)
+        self._finger_links = set().union(*(self.descendants(self._link_names[link]) for link in self._fingers))
         self._set_posture()
+        self._jaw_of = self._jaws()
+        self._reference = self.arm()
 
     def _start_physics(self) -> None:
         client = self.client
@@ -160,11 +297,35 @@ class Simulation:
         self._speed = {index: (joint[11] if joint[11] > 0 else 10.0) for index, joint in zip(self._motorized, info)}
         moving = self.arm_links()
         for link in self.links.values():
-            if link not in moving:
+            if link not in moving and not self.acting:
                 pybullet.setCollisionFilterGroupMask(self.robot, link, 0, 0, physicsClientId=client)
         self._link_names = {index: name for name, index in self.links.items()}
         self.arm_effort = np.array([self._effort[index] for index in self._arm])
         self.arm_speed = np.array([self._speed[index] for index in self._arm])
+
+    def _finger_joints(self, mimics: dict[str, tuple[str, float, float]]) -> dict[int, tuple[float, float]]:
+        """The holding hand's finger joints: PyBullet index -> (open, closed) angle [rad].
+
+        The driving joint (a revolute joint below the hand's wrist that mimic joints follow) opens at its
+        posture angle and closes at its limit farthest from it; each mimic joint follows it (multiplier, offset).
+        """
+        hand = self.descendants(self._link_names[self.parents[self.links[self.humanoid.hand_frame]]])
+        fingers: dict[int, tuple[float, float]] = {}
+        for driver in {driver for driver, _, _ in mimics.values()}:
+            index = self.joints.get(driver)
+            if index is None or index not in hand or index not in self._motorized:
+                continue
+            info = pybullet.getJointInfo(self.robot, index, physicsClientId=self.client)
+            model, q = self.humanoid.model, self.humanoid.reference_configuration
+            opened = float(q[model.idx_qs[model.getJointId(driver)]]) if model.existJointName(driver) else 0.0
+            closed = info[8] if abs(info[8] - opened) > abs(info[9] - opened) else info[9]
+            fingers[index] = (opened, closed)
+            for name, (source, multiplier, offset) in mimics.items():
+                if source == driver and name in self.joints:
+                    follower = self.joints[name]
+                    fingers[follower] = (multiplier * opened + offset, multiplier * closed + offset)
+                    self._effort[follower], self._speed[follower] = self._effort[index], self._speed[index]
+        return fingers
 
     def _load_renderer(self, renderer: str) -> str:
         if renderer == "tiny":
@@ -224,6 +385,7 @@ class Simulation:
         for index, angle in zip(self._arm, np.asarray(arm_q, dtype=float)):
             pybullet.resetJointState(self.robot, index, float(angle), 0.0, physicsClientId=self.client)
             self._drive(index, angle)
+        self._reference = np.array(arm_q, dtype=float)
 
     def command_arm(self, arm_q: np.ndarray, velocities: np.ndarray | None = None) -> None:
         """Send the arm's motors towards ``arm_q`` (n_joints,) [rad] (and ``velocities`` [rad/s]); :meth:`step`
@@ -231,15 +393,47 @@ class Simulation:
         velocities = np.zeros(len(self._arm)) if velocities is None else np.asarray(velocities, dtype=float)
         for index, angle, velocity in zip(self._arm, np.asarray(arm_q, dtype=float), velocities):
             self._drive(index, angle, velocity)
+        self._reference = np.array(arm_q, dtype=float)
 
     def step(self, n: int = 1) -> None:
-        """Advance the physics by ``n`` time steps, noting the first time each pair of bodies touched."""
+        """Advance the physics by ``n`` time steps, noting after each the contacts, the arm's tracking error
+        and how the held object's grasp holds."""
         for _ in range(n):
             pybullet.stepSimulation(physicsClientId=self.client)
             self.time += TIME_STEP
-            for contact in pybullet.getContactPoints(physicsClientId=self.client):
-                first, second = sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4])))
-                self.contacts.setdefault((first, second), round(self.time, 6))
+            self._note_contacts()
+            gap = float(np.abs(self.arm() - self._reference).max())
+            worst = self.tracking.setdefault(self.phase, [0.0, round(self.time, 6)])
+            if gap > worst[0]:
+                worst[:] = [gap, round(self.time, 6)]
+            if self._held is not None:
+                self._check_grasp()
+
+    def _note_contacts(self) -> None:
+        """Open, extend or close each pair's contact interval, with its largest normal force."""
+        now: dict[tuple[str, str], float] = {}
+        for contact in pybullet.getContactPoints(physicsClientId=self.client):
+            if contact[8] > TOUCH_DISTANCE:
+                continue
+            pair = tuple(sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4]))))
+            now[pair] = max(now.get(pair, 0.0), float(contact[9]))  # type: ignore[index]
+        time = round(self.time, 6)
+        for pair, force in now.items():
+            intervals = self.contacts.setdefault(pair, [])
+            if pair in self._touching:
+                intervals[-1][1], intervals[-1][2] = time, max(intervals[-1][2], force)
+            else:
+                intervals.append([time, time, force])
+        self._touching = set(now)
+
+    def contact_intervals(self) -> list[dict]:
+        """Every contact interval so far, JSON-ready, by when it began: bodies, from_s, to_s, max_normal_n."""
+        rows = [
+            {"bodies": list(pair), "from_s": start, "to_s": end, "max_normal_n": round(force, 4)}
+            for pair, intervals in self.contacts.items()
+            for start, end, force in intervals
+        ]
+        return sorted(rows, key=lambda row: (row["from_s"], row["bodies"]))
 
     def _name(self, body: int, link: int) -> str:
         if body == self.robot:
@@ -266,11 +460,40 @@ class Simulation:
                 return True
         return False
 
+    def notes(self) -> dict:
+        """A copy of what the steps noted so far (clock, contacts, tracking, grasps, the hold), to
+        :meth:`restore_notes` with the physics' snapshot of the same moment."""
+        return {
+            "time": self.time,
+            "contacts": {pair: [list(row) for row in rows] for pair, rows in self.contacts.items()},
+            "touching": set(self._touching),
+            "tracking": {phase: list(worst) for phase, worst in self.tracking.items()},
+            "phase": self.phase,
+            "grasps": [dataclasses.replace(grasp) for grasp in self.grasps],
+            "grip": self.grip(),
+        }
+
+    def restore_notes(self, notes: dict) -> None:
+        """Back to :meth:`notes` (after :meth:`restore_state` to the same moment): the hold is made again as it
+        was, without closing the fingers (the restored physics put them where they were)."""
+        self.time, self.phase = notes["time"], notes["phase"]
+        self.contacts = {pair: [list(row) for row in rows] for pair, rows in notes["contacts"].items()}
+        self._touching = set(notes["touching"])
+        self.tracking = {phase: list(worst) for phase, worst in notes["tracking"].items()}
+        self.regrip(notes["grip"], notes["grasps"])
+
+    def restart_clock(self) -> None:
+        """Time 0 from now: the notes of the steps so far are forgotten (the grasps' times count from now)."""
+        for grasp in self.grasps:
+            for key in ("closed_s", "slipped_s", "dropped_s", "released_s"):
+                if getattr(grasp, key) is not None:
+                    setattr(grasp, key, round(getattr(grasp, key) - self.time, 6))
+        self.time, self.contacts, self._touching, self.tracking = 0.0, {}, set(), {}
+
     def save_state(self) -> int:
         """A snapshot of the physics (poses, velocities, contacts) to :meth:`restore_state` later.
 
-        Constraints are not part of it: restore only while the same object is held (or none), as between the
-        waypoints of one motion.
+        Constraints are not part of it, nor what the steps noted: :meth:`notes` and :meth:`restore_notes`.
         """
         return pybullet.saveState(physicsClientId=self.client)
 
@@ -284,9 +507,8 @@ class Simulation:
 
     def arm(self) -> np.ndarray:
         """The arm's joint angles, shape (n_joints,) [rad]."""
-        return np.array(
-            [pybullet.getJointState(self.robot, index, physicsClientId=self.client)[0] for index in self._arm]
-        )
+        states = pybullet.getJointStates(self.robot, self._arm, physicsClientId=self.client)
+        return np.array([state[0] for state in states])
 
     def link_pose(self, link: str) -> np.ndarray:
         """Pose of a robot link in the base frame, shape (4, 4)."""
@@ -387,6 +609,60 @@ class Simulation:
         collision = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius, physicsClientId=self.client)
         return self._add(name, mass, collision, visual, position, friction)
 
+    def add_tool(
+        self,
+        name: str,
+        radius: float,
+        handle: Sequence[float],
+        position: Sequence[float] | np.ndarray,
+        rgba: Sequence[float],
+        *,
+        mass: float = 0.0,
+        friction: float = 0.6,
+        grip_friction: float = 1.0,
+    ) -> int:
+        """Add a tool: a spherical head of ``radius`` [m] centred at ``position`` [m] (the body's origin, where its
+        mass is; its surface's ``friction``) and a box handle along the body's +z, of ``handle`` (length, width,
+        thickness) [m] from the head's centre, for the fingers to close on (a rubber grip: ``grip_friction``).
+        The grasp frame's +z points back to the wrist: hand the tool over turned as the hand is
+        (:meth:`robots.world.TaskWorld.held_pose`). In a world that is not acting (teaching: a person's hand
+        carries the tool, :meth:`carry`) it is its head alone, as the camera saw it taught."""
+        if not self.acting:
+            return self.add_sphere(name, radius, position, rgba, mass=mass, friction=friction)
+        length, width, thickness = map(float, handle)
+        client, half = self.client, [0.5 * thickness, 0.5 * width, 0.5 * length]
+        visual = pybullet.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba), physicsClientId=client
+        )
+        collision = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half, physicsClientId=client)
+        if name in self.bodies:
+            raise SettingsError(f"an object named {name!r} exists already")
+        head = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius, physicsClientId=client)
+        look = pybullet.createVisualShape(
+            pybullet.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba), specularColor=[0.0] * 3, physicsClientId=client
+        )
+        body = pybullet.createMultiBody(
+            mass,
+            head,
+            look,
+            list(position),
+            linkMasses=[0.01 * mass],
+            linkCollisionShapeIndices=[collision],
+            linkVisualShapeIndices=[visual],
+            linkPositions=[[0.0, 0.0, 0.5 * length]],
+            linkOrientations=[[0.0, 0.0, 0.0, 1.0]],
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]],
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]],
+            linkParentIndices=[0],
+            linkJointTypes=[pybullet.JOINT_FIXED],
+            linkJointAxis=[[0.0, 0.0, 1.0]],
+            physicsClientId=client,
+        )
+        pybullet.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=client)
+        pybullet.changeDynamics(body, 0, lateralFriction=grip_friction, physicsClientId=client)
+        self.bodies[name] = body
+        return body
+
     def _add(
         self,
         name: str,
@@ -402,6 +678,14 @@ class Simulation:
         pybullet.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=self.client)
         self.bodies[name] = body
         return body
+
+    def ground(self, name: str) -> None:
+        """The robot stands on object ``name`` (the floor): no contact between them. With the base fixed, the
+        soles' contact would carry nothing and only push the legs against their motors, at a third of a step's
+        cost; everything else of the robot still collides with it."""
+        body = self._body(name)
+        for link in self.links.values():
+            pybullet.setCollisionFilterPair(self.robot, body, link, -1, 0, physicsClientId=self.client)
 
     def _body(self, name: str | int) -> int:
         if isinstance(name, int):
@@ -445,27 +729,66 @@ class Simulation:
             rgba = list(shape[7][:3]) + [1.0 if visible else 0.0]
             pybullet.changeVisualShape(self.robot, link, shapeIndex=index, rgbaColor=rgba, physicsClientId=self.client)
 
-    def hold(self, name: str, *, force: float = GRIP_FORCE) -> None:
-        """Grasp an object: its centre is put at the grasp point (its orientation kept) and a fixed constraint
-        attaches it there to the hand's link (pulling with at most ``force`` [N]). It no longer collides
-        with the hand (nor after :meth:`release`: the gripper opens around it)."""
+    def hold(self, name: str, *, force: float = GRIP_FORCE) -> Grasp:
+        """Close the hand's fingers on an object where it is (stepping the physics, :data:`CLOSE_SECONDS` at
+        most); it is held if the closed fingers touch it on both sides, by a fixed constraint made then, at its
+        pose in the hand, pulling with at most the grip's friction and never more than ``force`` [N] (see the
+        module's description). Whatever supports it meanwhile (a person's hand, :meth:`carry`) is the caller's.
+
+        Returns
+        -------
+        Grasp
+            Also appended to :attr:`grasps`; ``held`` False if the fingers closed on nothing (or one side).
+
+        Raises
+        ------
+        SettingsError
+            If the hand holds something already, or the world is not acting (its fingers are fixed).
+        """
         if self._held is not None:
             raise SettingsError(f"the hand holds {self.held!r} already")
+        if not self._fingers:
+            raise SettingsError(
+                f"the {self.humanoid.name} hand has no finger joints to close"
+                + ("" if self.acting else " in a world that is not acting (Simulation(..., acting=True))")
+            )
         body = self._body(name)
-        pose = self.pose(body)
-        pose[:3, 3] = self.hand_pose()[:3, 3]
-        self.set_pose(body, pose)
-        pybullet.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
+        self._drive_fingers(closed=True)
+        closed = np.array([shut for _, shut in self._fingers.values()])
+        still, both, squeeze, previous = 0, 0, [], self._finger_angles()
+        for _ in range(int(round(CLOSE_SECONDS / TIME_STEP))):
+            self.step()
+            angles = self._finger_angles()
+            # Closed once both jaws have pressed on the object for SQUEEZE_STEPS, or every finger stopped (on
+            # something, or shut).
+            jaws, normal, friction = self._finger_touch(body)
+            both, squeeze = (both + 1, [*squeeze, normal]) if jaws == {1, -1} else (0, [])
+            done = (np.abs(angles - previous) < 1e-4) | (np.abs(angles - closed) < 1e-3)
+            still, previous = (still + 1 if done.all() else 0), angles
+            if both >= SQUEEZE_STEPS or still >= 5:
+                break
+        grasp = Grasp(name, round(self.time, 6), held=both > 0)
+        self.grasps.append(grasp)
+        if grasp.held:
+            # The fingers stay where they closed, their motors pressing them on the object.
+            for index, angle in zip(self._fingers, angles):
+                self._drive(index, angle)
+            grasp.limit_n = float(min(force, friction * self._finger_friction() * np.mean(squeeze)))
+            self._attach(body, grasp, np.linalg.inv(self._hand_link_pose()) @ self.pose(body))
+        return grasp
+
+    def _hand_link_pose(self) -> np.ndarray:
+        """The hand link's centre-of-mass frame, shape (4, 4): a constraint's frame on a link is relative to it."""
         hand = self.links[self.humanoid.hand_frame]
-        for link in self.descendants(self._link_names[self.parents[hand]]):
-            pybullet.setCollisionFilterPair(self.robot, body, link, -1, 0, physicsClientId=self.client)
-        # A constraint's frame on a link is relative to the link's centre of mass, not to its URDF frame.
         state = pybullet.getLinkState(self.robot, hand, computeForwardKinematics=True, physicsClientId=self.client)
-        in_link = np.linalg.inv(pose_matrix(state[0], state[1])) @ pose
-        position, quaternion = pose_parts(in_link)
+        return pose_matrix(state[0], state[1])
+
+    def _attach(self, body: int, grasp: Grasp, in_hand: np.ndarray) -> None:
+        """The hold: a fixed constraint from the hand link to ``body`` at ``in_hand`` (4, 4), at most grasp.limit_n."""
+        position, quaternion = pose_parts(in_hand)
         constraint = pybullet.createConstraint(
             self.robot,
-            hand,
+            self.links[self.humanoid.hand_frame],
             body,
             -1,
             pybullet.JOINT_FIXED,
@@ -476,14 +799,88 @@ class Simulation:
             [0.0, 0.0, 0.0, 1.0],
             physicsClientId=self.client,
         )
-        pybullet.changeConstraint(constraint, maxForce=force, physicsClientId=self.client)
-        self._held = (body, constraint)
+        pybullet.changeConstraint(constraint, maxForce=grasp.limit_n, physicsClientId=self.client)
+        self._held, self._apart = (body, constraint, in_hand, grasp), 0
+
+    def _finger_angles(self) -> np.ndarray:
+        states = pybullet.getJointStates(self.robot, list(self._fingers), physicsClientId=self.client)
+        return np.array([state[0] for state in states])
+
+    def _drive_fingers(self, *, closed: bool) -> None:
+        for index, (opened, shut) in self._fingers.items():
+            self._drive(index, shut if closed else opened)
+
+    def _finger_friction(self) -> float:
+        link = next(iter(self._fingers))
+        return float(pybullet.getDynamicsInfo(self.robot, link, physicsClientId=self.client)[1])
+
+    def _finger_touch(self, body: int) -> tuple[set[int], float, float]:
+        """Which jaws of the hand touch ``body`` (+1, -1: :meth:`_jaws`), the sum of their normal forces [N], and
+        the largest friction coefficient of the object's parts they touch."""
+        sides, normal, friction = set(), 0.0, 0.0
+        for contact in pybullet.getContactPoints(self.robot, body, physicsClientId=self.client):
+            if contact[3] in self._jaw_of and contact[8] <= TOUCH_DISTANCE:
+                sides.add(self._jaw_of[contact[3]])
+                normal += float(contact[9])
+                part = pybullet.getDynamicsInfo(body, contact[4], physicsClientId=self.client)[1]
+                friction = max(friction, float(part))
+        return sides, normal, friction
+
+    def _jaws(self) -> dict[int, int]:
+        """Each finger link's jaw: the sign of its origin's y in the hand frame with the fingers open (the axis
+        they close along)."""
+        to_hand = np.linalg.inv(self.link_pose(self.humanoid.hand_frame))
+        return {
+            link: 1 if (to_hand @ self.link_pose(self._link_names[link]))[1, 3] > 0 else -1
+            for link in self._finger_links
+        }
+
+    def _check_grasp(self) -> None:
+        """One step of the hold: its load, whether the object slid in the hand, whether the hold gives way."""
+        assert self._held is not None
+        body, constraint, in_hand, grasp = self._held
+        load = float(np.linalg.norm(pybullet.getConstraintState(constraint, physicsClientId=self.client)[:3]))
+        grasp.max_load_n = max(grasp.max_load_n, load)
+        shift = np.linalg.norm((self._hand_link_pose() @ in_hand)[:3, 3] - self.position(body))
+        if grasp.slipped_s is None and shift > SLIP_DISTANCE:
+            grasp.slipped_s = round(self.time, 6)
+        self._apart = 0 if self._finger_touch(body)[0] == {1, -1} else self._apart + 1
+        if self._apart >= DROP_STEPS:
+            pybullet.removeConstraint(constraint, physicsClientId=self.client)
+            grasp.dropped_s = round(self.time, 6)
+            self._held = None
 
     def release(self) -> None:
-        """Let go of the held object (if any): the constraint goes, and the object falls when stepped."""
+        """Let go: the hold's constraint goes (if any) and the fingers open; the object falls when stepped."""
+        if self._held is not None:
+            pybullet.removeConstraint(self._held[1], physicsClientId=self.client)
+            self._held[3].released_s = round(self.time, 6)
+            self._held = None
+        self._drive_fingers(closed=False)
+
+    def open_hand(self) -> None:
+        """Put the fingers open, at rest (a teleport, to set a world up), letting go of what they held."""
+        self.release()
+        for index, (opened, _) in self._fingers.items():
+            pybullet.resetJointState(self.robot, index, opened, 0.0, physicsClientId=self.client)
+
+    def grip(self) -> dict | None:
+        """How the hand holds what it holds now, to :meth:`regrip` after a restored snapshot (None: nothing)."""
+        if self._held is None:
+            return None
+        body, _, in_hand, grasp = self._held
+        return {"body": self._name(body, -1), "in_hand": in_hand.tolist(), "grasp": len(self.grasps) - 1}
+
+    def regrip(self, grip: dict | None, grasps: Sequence[Grasp]) -> None:
+        """The hold of a :meth:`grip` record again (no closing, no stepping: the fingers are where a restored
+        snapshot put them), with the grasp records as they were then."""
         if self._held is not None:
             pybullet.removeConstraint(self._held[1], physicsClientId=self.client)
             self._held = None
+        self.grasps = [dataclasses.replace(grasp) for grasp in grasps]
+        if grip is not None:
+            grasp = self.grasps[grip["grasp"]]
+            self._attach(self._body(grip["body"]), grasp, np.array(grip["in_hand"]))
 
     @property
     def held(self) -> str | None:

@@ -61,7 +61,8 @@ class TaskWorld(Task):
     reach : float
         How far beyond the robot's grasp point the held object's centre is [m] (:class:`robots.humanoid.Humanoid`).
     grip_force : float
-        The most the grasp's fixed constraint pulls with [N] (:meth:`robots.simulation.Simulation.hold`).
+        The most the grasp's fixed constraint pulls with [N] (:meth:`robots.simulation.Simulation.hold`), at
+        most: the grip's friction may be less.
     truth_columns : tuple of str
         The columns of the simulator's ground truth written beside a taught set.
     """
@@ -84,6 +85,19 @@ class TaskWorld(Task):
 
     def reset_world(self, simulation, scene) -> None:
         """Put the scene's objects back where a verification starts them (the held one is placed by the hand)."""
+
+    def held_pose(self, held_start: np.ndarray, hand: np.ndarray) -> np.ndarray:
+        """The held object's pose (4, 4) when it is handed to the robot, its centre at ``held_start`` (3,) [m],
+        the grasp frame at ``hand`` (4, 4): by default square to the world (a block on the table); a tool is
+        handed turned as the hand is, its handle between the fingers."""
+        pose = np.eye(4)
+        pose[:3, 3] = held_start
+        return pose
+
+    def let_go(self, scene, features: np.ndarray) -> np.ndarray:
+        """The prediction's final features (F,) once the robot let go of the held object (for a task that
+        :attr:`lets_go`) and it came to rest: by default as they are."""
+        return features
 
     def after_step(self, simulation, scene, state: dict) -> None:
         """Called after every physics step of teaching and verification (to mark what the held tool touched, say).

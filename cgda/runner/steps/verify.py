@@ -27,7 +27,8 @@ from cgda.runner.steps.execute import Executed
 from cgda.tasks import Task, get_task
 
 # 2: the robot's sensing knows a turned block and where something in front cuts its view off.
-VERSION = 2
+# 3: the hand grasps with its fingers (a grasp that can fail), the whole robot collides, the report shows failures.
+VERSION = 3
 
 
 @dataclass(frozen=True)

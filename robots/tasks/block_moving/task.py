@@ -19,6 +19,7 @@ import numpy as np
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from robots.kinematic import hand_hull, reach
+from robots.scenes import FLOOR
 from robots.simulation import TIME_STEP
 from robots.tasks.base import SimulatedTask
 from robots.tasks.block_moving.features import BLOCK_FEATURES, UNITS, block_features
@@ -33,6 +34,7 @@ LIFT = 0.03  # [m] the held green block starts this far above the table
 START_DISTANCE = 0.15  # [m] from the red block, in the table's plane
 GREEN_ON_RED_TOLERANCE = 0.02  # [m]
 LIFT_OFF = 0.1  # [m] how far the hand rises, having let go, before it withdraws
+DRAW_BACK = 0.04  # [m] how far the hand draws back along its axis, having let go, before it rises
 START_CLEARANCE = 0.04  # [m] the least gap between the hand's hull and the red block at the start
 PUSH_SECONDS = 0.25  # [s] a perturbation's push of the red block, from rest to rest
 
@@ -200,14 +202,32 @@ class BlockMoving(SimulatedTask):
         return np.clip(held_start, low + 0.5 * scene.block_size, high)
 
     def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:
-        """First lift the hand straight up off the blocks (:data:`LIFT_OFF`), then back to the start: going straight
-        back, the hand would sweep through the blocks it has just let go of."""
-        grasp = setup.humanoid.hand_positions(arm)
+        """First draw the hand back along its own axis (:data:`DRAW_BACK`: the open fingers come off the block's
+        back end they held), then lift it straight up off the blocks (:data:`LIFT_OFF`), then back to the start:
+        lifted at once, an open finger would catch the block's edge; going straight back, the hand would sweep
+        through the blocks it has just let go of."""
+        pose = setup.humanoid.hand_poses(arm)
+        joints = np.array(self.evolved_joints)
         try:
-            up = reach(setup.humanoid, grasp + [0.0, 0.0, LIFT_OFF], arm, np.array(self.evolved_joints))
+            back = reach(setup.humanoid, pose[:3, 3] + DRAW_BACK * pose[:3, 2], arm, joints)
+            up = reach(setup.humanoid, setup.humanoid.hand_positions(back) + [0.0, 0.0, LIFT_OFF], back, joints)
         except SettingsError:
             return [setup.arm_withdrawn]
-        return [up, setup.arm_withdrawn]
+        return [back, up, setup.arm_withdrawn]
+
+    def let_go(self, scene: BlockScene, features: np.ndarray) -> np.ndarray:
+        """The green block falls straight down from where the prediction left it: onto the red block's top if
+        their footprints overlap, else onto the table if it is over it, else to the floor (it does not tip)."""
+        red, green = np.array(features[0:3], dtype=float), np.array(features[3:6], dtype=float)
+        size = scene.block_size
+        (x0, y0), (depth, width) = scene.table_centre, scene.table_size
+        if np.all(np.abs(green[:2] - red[:2]) < size):
+            green[2] = red[2] + size
+        elif abs(green[0] - x0) <= 0.5 * depth and abs(green[1] - y0) <= 0.5 * width:
+            green[2] = scene.rest_height
+        else:
+            green[2] = FLOOR + 0.5 * size
+        return block_features(red, green)
 
     def kinematic_features(self, scene: BlockScene, grasp_path, hand=None):
         red, green = blocks_meeting(

@@ -19,6 +19,9 @@ BRUSH_GREY = (0.25, 0.25, 0.28, 1.0)
 BOARD_BROWN = (0.55, 0.40, 0.25, 1.0)  # neither the wall's white nor the paint's blue, for the camera
 BRUSH_MASS = 0.05  # [kg]
 BRUSH_FRICTION = 0.1  # a wet brush slides on the wall
+# [m] length, width, thickness of the brush's handle, from the head's centre back to the robot's fingers (which
+# close on its end, 6 to 8 cm behind the head, Paint.reach): the fingers can slide along it when the brush is pressed.
+BRUSH_HANDLE = (0.08, 0.024, 0.016)
 
 
 @dataclass(frozen=True)
@@ -146,9 +149,10 @@ class PaintScene:
                 centre + [0.5 * self.thickness, 0.0, 0.0],
                 WALL_WHITE,
             )
-        simulation.add_sphere(
+        simulation.add_tool(
             "brush",
             self.brush_radius,
+            BRUSH_HANDLE,
             self.wall.centres.mean(axis=0) - [0.15, 0.0, 0.0],
             BRUSH_GREY,
             mass=BRUSH_MASS,

@@ -175,6 +175,13 @@ class Paint(SimulatedTask):
                     continue
         return [setup.arm_withdrawn]
 
+    def held_pose(self, held_start, hand):
+        """The brush is handed over turned as the hand is: its handle (:data:`.scene.BRUSH_HANDLE`) between the
+        fingers."""
+        pose = np.array(hand, dtype=float)
+        pose[:3, 3] = held_start
+        return pose
+
     def kinematic_features(self, scene: PaintScene, grasp_path, hand=None):
         return predicted_painted(scene, grasp_path, hand)
 
