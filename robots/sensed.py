@@ -87,7 +87,7 @@ class Verification:
         ``to_s``, ``max_normal_n``; ``grasps``, each closing of the hand (:class:`robots.simulation.Grasp`:
         ``held``, ``closed_s``, ``slipped_s``, ``dropped_s``, ``released_s``, ``limit_n``, ``max_load_n``);
         ``settled``, whether what the robot let go of came to rest (None if it let go of nothing);
-        ``success``, the task's criterion on the prediction, the truth and the perception;
+        ``success_by``, the task's criterion on the prediction, the truth and the perception;
         ``simulated_s``, the simulated time in all.
     last_look : array of uint8, shape (height, width, 3)
         The head camera's colour image of the last look.
@@ -322,7 +322,7 @@ class SensedEnvironment:
             "contacts": simulation.contact_intervals(),
             "grasps": [grasp.report() for grasp in simulation.grasps],
             "settled": settled,
-            "success": {
+            "success_by": {
                 "prediction": bool(task.success(task.outcome(released, released, released))),
                 "truth": bool(task.success(task.outcome(true, true, true))),
                 "perception": bool(task.success(outcome)),

@@ -17,12 +17,12 @@ board, floor), and the hand grasps with its fingers (:meth:`Simulation.hold`, a 
   fingers open, as before).
 - Holding closes the fingers (the motors, stepped, :data:`CLOSE_SECONDS` at most, until the fingers stop). The
   object is held only if the closed fingers then touch it on both sides (contact points, within
-  :data:`TOUCH_DISTANCE`); a fixed constraint is then made *at that moment*, at the object's pose in the hand
+  :data:`TOUCH_DISTANCE`; the motors then hold the fingers where they closed); a fixed constraint is then made *at that moment*, at the object's pose in the hand
   as it is (nothing is moved into the hand). The constraint pulls with at most the grip's friction, the
   friction coefficient between the fingers and the object times the fingers' normal force measured at that
   moment (and never more than the task's grip force): beyond it, the object slides in the fingers (a *slip*,
-  once it moved :data:`SLIP_DISTANCE` from where it was taken), and once the fingers have not touched it on
-  both sides for :data:`DROP_STEPS` steps the hold gives way: the constraint goes and the object falls (a
+  once it moved :data:`SLIP_DISTANCE` from where it was taken), and once the fingers have not been within
+  :data:`GRIP_GAP` of it on both sides for :data:`DROP_STEPS` steps the hold gives way: the constraint goes and the object falls (a
   *drop*). The constraint's force is read every step (the grasp's ``max_load_n``).
 - Letting go (:meth:`Simulation.release`) removes the constraint and opens the fingers; the hand and the object
   collide throughout, before, while and after holding (no collision filter).
@@ -73,6 +73,7 @@ CLOSE_SECONDS = 1.2  # [s] at most, for the fingers to close (Talos's gripper cl
 TOUCH_DISTANCE = 0.002  # [m] a finger nearer the object than this touches it
 SLIP_DISTANCE = 0.003  # [m] a held object moved this far in the hand from where it was taken has slipped
 DROP_STEPS = 12  # physics steps (50 ms) without the fingers on both sides: the hold gives way
+GRIP_GAP = 0.005  # [m] a closed jaw this near the held object still holds it (the fingers give a little)
 SQUEEZE_STEPS = 10  # physics steps (42 ms) both jaws press on the object: the hand has closed
 _C_LIBRARY = ctypes.CDLL(None)
 
@@ -487,7 +488,7 @@ class Simulation:
         for grasp in self.grasps:
             for key in ("closed_s", "slipped_s", "dropped_s", "released_s"):
                 if getattr(grasp, key) is not None:
-                    setattr(grasp, key, round(getattr(grasp, key) - self.time, 6))
+                    setattr(grasp, key, round(getattr(grasp, key) - self.time, 6) + 0.0)  # never -0.0
         self.time, self.contacts, self._touching, self.tracking = 0.0, {}, set(), {}
 
     def save_state(self) -> int:
@@ -770,7 +771,8 @@ class Simulation:
         grasp = Grasp(name, round(self.time, 6), held=both > 0)
         self.grasps.append(grasp)
         if grasp.held:
-            # The fingers stay where they closed, their motors pressing them on the object.
+            # The fingers stay where they closed, their motors holding them on the object: pressed further, two
+            # jaws driven each by its own motor would push the object about in the hand.
             for index, angle in zip(self._fingers, angles):
                 self._drive(index, angle)
             grasp.limit_n = float(min(force, friction * self._finger_friction() * np.mean(squeeze)))
@@ -814,12 +816,12 @@ class Simulation:
         link = next(iter(self._fingers))
         return float(pybullet.getDynamicsInfo(self.robot, link, physicsClientId=self.client)[1])
 
-    def _finger_touch(self, body: int) -> tuple[set[int], float, float]:
-        """Which jaws of the hand touch ``body`` (+1, -1: :meth:`_jaws`), the sum of their normal forces [N], and
-        the largest friction coefficient of the object's parts they touch."""
+    def _finger_touch(self, body: int, within: float = TOUCH_DISTANCE) -> tuple[set[int], float, float]:
+        """Which jaws of the hand are ``within`` [m] of ``body`` (+1, -1: :meth:`_jaws`), the sum of their normal
+        forces [N], and the largest friction coefficient of the object's parts they touch."""
         sides, normal, friction = set(), 0.0, 0.0
         for contact in pybullet.getContactPoints(self.robot, body, physicsClientId=self.client):
-            if contact[3] in self._jaw_of and contact[8] <= TOUCH_DISTANCE:
+            if contact[3] in self._jaw_of and contact[8] <= within:
                 sides.add(self._jaw_of[contact[3]])
                 normal += float(contact[9])
                 part = pybullet.getDynamicsInfo(body, contact[4], physicsClientId=self.client)[1]
@@ -844,7 +846,7 @@ class Simulation:
         shift = np.linalg.norm((self._hand_link_pose() @ in_hand)[:3, 3] - self.position(body))
         if grasp.slipped_s is None and shift > SLIP_DISTANCE:
             grasp.slipped_s = round(self.time, 6)
-        self._apart = 0 if self._finger_touch(body)[0] == {1, -1} else self._apart + 1
+        self._apart = 0 if self._finger_touch(body, GRIP_GAP)[0] == {1, -1} else self._apart + 1
         if self._apart >= DROP_STEPS:
             pybullet.removeConstraint(constraint, physicsClientId=self.client)
             grasp.dropped_s = round(self.time, 6)

@@ -11,15 +11,35 @@ from cgda import datasets
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--runslow", action="store_true", help="also run the slow simulation tests (CI does)")
+    parser.addoption(
+        "--teleport",
+        action="store_true",
+        help="run each physics test with the teleport mutant (tests/mutants/teleport.py) in place of the physics: "
+        "each must fail (CI does, with -m physics)",
+    )
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--teleport"):
+        mutated = pytest.mark.xfail(strict=True, reason="a physics test must fail when the physics teleports")
+        for item in items:
+            if "physics" in item.keywords:
+                item.add_marker(mutated)
     if config.getoption("--runslow"):
         return
     skip = pytest.mark.skip(reason="slow simulation test: run with --runslow")
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(autouse=True)
+def _teleport_mutant(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With --teleport, a physics test runs against the teleport mutant (tests/mutants/teleport.py)."""
+    if request.config.getoption("--teleport") and "physics" in request.keywords:
+        from mutants import teleport
+
+        teleport.install(monkeypatch)
 
 
 @pytest.fixture(scope="session")

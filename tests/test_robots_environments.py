@@ -46,6 +46,7 @@ def test_the_seed_chooses_where_the_green_block_starts():
 
 
 @pytest.mark.slow
+@pytest.mark.physics
 def test_a_gentle_motion_goes_as_predicted_and_is_perceived_as_it_goes():
     setup = task_setup("block-moving", seed=0)
     # Up and away from the red block (the green one starts on its -y side for seed 0), and back down a little.
@@ -61,7 +62,13 @@ def test_a_gentle_motion_goes_as_predicted_and_is_perceived_as_it_goes():
     np.testing.assert_allclose(verification.predicted, predicted)
     np.testing.assert_allclose(verification.truth, predicted, atol=0.01)  # the held block hangs in the hand
     np.testing.assert_allclose(verification.perceived, verification.truth, atol=0.01)
-    assert verification.physics["tracking_error_rad"] < 0.05 and verification.physics["settled"]
+    physics = verification.physics
+    assert 0.0 < physics["tracking_error_phases"]["motion"]["rad"] < 0.05 and physics["settled"]
+    # The fingers carried the block (0.98 N) without letting it slip; the whole run's contacts say so.
+    (grasp,) = physics["grasps"]
+    assert grasp["held"] and grasp["slipped_s"] is None and grasp["dropped_s"] is None
+    assert grasp["max_load_n"] > 0.5 and grasp["released_s"] > 0.0
+    assert physics["success_by"]["prediction"] == physics["success_by"]["truth"]
     assert verification.last_look.shape == (120, 160, 3)
 
 

@@ -1,6 +1,8 @@
 """The world can disagree with the plan: things fall, are pushed, and a brush off the wall paints nothing.
 
-Each of these would fail in a world that only renders the kinematic plan (bodies teleported, nothing stepped).
+Each of these fails in a world that only renders the kinematic plan (bodies teleported, nothing stepped): they are
+marked ``physics``, and ``pytest --runslow --teleport -m physics`` runs them against the teleport mutant
+(tests/mutants/teleport.py), expecting each to fail.
 """
 
 from __future__ import annotations
@@ -14,7 +16,16 @@ from robots.sensed import SensedEnvironment
 from robots.simulation import TIME_STEP, Simulation
 from robots.tasks.block_moving.scene import BlockScene
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.physics]
+
+
+def handed(simulation: Simulation, name: str, where: np.ndarray):
+    """A person holds object ``name`` at ``where`` while the robot's fingers close on it, then lets go."""
+    simulation.set_position(name, where)
+    simulation.carry(name, where)
+    grasp = simulation.hold(name)
+    simulation.put_down(name)
+    return grasp
 
 
 def straight_line(setup, points: np.ndarray, samples: int) -> np.ndarray:
@@ -31,28 +42,31 @@ def straight_line(setup, points: np.ndarray, samples: int) -> np.ndarray:
 
 def test_a_released_block_falls_to_the_table_and_settles():
     scene = BlockScene()
-    with Simulation(Humanoid(posture=scene.posture), renderer="tiny") as simulation:
+    with Simulation(Humanoid(posture=scene.posture, reach=0.07), renderer="tiny", acting=True) as simulation:
         scene.build(simulation)
         above = np.array([scene.red_home[0] + 0.05, scene.red_home[1] - 0.12, scene.rest_height + 0.08])
         simulation.set_arm(reach(simulation.humanoid, above, simulation.humanoid.arm_reference, np.arange(4)))
-        simulation.hold("green")
+        assert handed(simulation, "green", above).held
         simulation.step(24)
         np.testing.assert_allclose(simulation.position("green"), above, atol=0.003)  # held: it does not fall
+        released = simulation.time
         simulation.release()
         assert simulation.settle(2.0)
         landed = simulation.position("green")
         assert abs(landed[2] - scene.rest_height) < 0.002
-        np.testing.assert_allclose(landed[:2], above[:2], atol=0.01)
-        assert (
-            simulation.time < 2.0
-            and min(t for pair, t in simulation.contacts.items() if "green" in pair and "table" in pair) > 0.1
-        )
+        np.testing.assert_allclose(landed[:2], above[:2], atol=0.02)
+        landing = simulation.contacts[("green", "table")]
+        # It fell for about sqrt(2 h / g) = 0.11 s, then pressed on the table with about its weight.
+        assert simulation.time < released + 2.0 and landing[0][0] - released > 0.08
+        assert max(force for _, _, force in landing) > 0.5
 
 
 def test_a_motion_through_the_red_block_pushes_it():
     setup = task_setup("block-moving", seed=0)
     red, size = setup.scene.red_start, setup.scene.block_size
-    low = setup.scene.rest_height + 0.01
+    # The held block's centre 2 cm above its rest: its lower half meets the red one, the fingers clear the table
+    # (at 1 cm, a finger meets the table, which pushes it open, and the block drops: the hand then pushes red).
+    low = setup.scene.rest_height + 0.02
     # From the start, down beside the red block, then straight through where it stands and 8 cm past it.
     beside = red + [0.0, -0.09, 0.0]
     beside[2] = low
@@ -64,9 +78,8 @@ def test_a_motion_through_the_red_block_pushes_it():
     moved_seen = verification.perceived[-1, :3] - red
     assert np.linalg.norm(moved_true[:2]) > 0.03
     np.testing.assert_allclose(moved_seen, moved_true, atol=0.01)  # the camera sees where it went
-    assert any(
-        "red" in contact["bodies"] and "green" in contact["bodies"] for contact in verification.physics["contacts"]
-    )
+    pushes = [contact for contact in verification.physics["contacts"] if set(contact["bodies"]) == {"red", "green"}]
+    assert pushes and max(contact["max_normal_n"] for contact in pushes) > 0.1
     # The kinematic prediction knows the push too (robots.tasks.block_moving.prediction.blocks_meeting), roughly.
     assert np.linalg.norm(verification.predicted[-1, :3] - red) > 0.03
     assert np.linalg.norm(verification.predicted[-1, :3] - verification.truth[-1, :3]) < 0.03 + size
@@ -88,10 +101,13 @@ def test_a_brush_held_off_the_wall_paints_nothing():
     assert verification.truth.max() == 0.0 and verification.perceived.max() == 0.0
     assert verification.outcome["true_final_painted_percent"] == 0.0
     assert verification.outcome["final_painted_percent"] == 0.0
-    assert not any(
-        "brush" in contact["bodies"] and contact["first_s"] > 10 * TIME_STEP
-        for contact in verification.physics["contacts"]
-    )
+    wall = [c for c in verification.physics["contacts"] if "brush" in c["bodies"] and "gripper" not in str(c["bodies"])]
+    assert not any(contact["to_s"] > 10 * TIME_STEP for contact in wall)
+    # What held the brush off the wall was the fingers, pressing on its handle, and the hold carried its weight.
+    (grasp,) = verification.physics["grasps"]
+    assert grasp["held"] and grasp["dropped_s"] is None and grasp["max_load_n"] > 0.3
+    fingers = [c for c in verification.physics["contacts"] if "brush" in c["bodies"] and "gripper" in str(c["bodies"])]
+    assert fingers and max(contact["max_normal_n"] for contact in fingers) > 0.5
 
 
 def test_a_segment_driven_again_from_a_restored_state_senses_the_same():
@@ -110,4 +126,5 @@ def test_a_segment_driven_again_from_a_restored_state_senses_the_same():
         np.testing.assert_allclose(sensed.joint_positions(), where, atol=1e-6)
         sensed.forget_state(state)
     assert first.shape == (4, len(setup.feature_names))
-    assert np.abs(where - segment[-1]).max() < 0.05
+    # The motors carry the arm and the block: they lag their targets a little, and come near.
+    assert 1e-4 < np.abs(where - segment[-1]).max() < 0.05

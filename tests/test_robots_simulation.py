@@ -40,14 +40,20 @@ def test_pybullet_and_pinocchio_agree_on_the_hand(block_world):
     assert worst < 1e-3
 
 
+@pytest.mark.slow
+@pytest.mark.physics
 def test_a_held_object_hangs_at_the_grasp_point_while_the_motors_move_the_arm():
     scene = BlockScene()
-    humanoid = Humanoid(posture=scene.posture)
-    with Simulation(humanoid, renderer="tiny") as simulation:
+    humanoid = Humanoid(posture=scene.posture, reach=0.07)  # the block task's: held by its back end
+    with Simulation(humanoid, renderer="tiny", acting=True) as simulation:
         scene.build(simulation)
         start = np.array([scene.red_home[0] + 0.05, scene.red_home[1] - 0.12, scene.rest_height + 0.05])
         simulation.set_arm(reach(humanoid, start, humanoid.arm_reference, np.arange(4)))
-        simulation.hold("green")
+        simulation.set_position("green", start)
+        simulation.carry("green", start)  # a person holds it there while the fingers close on it
+        grasp = simulation.hold("green")
+        simulation.put_down("green")
+        assert grasp.held and 0.0 < grasp.closed_s < 1.0
         target = simulation.arm() + [0.15, -0.1, 0.1, -0.1, 0.0, 0.0, 0.0]
         simulation.command_arm(target)
         simulation.step(240)
@@ -55,6 +61,10 @@ def test_a_held_object_hangs_at_the_grasp_point_while_the_motors_move_the_arm():
         assert np.abs(simulation.arm() - target).max() < 0.01  # the motors got there within a second
         np.testing.assert_allclose(simulation.position("green"), humanoid.hand_positions(simulation.arm()), atol=0.003)
         assert np.linalg.norm(simulation.position("green") - start) > 0.03
+        # Both jaws press on it all along (their contact intervals lasted from the closing to now).
+        held = [rows for pair, rows in simulation.contacts.items() if "green" in pair and "gripper" in str(pair)]
+        assert len(held) >= 2 and all(rows[-1][1] == round(simulation.time, 6) for rows in held)
+        assert grasp.slipped_s is None and grasp.max_load_n > 0.5  # it carried the block's weight (0.98 N)
 
 
 def test_projection_and_back_projection_invert_each_other():

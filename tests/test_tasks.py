@@ -94,6 +94,7 @@ def test_a_task_teaches_within_its_limits(tmp_path, name):
 
 
 @pytest.mark.slow
+@pytest.mark.physics
 @pytest.mark.parametrize("name", TASKS)
 def test_a_task_verifies_a_motion_physically(name):
     task = get_task(name)
@@ -109,6 +110,13 @@ def test_a_task_verifies_a_motion_physically(name):
     assert np.all(np.abs(verification.truth[0] - predicted[0]) <= 0.02 * scale)
     assert isinstance(task.success(verification.outcome), bool)
     physics = verification.physics
-    assert physics["time_step"] > 0 and physics["tracking_error_rad"] < 0.05
-    assert all(set(contact) == {"bodies", "first_s"} for contact in physics["contacts"])
+    assert physics["time_step"] > 0 and 0.0 < physics["tracking_error_phases"]["motion"]["rad"] < 0.05
     assert physics["settled"] in (True, None)
+    # The fingers held the object all along, pressing on it: contacts with forces, from the start on.
+    assert physics["contacts"] and all(
+        set(contact) == {"bodies", "from_s", "to_s", "max_normal_n"} for contact in physics["contacts"]
+    )
+    fingers = [c for c in physics["contacts"] if task.held_object in c["bodies"] and "gripper" in str(c["bodies"])]
+    assert fingers and min(c["from_s"] for c in fingers) <= 0.01 and max(c["max_normal_n"] for c in fingers) > 0.5
+    (grasp,) = physics["grasps"]
+    assert grasp["held"] and grasp["dropped_s"] is None and grasp["max_load_n"] > 0.0

@@ -1,0 +1,1 @@
+"""Mutants of the project's components, for tests that must tell the real thing from them."""
