@@ -416,8 +416,8 @@ class Simulation:
         for contact in pybullet.getContactPoints(physicsClientId=self.client):
             if contact[8] > TOUCH_DISTANCE:
                 continue
-            pair = tuple(sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4]))))
-            now[pair] = max(now.get(pair, 0.0), float(contact[9]))  # type: ignore[index]
+            first, second = sorted((self._name(contact[1], contact[3]), self._name(contact[2], contact[4])))
+            now[first, second] = max(now.get((first, second), 0.0), float(contact[9]))
         time = round(self.time, 6)
         for pair, force in now.items():
             intervals = self.contacts.setdefault(pair, [])
@@ -756,7 +756,8 @@ class Simulation:
         body = self._body(name)
         self._drive_fingers(closed=True)
         closed = np.array([shut for _, shut in self._fingers.values()])
-        still, both, squeeze, previous = 0, 0, [], self._finger_angles()
+        still, both, previous = 0, 0, self._finger_angles()
+        squeeze: list[float] = []  # the jaws' normal force [N] at each step both have pressed on the object
         for _ in range(int(round(CLOSE_SECONDS / TIME_STEP))):
             self.step()
             angles = self._finger_angles()
@@ -893,7 +894,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ a person's hand
 
-    def carry(self, name: str, position: Sequence[float], *, force: float = GRIP_FORCE) -> None:
+    def carry(self, name: str, position: Sequence[float] | np.ndarray, *, force: float = GRIP_FORCE) -> None:
         """A person's hand takes the object (the first time) and pulls it towards ``position`` [m], its
         orientation kept: a fixed constraint to the world whose anchor moves, so that what it carries pushes
         what it meets."""
