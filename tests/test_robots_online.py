@@ -119,7 +119,9 @@ def test_oet_in_the_pushed_block_world_resumed_between_waypoints_ends_as_an_unin
 def test_the_model_measures_the_held_blocks_tilt_from_where_the_hand_took_it_square():
     with _world("block-moving") as sensed:
         world = sensed.online()
-        turned = world.joint_positions() + [0.0, 0.3, 0.5, 0.0]  # [rad] the hand turns the green block aslant
+        # [rad] the hand turns the green block aslant, up and away from the table (turned down towards it, as
+        # [0, 0.3, 0.5, 0], a finger meets the table and the block drops out of the hand)
+        turned = world.joint_positions() + [0.0, -0.2, -0.6, 0.0]
         world.drive(waypoints_to_trajectory(world.joint_positions(), turned[None], 8)[1:])
         setup = world.model().setup
         np.testing.assert_array_equal(setup.arm_start, sensed.setup.arm_start)
