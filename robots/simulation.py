@@ -883,6 +883,9 @@ class Simulation:
         self.grasps = [dataclasses.replace(grasp) for grasp in grasps]
         if grip is not None:
             grasp = self.grasps[grip["grasp"]]
+            # The fingers' motors hold them where the snapshot has them, as when they closed.
+            for index, angle in zip(self._fingers, self._finger_angles()):
+                self._drive(index, angle)
             self._attach(self._body(grip["body"]), grasp, np.array(grip["in_hand"]))
 
     @property

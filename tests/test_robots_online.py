@@ -137,3 +137,19 @@ def test_the_model_measures_the_held_blocks_tilt_from_where_the_hand_took_it_squ
         true = half * np.abs(np.array(pybullet.getMatrixFromQuaternion(quaternion)).reshape(3, 3)[2]).sum()
         assert true > half + 0.005  # it is aslant
         assert abs(predicted - true) < 1e-3
+
+
+@pytest.mark.slow
+def test_a_checkpoint_and_a_resume_keep_the_block_in_the_hand():
+    with _world("block-moving") as sensed:
+        world = sensed.online()
+        up = world.joint_positions() + [0.0, -0.1, -0.2, 0.0]
+        path = waypoints_to_trajectory(world.joint_positions(), up[None], 10)[1:]
+        world.drive(path[:4])
+        state = world.save_state()  # the world is built anew and read back: the hold is made again
+        world.drive(path[4:])
+        assert sensed.simulation.held == "green" and sensed.simulation.grasps[0].dropped_s is None
+        world.restore_state(state)
+        world.drive(path[4:])
+        (grasp,) = sensed.simulation.grasps
+        assert sensed.simulation.held == "green" and grasp.held and grasp.dropped_s is None
