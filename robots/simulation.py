@@ -72,7 +72,8 @@ GRIP_FORCE = 60.0
 CLOSE_SECONDS = 1.2  # [s] at most, for the fingers to close (Talos's gripper closes 1.05 rad at 1 rad/s)
 TOUCH_DISTANCE = 0.002  # [m] a finger nearer the object than this touches it
 SLIP_DISTANCE = 0.003  # [m] a held object moved this far in the hand from where it was taken has slipped
-DROP_STEPS = 12  # physics steps (50 ms) without the fingers on both sides: the hold gives way
+DROP_STEPS = 24  # physics steps (100 ms) without the fingers on both sides: the hold gives way (a brush
+# knocked about in the hand by the wall leaves a jaw for up to ~60 ms and is caught again)
 GRIP_GAP = 0.005  # [m] a closed jaw this near the held object still holds it (the fingers give a little)
 SQUEEZE_STEPS = 10  # physics steps (42 ms) both jaws press on the object: the hand has closed
 _C_LIBRARY = ctypes.CDLL(None)
@@ -268,6 +269,7 @@ class Simulation:
         self.acting = acting
         self._held: tuple[int, int, np.ndarray, Grasp] | None = None  # (body, constraint, pose in hand, grasp)
         self._apart = 0  # steps in a row the held object's fingers have not touched it on both sides
+        self._closed_at = np.zeros(0)  # the finger joints' angles [rad] where they closed on the held object
         self._carried: dict[int, int] = {}  # body -> constraint: objects a person's hand holds
         self.time = 0.0
         self.contacts: dict[tuple[str, str], list[list[float]]] = {}
@@ -774,6 +776,7 @@ class Simulation:
         if grasp.held:
             # The fingers stay where they closed, their motors holding them on the object: pressed further, two
             # jaws driven each by its own motor would push the object about in the hand.
+            self._closed_at = angles
             for index, angle in zip(self._fingers, angles):
                 self._drive(index, angle)
             grasp.limit_n = float(min(force, friction * self._finger_friction() * np.mean(squeeze)))
@@ -872,7 +875,12 @@ class Simulation:
         if self._held is None:
             return None
         body, _, in_hand, grasp = self._held
-        return {"body": self._name(body, -1), "in_hand": in_hand.tolist(), "grasp": len(self.grasps) - 1}
+        return {
+            "body": self._name(body, -1),
+            "in_hand": in_hand.tolist(),
+            "grasp": len(self.grasps) - 1,
+            "fingers": self._closed_at.tolist(),
+        }
 
     def regrip(self, grip: dict | None, grasps: Sequence[Grasp]) -> None:
         """The hold of a :meth:`grip` record again (no closing, no stepping: the fingers are where a restored
@@ -883,8 +891,9 @@ class Simulation:
         self.grasps = [dataclasses.replace(grasp) for grasp in grasps]
         if grip is not None:
             grasp = self.grasps[grip["grasp"]]
-            # The fingers' motors hold them where the snapshot has them, as when they closed.
-            for index, angle in zip(self._fingers, self._finger_angles()):
+            # The fingers' motors hold them where they closed, as before the snapshot.
+            self._closed_at = np.array(grip["fingers"])
+            for index, angle in zip(self._fingers, self._closed_at):
                 self._drive(index, angle)
             self._attach(self._body(grip["body"]), grasp, np.array(grip["in_hand"]))
 
