@@ -685,8 +685,12 @@ class Simulation:
     def ground(self, name: str) -> None:
         """The robot stands on object ``name`` (the floor): no contact between them. With the base fixed, the
         soles' contact would carry nothing and only push the legs against their motors, at a third of a step's
-        cost; everything else of the robot still collides with it."""
+        cost; everything else of the robot still collides with it. In a world that is not acting nothing changes:
+        only the moving arm collides there, and it cannot reach the floor (a filter would reorder PyBullet's
+        contact pairs, and the taught sets would differ in the last digits)."""
         body = self._body(name)
+        if not self.acting:
+            return
         for link in self.links.values():
             pybullet.setCollisionFilterPair(self.robot, body, link, -1, 0, physicsClientId=self.client)
 
