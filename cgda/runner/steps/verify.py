@@ -29,7 +29,8 @@ from cgda.tasks import Task, get_task
 
 # 2: the robot's sensing knows a turned block and where something in front cuts its view off.
 # 3: what the camera saw (seen, perceived_unknown): an outcome it did not see is unknown.
-VERSION = 3
+# 4: the hand grasps with its fingers (a grasp that can fail), the whole robot collides, the report shows failures.
+VERSION = 4
 
 
 @dataclass(frozen=True)
