@@ -94,4 +94,8 @@ nav:
       - Perception: results/perception.md
       - A world you can vary: results/world.md
       - Benchmarks: results/benchmarks.md
+      - Reproduced, generated:
+          - Block moving (DMF 2015): results/data/dmf-2015/results.md
+          - OET in a changing world: results/data/oet-2018/results.md
+          - Paint: results/data/paint/results.md
   - Changelog: changelog.md
