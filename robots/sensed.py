@@ -47,7 +47,7 @@ import pybullet
 from robots.camera import Camera
 from robots.kinematic import FRAME_PERIOD, KinematicEnvironment, TaskSetup
 from robots.perception import Seen, unknown_outcome
-from robots.simulation import TIME_STEP, Simulation
+from robots.simulation import TIME_STEP, Grasp, Simulation
 from robots.world import Perturbation
 
 FINISH_SECONDS = 1.0  # [s] at most, after the last sample, for the arm to come to rest on it
@@ -412,7 +412,10 @@ class WorldState:
 
     @classmethod
     def from_data(cls, data: dict) -> WorldState:
-        snapshot = SimulatorState(**data["snapshot"])
+        fields = dict(data["snapshot"])
+        # asdict made the grasp records dicts: they are Grasps again, as the simulation's notes hold them.
+        fields["notes"] = {**fields["notes"], "grasps": [Grasp(**grasp) for grasp in fields["notes"]["grasps"]]}
+        snapshot = SimulatorState(**fields)
         return cls(data["bullet"], snapshot, data["perceived"], data["truth"], data["perturbed"])
 
 

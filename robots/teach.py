@@ -17,8 +17,8 @@ every 40 ms the head camera renders a frame and perception turns it into feature
   and the value is the tracker's (the last sighting held: an object hidden for a moment behind another, say)
   (CSV with a header: time and the features).
 
-A demonstration whose last frame did not see every feature is refused (:class:`cgda.errors.SettingsError`):
-its outcome, what the teacher achieved, would be a guess, and the taught goal would end on it.
+A feature not seen keeps its last sighting, as the lab's tracker did, also at a demonstration's end (the person's
+arm may still hide a block there as they withdraw); the mask says which samples those are.
 
 Everything follows from the seed: the same call writes the same files.
 """
@@ -298,14 +298,10 @@ def save_taught(task: TaskWorld | str, recorded: Sequence[Recorded], *, seed: in
 
 def _seen(task: TaskWorld, sensed: np.ndarray, name: str, times: np.ndarray) -> Demonstration:
     """Where the camera saw each feature of a demonstration's raw measurements ``sensed`` (n_steps, R) at ``times``
-    (n_steps,) [s], (n_steps, F) of 1 and 0; a demonstration whose last frame missed one is refused."""
+    (n_steps,) [s], (n_steps, F) of 1 and 0. A feature not seen (even at the end, where the person's arm may
+    still hide a block) keeps its last sighting in the demonstration, as the lab's tracker did; this mask says
+    which samples those are."""
     seen = task.seen(sensed)
-    unseen = seen.unseen_at_last(f"its end ({times[-1]:.2f} s)")
-    if unseen is not None:
-        raise SettingsError(
-            f"{task.name} {name}: {unseen}: the teacher's outcome is out of the camera's view, so the demonstration "
-            "would end on a guess (the last sighting); the scene must keep it in view"
-        )
     return Demonstration(name, times, seen.features.astype(float), task.feature_names)
 
 

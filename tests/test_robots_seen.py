@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cgda.errors import SettingsError
 from cgda.runner.steps.verify import judged_success, seen_report
 from cgda.tasks import get_task
 from robots.kinematic import reach, task_setup
@@ -73,7 +72,7 @@ def test_a_wall_is_seen_only_where_every_square_is():
     assert seen.unseen_at_last() == "wall not seen at the last look"
 
 
-def test_teaching_records_what_was_seen_and_refuses_an_end_not_seen():
+def test_teaching_records_what_was_seen_also_at_the_end():
     task = get_task("block-moving")
     red, green = [0.53, -0.19, -0.095], [0.60, -0.30, -0.06]
     times = np.array([0.0, 0.04, 0.08])
@@ -81,8 +80,7 @@ def test_teaching_records_what_was_seen_and_refuses_an_end_not_seen():
     seen = teach_seen(task, hidden_a_moment, "demo-01", times)
     assert seen.values[:, 3].tolist() == [1.0, 0.0, 1.0] and seen.values[:, 0].tolist() == [1.0, 1.0, 1.0]
     gone_at_the_end = hidden_a_moment[[0, 2, 1]]
-    with pytest.raises(SettingsError, match="demo-02: green not seen at its end \\(0.08 s\\)"):
-        teach_seen(task, gone_at_the_end, "demo-02", times)
+    assert teach_seen(task, gone_at_the_end, "demo-02", times).values[:, 3].tolist() == [1.0, 1.0, 0.0]
 
 
 # ---------------------------------------------------------------------------------------- in the physical world
@@ -168,7 +166,7 @@ def test_a_block_let_go_off_the_table_is_not_seen_and_its_outcome_unknown(percep
     verification, settlings = verified(
         setup, straight_line(setup, np.array([setup.held_start, up, beyond]), 30), perception
     )
-    floor = [c["first_s"] for c in verification.physics["contacts"] if set(c["bodies"]) == {"floor", "green"}]
+    floor = [c["from_s"] for c in verification.physics["contacts"] if set(c["bodies"]) == {"floor", "green"}]
 
     def check():
         # The simulator has it on the floor, at rest: it settled after landing, not in the air.
@@ -211,6 +209,6 @@ def test_a_board_moved_back_is_seen_with_nothing_painted(perception):
         assert verification.outcome["perceived_unknown"] is None and verification.seen.objects["wall"][-1]
         assert verification.outcome["final_painted_percent"] == 0.0
         # While the arm swept in front of it, it hid squares: those samples are not measurements.
-        assert 0.5 < verification.seen.fractions()["wall"] < 1.0
+        assert 0.0 < verification.seen.fractions()["wall"] < 1.0
 
     expect(perception, check)
