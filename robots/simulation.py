@@ -469,7 +469,7 @@ class Simulation:
         return {
             "time": self.time,
             "contacts": {pair: [list(row) for row in rows] for pair, rows in self.contacts.items()},
-            "touching": set(self._touching),
+            "touching": tuple(sorted(self._touching)),  # a tuple: a checkpoint holds data, no sets
             "tracking": {phase: list(worst) for phase, worst in self.tracking.items()},
             "phase": self.phase,
             "grasps": [dataclasses.replace(grasp) for grasp in self.grasps],
