@@ -117,7 +117,9 @@ def test_oet_in_the_pushed_block_world_resumed_between_waypoints_ends_as_an_unin
 def test_the_model_measures_the_held_blocks_tilt_from_where_the_hand_took_it_square():
     with _world("block-moving") as sensed:
         world = sensed.online()
-        turned = world.joint_positions() + [0.0, 0.3, 0.5, 0.0]  # [rad] the hand turns the green block aslant
+        # [rad] the hand turns the green block aslant, up and away from the table (turned down towards it, as
+        # [0, 0.3, 0.5, 0], a finger meets the table and the block drops out of the hand)
+        turned = world.joint_positions() + [0.0, -0.2, -0.6, 0.0]
         world.drive(waypoints_to_trajectory(world.joint_positions(), turned[None], 8)[1:])
         setup = world.model().setup
         np.testing.assert_array_equal(setup.arm_start, sensed.setup.arm_start)
@@ -133,3 +135,19 @@ def test_the_model_measures_the_held_blocks_tilt_from_where_the_hand_took_it_squ
         true = half * np.abs(np.array(pybullet.getMatrixFromQuaternion(quaternion)).reshape(3, 3)[2]).sum()
         assert true > half + 0.005  # it is aslant
         assert abs(predicted - true) < 1e-3
+
+
+@pytest.mark.slow
+def test_a_checkpoint_and_a_resume_keep_the_block_in_the_hand():
+    with _world("block-moving") as sensed:
+        world = sensed.online()
+        up = world.joint_positions() + [0.0, -0.1, -0.2, 0.0]
+        path = waypoints_to_trajectory(world.joint_positions(), up[None], 10)[1:]
+        world.drive(path[:4])
+        state = world.save_state()  # the world is built anew and read back: the hold is made again
+        world.drive(path[4:])
+        assert sensed.simulation.held == "green" and sensed.simulation.grasps[0].dropped_s is None
+        world.restore_state(state)
+        world.drive(path[4:])
+        (grasp,) = sensed.simulation.grasps
+        assert sensed.simulation.held == "green" and grasp.held and grasp.dropped_s is None
