@@ -268,6 +268,9 @@ class Simulation:
         self.bodies: dict[str, int] = {}
         self.acting = acting
         self._held: tuple[int, int, np.ndarray, Grasp] | None = None  # (body, constraint, pose in hand, grasp)
+        # A tool's handle's grip friction, by (body, link): the hold's constraint is that friction (Simulation.hold),
+        # so PyBullet's own contact friction there is 0, or the fingers' contacts would add a second grip to it.
+        self._grips: dict[tuple[int, int], float] = {}
         self._apart = 0  # steps in a row the held object's fingers have not touched it on both sides
         self._closed_at = np.zeros(0)  # the finger joints' angles [rad] where they closed on the held object
         self._carried: dict[int, int] = {}  # body -> constraint: objects a person's hand holds
@@ -626,7 +629,9 @@ class Simulation:
     ) -> int:
         """Add a tool: a spherical head of ``radius`` [m] centred at ``position`` [m] (the body's origin, where its
         mass is; its surface's ``friction``) and a box handle along the body's +z, of ``handle`` (length, width,
-        thickness) [m] from the head's centre, for the fingers to close on (a rubber grip: ``grip_friction``).
+        thickness) [m] from the head's centre, for the fingers to close on (a rubber grip: ``grip_friction``, the
+        friction of the hold's constraint, :meth:`hold`; PyBullet's contact friction on the handle is 0, so that the
+        fingers' contacts, squeezed by their position motors, do not grip it a second time, beyond that limit).
         The grasp frame's +z points back to the wrist: hand the tool over turned as the hand is
         (:meth:`robots.world.TaskWorld.held_pose`). In a world that is not acting (teaching: a person's hand
         carries the tool, :meth:`carry`) it is its head alone, as the camera saw it taught."""
@@ -662,7 +667,8 @@ class Simulation:
             physicsClientId=client,
         )
         pybullet.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=client)
-        pybullet.changeDynamics(body, 0, lateralFriction=grip_friction, physicsClientId=client)
+        pybullet.changeDynamics(body, 0, lateralFriction=0.0, physicsClientId=client)
+        self._grips[body, 0] = grip_friction
         self.bodies[name] = body
         return body
 
@@ -832,7 +838,9 @@ class Simulation:
             if contact[3] in self._jaw_of and contact[8] <= within:
                 sides.add(self._jaw_of[contact[3]])
                 normal += float(contact[9])
-                part = pybullet.getDynamicsInfo(body, contact[4], physicsClientId=self.client)[1]
+                part = self._grips.get((body, contact[4]))
+                if part is None:
+                    part = pybullet.getDynamicsInfo(body, contact[4], physicsClientId=self.client)[1]
                 friction = max(friction, float(part))
         return sides, normal, friction
 

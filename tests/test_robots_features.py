@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
-from robots.tasks.paint.prediction import painted_percentage, painted_squares
+from robots.tasks.paint.prediction import CLEARANCE, painted_percentage, painted_squares, stuck_against
 
 
 def test_block_features_of_one_pair_by_hand():
@@ -38,3 +38,12 @@ def test_painted_percentage_of_a_batch_matches_each_path():
     batch = painted_percentage(paths, centres, 0.2)
     for k in range(3):
         np.testing.assert_allclose(batch[k], painted_percentage(paths[k], centres, 0.2))
+
+
+def test_a_hand_that_meets_the_wall_stops_there_for_the_rest_of_the_motion():
+    # The wall's plane is x = 1; the hand's front meets it (within CLEARANCE) at the third step, then the planned
+    # path comes back off it: the brush stays where the hand was last clear (it was knocked about, it paints no more).
+    path = np.array([[0.0, 0.0, 0.0], [0.1, 0.1, 0.0], [0.2, 0.2, 0.0], [0.1, 0.3, 0.0], [0.0, 0.4, 0.0]])
+    front = np.array([0.5, 1.0 - 2.0 * CLEARANCE, 1.0 - 0.5 * CLEARANCE, 0.5, 0.5])
+    stuck = stuck_against(path, (-1.0, 1.0), (-1.0, 1.0), front, 1.0)
+    np.testing.assert_array_equal(stuck, path[[0, 1, 1, 1, 1]])

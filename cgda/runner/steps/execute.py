@@ -27,7 +27,8 @@ from cgda.runner.world import cell_world
 from cgda.tasks import Task
 
 # 3: OET senses online. 4: its verification says what the camera saw (seen, perceived_unknown).
-VERSION = 4
+# 5: paint: the hand stops 2 cm off the wall, and once it has met it the brush paints nothing more.
+VERSION = 5
 
 
 @dataclass(frozen=True)

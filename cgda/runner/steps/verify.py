@@ -30,7 +30,8 @@ from cgda.tasks import Task, get_task
 # 2: the robot's sensing knows a turned block and where something in front cuts its view off.
 # 3: what the camera saw (seen, perceived_unknown): an outcome it did not see is unknown.
 # 4: the hand grasps with its fingers (a grasp that can fail), the whole robot collides, the report shows failures.
-VERSION = 4
+# 5: paint: its verification follows the motions of a new prediction (execute's 5).
+VERSION = 5
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """The paint task's kinematic prediction: which squares a held brush paints along a path, where the wall stops it.
 
 The brush is held in a compliant grip: the wall stops it on its surface where the hand would push it through
-(:func:`against_wall`), and the hand itself stops where its own front would meet the wall (:func:`stuck_against`).
+(:func:`against_wall`), and a hand whose own front would meet the wall stops, and the brush paints nothing more
+(:func:`stuck_against`).
 A square is painted where the brush sweeps near its centre (:func:`painted_squares`), touching the wall.
 """
 
@@ -11,7 +12,12 @@ import numpy as np
 
 from robots.tasks.paint.scene import PaintScene
 
-CLEARANCE = 0.01  # [m] the hand's front nearer the wall than this meets it (a margin for the arm's tracking)
+# [m] the hand's front nearer the wall than this meets it. Pressed, the brush slides back in the hand only until its
+# head meets the fingers (4 cm, measured in PyBullet: then its handle is at the gripper's motor links); the hand's
+# front is then 1.4 cm off the wall, and a hand driven nearer presses the bottomed-out brush rigidly (37 N on paint
+# seed 2, which knocked it out of the jaws). 2 cm leaves the arm's tracking 6 mm (with 1 cm, the prediction let
+# the brush slide 4.4 cm, which it cannot).
+CLEARANCE = 0.02
 # [m] how far behind the wall's surface the hand must put the brush for the prediction to count it touching: the
 # simulator reports a contact only for a brush on the surface (one planned 2 mm short of it touches nothing, a
 # tracking error of a few mm would lose it), so the search paints only pressing, where the brush surely touches.
@@ -118,12 +124,13 @@ def stuck_against(
     hand_front: np.ndarray | None = None,
     plane: float = np.inf,
 ) -> np.ndarray:
-    """Where the brush gets, if the hand is stopped where its own front would come within :data:`CLEARANCE` of
-    the wall's ``plane`` (an x [m]).
+    """Where the brush gets, if the hand is stopped where its own front would first come within :data:`CLEARANCE`
+    of the wall's ``plane`` (an x [m]).
 
     The brush itself may be pushed as deep as the hand puts it: the grip gives (``Paint.grip_force``) and the
-    wall stops it on its surface (:func:`against_wall`). A hand that would meet the wall is
-    stopped: the arm stays where it was last clear until the planned path comes back. ``path`` (..., n_steps, 3)
+    wall stops it on its surface (:func:`against_wall`). A hand that would meet the wall is stopped, and the
+    brush with it, for the rest of the motion (it stays where it was last clear: it paints nothing more; in
+    PyBullet the hand presses the bottomed-out brush on the wall and knocks it out of the jaws). ``path`` (..., n_steps, 3)
     [m]; ``hand_front`` (..., n_steps), the x [m] of the hand's farthest point forward (None: no robot hand, a
     person's); the wall spans ``y`` and ``z`` [m].
     """
@@ -132,6 +139,9 @@ def stuck_against(
         return path
     free = ~(in_front(path, y, z) & (hand_front > plane - CLEARANCE))
     free[..., 0] = True  # where the motion starts is where the arm is
+    # Once the hand has met the wall it has pressed the bottomed-out brush on it and knocked it about in the jaws
+    # (in PyBullet it is lost): the brush paints nothing more, even where the planned path comes back.
+    free = np.logical_and.accumulate(free, axis=-1)
     steps = np.arange(path.shape[-2])
     last_free = np.maximum.accumulate(np.where(free, steps, 0), axis=-1)
     return np.take_along_axis(path, last_free[..., None], axis=-2)
@@ -139,7 +149,7 @@ def stuck_against(
 
 def predicted_painted(scene: PaintScene, grasp_path: np.ndarray, hand: tuple | None = None) -> np.ndarray:
     """The percentage painted (..., n_steps, 1) [%] as the hand moves the brush's centre along ``grasp_path``
-    (..., n_steps, 3) [m]: the hand stopped where its front meets the wall (:func:`stuck_against`), the brush where
+    (..., n_steps, 3) [m]: the hand stopped where its front first meets the wall (:func:`stuck_against`), the brush where
     the wall stops it (:func:`against_wall`), a square painted where the hand presses the brush :data:`PRESS` into
     the wall within the paint radius less :data:`MARGIN` (:func:`painted_squares`), and the squares
     ``scene.painted_start`` painted from the start. ``hand``: as :meth:`robots.world.TaskWorld.kinematic_features`
