@@ -19,6 +19,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cgda.demonstrations import DemonstrationSet
 from cgda.errors import SettingsError
 from cgda.registry import Registry
@@ -115,6 +117,24 @@ class Task(ABC):
     def outcome(self, perceived: Any, true: Any, predicted: Any) -> dict:
         """The task's outcome from the final features (F,) as perceived, as they truly are and as predicted: a
         dict of numbers, its keys for the true and predicted ones prefixed ``true_`` and ``predicted_``."""
+
+    def motion_outcome(
+        self,
+        feature_names: Sequence[str],
+        goal_names: Sequence[str],
+        goal_values: np.ndarray,
+        perceived: np.ndarray,
+        true: np.ndarray,
+        predicted: np.ndarray,
+    ) -> dict:
+        """Figures of a whole verified motion against its goal, beside :meth:`outcome`'s (none by default): a
+        JSON-ready dict the report's ``execution`` carries.
+
+        ``perceived``, ``true`` and ``predicted`` (n_steps, F) are the motion's features of ``feature_names`` as
+        sensed, as the simulator has them and as the search's prediction had them; ``goal_values`` (K, G) the
+        goal, of ``goal_names`` (a subset of ``feature_names``: what the selection kept).
+        """
+        return {}
 
     @abstractmethod
     def environments(

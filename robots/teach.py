@@ -218,7 +218,8 @@ def record_demonstration(
     wrong, motions = _motions(task, scene, demos, incorrect, seed)
     motion = motions[index]
     check_urdf(robot)
-    humanoid = Humanoid(robot, posture=scene.posture)
+    # The demonstrating robot holds tools as the executing one does (a kinesthetic teacher guides its hand).
+    humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
     with Simulation(humanoid, renderer=renderer) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)

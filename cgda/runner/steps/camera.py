@@ -17,7 +17,7 @@ from cgda.report import json_text, png_image
 from cgda.runner.cache import Files
 from cgda.runner.config import Experiment
 from cgda.runner.steps.base import SAMPLE_PERIOD, Cell
-from cgda.tasks import get_task
+from cgda.tasks import Task, get_task
 
 
 def perturbation_settings(config: Experiment) -> dict | None:
@@ -73,18 +73,33 @@ def environments(
 
 
 def camera_files(
-    verification: Any, execution: ExecutionResult, goal_values: np.ndarray, perturbed: dict | None
+    verification: Any,
+    execution: ExecutionResult,
+    goal_values: np.ndarray,
+    perturbed: dict | None,
+    task: Task | None = None,
 ) -> Files:
     """A camera verification's files: ``verification.json`` (``perceived``: the outcome as perceived, true and
-    predicted, the DTW of the perceived features (n_steps, F) to the goal (K, F) and to the prediction,
-    ``physics`` and the largest ``gaps``; ``perturbation``: what the world's perturbation did, or None),
+    predicted, the DTW of the perceived features (n_steps, F) to the goal (K, F) and to the prediction, the task's
+    :meth:`cgda.tasks.Task.motion_outcome` (with ``task``), ``physics`` and the largest ``gaps``; ``perturbation``: what the world's perturbation did, or None),
     ``perceived.csv``, ``truth.csv`` and ``last-look.png``."""
     columns = [list(verification.feature_names).index(name) for name in execution.feature_names]
     perceived = verification.perceived[:, columns]
     predicted = verification.predicted[:, columns]
+    motion = {}
+    if task is not None:
+        motion = task.motion_outcome(
+            verification.feature_names,
+            execution.feature_names,
+            goal_values,
+            verification.perceived,
+            verification.truth,
+            verification.predicted,
+        )
     report = {
         "perceived": {
             **verification.outcome,
+            **motion,
             "perceived_error": dtw_cost(perceived, goal_values),
             "predicted_vs_perceived": dtw_cost(perceived, predicted),
             "physics": verification.physics,

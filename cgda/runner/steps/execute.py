@@ -23,7 +23,7 @@ from cgda.runner.cache import Files, folder_files, step_key
 from cgda.runner.config import ExecuteSection
 from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.camera import World, camera_files, environments, world_of
-from cgda.tasks import Task
+from cgda.tasks import Task, get_task
 
 # 3: OET senses online.
 VERSION = 3
@@ -79,7 +79,7 @@ def execute_job(
                 checkpoint=hooks.checkpoint,
             )
             verification = environment.finish(execution.best_trajectory)
-            online = camera_files(verification, execution, goal_values, sensed.perturbed)
+            online = camera_files(verification, execution, goal_values, sensed.perturbed, get_task(task))
     else:
         execution = execute(
             kinematic, goal_values, goal.feature_names, search, progress=hooks.progress, checkpoint=hooks.checkpoint

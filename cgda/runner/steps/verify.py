@@ -60,7 +60,7 @@ def verify_job(task: str, seed: int, robot: str, executed: Executed, mode: str, 
         sensed = world.sensed(task, seed, robot)
         with sensed:
             verification = sensed.verify(execution.best_trajectory)
-            files = dict(camera_files(verification, execution, executed.goal_values, sensed.perturbed))
+            files = dict(camera_files(verification, execution, executed.goal_values, sensed.perturbed, get_task(task)))
     report = json.loads(files.pop("verification.json"))
     return Verified({"mode": mode, "predicted": predicted, **report}, files)
 

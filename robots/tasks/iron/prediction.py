@@ -1,0 +1,206 @@
+"""The ironing task's kinematic prediction: the wrist's wrench, the hand's pose and the cloth ironed, from the hand's
+path, through a contact model of the soleplate on the padded board identified from the simulator itself.
+
+The contact model (:class:`ContactModel`): the board's cover pushes back on the soleplate with a normal force
+``stiffness`` x the mean penetration of the soleplate's four corners below the cover where the hand would put
+them (the cover's softness, the arm's and the grip's compliance in series, as one spring), and friction
+``friction`` x that normal force against the soleplate's motion along the cover. Its parameters, and the sensor's
+bias, are *identified* when the task's world is built (:func:`identify`): the arm presses the iron, level, at a
+few depths in PyBullet and slides it once, and the least-squares fits of what the contacts report are the
+model's. They are cached per robot and scene (:data:`_IDENTIFIED`), as the hand's collision hull is.
+
+The wrench predicted is what the tared wrist sensor would read (:mod:`robots.wrist`): the contact force and its
+moment about the sensor, in the sensor's frame, and the change in the iron's weight as the sensor turns away
+from the pose it was tared in. A cell is ironed at a step where the normal force is at least
+:data:`IRONED_FORCE` and the cell's centre is under the soleplate where it presses into the cover.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robots.humanoid import Humanoid
+from robots.simulation import GRAVITY, TIME_STEP, Simulation, pybullet
+from robots.tasks.iron.scene import IRON_MASS, IronScene
+from robots.wrist import WristSensor, pose_features, reach_pointing
+
+IRONED_FORCE = 5.0  # [N] the least pressing force that irons the cloth under the soleplate
+DEPTHS = (0.005, 0.01, 0.015, 0.02, 0.025)  # [m] the identification's presses
+PRESS_SECONDS = 0.5  # [s] each press settles for this long; the last half is read
+SLIDE = (0.015, 0.08, 1.6)  # the identification's slide: depth [m], length along y [m], duration [s]
+SLIP_SPEED = 0.005  # [m/s] below this the soleplate is taken to stick (friction unknown, taken as none)
+FRAME_PERIOD = 0.04  # [s] between two samples of a path
+
+
+@dataclass(frozen=True)
+class ContactModel:
+    """The soleplate on the board's cover, as identified (:func:`identify`).
+
+    Attributes
+    ----------
+    stiffness : float
+        [N/m] normal force per metre of the soleplate corners' mean penetration.
+    friction : float
+        [-] friction force over normal force while sliding.
+    stiffness_residual_n : float
+        [N] the RMS residual of the normal-force fit over the presses.
+    presses : tuple of (float, float)
+        (depth [m], normal force [N]) of each press.
+    bias : array, shape (6,)
+        The wrist sensor's reading at rest in the start pose, holding the iron (its tare).
+    sensor_in_grasp : array, shape (4, 4)
+        The sensor's frame in the grasp frame.
+    iron_in_grasp : array, shape (4, 4)
+        The iron's frame in the grasp frame (as it was taken, square to the board).
+    """
+
+    stiffness: float
+    friction: float
+    stiffness_residual_n: float
+    presses: tuple
+    bias: np.ndarray
+    sensor_in_grasp: np.ndarray
+    iron_in_grasp: np.ndarray
+
+    def describe(self) -> dict:
+        """JSON-ready."""
+        return {
+            "stiffness_n_per_m": self.stiffness,
+            "friction": self.friction,
+            "stiffness_residual_n": self.stiffness_residual_n,
+            "presses": [list(p) for p in self.presses],
+        }
+
+
+def contact_forces(simulation: Simulation, iron: str = "iron", board: str = "board") -> list[tuple]:
+    """The board's contact points on the iron after the last step: (point on the iron (3,) [m], force on the
+    iron (3,) [N], normal force [N]) each."""
+    points = pybullet.getContactPoints(
+        bodyA=simulation.bodies[iron], bodyB=simulation.bodies[board], physicsClientId=simulation.client
+    )
+    out = []
+    for c in points:
+        force = c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
+        out.append((np.array(c[5]), force, float(c[9])))
+    return out
+
+
+def _settle(simulation: Simulation, sensor: WristSensor, steps: int) -> list:
+    normals = []
+    for k in range(steps):
+        simulation.step()
+        sensor.update()
+        if k >= steps // 2:
+            normals.append(sum(normal for _, _, normal in contact_forces(simulation)))
+    return normals
+
+
+def _slide_ratio(simulation: Simulation, sensor: WristSensor, humanoid: Humanoid, scene: IronScene, q: np.ndarray):
+    """Slide the pressed iron along y; the ratio of the contacts' tangential to normal force while it moves."""
+    depth, length, seconds = SLIDE
+    start = scene.hover - [0.0, 0.5 * length, 0.03 + depth]
+    q = reach_pointing(humanoid, start, q, np.arange(humanoid.n_joints))
+    simulation.command_arm(q)
+    _settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)))
+    steps = int(round(seconds / TIME_STEP))
+    ratios = []
+    for k in range(1, steps + 1):
+        s = k / steps
+        target = start + [0.0, length * s, 0.0]
+        q = reach_pointing(humanoid, target, q, np.arange(humanoid.n_joints), iterations=5)
+        simulation.command_arm(q)
+        simulation.step()
+        sensor.update()
+        contacts = contact_forces(simulation)
+        normal = sum(n for _, _, n in contacts)
+        if 0.25 < s < 0.75 and normal > 1.0:
+            total = np.sum([force for _, force, _ in contacts], axis=0)
+            ratios.append(float(np.hypot(total[0], total[1]) / normal))
+    return float(np.median(ratios))
+
+
+def identify(humanoid: Humanoid, scene: IronScene, arm_start: np.ndarray, grip_force: float) -> ContactModel:
+    """Identify the contact model in PyBullet: hold the iron at ``arm_start`` (n_joints,) [rad] over the cloth,
+    tare the wrist sensor, press the iron, level, at each of :data:`DEPTHS` below the cover and read the
+    contacts' normal force; fit the stiffness through the origin; slide it once for the friction."""
+    with Simulation(humanoid, renderer="tiny") as simulation:
+        scene.build(simulation)
+        simulation.set_arm(arm_start)
+        simulation.set_position("iron", humanoid.hand_positions(arm_start))
+        simulation.hold("iron", force=grip_force)
+        grasp = simulation.hand_pose()
+        iron_in_grasp = np.linalg.inv(grasp) @ simulation.pose("iron")
+        sensor = WristSensor(simulation)
+        sensor_in_grasp = np.linalg.inv(grasp) @ sensor.pose()
+        sensor.tare()
+        presses = []
+        q = arm_start
+        for depth in DEPTHS:
+            target = scene.hover - [0.0, 0.0, 0.03 + depth]
+            q = reach_pointing(humanoid, target, q, np.arange(humanoid.n_joints))
+            simulation.command_arm(q)
+            presses.append((depth, float(np.mean(_settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)))))))
+        friction = _slide_ratio(simulation, sensor, humanoid, scene, q)
+    depths, forces = np.array(presses).T
+    stiffness = float(depths @ forces / (depths @ depths))
+    residual = float(np.sqrt(np.mean((forces - stiffness * depths) ** 2)))
+    return ContactModel(stiffness, friction, residual, tuple(presses), sensor.bias, sensor_in_grasp, iron_in_grasp)
+
+
+def soleplate_corners(scene: IronScene, iron_poses: np.ndarray) -> np.ndarray:
+    """The soleplate's corners (..., 4, 3) [m] for iron poses (..., 4, 4)."""
+    hx, hy, hz = scene.iron_half
+    local = np.array([[-hx, -hy, -hz, 1.0], [hx, -hy, -hz, 1.0], [hx, hy, -hz, 1.0], [-hx, hy, -hz, 1.0]])
+    return np.einsum("...ij,kj->...ki", iron_poses, local)[..., :3]
+
+
+def predicted_features(scene: IronScene, grasp_poses: np.ndarray, model: ContactModel) -> np.ndarray:
+    """Grasp-frame poses (..., n_steps, 4, 4), a sample every 40 ms -> the features (..., n_steps, 14): the wrench
+    the wrist sensor would read, the hand's pose and the percentage ironed (see the module's description)."""
+    iron = grasp_poses @ model.iron_in_grasp
+    sensor = grasp_poses @ model.sensor_in_grasp
+    corners = soleplate_corners(scene, iron)  # (..., n, 4, 3)
+    penetration = np.clip(scene.board_top - corners[..., 2], 0.0, None)
+    normal = model.stiffness * penetration.mean(axis=-1)  # (..., n)
+    weights = penetration / np.maximum(penetration.sum(axis=-1, keepdims=True), 1e-12)
+    at = np.einsum("...k,...ki->...i", weights, corners)  # the pressure's centre (..., n, 3)
+    velocity = np.gradient(iron[..., :3, 3], FRAME_PERIOD, axis=-2) if iron.shape[-3] > 1 else 0.0 * iron[..., :3, 3]
+    velocity[..., 2] = 0.0
+    speed = np.linalg.norm(velocity, axis=-1, keepdims=True)
+    sliding = velocity / np.maximum(speed, SLIP_SPEED)
+    force = normal[..., None] * (np.array([0.0, 0.0, 1.0]) - model.friction * sliding)
+    # The iron's weight as the turned sensor sees it, less what it saw when tared (the start's).
+    weight = np.array([0.0, 0.0, -IRON_MASS * GRAVITY])
+    start_sensor = grasp_poses[..., :1, :, :] @ model.sensor_in_grasp
+    rotation = sensor[..., :3, :3]
+    moment = np.cross(at - sensor[..., :3, 3], force) + np.cross(iron[..., :3, 3] - sensor[..., :3, 3], weight)
+    start_moment = np.cross(iron[..., :1, :3, 3] - start_sensor[..., :3, 3], weight)
+    wrench_force = np.einsum("...ji,...j->...i", rotation, force + weight) - np.einsum(
+        "...ji,j->...i", start_sensor[..., :3, :3], weight
+    )
+    wrench_moment = np.einsum("...ji,...j->...i", rotation, moment) - np.einsum(
+        "...ji,...j->...i", start_sensor[..., :3, :3], start_moment
+    )
+    return np.concatenate(
+        [wrench_force, wrench_moment, pose_features(grasp_poses), ironed_percent(scene, iron, normal)[..., None]],
+        axis=-1,
+    )
+
+
+def ironed_percent(scene: IronScene, iron_poses: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """The percentage ironed (..., n_steps) [%] for iron poses (..., n_steps, 4, 4) pressing with ``normal``
+    (..., n_steps) [N]: a cell is ironed from the first step its centre is under the soleplate, pressed into the
+    cover, with at least :data:`IRONED_FORCE`."""
+    hx, hy, hz = scene.iron_half
+    centres = scene.centres  # (c, 3)
+    # Each cell centre in the iron's frame: under the soleplate where its x and y are inside it; the soleplate's
+    # height there, from its plane, says whether it presses into the cover.
+    rotation, origin = iron_poses[..., None, :3, :3], iron_poses[..., None, :3, 3]
+    local = np.einsum("...ji,...j->...i", rotation, centres - origin)  # (..., n, c, 3)
+    inside = (np.abs(local[..., 0]) <= hx) & (np.abs(local[..., 1]) <= hy)
+    r = iron_poses[..., None, 2, :3]  # (..., n, 1, 3): the iron's axes' heights
+    sole = origin[..., 2] + r[..., 0] * local[..., 0] + r[..., 1] * local[..., 1] - r[..., 2] * hz
+    pressed = inside & (sole < scene.board_top) & (normal[..., None] >= IRONED_FORCE)
+    return 100.0 * np.logical_or.accumulate(pressed, axis=-2).mean(axis=-1)

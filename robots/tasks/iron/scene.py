@@ -1,0 +1,146 @@
+"""The ironing task's world: a padded ironing board on the table, a cloth of cells on it, and an iron.
+
+A table top at z = -0.12 m (0.9 m above the floor, the block task's table) carries a padded board 4 cm thick whose
+cover gives like an ironing board's: its contacts are soft (:data:`BOARD_STIFFNESS` per contact point, which the
+task identifies from the simulator rather than trusting, :mod:`.prediction`). The cloth is a grid of cells drawn
+on the board's cover (visual only: the iron presses the board through it); an ironed cell turns blue. The iron is
+a dynamic box of a household iron's size and mass, its soleplate its bottom face. The scene is laid out for
+Talos's right arm and head camera: every cell is within the hand's reach and inside the camera's view.
+
+:class:`ArmReadout` is where the robot's own sensors (the wrist's force/torque sensor and the arm's encoders)
+publish their latest sample as the physics runs, for the perceiver to record with each camera frame, as the lab's
+recordings put the JR3's and the arm's streams beside the camera's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots.scenes import add_floor
+from robots.simulation import Simulation, pybullet
+from robots.wrist import WristSensor, encoder_pose_features
+
+TABLE_GREY = (0.80, 0.80, 0.76, 1.0)
+BOARD_BROWN = (0.55, 0.40, 0.25, 1.0)  # neither the cloth's white nor the ironed blue, for the camera
+CLOTH_WHITE = (0.92, 0.92, 0.90, 1.0)
+IRONED_BLUE = (0.15, 0.30, 0.85, 1.0)
+IRON_RED = (0.60, 0.08, 0.08, 1.0)
+IRON_MASS = 1.2  # [kg] a household steam iron
+BOARD_STIFFNESS = 250.0  # [N/m] per contact point of the board's padded cover (a box pressed flat: 4 points)
+BOARD_DAMPING = 20.0  # [N s/m] per contact point
+BOARD_FRICTION = 0.3  # iron on cotton; PyBullet multiplies the two bodies' coefficients, the iron's is 1
+CELL_GAP = 0.004  # [m] between two cells' drawn squares, so that a cell's vote never samples its neighbour
+
+
+@dataclass
+class ArmReadout:
+    """The robot's own sensors (see the module's description): ``wrench`` (6,) [N, N m], the wrist sensor's latest
+    sample, tared, in its frame; ``sensor``, the :class:`robots.wrist.WristSensor` of the simulation it reads."""
+
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    sensor: WristSensor | None = None
+
+    def pose(self) -> np.ndarray:
+        """The hand's X Y Z [m], axis and angle [deg] from the arm's encoders now, shape (7,)."""
+        if self.sensor is None:
+            return np.full(7, np.nan)
+        return encoder_pose_features(self.sensor.simulation)
+
+
+@dataclass(frozen=True)
+class IronScene:
+    """A table, a padded board with a cloth of cells on it, and an iron (see the module's description).
+
+    Attributes
+    ----------
+    posture : dict of joint name to angle [rad]
+        Torso leaned forward and head pitched down and turned right, towards the board.
+    table_top : float
+        [m]
+    board_centre : tuple of 2 float
+        (x, y) [m], also the cloth's centre.
+    board_half : tuple of 3 float
+        Half extents of the board [m]: wider than the iron can go over the cloth in the search's box, so that it
+        always presses on the padded cover.
+    cells : tuple of 2 int
+        (along x, along y).
+    cell : float
+        Side of a cell [m].
+    iron_half : tuple of 3 float
+        Half extents of the iron [m] (length along x, width along y, height).
+    readout : ArmReadout
+        The robot's sensors' latest sample (mutable, shared by whoever holds this scene).
+    derived : dict
+        What the task derives from the physical world when its setup is made (the identified contact model):
+        filled by :meth:`robots.tasks.iron.task.Iron.start`.
+    """
+
+    name: str = "iron"
+    posture: dict = field(default_factory=lambda: {"torso_2_joint": 0.3, "head_1_joint": 0.785, "head_2_joint": -0.3})
+    table_top: float = -0.12
+    board_centre: tuple[float, float] = (0.5, -0.22)
+    board_half: tuple[float, float, float] = (0.2, 0.22, 0.02)
+    cells: tuple[int, int] = (3, 4)
+    cell: float = 0.05
+    iron_half: tuple[float, float, float] = (0.08, 0.045, 0.035)
+    readout: ArmReadout = field(default_factory=ArmReadout, compare=False, repr=False)
+    derived: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def board_top(self) -> float:
+        """z of the board's cover, where the soleplate rests [m]."""
+        return self.table_top + 2.0 * self.board_half[2]
+
+    @property
+    def centres(self) -> np.ndarray:
+        """Cell centres on the cover, shape (n_cells, 3) [m]; cell ``i * n_y + j`` is the i-th along x and the
+        j-th along y, both increasing."""
+        nx, ny = self.cells
+        x = self.board_centre[0] + self.cell * (np.arange(nx) - 0.5 * (nx - 1))
+        y = self.board_centre[1] + self.cell * (np.arange(ny) - 0.5 * (ny - 1))
+        return np.array([[a, b, self.board_top] for a in x for b in y])
+
+    def corners(self, cell: int, inset: float = 0.0) -> np.ndarray:
+        """The four corners of a cell's drawn square, shape (4, 3) [m], shrunk by ``inset`` [m]."""
+        half = 0.5 * (self.cell - CELL_GAP) - inset
+        return self.centres[cell] + np.array(
+            [[-half, -half, 0.0], [half, -half, 0.0], [half, half, 0.0], [-half, half, 0.0]]
+        )
+
+    def cell_name(self, cell: int) -> str:
+        return f"cell-{cell:02d}"
+
+    @property
+    def hover(self) -> np.ndarray:
+        """Where the iron's centre waits over the cloth's centre, its soleplate 3 cm above the cover, (3,) [m]."""
+        return np.array([*self.board_centre, self.board_top + self.iron_half[2] + 0.03])
+
+    def build(self, simulation: Simulation) -> None:
+        """Add the floor, the table and the padded board (static), the cloth's cells on it ("cell-00" ..., drawn
+        only: nothing collides with them) and the iron (dynamic, over the cloth)."""
+        add_floor(simulation)
+        simulation.add_box("table", (0.32, 0.5, 0.02), (0.62, -0.15, self.table_top - 0.02), TABLE_GREY)
+        board = simulation.add_box(
+            "board",
+            self.board_half,
+            (*self.board_centre, self.table_top + self.board_half[2]),
+            BOARD_BROWN,
+            friction=BOARD_FRICTION,
+        )
+        pybullet.changeDynamics(
+            board, -1, contactStiffness=BOARD_STIFFNESS, contactDamping=BOARD_DAMPING, physicsClientId=simulation.client
+        )
+        half = 0.5 * (self.cell - CELL_GAP)
+        for cell, centre in enumerate(self.centres):
+            body = simulation.add_box(
+                self.cell_name(cell), (half, half, 0.0005), centre + [0.0, 0.0, 0.0006], CLOTH_WHITE
+            )
+            pybullet.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=simulation.client)
+        simulation.add_box("iron", self.iron_half, self.hover + [0.0, 0.0, 0.1], IRON_RED, mass=IRON_MASS, friction=1.0)
+
+    def show_ironed(self, simulation: Simulation, ironed: np.ndarray) -> None:
+        """Colour the cells: ``ironed`` (n_cells,) bool, True for blue."""
+        for cell, done in enumerate(np.asarray(ironed, dtype=bool)):
+            simulation.set_colour(self.cell_name(cell), IRONED_BLUE if done else CLOTH_WHITE)
