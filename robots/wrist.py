@@ -159,13 +159,15 @@ def reach_pointing(
     joints: np.ndarray,
     *,
     pointing: tuple[float, float, float] = (0.0, 0.0, -1.0),
+    rotation: np.ndarray | None = None,
     weight: float = 0.3,
     iterations: int = 300,
 ) -> np.ndarray:
     """Arm angles (n_joints,) [rad] that put the grasp point at ``target`` (3,) [m] with the grasp offset's
     direction (the fingers') along ``pointing`` (3,), by damped least squares on ``joints`` from ``q0``.
 
-    ``weight`` [m] trades a radian of the direction against a metre of the position. The residual is what it is
+    With ``rotation`` (3, 3), the hand's whole orientation is held to it instead (its yaw too). ``weight`` [m]
+    trades a radian of the direction against a metre of the position. The residual is what it is
     (a pose out of reach comes as near as the joints' limits allow): the caller checks what it needs.
     """
     q = np.array(q0, dtype=float)
@@ -174,6 +176,8 @@ def reach_pointing(
 
     def residual(angles: np.ndarray) -> np.ndarray:
         pose = humanoid.hand_poses(angles)
+        if rotation is not None:
+            return np.r_[target - pose[:3, 3], weight * (rotation - pose[:3, :3]).ravel()]
         return np.r_[target - pose[:3, 3], weight * (np.asarray(pointing) - pose[:3, :3] @ along)]
 
     step = 1e-6
@@ -181,11 +185,11 @@ def reach_pointing(
         error = residual(q)
         if np.linalg.norm(error) < 1e-7:
             break
-        jacobian = np.empty((6, len(joints)))
+        jacobian = np.empty((len(error), len(joints)))
         for column, joint in enumerate(joints):
             probe = q.copy()
             probe[joint] += step
             jacobian[:, column] = (error - residual(probe)) / step
-        delta = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + 1e-4 * np.eye(6), error)
+        delta = np.linalg.solve(jacobian.T @ jacobian + 1e-4 * np.eye(len(joints)), jacobian.T @ error)
         q[joints] = np.clip(q[joints] + delta, humanoid.lower[joints], humanoid.upper[joints])
     return q

@@ -5,8 +5,8 @@ Scene: a padded ironing board on the table with a cloth of 3 x 4 cells on it, an
 a pressed stroke across the cloth (:class:`.teacher.IronTeacher`); the incorrect ones iron the air or half the cloth.
 Features: the wrist sensor's wrench (6), the hand's pose from the encoders (7) and the percentage ironed (1), as
 the camera sees it (:data:`.features.IRON_FEATURES`): force, kinesthetic and vision. A correct selection discards
-what depends on which end of the cloth the person started from: the friction along the stroke (Fy), its moment
-(Tx) and the hand's Y.
+what depends on which end of the cloth the person started from: the friction along the stroke and its moment
+(the sensor's axes are turned about the vertical from the table's, so both Fx and Fy, Tx and Ty hold them).
 
 What irons: a cell is ironed once the board's contact points on the iron press with at least
 :data:`.prediction.IRONED_FORCE` in all and the cell's centre is inside their footprint (as the simulator reports
@@ -34,6 +34,7 @@ from robots.wrist import WristSensor, pose_features, reach_pointing
 FOOTPRINT_MARGIN = 0.003  # [m] a cell's centre this near the contacts' footprint is under it
 BOX_GRID = 24  # poses per joint, to find the search's box (Iron.search_box)
 BOX_PAD = 0.05  # [rad]
+BOX_TILT = np.radians(8.0)  # the search's box holds poses that tilt the soleplate at most this much
 _IDENTIFIED: dict[tuple, ContactModel] = {}
 
 
@@ -66,15 +67,15 @@ class Iron(SimulatedTask):
     name = "iron"
     feature_names = IRON_FEATURES
     units = UNITS
-    irrelevant_features = ("Fy", "Tx", "Y")
+    irrelevant_features = ("Fx", "Fy", "Tx", "Ty")
     physical_limits = _limits()
     success_criterion = "after the robot withdrew the iron, the camera sees every cell of the cloth ironed"
     held_object = "iron"
     lets_go = False
     evolved_joints = (0, 2, 3)  # the shoulder's pitch and yaw, and the elbow
-    # The iron's centre 3 cm beyond the grasp point: Talos's fingertips reach 3.3 cm past that point, and stay
-    # inside the iron's body, clear of the cloth under its soleplate.
-    reach = 0.03
+    # The iron's centre 5 cm beyond the grasp point: Talos's fingertips reach 3.3 cm past that point, and stay
+    # inside the iron's body (held by its handle), 5 cm clear of the soleplate even with the hand turned.
+    reach = 0.05
     truth_columns = tuple(f"true_{name}" for name in IRON_FEATURES)
 
     def success(self, outcome) -> bool:
@@ -201,17 +202,21 @@ class Iron(SimulatedTask):
 
     def search_box(self, humanoid, scene: IronScene, arm_start, evolved, lower, upper):
         """The joints' box that holds every pose (on a grid of :data:`BOX_GRID` per joint) in which the iron's
-        centre is over the cloth, between 3 cm into the cover and 3 cm over the start, widened by
-        :data:`BOX_PAD`."""
+        centre is over the cloth, between 3 cm into the cover and 3 cm over the start, the soleplate tilted at most
+        :data:`BOX_TILT`, widened by :data:`BOX_PAD`."""
         axes = [np.linspace(low, high, BOX_GRID) for low, high in zip(lower, upper)]
         poses = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(evolved))
         arm = np.tile(arm_start, (len(poses), 1))
         arm[:, evolved] = poses
-        iron = humanoid.hand_positions(arm)
+        hands = humanoid.hand_poses(arm)
+        iron = hands[:, :3, 3]
         half = 0.5 * np.array(scene.cells) * scene.cell
         over = np.all(np.abs(iron[:, :2] - scene.board_centre) <= half, axis=1)
         low = scene.board_top + scene.iron_half[2] - 0.03
-        on = over & (iron[:, 2] >= low) & (iron[:, 2] <= scene.hover[2] + 0.03)
+        level = np.arccos(
+            np.clip(humanoid.hand_poses(arm)[:, 2, 2] * np.sign(humanoid.hand_poses(arm_start)[2, 2]), -1.0, 1.0)
+        )
+        on = over & (iron[:, 2] >= low) & (iron[:, 2] <= scene.hover[2] + 0.03) & (level <= BOX_TILT)
         return (np.maximum(lower, poses[on].min(axis=0) - BOX_PAD), np.minimum(upper, poses[on].max(axis=0) + BOX_PAD))
 
     def withdrawal(self, setup, arm: np.ndarray) -> list[np.ndarray]:

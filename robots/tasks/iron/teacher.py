@@ -85,10 +85,12 @@ class IronTeacher:
     @staticmethod
     def arm_path(humanoid: Humanoid, path: np.ndarray, start: np.ndarray) -> np.ndarray:
         """The robot's joint angles (n_steps, n_arm_joints) [rad] along the person's path (n_steps, 3) [m] of the
-        iron's centre, the hand kept level (the person holds it so), from ``start`` (n_arm_joints,)."""
+        iron's centre, the hand kept as it took the iron (the person holds it level and square), from ``start``
+        (n_arm_joints,)."""
         joints = np.arange(humanoid.n_joints)
+        rotation = humanoid.hand_poses(start)[:3, :3]
         arm, q = [], start
         for point in path:
-            q = reach_pointing(humanoid, point, q, joints, iterations=30)
+            q = reach_pointing(humanoid, point, q, joints, rotation=rotation, iterations=30)
             arm.append(q)
         return np.array(arm)

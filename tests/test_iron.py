@@ -1,0 +1,110 @@
+"""The ironing task: its contact model against the simulator, its kinesthetic demonstrations, its prediction."""
+
+import numpy as np
+import pytest
+
+from cgda.tasks import get_task
+from robots.kinematic import reach
+from robots.tasks.iron.prediction import ContactModel, predicted_features
+from robots.tasks.iron.scene import BOARD_STIFFNESS, IronScene
+
+
+def _model(stiffness=1000.0, friction=0.3) -> ContactModel:
+    return ContactModel(stiffness, friction, 0.0, (), np.zeros(6), np.eye(4), np.eye(4))
+
+
+def _level_poses(points):
+    poses = np.tile(np.eye(4), (len(points), 1, 1))
+    poses[:, :3, 3] = points
+    return poses
+
+
+def test_the_iron_task_is_registered_with_force_kinesthetic_and_vision_features():
+    task = get_task("iron")
+    assert task.feature_names[:6] == ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+    assert task.feature_names[-1] == "ironed" and len(task.feature_names) == 14
+    assert task.units["Fz"] == "N" and task.units["X"] == "m" and task.units["ironed"] == "%"
+    assert set(task.irrelevant_features) < set(task.feature_names)
+
+
+def test_the_contact_model_presses_by_depth_and_irons_what_the_soleplate_covers():
+    scene = IronScene()
+    centre = np.array([*scene.board_centre, scene.board_top + scene.iron_half[2]])
+    # Held still 1 cm into the cover, then 2 cm: K x depth, straight up; a sensor frame = the world's.
+    points = np.array([centre - [0.0, 0.0, 0.01]] * 3 + [centre - [0.0, 0.0, 0.02]] * 3)
+    features = predicted_features(scene, _level_poses(points), _model())
+    np.testing.assert_allclose(features[:3, 2], 10.0, atol=1e-9)
+    np.testing.assert_allclose(features[3:, 2], 20.0, atol=1e-9)
+    np.testing.assert_allclose(features[:, [0, 1]], 0.0, atol=1e-9)
+    # The soleplate (16 x 9 cm) over the centre covers the middle two columns of cells (of four along y).
+    assert features[-1, -1] == pytest.approx(50.0)
+    # Stroking along +y, pressed: friction pushes the iron back (-y), mu x the normal force, and the sweep irons
+    # the whole cloth; in the air nothing is ironed.
+    y = np.linspace(-0.06, 0.06, 31)
+    stroke = centre + np.c_[np.zeros_like(y), y, np.full_like(y, -0.015)]
+    pressed = predicted_features(scene, _level_poses(stroke), _model())
+    assert pressed[15, 1] == pytest.approx(-0.3 * 15.0, rel=1e-6)
+    assert pressed[-1, -1] == 100.0
+    air = predicted_features(scene, _level_poses(stroke + [0.0, 0.0, 0.03]), _model())
+    assert np.all(air[:, :6] == 0.0) and air[-1, -1] == 0.0
+
+
+def _press_motion(setup, depth, steps=40):
+    """Evolved-joint trajectory (steps, J): from the start down to ``depth`` [m] into the cover, then held."""
+    target = setup.held_start - [0.0, 0.0, 0.03 + depth]
+    down = reach(setup.humanoid, target, setup.arm_start, setup.evolved)[setup.evolved]
+    s = np.clip(np.linspace(0.0, 1.6, steps), 0.0, 1.0)[:, None]
+    return setup.start + (down - setup.start) * (s**3 * (10.0 - 15.0 * s + 6.0 * s * s))
+
+
+@pytest.mark.slow
+def test_the_contact_model_is_identified_from_the_simulator_and_predicts_its_force():
+    task = get_task("iron")
+    kinematic, sensed = task.environments(seed=0, width=64, height=48)
+    model = kinematic.setup.scene.derived["contact"]
+    # The board's cover as built (four contact points of a box pressed flat), measured through the arm and grip.
+    assert model.stiffness == pytest.approx(4.0 * BOARD_STIFFNESS, rel=0.05)
+    assert 0.2 < model.friction < 0.4
+    motion = _press_motion(kinematic.setup, 0.015)
+    predicted = kinematic.rollout(motion[None])[0]
+    with sensed:
+        verification = sensed.verify(motion)
+    fz = list(task.feature_names).index("Fz")
+    # Held at the depth: predicted, simulated (the contacts) and sensed (the wrist) agree within a newton or two.
+    assert predicted[-1, fz] > 10.0
+    assert abs(verification.truth[-1, fz] - predicted[-1, fz]) < 2.0
+    assert abs(verification.perceived[-1, fz] - verification.truth[-1, fz]) < 2.0
+
+
+@pytest.mark.slow
+def test_a_board_raised_under_the_iron_reads_more_than_the_prediction_expects():
+    task = get_task("iron")
+    kinematic, sensed = task.environments(seed=0, width=64, height=48)
+    motion = _press_motion(kinematic.setup, 0.01)
+    predicted = kinematic.rollout(motion[None])[0]
+    fz = list(task.feature_names).index("Fz")
+    with sensed:
+        sensed.reset()
+        simulation = sensed.simulation
+        board = simulation.bodies["board"]
+        simulation.set_position(board, simulation.position(board) + [0.0, 0.0, 0.01])
+        for row in motion[1:]:
+            sensed.drive(row[None])
+        raised = sensed.perceive()[fz]
+    assert raised > predicted[-1, fz] + 5.0
+
+
+@pytest.mark.slow
+def test_kinesthetic_demonstrations_iron_the_cloth_pressing_as_a_person_does(tmp_path):
+    task = get_task("iron")
+    recorded = [task.record_demonstration(k, demos=3, incorrect=2, seed=1, width=160, height=120) for k in range(3)]
+    by_kind = {}
+    for item in recorded:
+        values = item.demonstration.values
+        by_kind.setdefault(item.incorrect, []).append((values[:, 2].max(), values[-1, -1], item.truth.values[-1, -1]))
+    ((peak, perceived, true),) = by_kind[False]
+    assert 10.0 <= peak <= 25.0 and perceived == true == 100.0
+    # Wrong: one irons the air (no force, nothing ironed), one half the cloth.
+    wrong = sorted(by_kind[True], key=lambda found: found[0])
+    assert wrong[0][0] < 2.0 and wrong[0][2] == 0.0
+    assert wrong[1][0] > 10.0 and wrong[1][2] == 50.0
