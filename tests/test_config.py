@@ -85,7 +85,7 @@ BAD_CONFIGS = [
     ("[teach]\ndemos = true\n", "[teach] demos: True is not an integer"),
     ("[teach]\ndemos = 0\n", "[teach] demos: 0 is too small (valid: an integer >= 1)"),
     ("[teach]\nincorrect = 12\n", "[teach] incorrect: 12 is more than demos = 10 (valid: 0 to 10)"),
-    ('[teach]\ntask = "pant"\n', "[teach] task: unknown task 'pant' (valid: block-moving, paint)"),
+    ('[teach]\ntask = "pant"\n', "[teach] task: unknown task 'pant' (valid: block-moving, iron, paint)"),
     ("[teach]\nwidth = 100000\n", "[teach] width: 100000 is too large (valid: an integer from 64 to 4096)"),
     ("[teach]\ndemos = 1\nincorrect = 0\n", "demonstration selection compares at least 2"),
     ("[experiment]\nseed = -1\n", "[experiment] seed: -1 is too small (valid: an integer from 0 to"),
@@ -175,7 +175,7 @@ def test_teach_options_are_checked_by_the_same_schema():
         check_options("teach", {"task": "paint", "demos": 0})
     with pytest.raises(SettingsError, match=r"^--seed: -2 is too small"):
         check_options("experiment", {"seed": -2})
-    with pytest.raises(SettingsError, match=r"--task: unknown task 'pant' \(valid: block-moving, paint\)"):
+    with pytest.raises(SettingsError, match=r"--task: unknown task 'pant' \(valid: block-moving, iron, paint\)"):
         check_options("teach", {"task": "pant"})
 
 

@@ -29,7 +29,7 @@ from robots.teachers import minimum_jerk
 @pytest.mark.parametrize(
     "arguments, message",
     [
-        (dict(task="ironing"), "valid: block-moving, paint"),
+        (dict(task="ironing"), "valid: block-moving, iron, paint"),
         (dict(task="paint", demos=0), "--demos"),
         (dict(task="paint", demos=3, incorrect=4), "--incorrect"),
         (dict(task="paint", demos=3, incorrect=-1), "--incorrect"),

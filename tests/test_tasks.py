@@ -16,8 +16,8 @@ TASKS = task_names()
 
 
 def test_the_registry_lists_the_tasks_and_names_the_valid_ones():
-    assert {"block-moving", "paint"} <= set(TASKS)
-    with pytest.raises(UnknownChoiceError, match="valid: block-moving, paint"):
+    assert {"block-moving", "iron", "paint"} <= set(TASKS)
+    with pytest.raises(UnknownChoiceError, match="valid: block-moving, iron, paint"):
         get_task("ironing")
 
 
