@@ -27,6 +27,10 @@ from robots.tasks.iron.scene import IRON_MASS, IronScene
 from robots.wrist import WristSensor, pose_features, reach_pointing
 
 IRONED_FORCE = 5.0  # [N] the least pressing force that irons the cloth under the soleplate
+# The prediction counts a cell ironed only where its centre is this far inside the soleplate's edges and the press
+# this much above IRONED_FORCE: the simulated arm strays from the plan by millimetres and its force by a newton or
+# two (measured), so a pass planned at the very edge of a cell irons it in the prediction and misses it in the world.
+MARGIN = (0.01, 2.0)  # [m], [N]
 DEPTHS = (0.005, 0.01, 0.015, 0.02, 0.025)  # [m] the identification's presses
 PRESS_SECONDS = 0.5  # [s] each press settles for this long; the last half is read
 SLIDE = (0.015, 0.08, 1.6)  # the identification's slide: depth [m], length along y [m], duration [s]
@@ -192,15 +196,15 @@ def predicted_features(scene: IronScene, grasp_poses: np.ndarray, model: Contact
 def ironed_percent(scene: IronScene, iron_poses: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """The percentage ironed (..., n_steps) [%] for iron poses (..., n_steps, 4, 4) pressing with ``normal``
     (..., n_steps) [N]: a cell is ironed from the first step its centre is under the soleplate, pressed into the
-    cover, with at least :data:`IRONED_FORCE`."""
+    cover, with at least :data:`IRONED_FORCE` (both with :data:`MARGIN` to spare)."""
     hx, hy, hz = scene.iron_half
     centres = scene.centres  # (c, 3)
     # Each cell centre in the iron's frame: under the soleplate where its x and y are inside it; the soleplate's
     # height there, from its plane, says whether it presses into the cover.
     rotation, origin = iron_poses[..., None, :3, :3], iron_poses[..., None, :3, 3]
     local = np.einsum("...ji,...j->...i", rotation, centres - origin)  # (..., n, c, 3)
-    inside = (np.abs(local[..., 0]) <= hx) & (np.abs(local[..., 1]) <= hy)
+    inside = (np.abs(local[..., 0]) <= hx - MARGIN[0]) & (np.abs(local[..., 1]) <= hy - MARGIN[0])
     r = iron_poses[..., None, 2, :3]  # (..., n, 1, 3): the iron's axes' heights
     sole = origin[..., 2] + r[..., 0] * local[..., 0] + r[..., 1] * local[..., 1] - r[..., 2] * hz
-    pressed = inside & (sole < scene.board_top) & (normal[..., None] >= IRONED_FORCE)
+    pressed = inside & (sole < scene.board_top) & (normal[..., None] >= IRONED_FORCE + MARGIN[1])
     return 100.0 * np.logical_or.accumulate(pressed, axis=-2).mean(axis=-1)
