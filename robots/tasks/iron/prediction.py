@@ -202,7 +202,7 @@ def ironed_percent(scene: IronScene, iron_poses: np.ndarray, normal: np.ndarray)
     # Each cell centre in the iron's frame: under the soleplate where its x and y are inside it; the soleplate's
     # height there, from its plane, says whether it presses into the cover.
     rotation, origin = iron_poses[..., None, :3, :3], iron_poses[..., None, :3, 3]
-    local = np.einsum("...ji,...j->...i", rotation, centres - origin)  # (..., n, c, 3)
+    local = np.einsum("...ji,...j->...i", rotation, centres + [0.0, 0.0, scene.board_shift] - origin)  # (..., n, c, 3)
     inside = (np.abs(local[..., 0]) <= hx - MARGIN[0]) & (np.abs(local[..., 1]) <= hy - MARGIN[0])
     r = iron_poses[..., None, 2, :3]  # (..., n, 1, 3): the iron's axes' heights
     sole = origin[..., 2] + r[..., 0] * local[..., 0] + r[..., 1] * local[..., 1] - r[..., 2] * hz

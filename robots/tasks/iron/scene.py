@@ -72,6 +72,9 @@ class IronScene:
         Half extents of the iron [m] (length along x, width along y, height).
     readout : ArmReadout
         The robot's sensors' latest sample (mutable, shared by whoever holds this scene).
+    board_shift : float
+        How far the board's cover stands above where it was built [m]: a model's estimate, when re-based on what
+        the robot sensed (:meth:`robots.tasks.iron.task.Iron.rebased`); the world is built with it at 0.
     derived : dict
         What the task derives from the physical world when its setup is made (the identified contact model):
         filled by :meth:`robots.tasks.iron.task.Iron.start`.
@@ -85,13 +88,19 @@ class IronScene:
     cells: tuple[int, int] = (3, 4)
     cell: float = 0.05
     iron_half: tuple[float, float, float] = (0.08, 0.045, 0.035)
+    board_shift: float = 0.0
     readout: ArmReadout = field(default_factory=ArmReadout, compare=False, repr=False)
     derived: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
-    def board_top(self) -> float:
-        """z of the board's cover, where the soleplate rests [m]."""
+    def built_top(self) -> float:
+        """z of the board's cover as built [m]."""
         return self.table_top + 2.0 * self.board_half[2]
+
+    @property
+    def board_top(self) -> float:
+        """z of the board's cover, where the soleplate rests [m] (as built, moved by ``board_shift``)."""
+        return self.built_top + self.board_shift
 
     @property
     def centres(self) -> np.ndarray:
@@ -100,7 +109,7 @@ class IronScene:
         nx, ny = self.cells
         x = self.board_centre[0] + self.cell * (np.arange(nx) - 0.5 * (nx - 1))
         y = self.board_centre[1] + self.cell * (np.arange(ny) - 0.5 * (ny - 1))
-        return np.array([[a, b, self.board_top] for a in x for b in y])
+        return np.array([[a, b, self.built_top] for a in x for b in y])
 
     def corners(self, cell: int, inset: float = 0.0) -> np.ndarray:
         """The four corners of a cell's drawn square, shape (4, 3) [m], shrunk by ``inset`` [m]."""
@@ -115,7 +124,7 @@ class IronScene:
     @property
     def hover(self) -> np.ndarray:
         """Where the iron's centre waits over the cloth's centre, its soleplate 3 cm above the cover, (3,) [m]."""
-        return np.array([*self.board_centre, self.board_top + self.iron_half[2] + 0.03])
+        return np.array([*self.board_centre, self.built_top + self.iron_half[2] + 0.03])
 
     def build(self, simulation: Simulation) -> None:
         """Add the floor, the table and the padded board (static), the cloth's cells on it ("cell-00" ..., drawn
@@ -139,6 +148,11 @@ class IronScene:
             )
             pybullet.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=simulation.client)
         simulation.add_box("iron", self.iron_half, self.hover + [0.0, 0.0, 0.1], IRON_RED, mass=IRON_MASS, friction=1.0)
+
+    def move_board(self, simulation: Simulation, dz: float) -> None:
+        """Move the board and the cloth on it up by ``dz`` [m] (down if negative)."""
+        for name in ["board", *(self.cell_name(cell) for cell in range(len(self.centres)))]:
+            simulation.set_position(name, simulation.position(name) + [0.0, 0.0, dz])
 
     def show_ironed(self, simulation: Simulation, ironed: np.ndarray) -> None:
         """Colour the cells: ``ironed`` (n_cells,) bool, True for blue."""

@@ -18,6 +18,8 @@ identified from the simulator when the task's setup is made (:mod:`.prediction`)
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
@@ -29,6 +31,7 @@ from robots.tasks.iron.perception import IronSensor, ironed_tracks
 from robots.tasks.iron.prediction import IRONED_FORCE, ContactModel, contact_forces, identify, predicted_features
 from robots.tasks.iron.scene import IronScene
 from robots.tasks.iron.teacher import ASIDE, IronTeacher
+from robots.world import Perturbation
 from robots.wrist import WristSensor, pose_features, reach_pointing
 
 FOOTPRINT_MARGIN = 0.003  # [m] a cell's centre this near the contacts' footprint is under it
@@ -99,6 +102,9 @@ class Iron(SimulatedTask):
         scene.readout.wrench = self._sensor(simulation, scene).wrench()
 
     def reset_world(self, simulation, scene: IronScene) -> None:
+        """The board back where it was built (a perturbation moves it), the cloth unironed, the sensor's sample
+        restarted."""
+        scene.move_board(simulation, scene.table_top + scene.board_half[2] - float(simulation.position("board")[2]))
         scene.show_ironed(simulation, np.zeros(len(scene.centres), dtype=bool))
         sensor = self._sensor(simulation, scene)
         sensor.set_state({**sensor.state(), "sum": np.zeros(6), "count": np.array([0]), "held": np.zeros(6)})
@@ -131,6 +137,34 @@ class Iron(SimulatedTask):
         if np.any(under & ~ironed):
             ironed |= under
             scene.show_ironed(simulation, ironed)
+
+    # ------------------------------------------------------------------ a changing world
+
+    def perturb(self, simulation, scene: IronScene, state, perturbation: Perturbation) -> dict:
+        """Someone raises the board (with the cloth on it) by ``displacement`` [m], or lowers it where ``direction``
+        (the move's angle from the table's plane [deg], 90 by default: up) is negative."""
+        settings = perturbation.settings
+        direction = settings.get("direction")
+        sign = -1.0 if direction is not None and float(direction) < 0.0 else 1.0
+        dz = sign * float(settings["displacement"])
+        before = float(simulation.position("board")[2])
+        scene.move_board(simulation, dz)
+        return {"kind": "raise" if dz > 0 else "lower", "body": "board", "displacement_m": dz, "board_z_before": before}
+
+    def rebased(self, scene: IronScene, sensed, perceived) -> IronScene:
+        """The board's cover where the arm last felt it: from the latest frame the wrist pressed with at least
+        :data:`.prediction.IRONED_FORCE`, the soleplate's height (from the encoders' pose) plus the force over the
+        identified stiffness (how deep the cover gave). Never pressed yet: as built."""
+        sensed = np.asarray(sensed, dtype=float)
+        pressed = np.flatnonzero(sensed[:, 2] >= IRONED_FORCE)
+        if pressed.size == 0 or "contact" not in scene.derived:
+            return scene
+        frame = sensed[pressed[-1]]
+        axis, angle = frame[9:12], np.radians(frame[12])
+        level = np.cos(angle) + axis[2] ** 2 * (1.0 - np.cos(angle))  # the rotation's (z, z) entry
+        sole = frame[8] - scene.iron_half[2] * level
+        top = sole + frame[2] / scene.derived["contact"].stiffness
+        return dataclasses.replace(scene, board_shift=float(top - scene.built_top))
 
     # ------------------------------------------------------------------ teaching
 
