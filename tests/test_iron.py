@@ -108,3 +108,34 @@ def test_kinesthetic_demonstrations_iron_the_cloth_pressing_as_a_person_does(tmp
     wrong = sorted(by_kind[True], key=lambda found: found[0])
     assert wrong[0][0] < 2.0 and wrong[0][2] == 0.0
     assert wrong[1][0] > 10.0 and wrong[1][2] == 50.0
+
+
+def test_the_model_is_rebased_on_the_board_where_the_wrist_felt_it():
+    task = get_task("iron")
+    scene = IronScene()
+    scene.derived["contact"] = _model()
+    assert task.rebased(scene, np.zeros((3, 13 + 12)), None) is scene  # never pressed: as built
+    frame = np.zeros(13 + 12)
+    # Pressing 10 N (1 cm into the cover) with the soleplate 1 cm above where the cover was built: raised 2 cm.
+    frame[2] = 10.0
+    frame[6:13] = [0.5, -0.22, scene.built_top + scene.iron_half[2] + 0.01, 0.0, 0.0, 1.0, 330.0]
+    rebased = task.rebased(scene, np.stack([np.zeros_like(frame), frame]), None)
+    assert rebased.board_shift == pytest.approx(0.02)
+    assert rebased.derived is scene.derived
+
+
+def test_a_motions_force_and_path_are_measured_along_the_dtw_path_to_the_goal():
+    task = get_task("iron")
+    names = task.feature_names
+    rng = np.random.default_rng(0)
+    run = rng.normal(size=(30, len(names)))
+    goal_names = ("Fz", "X", "Y", "Z", "ironed")
+    goal = run[:, [names.index(n) for n in goal_names]]
+    shifted = run.copy()
+    shifted[:, names.index("Fz")] += 3.0
+    out = task.motion_outcome(names, goal_names, goal, shifted, run, run)
+    assert out["true_force_error_n"] == pytest.approx(0.0, abs=1e-12)
+    assert out["pose_error_m"] == pytest.approx(0.0, abs=1e-12)
+    assert 0.5 < out["force_error_n"] <= 3.0
+    assert out["force_profiles_n"]["goal_features"] == ["Fz"]
+    assert out["force_gaps_n"]["simulated_vs_sensed"] == pytest.approx(3.0)
