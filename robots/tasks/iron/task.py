@@ -5,9 +5,9 @@ Scene: a padded ironing board on the table with a cloth of 3 x 4 cells on it, an
 a pressed stroke across the cloth (:class:`.teacher.IronTeacher`); the incorrect ones iron the air or half the cloth.
 Features: the wrist sensor's wrench (6), the hand's pose from the encoders (7) and the percentage ironed (1), as
 the camera sees it (:data:`.features.IRON_FEATURES`): force, kinesthetic and vision. A correct selection discards
-what depends on which end of the cloth the person started from: the friction along the stroke and its moments
-(Fx, Fy, Tx, Ty, Tz: the sensor's axes are turned about the vertical from the table's, so both Fx and Fy hold the
-friction, and the press's centre is off the sensor's axis, so Tz holds its moment too).
+what depends on which end of the cloth the person started from: the friction along the stroke and its moment
+about the horizontal (Fx, Fy, Tx, Ty: the sensor's axes are turned about the vertical from the table's, so both
+Fx and Fy hold the friction).
 
 What irons: a cell is ironed once the board's contact points on the iron press with at least
 :data:`.prediction.IRONED_FORCE` in all and the cell's centre is inside their footprint (as the simulator reports
@@ -71,7 +71,7 @@ class Iron(SimulatedTask):
     name = "iron"
     feature_names = IRON_FEATURES
     units = UNITS
-    irrelevant_features = ("Fx", "Fy", "Tx", "Ty", "Tz")
+    irrelevant_features = ("Fx", "Fy", "Tx", "Ty")
     physical_limits = _limits()
     success_criterion = "after the robot withdrew the iron, the camera sees every cell of the cloth ironed"
     held_object = "iron"
