@@ -67,6 +67,7 @@ nav:
       - Add a strategy: howto/add-a-strategy.md
       - Add an engine: howto/add-an-engine.md
       - Add a step: howto/add-a-step.md
+      - Join sensors: howto/join-sensors.md
       - Plugins in a sweep: howto/plugins-in-a-sweep.md
       - Run a sweep: howto/run-a-sweep.md
       - Use Ray: howto/use-ray.md
@@ -91,5 +92,6 @@ nav:
       - OET in a changing world: results/oet.md
       - Recognition: results/recognition.md
       - Perception: results/perception.md
+      - A world you can vary: results/world.md
       - Benchmarks: results/benchmarks.md
   - Changelog: changelog.md

@@ -23,15 +23,19 @@ the sizes its members declare.
 
 from __future__ import annotations
 
+import array
+import itertools
 import json
+import math
 import os
 import re
 import unicodedata
+import warnings
 import zipfile
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, NoReturn
 
 import numpy as np
 from numpy.lib import format as npy_format
@@ -415,8 +419,13 @@ def _load_file(path: Path, metadata: dict, time_column: int, first_feature_colum
     return Demonstration(path.stem, times, rows[:, feature_columns], tuple(names)), file_format
 
 
-def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
-    """Parse a text table: its header (or None), rows ``(n_rows, n_columns)`` and each row's line number."""
+def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, Sequence[int]]:
+    """Parse a text table: its header (or None), rows ``(n_rows, n_columns)`` and each row's line number.
+
+    In one pass over the lines, numpy's parser reading them as they come (as ``float`` reads a number): the
+    memory is the text and the rows' array, not a Python object per cell (a 46 MB file of short cells took
+    1.1 GB that way). Only a file found bad is read again, cell by cell, to name the first bad cell.
+    """
     try:
         # utf-8-sig: a byte order mark (as Excel writes) is not part of the first column's name.
         text = path.read_text(encoding="utf-8-sig")
@@ -424,47 +433,103 @@ def _read_table(path: Path) -> tuple[list[str] | None, np.ndarray, list[int]]:
         raise InputError(path, "not a text file (not UTF-8)") from None
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
-    numbered = [(number, line.strip()) for number, line in enumerate(text.splitlines(), 1)]
-    numbered = [(number, line) for number, line in numbered if line and not line.startswith("#")]
-    if not numbered:
+    numbered = _content_lines(text)
+    first = next(numbered, None)
+    if first is None:
         raise InputError(path, "empty file")
-    delimiter = "," if "," in numbered[0][1] else None
-    split = [(number, [cell.strip() for cell in line.split(delimiter)]) for number, line in numbered]
-    header = None
-    if any(not _is_number(cell) for cell in split[0][1]):
-        header = split[0][1]
-        split = split[1:]
-    if len(split) < 2:
-        raise InputError(path, f"{len(split)} data row(s); a demonstration needs at least 2")
-    n_columns = len(header) if header is not None else len(split[0][1])
-    for number, cells in split:
-        if len(cells) != n_columns:
-            raise InputError(path, f"ragged row: {len(cells)} columns, expected {n_columns}", number)
+    delimiter = "," if "," in first[1] else None
+    cells = [cell.strip() for cell in first[1].split(delimiter)]
+    header = None if all(map(_is_number, cells)) else cells
+    lines = array.array("q")  # each data row's line number, as the parser takes it
+    data = _data_lines(path, itertools.chain([] if header is not None else [first], numbered), delimiter, len(cells))
     try:
-        # All cells at once (numpy parses as float() does); the cell-by-cell pass below only names a bad one.
-        rows = np.array([cells for _, cells in split], dtype=float)
-    except ValueError:
-        _raise_first_bad_cell(path, split)
+        with warnings.catch_warnings():  # numpy warns of a table with no rows; the count below says it
+            warnings.simplefilter("ignore", UserWarning)
+            rows = np.loadtxt(_recorded(data, lines), delimiter=delimiter, comments=None, dtype=float, ndmin=2)
+    except ValueError:  # a cell that is not a number (or a line _data_lines stopped at)
+        _raise_first_bad_row(path, text, header is not None, delimiter)
+    if rows.shape[0] < 2:
+        raise InputError(path, f"{rows.shape[0]} data row(s); a demonstration needs at least 2")
     finite = np.isfinite(rows)
     if not finite.all():
         r, c = np.argwhere(~finite)[0]
-        raise InputError(path, f"column {c}: not a finite number: {split[r][1][c]!r}", split[r][0])
-    return header, rows, [number for number, _ in split]
+        cell = _cells(text, lines[r], delimiter)[c]
+        raise InputError(path, f"column {c}: not a finite number: {cell!r}", lines[r])
+    return header, rows, lines
 
 
-def _raise_first_bad_cell(path: Path, split: Sequence[tuple[int, list[str]]]) -> None:
-    for number, cells in split:
+# Line breaks of str.splitlines but "\n" (and "\r\n"): seldom in a table, they take the slower way.
+_OTHER_BREAKS = re.compile("\r(?!\n)|[\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
+
+
+def _content_lines(text: str) -> Iterator[tuple[int, str]]:
+    """(line number, stripped line) of every line (as ``str.splitlines`` splits them) that is not empty or a
+    comment (``#`` first); one line at a time, not a list of them all (nor io.StringIO's copy, 4 bytes a
+    character)."""
+    if _OTHER_BREAKS.search(text):
+        lines: Iterable[str] = text.splitlines()
+    else:
+        lines = _split_at_newlines(text)
+    for number, line in enumerate(lines, 1):
+        line = line.strip()
+        if line and not line.startswith("#"):
+            yield number, line
+
+
+def _split_at_newlines(text: str) -> Iterator[str]:
+    start = 0
+    while start < len(text):
+        end = text.find("\n", start)
+        end = len(text) if end < 0 else end
+        yield text[start:end]
+        start = end + 1
+
+
+def _data_lines(path: Path, numbered: Iterable[tuple[int, str]], delimiter: str | None, n_columns: int) -> Iterator:
+    """The data lines, each checked for its number of cells and for what ``float`` takes and a file does not write
+    (``1_000``, other scripts' digits): such a line ends the parse (a ValueError), to be named by the slow pass."""
+    for number, line in numbered:
+        count = line.count(delimiter) + 1 if delimiter else len(line.split())
+        if count != n_columns:
+            raise InputError(path, f"ragged row: {count} columns, expected {n_columns}", number)
+        if "_" in line or not line.isascii():
+            raise ValueError(number)
+        yield number, line
+
+
+def _recorded(data: Iterator[tuple[int, str]], lines: array.array) -> Iterator[str]:
+    for number, line in data:
+        lines.append(number)
+        yield line
+
+
+def _cells(text: str, number: int, delimiter: str | None) -> list[str]:
+    """The cells of line ``number`` of ``text``."""
+    line = next(line for at, line in _content_lines(text) if at == number)
+    return [cell.strip() for cell in line.split(delimiter)]
+
+
+def _raise_first_bad_row(path: Path, text: str, header: bool, delimiter: str | None) -> NoReturn:
+    """Name the first cell that is not a number."""
+    numbered = _content_lines(text)
+    if header:
+        next(numbered)
+    for number, line in numbered:
+        cells = [cell.strip() for cell in line.split(delimiter)]
         for c, cell in enumerate(cells):
             if not _is_number(cell):
                 raise InputError(path, f"column {c}: not a number: {cell!r}", number)
+    raise InputError(path, "not a table of numbers")
 
 
 def _is_number(cell: str) -> bool:
+    """Whether a cell is a number as a file writes one: what ``float`` reads, in ASCII, without ``_``
+    (``float`` also takes ``1_000`` and other scripts' digits)."""
     try:
         float(cell)
     except ValueError:
         return False
-    return True
+    return cell.isascii() and "_" not in cell
 
 
 def _check_times(path: Path, times: np.ndarray, lines: Sequence[int] | None = None) -> None:
@@ -532,7 +597,9 @@ def _npy_header(stream: IO[bytes]) -> tuple[tuple[int, ...], np.dtype]:
     return shape, dtype
 
 
-def _open_npz(path: Path) -> dict:
+def open_npz(path: Path) -> dict:
+    """The arrays of an ``.npz`` file by name, read without unpickling anything, after checking the sizes its
+    members declare (:func:`max_file_bytes`); an InputError naming the file for anything else."""
     _check_declared_sizes(path)
     try:
         with np.load(path, allow_pickle=False) as archive:
@@ -565,7 +632,7 @@ def _names(path: object, content: dict, key: str, kind: str) -> tuple[str, ...]:
 
 
 def _load_npz(path: Path) -> Demonstration:
-    content = _open_npz(path)
+    content = open_npz(path)
     missing = {"times", "values", "feature_names"} - content.keys()
     if missing:
         raise InputError(path, f"missing arrays: {', '.join(sorted(missing))}")
@@ -582,12 +649,13 @@ def _is_archive(path: Path) -> bool:
     try:
         with zipfile.ZipFile(path) as archive:
             return "names.npy" in archive.namelist()
-    except (zipfile.BadZipFile, OSError, ValueError):
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError):
+        # NotImplementedError: a damaged header that declares a zip version Python cannot read.
         return False  # read as one demonstration's archive, whose reader says what is wrong
 
 
 def _load_archive(path: Path) -> DemonstrationSet:
-    content = _open_npz(path)
+    content = open_npz(path)
     names = _names(path, content, "names", "demonstration name")
     features = _names(path, content, "feature_names", "feature name") if "feature_names" in content else ()
     demonstrations = []
@@ -709,3 +777,258 @@ def save_archive(demonstrations: DemonstrationSet, path: str | os.PathLike) -> P
     path = Path(path)
     atomic_write(path, _npz_bytes(arrays))
     return path
+
+
+# ---------------------------------------------------------------------------------------------- joining sensors
+
+# Durations of one demonstration seen by two sensors that differ by more than this fraction get a warning: a
+# clock that ran at another rate, or recordings that were started or stopped apart.
+DURATION_TOLERANCE = 0.05
+
+
+@dataclass(frozen=True)
+class JoinedSet:
+    """Demonstrations joined from several sensors' folders (:func:`join_demonstrations`).
+
+    Attributes
+    ----------
+    demonstrations : DemonstrationSet
+        One demonstration per name, on the first folder's time base, its features the folders' in order.
+    offsets : dict of str to tuple of float
+        Per demonstration, per folder after the first: how far that folder's clock reads ahead of the first's
+        [s], as found from the starts or as given.
+    warnings : tuple of str
+        One per pair of files whose durations differ by more than :data:`DURATION_TOLERANCE`.
+    """
+
+    demonstrations: DemonstrationSet
+    offsets: dict[str, tuple[float, ...]]
+    warnings: tuple[str, ...]
+
+
+def join_demonstrations(
+    sets: Sequence[DemonstrationSet],
+    *,
+    offsets: Sequence[float | Mapping[str, float] | None] | None = None,
+    sources: Sequence[object] | None = None,
+    files: Sequence[dict[str, object]] | None = None,
+) -> JoinedSet:
+    """Join the same demonstrations seen by several sensors, matched by name, into one set.
+
+    Each later set's demonstration is put on the first one's clock, by its start (the two starts made equal)
+    or by the given offset, then interpolated linearly at the first one's times: the first set's samples and
+    times are kept exactly, so anything computed from its features alone (the lab's interval means) is
+    unchanged by the join. A sample of the first set that lies beyond a later sensor's recording is kept
+    within one of that sensor's sample periods (it holds its last reading for that long) and dropped beyond.
+
+    Parameters
+    ----------
+    sets : sequence of DemonstrationSet
+        At least two, with the same demonstration names and different feature names.
+    offsets : sequence, optional
+        Per set after the first: how far its clock reads ahead of the first's [s], for all its demonstrations or
+        per demonstration name (a mapping; the names it leaves out, and a None, are aligned by their starts).
+        None: every one aligned by its start.
+    sources : sequence, optional
+        Per set, where it was read from (its folder), to name it in errors; by default ``set 1``, ``set 2`` ...
+    files : sequence of dict, optional
+        Per set, the file each demonstration was read from, to name it in errors and warnings.
+
+    Raises
+    ------
+    InputError
+        Sets whose demonstrations differ, features named twice, or recordings that do not overlap.
+    """
+    if len(sets) < 2:
+        raise SettingsError(f"a join needs at least 2 sets of demonstrations, not {len(sets)}")
+    if offsets is not None and len(offsets) != len(sets) - 1:
+        raise SettingsError(f"{len(offsets)} offset(s) for {len(sets) - 1} folder(s) after the first: give one each")
+    sources = list(sources) if sources is not None else [f"set {k + 1}" for k in range(len(sets))]
+    where: list[dict[str, object]] = (
+        list(files) if files is not None else [{d.name: f"{src}[{d.name}]" for d in s} for s, src in zip(sets, sources)]
+    )
+    _check_same_names(sets, sources)
+    names = _joined_feature_names(sets, sources)
+    joined, found, warnings = [], {}, []
+    for base in sets[0]:
+        pieces = [(s[s.names.index(base.name)], w[base.name]) for s, w in zip(sets[1:], where[1:])]
+        demonstration, found[base.name], found_warnings = _join_one(base, where[0][base.name], pieces, offsets, names)
+        joined.append(demonstration)
+        warnings += found_warnings
+    metadata = {k: v for k, v in sets[0].metadata.items() if k not in ("features", OFFSET_KEY)}
+    metadata["clock_offsets"] = {name: list(shifts) for name, shifts in found.items()}
+    return JoinedSet(DemonstrationSet(tuple(joined), metadata, "csv"), found, tuple(warnings))
+
+
+def _join_one(
+    base: Demonstration,
+    base_file: object,
+    pieces: Sequence[tuple[Demonstration, object]],
+    offsets: Sequence[float | Mapping[str, float] | None] | None,
+    names: tuple[str, ...],
+) -> tuple[Demonstration, tuple[float, ...], list[str]]:
+    """One demonstration joined: ``base`` and the later sensors' (demonstration, file) ``pieces`` on its times;
+    the offsets found (or given) and the warnings."""
+    keep = np.ones(base.n_steps, dtype=bool)
+    columns, shifts, warnings = [base.values], [], []
+    for k, (other, file) in enumerate(pieces):
+        given = None if offsets is None else offsets[k]
+        if isinstance(given, Mapping):
+            given = given.get(base.name)
+        shift = float(other.times[0] - base.times[0]) if given is None else float(given)
+        values, inside = _on_times(other, base.times + shift)
+        if inside.sum() < 2:
+            raise InputError(
+                file, f"overlaps {base_file} in {int(inside.sum())} sample(s) at offset {shift:g} s; a join needs 2"
+            )
+        columns.append(values)
+        keep &= inside
+        shifts.append(shift)
+        warning = _duration_warning(base, base_file, other, file)
+        if warning:
+            warnings.append(warning)
+    if keep.sum() < 2:
+        raise InputError(base_file, f"the folders' recordings overlap in {int(keep.sum())} sample(s); a join needs 2")
+    return Demonstration(base.name, base.times[keep], np.hstack(columns)[keep], names), tuple(shifts), warnings
+
+
+def _check_same_names(sets: Sequence[DemonstrationSet], sources: Sequence[object]) -> None:
+    """Every set holds the demonstrations of the first, no more and no fewer (files are matched by name)."""
+    first = set(sets[0].names)
+    for s, source in zip(sets[1:], sources[1:]):
+        missing = sorted(first - set(s.names), key=natural_key)
+        extra = sorted(set(s.names) - first, key=natural_key)
+        if missing or extra:
+            detail = [f"missing {', '.join(missing)}"] if missing else []
+            detail += [f"{', '.join(extra)} not in {sources[0]}"] if extra else []
+            raise InputError(
+                source,
+                f"{len(s)} demonstrations where {sources[0]} has {len(sets[0])} ({'; '.join(detail)}): the folders "
+                "of a join must hold the same demonstrations, matched by name",
+            )
+
+
+def _joined_feature_names(sets: Sequence[DemonstrationSet], sources: Sequence[object]) -> tuple[str, ...]:
+    """The folders' feature names in order; a name in two folders would make two columns of one name."""
+    owner: dict[str, object] = {}
+    for s, source in zip(sets, sources):
+        for name in s.feature_names:
+            if name in owner:
+                raise InputError(
+                    source,
+                    f"feature {name!r} is also a feature of {owner[name]}: name each folder's features apart "
+                    f'({METADATA_FILE} "features", or a CSV header)',
+                )
+            owner[name] = source
+    return tuple(owner)
+
+
+def _on_times(demonstration: Demonstration, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A demonstration's values interpolated linearly at ``times`` (n,) of its own clock: values (n, F), and
+    which times lie within its recording, one sample period beyond its ends included (n,) bools."""
+    period = float(np.median(np.diff(demonstration.times)))
+    inside = (times >= demonstration.times[0] - period) & (times <= demonstration.times[-1] + period)
+    values = np.column_stack([np.interp(times, demonstration.times, column) for column in demonstration.values.T])
+    return values, inside
+
+
+def _duration_warning(base: Demonstration, base_file: object, other: Demonstration, other_file: object) -> str:
+    longer = max(base.duration, other.duration)
+    difference = abs(base.duration - other.duration) / longer if longer > 0 else 0.0
+    if difference <= DURATION_TOLERANCE:
+        return ""
+    return (
+        f"{base_file} lasts {base.duration:.3f} s and {other_file} {other.duration:.3f} s: their durations differ by "
+        f"{100 * difference:.1f} % (more than {100 * DURATION_TOLERANCE:.0f} %); check that they record the same "
+        "demonstration"
+    )
+
+
+def load_joined(
+    paths: Sequence[str | os.PathLike],
+    *,
+    offsets: Sequence[float] | None = None,
+    time_column: int = 1,
+    first_feature_column: int = 2,
+) -> JoinedSet:
+    """Read several folders that hold the same demonstrations seen by different sensors, and join them
+    (:func:`join_demonstrations`).
+
+    A headerless folder of the lab's shipped recordings without names of its own takes its sensor's
+    (:func:`cgda.datasets.sensor_features`: ``Fx .. Tz`` for ``icra2018/iron/jr3``). Without ``offsets``, a
+    later folder's ``demonstrations.json`` may give its own: ``"clock_offset_s"``, how far its clock reads ahead
+    of the first folder's [s], a number or ``{"demonstration name": number, ...}``.
+    """
+    sets, files = [], []
+    for path in paths:
+        demonstrations = load_demonstrations(path, time_column=time_column, first_feature_column=first_feature_column)
+        sets.append(_sensor_named(Path(path), demonstrations))
+        files.append(_files_of(Path(path), demonstrations))
+    if offsets is None:
+        found = [_offset_of(Path(path), s) for path, s in zip(paths[1:], sets[1:])]
+        return join_demonstrations(sets, offsets=found, sources=list(paths), files=files)
+    return join_demonstrations(sets, offsets=offsets, sources=list(paths), files=files)
+
+
+# The key of demonstrations.json by which a folder gives its clock's offset from the first folder's of a join.
+OFFSET_KEY = "clock_offset_s"
+
+
+def _offset_of(path: Path, demonstrations: DemonstrationSet) -> float | dict[str, float] | None:
+    """The clock offset a folder's ``demonstrations.json`` gives (:func:`load_joined`), checked; None if none."""
+    given = demonstrations.metadata.get(OFFSET_KEY)
+    where = (path if path.is_dir() else path.parent) / METADATA_FILE
+    expected = f'"{OFFSET_KEY}" must be a number of seconds or {{"demonstration name": seconds, ...}}'
+    if given is None:
+        return None
+    if isinstance(given, dict):
+        unknown = sorted(set(given) - set(demonstrations.names), key=natural_key)
+        if unknown:
+            raise InputError(where, f'"{OFFSET_KEY}" names {", ".join(unknown)}, not demonstrations of this folder')
+        if not all(_is_finite_number(value) for value in given.values()):
+            raise InputError(where, expected)
+        return {name: float(value) for name, value in given.items()}
+    if not _is_finite_number(given):
+        raise InputError(where, expected)
+    return float(given)
+
+
+def _is_finite_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _sensor_named(path: Path, demonstrations: DemonstrationSet) -> DemonstrationSet:
+    from cgda.datasets import sensor_features
+
+    names = sensor_features(path) if "features" not in demonstrations.metadata else None
+    if names is None or demonstrations.file_format != "lab" or len(names) != len(demonstrations.feature_names):
+        return demonstrations
+    renamed = tuple(Demonstration(d.name, d.times, d.values, names) for d in demonstrations)
+    return DemonstrationSet(renamed, demonstrations.metadata, demonstrations.file_format)
+
+
+def _files_of(path: Path, demonstrations: DemonstrationSet) -> dict[str, object]:
+    """Each demonstration's file: in a folder, the file of that name; in an archive, ``archive[name]``."""
+    if path.is_dir():
+        return {file.stem: file for file in _demonstration_files(path)}
+    if len(demonstrations) == 1 and not _is_archive(path):
+        return {demonstrations[0].name: path}
+    return {name: f"{path}[{name}]" for name in demonstrations.names}
+
+
+def read_demonstrations(
+    source: str | os.PathLike | Sequence[str | os.PathLike],
+    *,
+    offsets: Sequence[float] | None = None,
+    time_column: int = 1,
+    first_feature_column: int = 2,
+) -> JoinedSet:
+    """One folder (or archive) as :func:`load_demonstrations` reads it, or several joined (:func:`load_joined`);
+    the ``[demonstrations] from`` of an experiment and the commands' inputs take either."""
+    columns = {"time_column": time_column, "first_feature_column": first_feature_column}
+    sources = [source] if isinstance(source, (str, os.PathLike)) else list(source)
+    if len(sources) == 1:
+        if offsets:
+            raise SettingsError("an offset is for a join of several folders; one folder was given")
+        return JoinedSet(load_demonstrations(sources[0], **columns), {}, ())
+    return load_joined(sources, offsets=offsets, **columns)

@@ -27,7 +27,7 @@ from cgda.execution import (
 )
 from cgda.execution.search import StageSearch, _Normal
 from cgda.progress import ProgressLine
-from cgda.runner.checkpoint import FileCheckpoint
+from cgda.runner.checkpoint import FileCheckpoint, checkpoint_bytes, read_checkpoint
 
 STEPS = 8  # samples per segment
 KNOWN_WAYPOINTS = np.array([[-0.6, 0.2, 0.1], [0.0, 0.4, 0.3], [0.6, 0.1, 0.0]])  # [rad]
@@ -327,8 +327,46 @@ def test_a_checkpoint_refuses_other_settings_other_goals_and_foreign_files(arm, 
     with pytest.raises(InputError, match="different goal"):
         _run(arm, goal[:, :2] + 0.1, max_evaluations=60, checkpoint=path, resume=True)
     path.write_bytes(b"not a pickle")
-    with pytest.raises(InputError, match="not a readable execution checkpoint"):
+    with pytest.raises(InputError, match="run.checkpoint: not a readable .npz archive"):
         _run(arm, goal[:, :2], max_evaluations=60, checkpoint=path, resume=True)
+
+
+def _killed_saving_every_generation(arm: PlanarArm, goal: np.ndarray, path, after: int, **settings) -> dict:
+    """A search killed at its ``after``-th rollout, its checkpoint saved after every generation (interval 0): the
+    checkpoint's content."""
+    search = SearchSettings(**{"n_waypoints": 3, "steps_per_segment": STEPS, **settings})
+    with pytest.raises(Interrupted):
+        execute(
+            InterruptedArm(arm.targets, after), goal, ("x", "y"), search, checkpoint=FileCheckpoint(path, interval=0)
+        )
+    return read_checkpoint(path)
+
+
+@pytest.mark.parametrize("strategy", ["fte", "iet"])
+def test_a_checkpoint_of_any_generation_rebuilds_the_optimizer_to_the_same_bytes(arm, goal, tmp_path, strategy):
+    # Killed in the middle of a stage: the optimizer is rebuilt from the data alone, by asking and telling it
+    # again its generations so far, to the uninterrupted run's result.
+    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 5}
+    straight = _run(arm, goal[:, :2], **settings)
+    path = tmp_path / "run.checkpoint"
+    state = _killed_saving_every_generation(arm, goal[:, :2], path, after=29, **settings)["state"]
+    # FTE: 28 generations of 10 in its one stage; IET: 20 of 7 in the first stage (its 140), 8 in the second.
+    assert (state["stage"], state["search"]["genotypes"].shape) == (
+        (0, (28, 10, 9)) if strategy == "fte" else (1, (8, 7, 3))
+    )
+    resumed = _run(arm, goal[:, :2], checkpoint=path, resume=True, **settings)
+    assert json.dumps(resumed.to_dict()) == json.dumps(straight.to_dict())
+
+
+def test_a_checkpoint_whose_generations_do_not_replay_is_refused(arm, goal, tmp_path):
+    path = tmp_path / "run.checkpoint"
+    content = _killed_saving_every_generation(arm, goal[:, :2], path, after=10, max_evaluations=420, seed=5)
+    content["state"]["search"]["genotypes"][3, 0, 0] += 1e-12  # one candidate of one generation, altered
+    path.write_bytes(checkpoint_bytes(content))
+    with pytest.raises(
+        InputError, match=r"run.checkpoint: not an execution checkpoint of this version \(its generations do not replay"
+    ):
+        _run(arm, goal[:, :2], max_evaluations=420, seed=5, checkpoint=path, resume=True)
 
 
 # ------------------------------------------------------------------------------------------- interface

@@ -1,7 +1,8 @@
 """teach: the taught set of (task, seed, ``[teach]``), one job per demonstration; or recorded demonstrations
 (``[demonstrations] from``) read as a taught set.
 
-Key: the task, the seed, the ``[teach]`` settings; for recorded demonstrations, how they are read and the
+Key: the task, the seed, the ``[teach]`` settings (and the task's ``[world]`` values, where they are not its
+defaults: the person teaches in the world the robot acts in); for recorded demonstrations, how they are read and the
 content of every file they are read from. Files: ``demo-01.csv`` ..., ``demonstrations.json``, ``truth/``.
 """
 
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from functools import partial
 from hashlib import sha256
 from pathlib import Path
+from typing import Any
 
 from cgda._io import atomic_write
 from cgda.demonstrations import (
@@ -19,12 +21,14 @@ from cgda.demonstrations import (
     DemonstrationSet,
     load_demonstrations,
     name_problem,
+    read_demonstrations,
     save_demonstrations,
 )
 from cgda.errors import SettingsError
 from cgda.runner.cache import Files, folder_files, step_key, write_files
 from cgda.runner.config import TeachSection
 from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
+from cgda.runner.world import cell_world
 from cgda.tasks import Task, get_task
 
 # 2: each demonstration recorded in a world of its own.
@@ -52,9 +56,11 @@ class Taught:
         return [d["name"] for d in described if d.get("incorrect")]
 
 
-def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int) -> object:
+def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int, world: dict | None = None) -> object:
     """Demonstration ``index`` (from 0) of the taught set of (task, seed, ``[teach]`` settings), recorded in a
-    world of its own: one job."""
+    world of its own (of the task's ``world`` values; None: its defaults): one job."""
+    # A task whose world is its default is called as one without a world schema is (no ``world`` argument).
+    extra: dict[str, Any] = {} if world is None else {"world": world}
     return get_task(task).record_demonstration(
         index,
         demos=settings.demos,
@@ -63,6 +69,7 @@ def teach_demonstration(task: str, seed: int, settings: TeachSection, index: int
         width=settings.width,
         height=settings.height,
         robot=settings.robot,
+        **extra,
     )
 
 
@@ -74,11 +81,15 @@ def taught_set(task: str, seed: int, recorded: list) -> Taught:
         )
 
 
-def teach_parts(task: str, seed: int, settings: TeachSection) -> Parts:
+def teach_parts(task: str, seed: int, settings: TeachSection, world: dict | None = None) -> Parts:
     """Teaching as one job per demonstration (each records in a world of its own, one simulation)."""
     demos = settings.demos
     return Parts(
-        tuple((teach_demonstration, task, seed, settings, index) for index in range(demos)),
+        # A default world is no argument: the jobs are those of a task without a world schema.
+        tuple(
+            (teach_demonstration, task, seed, settings, index, *(() if world is None else (world,)))
+            for index in range(demos)
+        ),
         partial(taught_set, task, seed),
         tuple(f"demo-{index + 1:02d}" for index in range(demos)),
         lambda done, total: f"teach {task}: {done}/{total} demonstrations recorded",
@@ -87,9 +98,19 @@ def teach_parts(task: str, seed: int, settings: TeachSection) -> Parts:
 
 def recorded_set(settings: dict) -> Taught:
     """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
-    demonstrations = load_demonstrations(
-        settings["from"], time_column=settings["time_column"], first_feature_column=settings["first_feature_column"]
+    joined = read_demonstrations(
+        settings["from"],
+        offsets=settings.get("offsets"),
+        time_column=settings["time_column"],
+        first_feature_column=settings["first_feature_column"],
     )
+    demonstrations = joined.demonstrations
+    if joined.warnings:
+        demonstrations = DemonstrationSet(
+            demonstrations.demonstrations,
+            {**demonstrations.metadata, "join_warnings": list(joined.warnings)},
+            demonstrations.file_format,
+        )
     names = settings["feature_names"]
     if names is not None:
         if len(names) != len(demonstrations.feature_names):
@@ -114,19 +135,30 @@ def recorded_settings(cell: Cell) -> dict | None:
 
 
 def teach_key(cell: Cell) -> str:
-    return step_key("teach", VERSION, task=cell.task, seed=cell.seed, settings=cell.config.teach.model_dump())
+    world = cell_world(cell.config)
+    return step_key(
+        "teach",
+        VERSION,
+        task=cell.task,
+        seed=cell.seed,
+        settings=cell.config.teach.model_dump(),
+        **({} if world is None else {"world": world}),
+    )
 
 
 def recorded_key(settings: dict) -> str:
     """The key of recorded demonstrations: how they are read, and the content of every file they are read from."""
-    source = Path(settings["from"])
-    files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+    sources = settings["from"] if isinstance(settings["from"], list) else [settings["from"]]
     digest = sha256()
-    for path in files:
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return step_key(
-        "teach", VERSION, recorded={k: v for k, v in settings.items() if k != "from"}, content=digest.hexdigest()
-    )
+    for number, source in enumerate(map(Path, sources)):
+        if number:  # a joined folder's files apart from the first's (one folder: the key as before joins existed)
+            digest.update(f"\0folder {number}\0".encode())
+        files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
+        for path in files:
+            digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    # Without offsets the key is the one of a set read before they existed.
+    recorded = {k: v for k, v in settings.items() if k != "from" and not (k == "offsets" and v is None)}
+    return step_key("teach", VERSION, recorded=recorded, content=digest.hexdigest())
 
 
 class TeachStep:
@@ -142,7 +174,7 @@ class TeachStep:
         recorded = recorded_settings(cell)
         if recorded is not None:
             return Job(recorded_set, (recorded,))
-        return teach_parts(cell.task, cell.seed, cell.config.teach)
+        return teach_parts(cell.task, cell.seed, cell.config.teach, cell_world(cell.config))
 
     def store(self, result: Taught) -> Files:
         return result.files
@@ -158,7 +190,11 @@ class TeachStep:
             for name, content in result.files.items():
                 _write_unless_same(where.out / "demonstrations" / name, content)
         else:
-            where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {recorded['from']}")
+            sources = recorded["from"] if isinstance(recorded["from"], list) else [recorded["from"]]
+            joined = f" (joined from {len(sources)} folders)" if len(sources) > 1 else ""
+            where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {', '.join(sources)}{joined}")
+            for warning in result.demonstrations.metadata.get("join_warnings", []):
+                where.say.line(f"warning: {warning}")
         for name, figure in task_figures(where.cell.task, result).items():
             atomic_write(where.out / name, figure)
 
