@@ -3,10 +3,13 @@
 import numpy as np
 import pytest
 
-from cgda.tasks import get_task
+from cgda.errors import InputError
+from cgda.runner.config import load_config
+from cgda.tasks import Ranking, get_task
 from robots.kinematic import reach
 from robots.tasks.iron.prediction import ContactModel, predicted_features
-from robots.tasks.iron.scene import BOARD_STIFFNESS, IronScene
+from robots.tasks.iron.scene import BOARD_STIFFNESS, IRON_MASS, IronScene
+from robots.tasks.iron.world import IronWorld, world_scene
 
 
 def _model(stiffness=1000.0, friction=0.3) -> ContactModel:
@@ -25,6 +28,33 @@ def test_the_iron_task_is_registered_with_force_kinesthetic_and_vision_features(
     assert task.feature_names[-1] == "ironed" and len(task.feature_names) == 14
     assert task.units["Fz"] == "N" and task.units["X"] == "m" and task.units["ironed"] == "%"
     assert set(task.irrelevant_features) < set(task.feature_names)
+
+
+def test_the_iron_declares_its_board_rise_its_world_and_ranks_by_the_force(tmp_path):
+    task = get_task("iron")
+    assert task.ranking == Ranking("force_error_n", "lower") and "ironed_percent" in task.outcome_keys
+    config = load_config("experiments/iron_perturbed.toml")
+    assert config["perturb"]["board_rise"] == 0.02
+    path = tmp_path / "experiment.toml"
+    for text, said in (
+        ("displacement = 0.02", "[perturb] unknown key 'displacement' (valid: enabled, at, board_rise)"),
+        ("board_rise = 0.1", "[perturb] board_rise: 0.1 is too large (valid: a height from -0.04 to 0.04 [m]"),
+    ):
+        path.write_text(f'[teach]\ntask = "iron"\n[perturb]\n{text}\n', encoding="utf-8")
+        with pytest.raises(InputError) as error:
+            load_config(path)
+        assert str(error.value).split(": ", 1)[1].startswith(said)
+    assert task.world_scene(IronWorld().model_dump()) == IronScene() == task.world_scene(None)
+    heavy = world_scene({"iron_mass": 2.0, "friction": 0.5})
+    assert (heavy.iron_mass, heavy.board_friction, IronScene().iron_mass) == (2.0, 0.5, IRON_MASS)
+    # The prediction's weight is the world's iron's: held off the board, turned 30 degrees from the tared start,
+    # the sensor reads the weight's change, which scales with the mass.
+    turn = np.radians(30.0)
+    hover = _level_poses([IronScene().hover] * 2)
+    hover[1, 1:3, 1:3] = [[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]]
+    change = [predicted_features(scene, hover, _model())[1, :3] for scene in (IronScene(), heavy)]
+    assert np.linalg.norm(change[0]) > 1.0
+    np.testing.assert_allclose(change[1], change[0] * 2.0 / IRON_MASS, atol=1e-9)
 
 
 def test_the_contact_model_presses_by_depth_and_irons_what_the_soleplate_covers():
@@ -92,6 +122,15 @@ def test_a_board_raised_under_the_iron_reads_more_than_the_prediction_expects():
             sensed.drive(row[None])
         raised = sensed.perceive()[fz]
     assert raised > predicted[-1, fz] + 5.0
+    # [perturb] board_rise does the same at the motion's first sample, and says what it did.
+    perturbation = {"frame": 1, "seed": 0, "board_rise": 0.01}
+    perturbed = task.environments(seed=0, width=64, height=48, perturbation=perturbation)[1]
+    with perturbed:
+        perturbed.reset()
+        for row in motion[1:]:
+            perturbed.drive(row[None])
+        assert perturbed.perceive()[fz] > predicted[-1, fz] + 5.0
+        assert perturbed.perturbed["kind"] == "raise" and perturbed.perturbed["board_rise_m"] == 0.01
 
 
 @pytest.mark.slow

@@ -23,7 +23,7 @@ import numpy as np
 
 from robots.humanoid import Humanoid
 from robots.simulation import GRAVITY, TIME_STEP, Simulation, pybullet
-from robots.tasks.iron.scene import IRON_MASS, IronScene
+from robots.tasks.iron.scene import IronScene
 from robots.wrist import WristSensor, pose_features, reach_pointing
 
 IRONED_FORCE = 5.0  # [N] the least pressing force that irons the cloth under the soleplate
@@ -176,7 +176,7 @@ def predicted_features(scene: IronScene, grasp_poses: np.ndarray, model: Contact
     sliding = velocity / np.maximum(speed, SLIP_SPEED)
     force = normal[..., None] * (np.array([0.0, 0.0, 1.0]) - model.friction * sliding)
     # The iron's weight as the turned sensor sees it, less what it saw when tared (the start's).
-    weight = np.array([0.0, 0.0, -IRON_MASS * GRAVITY])
+    weight = np.array([0.0, 0.0, -scene.iron_mass * GRAVITY])
     start_sensor = grasp_poses[..., :1, :, :] @ model.sensor_in_grasp
     rotation = sensor[..., :3, :3]
     moment = np.cross(at - sensor[..., :3, 3], force) + np.cross(iron[..., :3, 3] - sensor[..., :3, 3], weight)

@@ -78,6 +78,10 @@ class IronScene:
     derived : dict
         What the task derives from the physical world when its setup is made (the identified contact model):
         filled by :meth:`robots.tasks.iron.task.Iron.start`.
+    iron_mass : float
+        [kg]
+    board_friction : float
+        The board cover's lateral friction coefficient.
     """
 
     name: str = "iron"
@@ -89,6 +93,8 @@ class IronScene:
     cell: float = 0.05
     iron_half: tuple[float, float, float] = (0.08, 0.045, 0.035)
     board_shift: float = 0.0
+    iron_mass: float = IRON_MASS
+    board_friction: float = BOARD_FRICTION
     readout: ArmReadout = field(default_factory=ArmReadout, compare=False, repr=False)
     derived: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -136,7 +142,7 @@ class IronScene:
             self.board_half,
             (*self.board_centre, self.table_top + self.board_half[2]),
             BOARD_BROWN,
-            friction=BOARD_FRICTION,
+            friction=self.board_friction,
         )
         pybullet.changeDynamics(
             board, -1, contactStiffness=BOARD_STIFFNESS, contactDamping=BOARD_DAMPING, physicsClientId=simulation.client
@@ -147,7 +153,9 @@ class IronScene:
                 self.cell_name(cell), (half, half, 0.0005), centre + [0.0, 0.0, 0.0006], CLOTH_WHITE
             )
             pybullet.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=simulation.client)
-        simulation.add_box("iron", self.iron_half, self.hover + [0.0, 0.0, 0.1], IRON_RED, mass=IRON_MASS, friction=1.0)
+        simulation.add_box(
+            "iron", self.iron_half, self.hover + [0.0, 0.0, 0.1], IRON_RED, mass=self.iron_mass, friction=1.0
+        )
 
     def move_board(self, simulation: Simulation, dz: float) -> None:
         """Move the board and the cloth on it up by ``dz`` [m] (down if negative)."""

@@ -20,18 +20,21 @@ identified from the simulator when the task's setup is made (:mod:`.prediction`)
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 import cv2
 import numpy as np
 
 from cgda.dtw import dtw_path
 from cgda.errors import SettingsError
+from cgda.tasks import Ranking
 from robots.tasks.base import SimulatedTask
 from robots.tasks.iron.features import FORCES, IRON_FEATURES, POSITIONS, UNITS
 from robots.tasks.iron.perception import IronSensor, ironed_tracks
 from robots.tasks.iron.prediction import IRONED_FORCE, ContactModel, contact_forces, identify, predicted_features
 from robots.tasks.iron.scene import IronScene
 from robots.tasks.iron.teacher import ASIDE, IronTeacher
+from robots.tasks.iron.world import IronPerturbation, IronWorld, world_scene
 from robots.world import Perturbation
 from robots.wrist import WristSensor, pose_features, reach_pointing
 
@@ -81,12 +84,22 @@ class Iron(SimulatedTask):
     # inside the iron's body (held by its handle), 5 cm clear of the soleplate even with the hand turned.
     reach = 0.05
     truth_columns = tuple(f"true_{name}" for name in IRON_FEATURES)
+    perturbation_schema = IronPerturbation
+    world_schema = IronWorld
+    outcome_keys = ("ironed_percent", "force_error_n", "pose_error_m")
+    # After the success rate (the whole cloth ironed), how closely the robot pressed as it was shown: the
+    # ironed percentage is 100 for every success, and the force is what the task's demonstrations teach.
+    ranking = Ranking("force_error_n", "lower")
 
     def success(self, outcome) -> bool:
         return float(outcome["ironed_percent"]) >= 100.0
 
     def scene(self) -> IronScene:
         return IronScene()
+
+    def world_scene(self, world: Mapping | None = None) -> IronScene:
+        """The scene of ``[world]``'s values (:func:`.world.world_scene`), the defaults' for None."""
+        return self.scene() if world is None else world_scene(world)
 
     # ------------------------------------------------------------------ the robot's senses
 
@@ -142,15 +155,11 @@ class Iron(SimulatedTask):
     # ------------------------------------------------------------------ a changing world
 
     def perturb(self, simulation, scene: IronScene, state, perturbation: Perturbation) -> dict:
-        """Someone raises the board (with the cloth on it) by ``displacement`` [m], or lowers it where ``direction``
-        (the move's angle from the table's plane [deg], 90 by default: up) is negative."""
-        settings = perturbation.settings
-        direction = settings.get("direction")
-        sign = -1.0 if direction is not None and float(direction) < 0.0 else 1.0
-        dz = sign * float(settings["displacement"])
+        """Someone raises the board (with the cloth on it) by ``board_rise`` [m], or lowers it where negative."""
+        dz = float(perturbation.settings["board_rise"])
         before = float(simulation.position("board")[2])
         scene.move_board(simulation, dz)
-        return {"kind": "raise" if dz > 0 else "lower", "body": "board", "displacement_m": dz, "board_z_before": before}
+        return {"kind": "raise" if dz > 0 else "lower", "body": "board", "board_rise_m": dz, "board_z_before": before}
 
     def rebased(self, scene: IronScene, sensed, perceived) -> IronScene:
         """The board's cover where the arm last felt it: from the latest frame the wrist pressed with at least
