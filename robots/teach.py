@@ -235,7 +235,7 @@ def record_demonstration(
     check_urdf(robot)
     # The demonstrating robot holds tools as the executing one does (a kinesthetic teacher guides its hand).
     humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
-    with Simulation(humanoid, renderer=renderer) as simulation:
+    with Simulation(humanoid, renderer=renderer, acting=task.kinesthetic) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)
         sensed, truth = _record(task, simulation, scene, task.perception(scene), camera, motion, advance)

@@ -64,6 +64,10 @@ class TaskWorld(Task):
     grip_force : float
         The most the grasp's fixed constraint pulls with [N] (:meth:`robots.simulation.Simulation.hold`), at
         most: the grip's friction may be less.
+    kinesthetic : bool
+        Whether the teacher guides the robot's own arm, the held object in its hand, so that the robot holds it
+        while it is taught: teaching's world is then acting (``Simulation(..., acting=True)``, the fingers close
+        on it). False: a person's hand carries the objects (:meth:`robots.simulation.Simulation.carry`).
     truth_columns : tuple of str
         The columns of the simulator's ground truth written beside a taught set.
     """
@@ -76,6 +80,7 @@ class TaskWorld(Task):
     evolved_joints: tuple[int, ...]
     reach: float = 0.0
     grip_force: float = GRIP_FORCE
+    kinesthetic: bool = False
     truth_columns: tuple[str, ...]
 
     # ------------------------------------------------------------------ the world

@@ -10,7 +10,9 @@ from robots.wrist import WristSensor, axis_angle, encoder_pose, encoder_pose_fea
 
 POSTURE = {"torso_2_joint": 0.3, "head_1_joint": 0.785, "head_2_joint": -0.3}
 PAD_TOP = -0.08  # [m]
-HALF = (0.08, 0.045, 0.035)  # [m] the tool's half extents
+RADIUS = 0.035  # [m] the tool's head (a ball, 1.2 kg; a rubber grip, friction 2, holds it)
+HANDLE = (0.11, 0.024, 0.016)  # [m] its handle, up from the head's centre through the closed fingers
+REACH = 0.095  # [m] the head's centre beyond the grasp point: the closed fingertips stay 0.8 cm above the head
 
 
 def test_axis_angle_round_trip_and_continuity():
@@ -24,17 +26,21 @@ def test_axis_angle_round_trip_and_continuity():
 
 
 def _world(simulation):
-    """A soft pad on a table, the tool held over it (the gripper pointing down), the sensor tared in the air."""
+    """A soft pad on a table, the tool held by its handle over it (the gripper pointing down, the tool handed over
+    turned as the hand is), the sensor tared in the air."""
     pad = simulation.add_box("pad", (0.2, 0.2, 0.02), (0.5, -0.22, PAD_TOP - 0.02), (0.6, 0.5, 0.4, 1.0))
-    pybullet.changeDynamics(pad, -1, contactStiffness=250.0, contactDamping=20.0, physicsClientId=simulation.client)
-    simulation.add_box("tool", HALF, (0.5, -0.22, 0.3), (0.3, 0.3, 0.3, 1.0), mass=1.2)
+    # The ball touches it at one point: as stiff there as the iron task's board is over a soleplate's four.
+    pybullet.changeDynamics(pad, -1, contactStiffness=1000.0, contactDamping=80.0, physicsClientId=simulation.client)
+    simulation.add_tool("tool", RADIUS, HANDLE, (0.5, -0.22, 0.3), (0.3, 0.3, 0.3, 1.0), mass=1.2, grip_friction=2.0)
     humanoid = simulation.humanoid
     arm = reach_pointing(
-        humanoid, np.array([0.5, -0.22, PAD_TOP + HALF[2] + 0.03]), humanoid.arm_reference, np.arange(7)
+        humanoid, np.array([0.5, -0.22, PAD_TOP + RADIUS + 0.03]), humanoid.arm_reference, np.arange(7)
     )
     simulation.set_arm(arm)
-    simulation.set_position("tool", simulation.hand_pose()[:3, 3])
-    simulation.hold("tool")
+    simulation.set_pose("tool", simulation.hand_pose())
+    simulation.carry("tool", simulation.hand_pose()[:3, 3])
+    assert simulation.hold("tool").held
+    simulation.put_down("tool")
     sensor = WristSensor(simulation)
     sensor.tare()
     return sensor, arm, pad
@@ -42,7 +48,7 @@ def _world(simulation):
 
 def _press(simulation, sensor, arm, depth, seconds=0.6):
     humanoid = simulation.humanoid
-    target = reach_pointing(humanoid, np.array([0.5, -0.22, PAD_TOP + HALF[2] - depth]), arm, np.arange(7))
+    target = reach_pointing(humanoid, np.array([0.5, -0.22, PAD_TOP + RADIUS - depth]), arm, np.arange(7))
     simulation.command_arm(target)
     for _ in range(int(seconds * 240)):
         simulation.step()
@@ -52,7 +58,7 @@ def _press(simulation, sensor, arm, depth, seconds=0.6):
 
 @pytest.mark.slow
 def test_wrist_sensor_reads_the_press_and_zero_in_the_air():
-    with Simulation(Humanoid("talos", posture=POSTURE, reach=0.03), renderer="tiny") as simulation:
+    with Simulation(Humanoid("talos", posture=POSTURE, reach=REACH), renderer="tiny", acting=True) as simulation:
         sensor, arm, pad = _world(simulation)
         in_air = _press(simulation, sensor, arm, -0.03)
         light = _press(simulation, sensor, arm, 0.005)
@@ -66,12 +72,14 @@ def test_wrist_sensor_reads_the_press_and_zero_in_the_air():
     assert hard[2] > light[2] + 5.0
     # What the sensor reads is what the pad pushes back with (the contacts' normal forces).
     assert abs(light[2] - normal) < 0.1 * normal
-    assert simulation.contacts.keys() == {("pad", "tool")}
+    # The pad touched the tool alone; the tool touched the pad and the fingers.
+    assert {pair for pair in simulation.contacts if "pad" in pair} == {("pad", "tool")}
+    assert all("tool" in pair for pair in simulation.contacts)
 
 
 @pytest.mark.slow
 def test_hand_pose_from_encoders_matches_the_link_state():
-    with Simulation(Humanoid("talos", posture=POSTURE, reach=0.03), renderer="tiny") as simulation:
+    with Simulation(Humanoid("talos", posture=POSTURE, reach=REACH), renderer="tiny", acting=True) as simulation:
         sensor, arm, _ = _world(simulation)
         _press(simulation, sensor, arm, 0.01, seconds=0.2)
         from_encoders = encoder_pose(simulation.humanoid, simulation.arm())

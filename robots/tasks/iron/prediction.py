@@ -21,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cgda.errors import SettingsError
 from robots.humanoid import Humanoid
-from robots.simulation import GRAVITY, TIME_STEP, Simulation, pybullet
+from robots.simulation import GRAVITY, TIME_STEP, Grasp, Simulation, pybullet
 from robots.tasks.iron.scene import IronScene
 from robots.wrist import WristSensor, pose_features, reach_pointing
 
@@ -125,15 +126,36 @@ def _slide_ratio(simulation: Simulation, sensor: WristSensor, humanoid: Humanoid
     return float(np.median(ratios))
 
 
+def hand_over(simulation: Simulation, position: np.ndarray, grip_force: float) -> Grasp:
+    """A person holds the iron level and square to the board, its centre at ``position`` (3,) [m] (where the
+    robot's grasp point is), while the robot's fingers close on its handle (:meth:`Simulation.hold`, at most
+    ``grip_force`` [N]), then lets go of it.
+
+    Raises
+    ------
+    SettingsError
+        If the fingers did not take it (closed beside the handle).
+    """
+    pose = np.eye(4)
+    pose[:3, 3] = position
+    simulation.set_pose("iron", pose)
+    simulation.carry("iron", position)
+    grasp = simulation.hold("iron", force=grip_force)
+    simulation.put_down("iron")
+    if not grasp.held:
+        raise SettingsError(f"the {simulation.humanoid.name} fingers closed beside the iron's handle")
+    return grasp
+
+
 def identify(humanoid: Humanoid, scene: IronScene, arm_start: np.ndarray, grip_force: float) -> ContactModel:
-    """Identify the contact model in PyBullet: hold the iron at ``arm_start`` (n_joints,) [rad] over the cloth,
-    tare the wrist sensor, press the iron, level, at each of :data:`DEPTHS` below the cover and read the
-    contacts' normal force; fit the stiffness through the origin; slide it once for the friction."""
-    with Simulation(humanoid, renderer="tiny") as simulation:
+    """Identify the contact model in PyBullet (an acting world: the robot's fingers hold the iron by its handle):
+    take the iron at ``arm_start`` (n_joints,) [rad] over the cloth, tare the wrist sensor, press the iron,
+    level, at each of :data:`DEPTHS` below the cover and read the contacts' normal force; fit the stiffness
+    through the origin; slide it once for the friction."""
+    with Simulation(humanoid, renderer="tiny", acting=True) as simulation:
         scene.build(simulation)
         simulation.set_arm(arm_start)
-        simulation.set_position("iron", humanoid.hand_positions(arm_start))
-        simulation.hold("iron", force=grip_force)
+        hand_over(simulation, humanoid.hand_positions(arm_start), grip_force)
         grasp = simulation.hand_pose()
         iron_in_grasp = np.linalg.inv(grasp) @ simulation.pose("iron")
         sensor = WristSensor(simulation)

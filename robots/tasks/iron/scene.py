@@ -4,8 +4,11 @@ A table top at z = -0.12 m (0.9 m above the floor, the block task's table) carri
 cover gives like an ironing board's: its contacts are soft (:data:`BOARD_STIFFNESS` per contact point, which the
 task identifies from the simulator rather than trusting, :mod:`.prediction`). The cloth is a grid of cells drawn
 on the board's cover (visual only: the iron presses the board through it); an ironed cell turns blue. The iron is
-a dynamic box of a household iron's size and mass, its soleplate its bottom face. The scene is laid out for
-Talos's right arm and head camera: every cell is within the hand's reach and inside the camera's view.
+a dynamic box of a household iron's size and mass, its soleplate its bottom face, with a handle on top for the
+robot's fingers to close on (:meth:`IronScene.add_iron`): the handle is turned about the vertical as the hand is
+when it holds the iron level over the cloth (:meth:`IronScene.start_pose`), so that the iron is handed over square
+to the board with its handle between the fingers. The scene is laid out for Talos's right arm and head camera:
+every cell is within the hand's reach and inside the camera's view.
 
 :class:`ArmReadout` is where the robot's own sensors (the wrist's force/torque sensor and the arm's encoders)
 publish their latest sample as the physics runs, for the perceiver to record with each camera frame, as the lab's
@@ -17,21 +20,32 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from cgda.errors import SettingsError
+from robots.humanoid import Humanoid
 from robots.scenes import add_floor
 from robots.simulation import Simulation, pybullet
-from robots.wrist import WristSensor, encoder_pose_features
+from robots.wrist import WristSensor, encoder_pose_features, reach_pointing
 
 TABLE_GREY = (0.80, 0.80, 0.76, 1.0)
 BOARD_BROWN = (0.55, 0.40, 0.25, 1.0)  # neither the cloth's white nor the ironed blue, for the camera
 CLOTH_WHITE = (0.92, 0.92, 0.90, 1.0)
 IRONED_BLUE = (0.15, 0.30, 0.85, 1.0)
 IRON_RED = (0.60, 0.08, 0.08, 1.0)
+HANDLE_BLACK = (0.08, 0.08, 0.08, 1.0)
 IRON_MASS = 1.2  # [kg] a household steam iron
+# [m] the iron's handle in the hand's frame at the start: its length (along x: as long as the fingertips are
+# apart, Talos's double jaw's two are 6.4 cm), width (along y, which the fingers close along: a closed grip) and
+# height above the iron's top (up through the fingers, which close 0.8 cm above the top with the task's reach).
+HANDLE = (0.08, 0.024, 0.07)
+HANDLE_MASS = 0.05  # the handle's share of the iron's mass
+HANDLE_FRICTION = 2.0  # a rubber grip (PyBullet multiplies it by the fingers', 0.5 on Talos)
 BOARD_STIFFNESS = 250.0  # [N/m] per contact point of the board's padded cover (a box pressed flat: 4 points)
 BOARD_DAMPING = 20.0  # [N s/m] per contact point
 BOARD_FRICTION = 0.3  # iron on cotton; PyBullet multiplies the two bodies' coefficients, the iron's is 1
 CELL_GAP = 0.004  # [m] between two cells' drawn squares, so that a cell's vote never samples its neighbour
+_STARTS: dict[tuple, np.ndarray] = {}  # IronScene.start_pose's, per robot, arm, grasp offset, posture and hover
 
 
 @dataclass
@@ -127,6 +141,17 @@ class IronScene:
     def cell_name(self, cell: int) -> str:
         return f"cell-{cell:02d}"
 
+    def start_pose(self, humanoid: Humanoid) -> np.ndarray:
+        """The arm (n_arm,) [rad] holding the iron level over the cloth's centre, its soleplate 3 cm above
+        (once per robot, arm, posture and reach: :data:`_STARTS`)."""
+        key = (humanoid.name, humanoid.arm, tuple(humanoid.grasp_offset), repr(humanoid.posture), tuple(self.hover))
+        if key not in _STARTS:
+            arm = reach_pointing(humanoid, self.hover, humanoid.arm_reference, np.arange(humanoid.n_joints))
+            if np.linalg.norm(humanoid.hand_positions(arm) - self.hover) > 1e-3:
+                raise SettingsError(f"the {humanoid.name} arm cannot hold the iron over the cloth")
+            _STARTS[key] = arm
+        return _STARTS[key].copy()
+
     @property
     def hover(self) -> np.ndarray:
         """Where the iron's centre waits over the cloth's centre, its soleplate 3 cm above the cover, (3,) [m]."""
@@ -153,9 +178,49 @@ class IronScene:
                 self.cell_name(cell), (half, half, 0.0005), centre + [0.0, 0.0, 0.0006], CLOTH_WHITE
             )
             pybullet.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=simulation.client)
-        simulation.add_box(
-            "iron", self.iron_half, self.hover + [0.0, 0.0, 0.1], IRON_RED, mass=self.iron_mass, friction=1.0
+        self.add_iron(simulation)
+
+    def add_iron(self, simulation: Simulation) -> int:
+        """The iron (over the cloth): a box, and its handle (a box link, :data:`HANDLE` in the hand's frame at the
+        start, :data:`HANDLE_FRICTION`) from the iron's centre up, turned about the vertical as the hand
+        is at the start pose (see the module's description)."""
+        if "iron" in simulation.bodies:
+            raise SettingsError("an object named 'iron' exists already")
+        client = simulation.client
+        hand = simulation.humanoid.hand_poses(self.start_pose(simulation.humanoid))
+        yaw = Rotation.from_matrix(hand[:3, :3]).as_euler("zyx")[0]
+        handle = [0.5 * HANDLE[0], 0.5 * HANDLE[1], 0.5 * (self.iron_half[2] + HANDLE[2])]
+        shapes = [
+            (pybullet.GEOM_BOX, half, colour) for half, colour in ((self.iron_half, IRON_RED), (handle, HANDLE_BLACK))
+        ]
+        collision = [
+            pybullet.createCollisionShape(k, halfExtents=list(h), physicsClientId=client) for k, h, _ in shapes
+        ]
+        visual = [
+            pybullet.createVisualShape(k, halfExtents=list(h), rgbaColor=list(c), physicsClientId=client)
+            for k, h, c in shapes
+        ]
+        body = pybullet.createMultiBody(
+            (1.0 - HANDLE_MASS) * self.iron_mass,
+            collision[0],
+            visual[0],
+            list(self.hover + [0.0, 0.0, 0.1]),
+            linkMasses=[HANDLE_MASS * self.iron_mass],
+            linkCollisionShapeIndices=[collision[1]],
+            linkVisualShapeIndices=[visual[1]],
+            linkPositions=[[0.0, 0.0, handle[2]]],
+            linkOrientations=[Rotation.from_euler("z", yaw).as_quat().tolist()],
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]],
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]],
+            linkParentIndices=[0],
+            linkJointTypes=[pybullet.JOINT_FIXED],
+            linkJointAxis=[[0.0, 0.0, 1.0]],
+            physicsClientId=client,
         )
+        pybullet.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=client)
+        pybullet.changeDynamics(body, 0, lateralFriction=HANDLE_FRICTION, physicsClientId=client)
+        simulation.bodies["iron"] = body
+        return body
 
     def move_board(self, simulation: Simulation, dz: float) -> None:
         """Move the board and the cloth on it up by ``dz`` [m] (down if negative)."""

@@ -31,7 +31,14 @@ from cgda.tasks import Ranking
 from robots.tasks.base import SimulatedTask
 from robots.tasks.iron.features import FORCES, IRON_FEATURES, POSITIONS, UNITS
 from robots.tasks.iron.perception import IronSensor, ironed_tracks
-from robots.tasks.iron.prediction import IRONED_FORCE, ContactModel, contact_forces, identify, predicted_features
+from robots.tasks.iron.prediction import (
+    IRONED_FORCE,
+    ContactModel,
+    contact_forces,
+    hand_over,
+    identify,
+    predicted_features,
+)
 from robots.tasks.iron.scene import IronScene
 from robots.tasks.iron.teacher import ASIDE, IronTeacher
 from robots.tasks.iron.world import IronPerturbation, IronWorld, world_scene
@@ -80,9 +87,11 @@ class Iron(SimulatedTask):
     held_object = "iron"
     lets_go = False
     evolved_joints = (0, 2, 3)  # the shoulder's pitch and yaw, and the elbow
-    # The iron's centre 5 cm beyond the grasp point: Talos's fingertips reach 3.3 cm past that point, and stay
-    # inside the iron's body (held by its handle), 5 cm clear of the soleplate even with the hand turned.
-    reach = 0.05
+    # The iron's centre 9.5 cm beyond the grasp point: Talos's closed fingertips reach 5.2 cm past that point, so
+    # that they close on the handle 0.8 cm above the iron's top (.scene.HANDLE), 8 cm clear of the soleplate.
+    reach = 0.095
+    # Kinesthetic teaching: the person guides the robot's own hand, the iron in its fingers (an acting world).
+    kinesthetic = True
     truth_columns = tuple(f"true_{name}" for name in IRON_FEATURES)
     perturbation_schema = IronPerturbation
     world_schema = IronWorld
@@ -186,16 +195,15 @@ class Iron(SimulatedTask):
         return [IronTeacher(scene).demonstrate(r, kind=order.get(k, "correct")) for k, r in enumerate(rngs)]
 
     def show(self, simulation, scene: IronScene, motion, step: int) -> None:
-        """The person guides the arm: at the start the robot takes the iron over the cloth, rests and tares its
-        wrist sensor; then its motors follow the joint angles that put its hand where the person's is."""
+        """The person guides the arm: at the start they hand the robot the iron over the cloth (its fingers close
+        on the handle, :func:`.prediction.hand_over`), it rests and tares its wrist sensor; then its motors follow the joint angles that put its hand where the person's is."""
         if step == 0:
             humanoid = simulation.humanoid
             start = self.start_pose(humanoid, scene)
             scene.derived["arm_path"] = IronTeacher(scene).arm_path(humanoid, motion.paths["iron"], start)
-            simulation.release()
+            simulation.open_hand()
             simulation.set_arm(scene.derived["arm_path"][0])
-            simulation.set_position("iron", humanoid.hand_positions(scene.derived["arm_path"][0]))
-            simulation.hold("iron", force=self.grip_force)
+            hand_over(simulation, humanoid.hand_positions(scene.derived["arm_path"][0]), self.grip_force)
             self._sensor(simulation, scene).tare()
             self._publish(simulation, scene)
             return
@@ -230,11 +238,8 @@ class Iron(SimulatedTask):
     # ------------------------------------------------------------------ the robot
 
     def start_pose(self, humanoid, scene: IronScene) -> np.ndarray:
-        """The arm (n_arm,) [rad] holding the iron level over the cloth's centre, its soleplate 3 cm above."""
-        arm = reach_pointing(humanoid, scene.hover, humanoid.arm_reference, np.arange(humanoid.n_joints))
-        if np.linalg.norm(humanoid.hand_positions(arm) - scene.hover) > 1e-3:
-            raise SettingsError(f"the {humanoid.name} arm cannot hold the iron over the cloth")
-        return arm
+        """The arm (n_arm,) [rad] holding the iron level over the cloth's centre (:meth:`.scene.IronScene.start_pose`)."""
+        return scene.start_pose(humanoid)
 
     def start(self, humanoid, scene: IronScene, seed: int):
         """Over the cloth's centre (the same for every seed); the contact model is identified from there."""

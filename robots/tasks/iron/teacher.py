@@ -27,6 +27,7 @@ HOVER = 0.03  # [m] the soleplate over the cover, before and after the stroke
 FEEL = 4.0 * BOARD_STIFFNESS
 PEAK_FORCE = (12.0, 22.0)  # [N] a correct demonstration's peak pressing force, drawn per demonstration
 AIR = 0.02  # [m] above the cover: the incorrect stroke that irons the air
+LIFT = 0.01  # [m] above the start, the person stops keeping the iron square (only level: IronTeacher.arm_path)
 # [m] where the person leaves the iron, from over the cloth: up and to the robot's right, out of the camera's way
 ASIDE = np.array([0.0, -0.22, 0.12])
 
@@ -85,12 +86,16 @@ class IronTeacher:
     @staticmethod
     def arm_path(humanoid: Humanoid, path: np.ndarray, start: np.ndarray) -> np.ndarray:
         """The robot's joint angles (n_steps, n_arm_joints) [rad] along the person's path (n_steps, 3) [m] of the
-        iron's centre, the hand kept as it took the iron (the person holds it level and square), from ``start``
-        (n_arm_joints,)."""
+        iron's centre, from ``start`` (n_arm_joints,): the hand kept as it took the iron (the person holds it
+        level and square) up to :data:`LIFT` above the start, and level alone above that, on the way aside (the
+        wrist cannot keep the iron square there)."""
         joints = np.arange(humanoid.n_joints)
         rotation = humanoid.hand_poses(start)[:3, :3]
+        top = humanoid.hand_positions(start)[2] + LIFT
         arm, q = [], start
         for point in path:
-            q = reach_pointing(humanoid, point, q, joints, rotation=rotation, iterations=30)
+            q = reach_pointing(
+                humanoid, point, q, joints, rotation=rotation if point[2] <= top else None, iterations=30
+            )
             arm.append(q)
         return np.array(arm)
