@@ -1,6 +1,7 @@
 """The ironing task's world: a padded ironing board on the table, a cloth of cells on it, and an iron.
 
-A table top at z = -0.12 m (0.9 m above the floor, the block task's table) carries a padded board 4 cm thick whose
+A table top at z = -0.16 m (0.86 m above the floor) carries a padded board 8 cm thick (its cover at -0.08 m; thick
+enough that a soleplate's corner, the hand tilted by the search's motion, never sinks through to the table) whose
 cover gives like an ironing board's: its contacts are soft (:data:`BOARD_STIFFNESS` per contact point, which the
 task identifies from the simulator rather than trusting, :mod:`.prediction`). The cloth is a grid of cells drawn
 on the board's cover (visual only: the iron presses the board through it); an ironed cell turns blue. The iron is
@@ -100,9 +101,9 @@ class IronScene:
 
     name: str = "iron"
     posture: dict = field(default_factory=lambda: {"torso_2_joint": 0.3, "head_1_joint": 0.785, "head_2_joint": -0.3})
-    table_top: float = -0.12
+    table_top: float = -0.16
     board_centre: tuple[float, float] = (0.5, -0.22)
-    board_half: tuple[float, float, float] = (0.2, 0.22, 0.02)
+    board_half: tuple[float, float, float] = (0.3, 0.4, 0.04)
     cells: tuple[int, int] = (3, 4)
     cell: float = 0.05
     iron_half: tuple[float, float, float] = (0.08, 0.045, 0.035)
@@ -161,7 +162,7 @@ class IronScene:
         """Add the floor, the table and the padded board (static), the cloth's cells on it ("cell-00" ..., drawn
         only: nothing collides with them) and the iron (dynamic, over the cloth)."""
         add_floor(simulation)
-        simulation.add_box("table", (0.32, 0.5, 0.02), (0.62, -0.15, self.table_top - 0.02), TABLE_GREY)
+        simulation.add_box("table", (0.37, 0.5, 0.02), (0.57, -0.15, self.table_top - 0.02), TABLE_GREY)
         board = simulation.add_box(
             "board",
             self.board_half,
