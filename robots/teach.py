@@ -235,6 +235,8 @@ def record_demonstration(
     check_urdf(robot)
     # The demonstrating robot holds tools as the executing one does (a kinesthetic teacher guides its hand).
     humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
+    # Acting only where the robot holds the object while taught (its fingers close on it); a person's hand
+    # carries it otherwise, in the lighter world the taught sets have always been recorded in.
     with Simulation(humanoid, renderer=renderer, acting=task.kinesthetic) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)
