@@ -1,13 +1,17 @@
 """The ironing task: its contact model against the simulator, its kinesthetic demonstrations, its prediction."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from cgda.errors import InputError
+from cgda.errors import InputError, SettingsError
 from cgda.runner.config import load_config
 from cgda.tasks import Ranking, get_task
+from robots.humanoid import Humanoid
 from robots.kinematic import reach
-from robots.tasks.iron.prediction import ContactModel, predicted_features
+from robots.simulation import GRAVITY, Simulation
+from robots.tasks.iron.prediction import ContactModel, hand_over, identify, predicted_features
 from robots.tasks.iron.scene import BOARD_STIFFNESS, IRON_MASS, IronScene
 from robots.tasks.iron.world import IronWorld, world_scene
 
@@ -45,8 +49,10 @@ def test_the_iron_declares_its_board_rise_its_world_and_ranks_by_the_force(tmp_p
             load_config(path)
         assert str(error.value).split(": ", 1)[1].startswith(said)
     assert task.world_scene(IronWorld().model_dump()) == IronScene() == task.world_scene(None)
-    heavy = world_scene({"iron_mass": 2.0, "friction": 0.5})
-    assert (heavy.iron_mass, heavy.board_friction, IronScene().iron_mass) == (2.0, 0.5, IRON_MASS)
+    heavy = world_scene({"iron_mass": 1.3, "friction": 0.5})
+    assert (heavy.iron_mass, heavy.board_friction, IronScene().iron_mass) == (1.3, 0.5, IRON_MASS)
+    with pytest.raises(ValueError, match="iron_mass"):
+        world_scene({"iron_mass": 2.0})
     # The prediction's weight is the world's iron's: held off the board, turned 30 degrees from the tared start,
     # the sensor reads the weight's change, which scales with the mass.
     turn = np.radians(30.0)
@@ -54,7 +60,7 @@ def test_the_iron_declares_its_board_rise_its_world_and_ranks_by_the_force(tmp_p
     hover[1, 1:3, 1:3] = [[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]]
     change = [predicted_features(scene, hover, _model())[1, :3] for scene in (IronScene(), heavy)]
     assert np.linalg.norm(change[0]) > 1.0
-    np.testing.assert_allclose(change[1], change[0] * 2.0 / IRON_MASS, atol=1e-9)
+    np.testing.assert_allclose(change[1], change[0] * 1.3 / IRON_MASS, atol=1e-9)
 
 
 def test_the_contact_model_presses_by_depth_and_irons_what_the_soleplate_covers():
@@ -104,6 +110,31 @@ def test_the_contact_model_is_identified_from_the_simulator_and_predicts_its_for
     assert predicted[-1, fz] > 10.0
     assert abs(verification.truth[-1, fz] - predicted[-1, fz]) < 2.0
     assert abs(verification.perceived[-1, fz] - verification.truth[-1, fz]) < 2.0
+    # The fingers held the iron by its handle throughout, pressed at 15 N: no slip, no drop.
+    (grasp,) = verification.physics["grasps"]
+    assert grasp["held"] and grasp["slipped_s"] is None and grasp["dropped_s"] is None
+
+
+@pytest.mark.slow
+def test_the_fingers_hold_the_iron_by_its_handle_and_a_heavier_one_slips():
+    task, scene = get_task("iron"), IronScene()
+    humanoid = Humanoid("talos", posture=scene.posture, reach=task.reach)
+    arm = scene.start_pose(humanoid)
+    with Simulation(humanoid, renderer="tiny", acting=True) as simulation:
+        scene.build(simulation)
+        simulation.set_arm(arm)
+        grasp = hand_over(simulation, humanoid.hand_positions(arm), task.grip_force)
+        taken = simulation.pose("iron")
+        for _ in range(240):
+            simulation.step()
+        # Handed over square to the board (the handle turned as the hand is), held where it was taken.
+        np.testing.assert_allclose(taken[:3, :3], np.eye(3), atol=1e-3)
+        assert np.linalg.norm(simulation.position("iron") - taken[:3, 3]) < 1e-3
+    assert grasp.held and grasp.limit_n > IRON_MASS * GRAVITY and grasp.slipped_s is None
+    # The grip's friction holds about 19 N: a 1.4 kg iron pressed and slid with friction 1 slips in the fingers.
+    heavy = dataclasses.replace(scene, iron_mass=1.4, board_friction=1.0)
+    with pytest.raises(SettingsError, match="does not hold a 1.4 kg iron"):
+        identify(humanoid, heavy, arm, task.grip_force)
 
 
 @pytest.mark.slow

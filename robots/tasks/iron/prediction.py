@@ -151,11 +151,17 @@ def identify(humanoid: Humanoid, scene: IronScene, arm_start: np.ndarray, grip_f
     """Identify the contact model in PyBullet (an acting world: the robot's fingers hold the iron by its handle):
     take the iron at ``arm_start`` (n_joints,) [rad] over the cloth, tare the wrist sensor, press the iron,
     level, at each of :data:`DEPTHS` below the cover and read the contacts' normal force; fit the stiffness
-    through the origin; slide it once for the friction."""
+    through the origin; slide it once for the friction.
+
+    Raises
+    ------
+    SettingsError
+        If the fingers did not take the iron, or it slid in them or fell (too heavy for the grip).
+    """
     with Simulation(humanoid, renderer="tiny", acting=True) as simulation:
         scene.build(simulation)
         simulation.set_arm(arm_start)
-        hand_over(simulation, humanoid.hand_positions(arm_start), grip_force)
+        taken = hand_over(simulation, humanoid.hand_positions(arm_start), grip_force)
         grasp = simulation.hand_pose()
         iron_in_grasp = np.linalg.inv(grasp) @ simulation.pose("iron")
         sensor = WristSensor(simulation)
@@ -169,6 +175,11 @@ def identify(humanoid: Humanoid, scene: IronScene, arm_start: np.ndarray, grip_f
             simulation.command_arm(q)
             presses.append((depth, float(np.mean(_settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)))))))
         friction = _slide_ratio(simulation, sensor, humanoid, scene, q)
+    if taken.slipped_s is not None or taken.dropped_s is not None:
+        raise SettingsError(
+            f"the {humanoid.name} grip (at most {taken.limit_n:.1f} N) does not hold a {scene.iron_mass:g} kg iron"
+            f" pressed on the board (it {'fell' if taken.dropped_s is not None else 'slipped'} at {taken.slipped_s} s)"
+        )
     depths, forces = np.array(presses).T
     stiffness = float(depths @ forces / (depths @ depths))
     residual = float(np.sqrt(np.mean((forces - stiffness * depths) ** 2)))

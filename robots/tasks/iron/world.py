@@ -1,8 +1,10 @@
 """The ironing task's settings an experiment may vary: its ``[world]`` (the iron's mass, the board cover's
 friction; the defaults are :class:`.scene.IronScene`'s) and its ``[perturb]`` (the board raised or lowered).
 
-``[world]``'s ranges stay where the wrist sensor reads the pressed stroke (a 0.5 to 2.5 kg iron loads it with
-5 to 25 N) and the stroke still slides (friction up to 1).
+``[world]``'s ranges stay where the robot's grip holds the iron pressed on the board (a 0.5 to 1.3 kg iron, with
+friction up to 1: the fingers' friction on its handle holds about 19 N on Talos, and a 1.4 kg iron pressed and
+slid with friction 1 slips, measured by the contact model's identification) and the stroke still slides
+(friction up to 1).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ class IronWorld(TaskSettings):
     """``[world]`` of iron: ``iron_mass`` [kg] and ``friction`` (the board cover's lateral friction coefficient;
     PyBullet multiplies it by the iron's, 1)."""
 
-    iron_mass: float = Field(IRON_MASS, ge=0.5, le=2.5, description="a mass from 0.5 to 2.5 [kg]")
+    iron_mass: float = Field(IRON_MASS, ge=0.5, le=1.3, description="a mass from 0.5 to 1.3 [kg]")
     friction: float = Field(BOARD_FRICTION, ge=0.0, le=1.0, description="a friction coefficient from 0 to 1")
 
 
