@@ -233,8 +233,11 @@ def record_demonstration(
     wrong, motions = _motions(task, scene, demos, incorrect, seed)
     motion = motions[index]
     check_urdf(robot)
-    humanoid = Humanoid(robot, posture=scene.posture)
-    with Simulation(humanoid, renderer=renderer) as simulation:
+    # The demonstrating robot holds tools as the executing one does (a kinesthetic teacher guides its hand).
+    humanoid = Humanoid(robot, posture=scene.posture, reach=task.reach)
+    # Acting only where the robot holds the object while taught (its fingers close on it); a person's hand
+    # carries it otherwise, in the lighter world the taught sets have always been recorded in.
+    with Simulation(humanoid, renderer=renderer, acting=task.kinesthetic) as simulation:
         scene.build(simulation)
         camera = Camera(simulation, width=width, height=height)
         sensed, truth = _record(task, simulation, scene, task.perception(scene), camera, motion, advance)

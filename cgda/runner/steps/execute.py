@@ -24,7 +24,7 @@ from cgda.runner.config import ExecuteSection
 from cgda.runner.steps.base import SAMPLE_PERIOD, STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.steps.camera import World, camera_files, environments, world_key, world_of
 from cgda.runner.world import cell_world
-from cgda.tasks import Task
+from cgda.tasks import Task, get_task
 
 # 3: OET senses online. 4: its verification says what the camera saw (seen, perceived_unknown).
 # 5: paint: the hand stops 2 cm off the wall, and once it has met it the brush paints nothing more.
@@ -87,7 +87,7 @@ def execute_job(
                 checkpoint=hooks.checkpoint,
             )
             verification = environment.finish(execution.best_trajectory)
-            online = camera_files(verification, execution, goal_values, sensed.perturbed)
+            online = camera_files(verification, execution, goal_values, sensed.perturbed, get_task(task))
     else:
         execution = execute(
             kinematic, goal_values, goal.feature_names, search, progress=hooks.progress, checkpoint=hooks.checkpoint

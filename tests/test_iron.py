@@ -1,0 +1,211 @@
+"""The ironing task: its contact model against the simulator, its kinesthetic demonstrations, its prediction."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cgda.errors import InputError, SettingsError
+from cgda.runner.config import load_config
+from cgda.tasks import Ranking, get_task
+from robots.humanoid import Humanoid
+from robots.kinematic import reach
+from robots.simulation import GRAVITY, Simulation
+from robots.tasks.iron.prediction import ContactModel, hand_over, identify, predicted_features
+from robots.tasks.iron.scene import BOARD_STIFFNESS, IRON_MASS, IronScene
+from robots.tasks.iron.world import IronWorld, world_scene
+
+
+def _model(stiffness=1000.0, friction=0.3) -> ContactModel:
+    return ContactModel(stiffness, friction, 0.0, (), np.zeros(6), np.eye(4), np.eye(4))
+
+
+def _level_poses(points):
+    poses = np.tile(np.eye(4), (len(points), 1, 1))
+    poses[:, :3, 3] = points
+    return poses
+
+
+def test_the_iron_task_is_registered_with_force_kinesthetic_and_vision_features():
+    task = get_task("iron")
+    assert task.feature_names[:6] == ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+    assert task.feature_names[-1] == "ironed" and len(task.feature_names) == 14
+    assert task.units["Fz"] == "N" and task.units["X"] == "m" and task.units["ironed"] == "%"
+    assert set(task.irrelevant_features) < set(task.feature_names)
+
+
+def test_the_iron_declares_its_board_rise_its_world_and_ranks_by_the_force(tmp_path):
+    task = get_task("iron")
+    assert task.ranking == Ranking("force_error_n", "lower") and "ironed_percent" in task.outcome_keys
+    config = load_config("experiments/iron_perturbed.toml")
+    assert config["perturb"]["board_rise"] == 0.02
+    path = tmp_path / "experiment.toml"
+    for text, said in (
+        ("displacement = 0.02", "[perturb] unknown key 'displacement' (valid: enabled, at, board_rise)"),
+        ("board_rise = 0.1", "[perturb] board_rise: 0.1 is too large (valid: a height from -0.04 to 0.04 [m]"),
+    ):
+        path.write_text(f'[teach]\ntask = "iron"\n[perturb]\n{text}\n', encoding="utf-8")
+        with pytest.raises(InputError) as error:
+            load_config(path)
+        assert str(error.value).split(": ", 1)[1].startswith(said)
+    assert task.world_scene(IronWorld().model_dump()) == IronScene() == task.world_scene(None)
+    heavy = world_scene({"iron_mass": 1.3, "friction": 0.5})
+    assert (heavy.iron_mass, heavy.board_friction, IronScene().iron_mass) == (1.3, 0.5, IRON_MASS)
+    with pytest.raises(ValueError, match="iron_mass"):
+        world_scene({"iron_mass": 2.0})
+    # The prediction's weight is the world's iron's: held off the board, turned 30 degrees from the tared start,
+    # the sensor reads the weight's change, which scales with the mass.
+    turn = np.radians(30.0)
+    hover = _level_poses([IronScene().hover] * 2)
+    hover[1, 1:3, 1:3] = [[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]]
+    change = [predicted_features(scene, hover, _model())[1, :3] for scene in (IronScene(), heavy)]
+    assert np.linalg.norm(change[0]) > 1.0
+    np.testing.assert_allclose(change[1], change[0] * 1.3 / IRON_MASS, atol=1e-9)
+
+
+def test_the_contact_model_presses_by_depth_and_irons_what_the_soleplate_covers():
+    scene = IronScene()
+    centre = np.array([*scene.board_centre, scene.board_top + scene.iron_half[2]])
+    # Held still 1 cm into the cover, then 2 cm: K x depth, straight up; a sensor frame = the world's.
+    points = np.array([centre - [0.0, 0.0, 0.01]] * 3 + [centre - [0.0, 0.0, 0.02]] * 3)
+    features = predicted_features(scene, _level_poses(points), _model())
+    np.testing.assert_allclose(features[:3, 2], 10.0, atol=1e-9)
+    np.testing.assert_allclose(features[3:, 2], 20.0, atol=1e-9)
+    np.testing.assert_allclose(features[:, [0, 1]], 0.0, atol=1e-9)
+    # The soleplate (16 x 9 cm) over the centre covers the middle two columns of cells (of four along y).
+    assert features[-1, -1] == pytest.approx(50.0)
+    # Stroking along +y, pressed: friction pushes the iron back (-y), mu x the normal force, and the sweep irons
+    # the whole cloth; in the air nothing is ironed.
+    y = np.linspace(-0.06, 0.06, 31)
+    stroke = centre + np.c_[np.zeros_like(y), y, np.full_like(y, -0.015)]
+    pressed = predicted_features(scene, _level_poses(stroke), _model())
+    assert pressed[15, 1] == pytest.approx(-0.3 * 15.0, rel=1e-6)
+    assert pressed[-1, -1] == 100.0
+    air = predicted_features(scene, _level_poses(stroke + [0.0, 0.0, 0.03]), _model())
+    assert np.all(air[:, :6] == 0.0) and air[-1, -1] == 0.0
+
+
+def _press_motion(setup, depth, steps=40):
+    """Evolved-joint trajectory (steps, J): from the start down to ``depth`` [m] into the cover, then held."""
+    target = setup.held_start - [0.0, 0.0, 0.03 + depth]
+    down = reach(setup.humanoid, target, setup.arm_start, setup.evolved)[setup.evolved]
+    s = np.clip(np.linspace(0.0, 1.6, steps), 0.0, 1.0)[:, None]
+    return setup.start + (down - setup.start) * (s**3 * (10.0 - 15.0 * s + 6.0 * s * s))
+
+
+@pytest.mark.slow
+def test_the_contact_model_is_identified_from_the_simulator_and_predicts_its_force():
+    task = get_task("iron")
+    kinematic, sensed = task.environments(seed=0, width=64, height=48)
+    model = kinematic.setup.scene.derived["contact"]
+    # The board's cover as built (four contact points of a box pressed flat), measured through the arm and grip.
+    assert model.stiffness == pytest.approx(4.0 * BOARD_STIFFNESS, rel=0.05)
+    assert 0.2 < model.friction < 0.4
+    motion = _press_motion(kinematic.setup, 0.015)
+    predicted = kinematic.rollout(motion[None])[0]
+    with sensed:
+        verification = sensed.verify(motion)
+    fz = list(task.feature_names).index("Fz")
+    # Held at the depth: predicted, simulated (the contacts) and sensed (the wrist) agree within a newton or two.
+    assert predicted[-1, fz] > 10.0
+    assert abs(verification.truth[-1, fz] - predicted[-1, fz]) < 2.0
+    assert abs(verification.perceived[-1, fz] - verification.truth[-1, fz]) < 2.0
+    # The fingers held the iron by its handle throughout, pressed at 15 N: no slip, no drop.
+    (grasp,) = verification.physics["grasps"]
+    assert grasp["held"] and grasp["slipped_s"] is None and grasp["dropped_s"] is None
+
+
+@pytest.mark.slow
+def test_the_fingers_hold_the_iron_by_its_handle_and_a_heavier_one_slips():
+    task, scene = get_task("iron"), IronScene()
+    humanoid = Humanoid("talos", posture=scene.posture, reach=task.reach)
+    arm = scene.start_pose(humanoid)
+    with Simulation(humanoid, renderer="tiny", acting=True) as simulation:
+        scene.build(simulation)
+        simulation.set_arm(arm)
+        grasp = hand_over(simulation, humanoid.hand_positions(arm), task.grip_force)
+        taken = simulation.pose("iron")
+        for _ in range(240):
+            simulation.step()
+        # Handed over square to the board (the handle turned as the hand is), held where it was taken.
+        np.testing.assert_allclose(taken[:3, :3], np.eye(3), atol=1e-3)
+        assert np.linalg.norm(simulation.position("iron") - taken[:3, 3]) < 1e-3
+    assert grasp.held and grasp.limit_n > IRON_MASS * GRAVITY and grasp.slipped_s is None
+    # The grip's friction holds about 19 N: a 1.4 kg iron pressed and slid with friction 1 slips in the fingers.
+    heavy = dataclasses.replace(scene, iron_mass=1.4, board_friction=1.0)
+    with pytest.raises(SettingsError, match="does not hold a 1.4 kg iron"):
+        identify(humanoid, heavy, arm, task.grip_force)
+
+
+@pytest.mark.slow
+def test_a_board_raised_under_the_iron_reads_more_than_the_prediction_expects():
+    task = get_task("iron")
+    kinematic, sensed = task.environments(seed=0, width=64, height=48)
+    motion = _press_motion(kinematic.setup, 0.01)
+    predicted = kinematic.rollout(motion[None])[0]
+    fz = list(task.feature_names).index("Fz")
+    with sensed:
+        sensed.reset()
+        simulation = sensed.simulation
+        board = simulation.bodies["board"]
+        simulation.set_position(board, simulation.position(board) + [0.0, 0.0, 0.01])
+        for row in motion[1:]:
+            sensed.drive(row[None])
+        raised = sensed.perceive()[fz]
+    assert raised > predicted[-1, fz] + 5.0
+    # [perturb] board_rise does the same at the motion's first sample, and says what it did.
+    perturbation = {"frame": 1, "seed": 0, "board_rise": 0.01}
+    perturbed = task.environments(seed=0, width=64, height=48, perturbation=perturbation)[1]
+    with perturbed:
+        perturbed.reset()
+        for row in motion[1:]:
+            perturbed.drive(row[None])
+        assert perturbed.perceive()[fz] > predicted[-1, fz] + 5.0
+        assert perturbed.perturbed["kind"] == "raise" and perturbed.perturbed["board_rise_m"] == 0.01
+
+
+@pytest.mark.slow
+def test_kinesthetic_demonstrations_iron_the_cloth_pressing_as_a_person_does(tmp_path):
+    task = get_task("iron")
+    recorded = [task.record_demonstration(k, demos=3, incorrect=2, seed=1, width=160, height=120) for k in range(3)]
+    by_kind = {}
+    for item in recorded:
+        values = item.demonstration.values
+        by_kind.setdefault(item.incorrect, []).append((values[:, 2].max(), values[-1, -1], item.truth.values[-1, -1]))
+    ((peak, perceived, true),) = by_kind[False]
+    assert 10.0 <= peak <= 25.0 and perceived == true == 100.0
+    # Wrong: one irons the air (no force, nothing ironed), one half the cloth.
+    wrong = sorted(by_kind[True], key=lambda found: found[0])
+    assert wrong[0][0] < 2.0 and wrong[0][2] == 0.0
+    assert wrong[1][0] > 10.0 and wrong[1][2] == 50.0
+
+
+def test_the_model_is_rebased_on_the_board_where_the_wrist_felt_it():
+    task = get_task("iron")
+    scene = IronScene()
+    scene.derived["contact"] = _model()
+    assert task.rebased(scene, np.zeros((3, 13 + 12)), None) is scene  # never pressed: as built
+    frame = np.zeros(13 + 12)
+    # Pressing 10 N (1 cm into the cover) with the soleplate 1 cm above where the cover was built: raised 2 cm.
+    frame[2] = 10.0
+    frame[6:13] = [0.5, -0.22, scene.built_top + scene.iron_half[2] + 0.01, 0.0, 0.0, 1.0, 330.0]
+    rebased = task.rebased(scene, np.stack([np.zeros_like(frame), frame]), None)
+    assert rebased.board_shift == pytest.approx(0.02)
+    assert rebased.derived is scene.derived
+
+
+def test_a_motions_force_and_path_are_measured_along_the_dtw_path_to_the_goal():
+    task = get_task("iron")
+    names = task.feature_names
+    rng = np.random.default_rng(0)
+    run = rng.normal(size=(30, len(names)))
+    goal_names = ("Fz", "X", "Y", "Z", "ironed")
+    goal = run[:, [names.index(n) for n in goal_names]]
+    shifted = run.copy()
+    shifted[:, names.index("Fz")] += 3.0
+    out = task.motion_outcome(names, goal_names, goal, shifted, run, run)
+    assert out["true_force_error_n"] == pytest.approx(0.0, abs=1e-12)
+    assert out["pose_error_m"] == pytest.approx(0.0, abs=1e-12)
+    assert 0.5 < out["force_error_n"] <= 3.0
+    assert out["force_profiles_n"]["goal_features"] == ["Fz"]
+    assert out["force_gaps_n"]["simulated_vs_sensed"] == pytest.approx(3.0)
