@@ -20,7 +20,8 @@ Besides its abstract methods a task may declare, each with a default, what the r
   (:func:`cgda.runner.world.drawn_world`), and the values a cell ran in reach :meth:`Task.environments`,
   :meth:`Task.teach`, :meth:`Task.record_demonstration` and :meth:`Task.world_outcome` as ``world``;
 - ``outcome_keys`` and ``ranking``: the numbers of its outcome a sweep tabulates, and the one it ranks by;
-- ``units`` and :meth:`Task.figures`.
+- ``units`` and :meth:`Task.figures`;
+- :meth:`Task.start_features`: its features' values at the start, for recordings re-based onto it.
 """
 
 from __future__ import annotations
@@ -192,6 +193,13 @@ class Task(ABC):
         sensed, as the simulator has them and as the search's prediction had them; ``goal_values`` (K, G) the
         goal, of ``goal_names`` (a subset of ``feature_names``: what the selection kept).
         """
+        return {}
+
+    def start_features(self, *, robot: str | None = None, world: Mapping | None = None) -> dict[str, float]:
+        """Where every motion of the task starts, as values of its features (``{feature: value}``; those the task
+        can say, none by default) on ``robot`` (the task's default if None) in the world of its ``world`` values:
+        what a recording from another robot is re-based onto (``[demonstrations] frames``,
+        :mod:`cgda.runner.frames`)."""
         return {}
 
     def world_outcome(self, perceived: Any, true: Any, predicted: Any, world: Mapping | None = None) -> dict:

@@ -306,3 +306,31 @@ def test_a_folder_may_give_its_clocks_offset_in_its_demonstrations_json(sensors,
         error = capsys.readouterr().err
         assert error.count("\n") == 1 and fragment in error and "demonstrations.json" in error
         assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("spoil", "frames", "fragment"),
+    [
+        (lambda f: _rename(f, "demo-3", "demo-9"), "", "arm: 3 demonstrations where"),
+        (lambda f: (f / "demo-3.csv").unlink(), "", "arm: 2 demonstrations where"),
+        (_backwards, "", "demo-2.csv:6: time goes backwards"),
+        (None, 'frames = {axes = {Fz = "-Fw"}}', "[demonstrations] frames.axes: Fz = '-Fw': 'Fw' is not a recorded"),
+        (None, 'frames = {axes = {W = "X"}}', "frames.axes: W = 'X': 'W' is not a recorded feature (recorded: Fz, X"),
+    ],
+)
+def test_a_run_of_a_bad_join_or_axis_map_is_one_line_exit_2_and_writes_nothing(
+    sensors, tmp_path, capsys, spoil, frames, fragment
+):
+    """Checked when the experiment file is read: before any folder is made, the run's or the cache's."""
+    if spoil is not None:
+        spoil(sensors[1])
+    config = tmp_path / "joined.toml"
+    config.write_text(f'[demonstrations]\nfrom = ["{sensors[0]}", "{sensors[1]}"]\n{frames}\n[teach]\ntask = "paint"\n')
+    before = {folder: digest(folder) for folder in sensors}
+    out, cache = tmp_path / "run", tmp_path / "cache"
+    assert main(["run", str(config), "--out", str(out), "--cache", str(cache)]) == 2
+    error = capsys.readouterr().err
+    named = config if frames else sensors[1]  # the file (or folder) at fault
+    assert error.count("\n") == 1 and fragment in error and str(named) in error, error
+    assert not out.exists() and not cache.exists()
+    assert {folder: digest(folder) for folder in sensors} == before

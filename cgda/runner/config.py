@@ -154,6 +154,19 @@ def _optional(valid: str, default: object) -> str:
 _FOLDER_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 
 
+def _signed_name(name: str) -> str:
+    # [demonstrations] frames.axes: a recorded feature's name, "-" before it for the opposite sign.
+    if not name.removeprefix("-") or name.startswith("--"):
+        raise problem(f"{name!r} is no feature name (valid: a recorded feature's name, '-' before it to flip it)")
+    return name
+
+
+def _positive(value: float) -> float:
+    if not value > 0:
+        raise problem(f"{value!r} is not > 0 (valid: a finite number > 0)")
+    return value
+
+
 def _folder_name(name: str) -> str:
     # The run folder is runs/<name>-<strategy>-seed<S>: a separator or ".." would put it elsewhere.
     if not _FOLDER_NAME.fullmatch(name):
@@ -257,6 +270,20 @@ class GeneralizeSection(Section):
         return self
 
 
+class FramesSection(Section):
+    """``[demonstrations] frames``: a recording from another robot put into the executing task's frames
+    (:mod:`cgda.runner.frames`): signed axes, features re-based at their first sample onto the task's start, an
+    axis-angle re-based as a rotation."""
+
+    axes: dict[str, Annotated[str, AfterValidator(_signed_name)]] = Field(
+        {}, description='a table {feature = "recorded feature" or "-recorded feature"}'
+    )
+    rebase: list[str] = Field([], description="a list of recorded feature names")
+    rebase_rotation: list[str] | None = Field(
+        None, description="a list of 4 recorded feature names (axis x, y, z, angle [deg])"
+    )
+
+
 class DemonstrationsSection(Section):
     """Recorded demonstrations instead of teaching: ``from`` a folder (or .npz archive), relative to the config
     file, or a list of folders that hold the same demonstrations seen by different sensors, joined file by file
@@ -277,6 +304,7 @@ class DemonstrationsSection(Section):
     time_column: int = integer(1, 0)
     first_feature_column: int = integer(2, 0)
     feature_names: list[str] | None = Field(None, min_length=1, description="a list of feature names")
+    frames: FramesSection | None = None
 
     @field_validator("from")
     @classmethod
@@ -305,6 +333,27 @@ class DemonstrationsSection(Section):
                 raise problem(f"offsets: {len(self.offsets)} for {later} folder(s) after the first (valid: one each)")
         return self
 
+    @model_validator(mode="after")
+    def _frames_of_recorded_features(self) -> DemonstrationsSection:
+        """A join is read when the file is (its folders' bad names, counts or times are input errors before any
+        work), and ``frames`` must name features it holds."""
+        source = getattr(self, "from")
+        if self.frames is not None and source is None:
+            raise problem("frames: for recorded demonstrations, and from names none (valid: from = FOLDER or [A, B])")
+        if self.frames is None and not isinstance(source, list):
+            return self
+        from cgda.demonstrations import read_demonstrations
+        from cgda.runner.frames import frames_problem
+
+        recorded = read_demonstrations(
+            source, offsets=self.offsets, time_column=self.time_column, first_feature_column=self.first_feature_column
+        ).demonstrations.feature_names
+        names = self.feature_names or recorded
+        wrong = None if self.frames is None else frames_problem(self.frames.model_dump(), names)
+        if wrong is not None:
+            raise problem(wrong)
+        return self
+
 
 class ExecuteSection(Section):
     strategy: str = choice("fte", "strategy")
@@ -320,6 +369,22 @@ class ExecuteSection(Section):
     final_evaluations: int | None = integer(None, 1)
     goal_points: int | None = integer(None, 2)
     robot: str = choice("talos", "robot")
+    # FTE and IET: per feature, the difference [its unit] the search's fitness counts as one (1 for the others):
+    # features in N, m and degrees weighed against each other (cgda.runner.steps.execute.scaled).
+    feature_scales: dict[str, Annotated[float, AfterValidator(_positive)]] = Field(
+        {}, description="a table {feature = a finite number > 0}"
+    )
+
+    @model_validator(mode="after")
+    def _scales_offline(self) -> ExecuteSection:
+        from cgda.execution import is_online
+
+        if self.feature_scales and is_online(self.strategy):
+            raise problem(
+                f"feature_scales: for a search in the model (fte, iet), and strategy is {self.strategy!r} "
+                "(valid: no feature_scales with an online strategy)"
+            )
+        return self
 
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:
@@ -396,6 +461,19 @@ class Experiment(BaseModel):
         randomize = _randomize(task.world_schema, world, self.world.randomize)
         self.perturb = PerturbSection(**perturb)
         self.world = WorldSection(randomize=randomize, **world)
+        return self
+
+    @model_validator(mode="after")
+    def _scales_of_task_features(self) -> Experiment:
+        from cgda.tasks import get_task
+
+        features = get_task(self.teach.task).feature_names
+        unknown = [name for name in self.execute.feature_scales if name not in features]
+        if unknown:
+            raise problem(
+                f"[execute] feature_scales: {unknown[0]!r} is not a feature of task {self.teach.task!r} "
+                f"(valid: {', '.join(features)})"
+            )
         return self
 
     @model_validator(mode="after")

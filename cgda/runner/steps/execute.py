@@ -8,9 +8,12 @@ OET, its run's verification under ``online/`` (as the verify step writes one).
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -89,12 +92,40 @@ def execute_job(
             verification = environment.finish(execution.best_trajectory)
             online = camera_files(verification, execution, goal_values, sensed.perturbed, get_task(task))
     else:
+        weights = feature_weights(settings.feature_scales, goal.feature_names)
         execution = execute(
-            kinematic, goal_values, goal.feature_names, search, progress=hooks.progress, checkpoint=hooks.checkpoint
+            Scaled(kinematic, feature_weights(settings.feature_scales, kinematic.feature_names)),
+            goal_values * weights,
+            goal.feature_names,
+            search,
+            progress=hooks.progress,
+            checkpoint=hooks.checkpoint,
         )
+        execution = dataclasses.replace(execution, best_features=execution.best_features / weights)
     times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
     motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
     return Executed(execution, goal_values, demonstration_text(motion, "csv"), online)
+
+
+def feature_weights(scales: Mapping[str, float], names: Sequence[str]) -> np.ndarray:
+    """Per feature of ``names``, one over its ``[execute] feature_scales`` (1 where it has none: a scale of a
+    feature the selection discarded has nothing to weigh), shape (F,)."""
+    return np.array([1.0 / scales.get(name, 1.0) for name in names])
+
+
+class Scaled:
+    """An environment whose features are multiplied by ``weights`` (F,): the search's fitness, an L1 DTW cost
+    summed over the features, then counts each feature's difference in units of its scale (a centimetre as a
+    newton, say), not of its own unit. Everything else is the environment's."""
+
+    def __init__(self, env: Any, weights: np.ndarray):
+        self.env, self.weights = env, weights
+        self.feature_names = env.feature_names
+        self.joint_lower, self.joint_upper, self.start = env.joint_lower, env.joint_upper, env.start
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        """The environment's features (n, n_steps, F), weighted."""
+        return np.asarray(self.env.rollout(trajectories), dtype=float) * self.weights
 
 
 class ExecuteStep:
@@ -110,7 +141,10 @@ class ExecuteStep:
             goal=inputs.key("generalize"),
             task=cell.task,
             seed=cell.seed,
-            settings=cell.config.execute.model_dump(),
+            # Without feature scales, the key of an execution before they existed.
+            settings=cell.config.execute.model_dump(
+                exclude={"feature_scales"} if not cell.config.execute.feature_scales else set()
+            ),
             **({"world": world.describe()} if world is not None else {}),
             **({"world_values": values} if (values := cell_world(cell.config)) is not None else {}),
         )

@@ -27,6 +27,7 @@ from cgda.demonstrations import (
 from cgda.errors import SettingsError
 from cgda.runner.cache import Files, folder_files, step_key, write_files
 from cgda.runner.config import TeachSection
+from cgda.runner.frames import in_frames, needs_start
 from cgda.runner.steps.base import STEPS, Cell, Hooks, Inputs, Job, Parts, Published, Say
 from cgda.runner.world import cell_world
 from cgda.tasks import Task, get_task
@@ -96,8 +97,10 @@ def teach_parts(task: str, seed: int, settings: TeachSection, world: dict | None
     )
 
 
-def recorded_set(settings: dict) -> Taught:
-    """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked."""
+def recorded_set(settings: dict, start: dict | None = None) -> Taught:
+    """Recorded demonstrations (``[demonstrations] from``) as a taught set, their features renamed if asked and
+    put into the task's frames (``frames``, :mod:`cgda.runner.frames`; ``start``: the task's start values it
+    re-bases onto, :func:`start_of`)."""
     joined = read_demonstrations(
         settings["from"],
         offsets=settings.get("offsets"),
@@ -123,9 +126,21 @@ def recorded_set(settings: dict) -> Taught:
             demonstrations.metadata,
             demonstrations.file_format,
         )
+    if settings.get("frames") is not None:
+        demonstrations = in_frames(demonstrations, settings["frames"], start or {})
     with tempfile.TemporaryDirectory() as folder:
         save_demonstrations(demonstrations, folder, file_format="csv")
         return Taught.from_files(folder_files(folder))
+
+
+def start_of(cell: Cell, recorded: dict) -> dict | None:
+    """The task's start values (:meth:`cgda.tasks.Task.start_features`, of the executing robot in the cell's world)
+    where ``[demonstrations] frames`` re-bases onto them; None where it does not."""
+    if not needs_start(recorded.get("frames")):
+        return None
+    world = cell_world(cell.config)
+    start = get_task(cell.task).start_features(robot=cell.config.execute.robot, world=world)
+    return {name: float(value) for name, value in start.items()}
 
 
 def recorded_settings(cell: Cell) -> dict | None:
@@ -146,8 +161,9 @@ def teach_key(cell: Cell) -> str:
     )
 
 
-def recorded_key(settings: dict) -> str:
-    """The key of recorded demonstrations: how they are read, and the content of every file they are read from."""
+def recorded_key(settings: dict, start: dict | None = None) -> str:
+    """The key of recorded demonstrations: how they are read (and put into the task's frames: onto ``start``), and
+    the content of every file they are read from."""
     sources = settings["from"] if isinstance(settings["from"], list) else [settings["from"]]
     digest = sha256()
     for number, source in enumerate(map(Path, sources)):
@@ -156,9 +172,10 @@ def recorded_key(settings: dict) -> str:
         files = [source] if source.is_file() else sorted(p for p in source.iterdir() if p.is_file())
         for path in files:
             digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    # Without offsets the key is the one of a set read before they existed.
-    recorded = {k: v for k, v in settings.items() if k != "from" and not (k == "offsets" and v is None)}
-    return step_key("teach", VERSION, recorded=recorded, content=digest.hexdigest())
+    # Without offsets or frames, the key is the one of a set read before they existed.
+    recorded = {k: v for k, v in settings.items() if k != "from" and not (k in ("offsets", "frames") and v is None)}
+    extra = {} if start is None else {"start": start}
+    return step_key("teach", VERSION, recorded=recorded, content=digest.hexdigest(), **extra)
 
 
 class TeachStep:
@@ -168,12 +185,12 @@ class TeachStep:
 
     def key(self, cell: Cell, inputs: Inputs) -> str:
         recorded = recorded_settings(cell)
-        return teach_key(cell) if recorded is None else recorded_key(recorded)
+        return teach_key(cell) if recorded is None else recorded_key(recorded, start_of(cell, recorded))
 
     def work(self, cell: Cell, inputs: Inputs, hooks: Hooks) -> Job | Parts:
         recorded = recorded_settings(cell)
         if recorded is not None:
-            return Job(recorded_set, (recorded,))
+            return Job(recorded_set, (recorded, start_of(cell, recorded)))
         return teach_parts(cell.task, cell.seed, cell.config.teach, cell_world(cell.config))
 
     def store(self, result: Taught) -> Files:

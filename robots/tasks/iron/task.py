@@ -28,6 +28,7 @@ import numpy as np
 from cgda.dtw import dtw_path
 from cgda.errors import SettingsError
 from cgda.tasks import Ranking
+from robots.humanoid import Humanoid
 from robots.tasks.base import SimulatedTask
 from robots.tasks.iron.features import FORCES, IRON_FEATURES, POSITIONS, UNITS
 from robots.tasks.iron.perception import IronSensor, ironed_tracks
@@ -43,7 +44,7 @@ from robots.tasks.iron.scene import IronScene
 from robots.tasks.iron.teacher import ASIDE, IronTeacher
 from robots.tasks.iron.world import IronPerturbation, IronWorld, world_scene
 from robots.world import Perturbation
-from robots.wrist import WristSensor, pose_features, reach_pointing
+from robots.wrist import POSE_NAMES, WRENCH_NAMES, WristSensor, encoder_pose, pose_features, reach_pointing
 
 FOOTPRINT_MARGIN = 0.003  # [m] a cell's centre this near the contacts' footprint is under it
 BOX_GRID = 24  # poses per joint, to find the search's box (Iron.search_box)
@@ -240,6 +241,14 @@ class Iron(SimulatedTask):
     def start_pose(self, humanoid, scene: IronScene) -> np.ndarray:
         """The arm (n_arm,) [rad] holding the iron level over the cloth's centre (:meth:`.scene.IronScene.start_pose`)."""
         return scene.start_pose(humanoid)
+
+    def start_features(self, *, robot: str | None = None, world: Mapping | None = None) -> dict[str, float]:
+        """The features where every motion starts (:meth:`start_pose`): the wrench zero (the sensor is tared
+        there), the hand's pose from the encoders, nothing ironed."""
+        scene = self.world_scene(world)
+        humanoid = Humanoid(robot or self.default_robot, posture=scene.posture, reach=self.reach)
+        pose = pose_features(encoder_pose(humanoid, self.start_pose(humanoid, scene)))
+        return {**dict.fromkeys(WRENCH_NAMES, 0.0), **dict(zip(POSE_NAMES, map(float, pose))), "ironed": 0.0}
 
     def start(self, humanoid, scene: IronScene, seed: int):
         """Over the cloth's centre (the same for every seed); the contact model is identified from there."""
