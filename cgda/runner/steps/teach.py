@@ -210,6 +210,13 @@ class TeachStep:
             sources = recorded["from"] if isinstance(recorded["from"], list) else [recorded["from"]]
             joined = f" (joined from {len(sources)} folders)" if len(sources) > 1 else ""
             where.say.line(f"demonstrations: {len(result.demonstrations)} recorded in {', '.join(sources)}{joined}")
+            if recorded.get("frames") is not None:
+                frames = recorded["frames"]
+                rebased = [*frames.get("rebase", []), *(frames.get("rebase_rotation") or [])]
+                where.say.line(
+                    f"demonstrations: in the task's frames: axes {frames.get('axes') or 'as recorded'}; "
+                    f"re-based onto its start: {', '.join(rebased) or 'none'}"
+                )
             for warning in result.demonstrations.metadata.get("join_warnings", []):
                 where.say.line(f"warning: {warning}")
         for name, figure in task_figures(where.cell.task, result).items():
