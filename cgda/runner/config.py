@@ -370,7 +370,7 @@ class ExecuteSection(Section):
     goal_points: int | None = integer(None, 2)
     robot: str = choice("talos", "robot")
     # FTE and IET: per feature, the difference [its unit] the search's fitness counts as one (1 for the others):
-    # features in N, m and degrees weighed against each other (cgda.runner.steps.execute.scaled).
+    # features in N, m and degrees weighed against each other (cgda.runner.steps.execute.Scaled).
     feature_scales: dict[str, Annotated[float, AfterValidator(_positive)]] = Field(
         {}, description="a table {feature = a finite number > 0}"
     )
