@@ -1,10 +1,12 @@
 """The ironing task: its contact model against the simulator, its kinesthetic demonstrations, its prediction."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 
+from cgda.cli import main
 from cgda.errors import InputError, SettingsError
 from cgda.runner.config import load_config
 from cgda.tasks import Ranking, get_task
@@ -94,6 +96,7 @@ def _press_motion(setup, depth, steps=40):
 
 
 @pytest.mark.slow
+@pytest.mark.physics
 def test_the_contact_model_is_identified_from_the_simulator_and_predicts_its_force():
     task = get_task("iron")
     kinematic, sensed = task.environments(seed=0, width=64, height=48)
@@ -138,6 +141,7 @@ def test_the_fingers_hold_the_iron_by_its_handle_and_a_heavier_one_slips():
 
 
 @pytest.mark.slow
+@pytest.mark.physics
 def test_a_board_raised_under_the_iron_reads_more_than_the_prediction_expects():
     task = get_task("iron")
     kinematic, sensed = task.environments(seed=0, width=64, height=48)
@@ -185,13 +189,18 @@ def test_the_model_is_rebased_on_the_board_where_the_wrist_felt_it():
     scene = IronScene()
     scene.derived["contact"] = _model()
     assert task.rebased(scene, np.zeros((3, 13 + 12)), None) is scene  # never pressed: as built
-    frame = np.zeros(13 + 12)
     # Pressing 10 N (1 cm into the cover) with the soleplate 1 cm above where the cover was built: raised 2 cm.
-    frame[2] = 10.0
-    frame[6:13] = [0.5, -0.22, scene.built_top + scene.iron_half[2] + 0.01, 0.0, 0.0, 1.0, 330.0]
-    rebased = task.rebased(scene, np.stack([np.zeros_like(frame), frame]), None)
+    level = [0.0, 0.0, 1.0, 330.0]
+    frames = np.zeros((8, 13 + 12))
+    frames[:, 6:13] = [0.5, -0.22, scene.built_top + scene.iron_half[2] + 0.01, *level]
+    frames[-1, 2] = 10.0
+    rebased = task.rebased(scene, frames, None)
     assert rebased.board_shift == pytest.approx(0.02)
     assert rebased.derived is scene.derived
+    # The force is a sample of the sensor's last 0.2 s (5 frames): it pairs with the soleplate's mean height over
+    # them, here 1.5 cm above the last frame's (the arm went down 3 cm over the sample's frames).
+    frames[-5:, 8] += np.linspace(0.025, -0.005, 5)
+    assert task.rebased(scene, frames, None).board_shift == pytest.approx(0.03)
 
 
 def test_a_motions_force_and_path_are_measured_along_the_dtw_path_to_the_goal():
@@ -209,3 +218,65 @@ def test_a_motions_force_and_path_are_measured_along_the_dtw_path_to_the_goal():
     assert 0.5 < out["force_error_n"] <= 3.0
     assert out["force_profiles_n"]["goal_features"] == ["Fz"]
     assert out["force_gaps_n"]["simulated_vs_sensed"] == pytest.approx(3.0)
+
+
+SMALL_RUN = """
+[experiment]
+name = "iron-small"
+seed = 0
+
+[teach]
+task = "iron"
+demos = 2
+incorrect = 0
+width = 48
+height = 36
+
+[select]
+demonstration_selection = false
+feature_selection = false
+
+[generalize]
+method = "lab"
+n_intervals = 8
+
+[execute]
+strategy = "fte"
+n_waypoints = 2
+steps_per_segment = 8
+population = 6
+max_evaluations = 24
+
+[verify]
+width = 48
+height = 36
+"""
+FIGURES = (
+    "force_error_n",
+    "predicted_force_error_n",
+    "pose_error_m",
+    "ironed_percent",
+    "true_ironed_percent",
+    "predicted_ironed_percent",
+)
+
+
+@pytest.mark.slow
+def test_the_report_and_a_sweeps_results_name_the_force_pose_and_ironed_figures(tmp_path):
+    experiment = tmp_path / "iron-small.toml"
+    experiment.write_text(SMALL_RUN, encoding="utf-8")
+    common = ["--quiet", "--workers", "1", "--cache", str(tmp_path / "cache")]
+    assert main(["run", str(experiment), "--out", str(tmp_path / "run"), *common]) == 0
+    execution = json.loads((tmp_path / "run" / "report.json").read_text())["execution"]
+    assert all(isinstance(execution[key], float) for key in FIGURES)
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(
+        'base = "iron-small.toml"\n\n[sweep]\nseeds = [0]\nverify = "camera"\n\n[sweep.grid]\n"world.friction" = [0.3]\n',
+        encoding="utf-8",
+    )
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "swept"), *common]) == 0
+    (record,) = [json.loads(line) for line in (tmp_path / "swept" / "results.jsonl").read_text().splitlines()]
+    assert record["error"] is None
+    # The cell is the run (the same settings and seed, through the shared cache): the same figures, as perceived.
+    assert {key: record["outcome"]["perceived"][key] for key in FIGURES} == {key: execution[key] for key in FIGURES}
+    assert record["score"] == {"key": "force_error_n", "better": "lower", "value": execution["force_error_n"]}

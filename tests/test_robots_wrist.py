@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from robots.humanoid import Humanoid
-from robots.simulation import Simulation, pybullet
+from robots.simulation import GRAVITY, Simulation, pybullet
 from robots.wrist import WristSensor, axis_angle, encoder_pose, encoder_pose_features, pose_features, reach_pointing
 
 POSTURE = {"torso_2_joint": 0.3, "head_1_joint": 0.785, "head_2_joint": -0.3}
@@ -57,6 +57,7 @@ def _press(simulation, sensor, arm, depth, seconds=0.6):
 
 
 @pytest.mark.slow
+@pytest.mark.physics
 def test_wrist_sensor_reads_the_press_and_zero_in_the_air():
     with Simulation(Humanoid("talos", posture=POSTURE, reach=REACH), renderer="tiny", acting=True) as simulation:
         sensor, arm, pad = _world(simulation)
@@ -64,7 +65,9 @@ def test_wrist_sensor_reads_the_press_and_zero_in_the_air():
         light = _press(simulation, sensor, arm, 0.005)
         normal = sum(c[9] for c in pybullet.getContactPoints(bodyA=simulation.bodies["tool"], bodyB=pad))
         hard = _press(simulation, sensor, arm, 0.015)
-    # Tared holding the 1.2 kg tool (11.8 N): in the air it reads about nothing.
+    # Tared holding the 1.2 kg tool: its bias is the tool's weight (11.8 N, held by the hand below the sensor), and
+    # in the air it reads about nothing from then on.
+    assert np.linalg.norm(sensor.bias[:3]) == pytest.approx(1.2 * GRAVITY, rel=0.1)
     assert np.linalg.norm(in_air[:3]) < 0.3
     assert np.abs(in_air[3:]).max() < 0.05
     # The gripper points down, the sensor's z up: pressing reads +Fz, harder more.

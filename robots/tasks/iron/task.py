@@ -32,6 +32,7 @@ from robots.tasks.base import SimulatedTask
 from robots.tasks.iron.features import FORCES, IRON_FEATURES, POSITIONS, UNITS
 from robots.tasks.iron.perception import IronSensor, ironed_tracks
 from robots.tasks.iron.prediction import (
+    FRAME_PERIOD,
     IRONED_FORCE,
     ContactModel,
     contact_forces,
@@ -43,12 +44,14 @@ from robots.tasks.iron.scene import IronScene
 from robots.tasks.iron.teacher import ASIDE, IronTeacher
 from robots.tasks.iron.world import IronPerturbation, IronWorld, world_scene
 from robots.world import Perturbation
-from robots.wrist import WristSensor, pose_features, reach_pointing
+from robots.wrist import RATE_HZ, WristSensor, pose_features, reach_pointing
 
 FOOTPRINT_MARGIN = 0.003  # [m] a cell's centre this near the contacts' footprint is under it
 BOX_GRID = 24  # poses per joint, to find the search's box (Iron.search_box)
 BOX_PAD = 0.05  # [rad]
 BOX_TILT = np.radians(8.0)  # the search's box holds poses that tilt the soleplate at most this much
+# Camera frames (40 ms) over which one sample of the wrist sensor (5 Hz, robots.wrist) averages its readings.
+SAMPLE_FRAMES = int(round(1.0 / (RATE_HZ * FRAME_PERIOD)))
 _IDENTIFIED: dict[tuple, ContactModel] = {}
 
 
@@ -173,16 +176,21 @@ class Iron(SimulatedTask):
     def rebased(self, scene: IronScene, sensed, perceived) -> IronScene:
         """The board's cover where the arm last felt it: from the latest frame the wrist pressed with at least
         :data:`.prediction.IRONED_FORCE`, the soleplate's height (from the encoders' pose) plus the force over the
-        identified stiffness (how deep the cover gave). Never pressed yet: as built."""
+        identified stiffness (how deep the cover gave). Never pressed yet: as built.
+
+        The force is a sample of the wrist sensor, the mean of its readings over the sample's period (0.2 s, the
+        last :data:`SAMPLE_FRAMES` frames), where the encoders' pose is of the frame itself: the soleplate's
+        height is their mean over the frames of that period, so that force and depth are of the same moment."""
         sensed = np.asarray(sensed, dtype=float)
         pressed = np.flatnonzero(sensed[:, 2] >= IRONED_FORCE)
         if pressed.size == 0 or "contact" not in scene.derived:
             return scene
-        frame = sensed[pressed[-1]]
-        axis, angle = frame[9:12], np.radians(frame[12])
-        level = np.cos(angle) + axis[2] ** 2 * (1.0 - np.cos(angle))  # the rotation's (z, z) entry
-        sole = frame[8] - scene.iron_half[2] * level
-        top = sole + frame[2] / scene.derived["contact"].stiffness
+        last = pressed[-1]
+        frames = sensed[max(0, last - SAMPLE_FRAMES + 1) : last + 1]
+        axis, angle = frames[:, 9:12], np.radians(frames[:, 12])
+        level = np.cos(angle) + axis[:, 2] ** 2 * (1.0 - np.cos(angle))  # each rotation's (z, z) entry
+        sole = float(np.mean(frames[:, 8] - scene.iron_half[2] * level))
+        top = sole + sensed[last, 2] / scene.derived["contact"].stiffness
         return dataclasses.replace(scene, board_shift=float(top - scene.built_top))
 
     # ------------------------------------------------------------------ teaching
