@@ -197,10 +197,17 @@ def test_the_model_is_rebased_on_the_board_where_the_wrist_felt_it():
     rebased = task.rebased(scene, frames, None)
     assert rebased.board_shift == pytest.approx(0.02)
     assert rebased.derived is scene.derived
-    # The force is a sample of the sensor's last 0.2 s (5 frames): it pairs with the soleplate's mean height over
-    # them, here 1.5 cm above the last frame's (the arm went down 3 cm over the sample's frames).
-    frames[-5:, 8] += np.linspace(0.025, -0.005, 5)
-    assert task.rebased(scene, frames, None).board_shift == pytest.approx(0.03)
+    # The force is a sample of the sensor's last 0.2 s (5 frames): it pairs with the soleplate's mean depth over
+    # them, here 4 mm higher than the last frame's (the arm went down 1.6 cm over the sample's frames).
+    frames[-5:, 8] += np.linspace(0.012, -0.004, 5)
+    assert task.rebased(scene, frames, None).board_shift == pytest.approx(0.024)
+    # Tilted 10 degrees about y, the soleplate presses with its lower end only (two corners of four, each 2 cm
+    # deep for the 10 N): the cover is 2 cm above that end, not 1 cm above the soleplate's centre.
+    tilt = np.radians(10.0)
+    frames[:, 8] = scene.built_top + scene.iron_half[2]
+    frames[:, 9:13] = [0.0, 1.0, 0.0, 10.0]
+    lower = frames[-1, 8] - scene.iron_half[0] * np.sin(tilt) - scene.iron_half[2] * np.cos(tilt)
+    assert task.rebased(scene, frames, None).board_shift == pytest.approx(lower + 0.02 - scene.built_top, abs=1e-6)
 
 
 def test_a_motions_force_and_path_are_measured_along_the_dtw_path_to_the_goal():
@@ -229,12 +236,12 @@ seed = 0
 task = "iron"
 demos = 2
 incorrect = 0
-width = 48
-height = 36
+width = 64
+height = 48
 
 [select]
-demonstration_selection = false
 feature_selection = false
+alpha = 5.0
 
 [generalize]
 method = "lab"
@@ -248,8 +255,8 @@ population = 6
 max_evaluations = 24
 
 [verify]
-width = 48
-height = 36
+width = 64
+height = 48
 """
 FIGURES = (
     "force_error_n",

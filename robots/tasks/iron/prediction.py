@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from cgda.errors import SettingsError
 from robots.humanoid import Humanoid
@@ -191,6 +192,31 @@ def soleplate_corners(scene: IronScene, iron_poses: np.ndarray) -> np.ndarray:
     hx, hy, hz = scene.iron_half
     local = np.array([[-hx, -hy, -hz, 1.0], [hx, -hy, -hz, 1.0], [hx, hy, -hz, 1.0], [-hx, hy, -hz, 1.0]])
     return np.einsum("...ij,kj->...ki", iron_poses, local)[..., :3]
+
+
+def pose_matrices(features: np.ndarray) -> np.ndarray:
+    """Pose features (..., 7) (X Y Z [m], axis, angle [deg], :func:`robots.wrist.pose_features`) -> poses (..., 4, 4)."""
+    features = np.asarray(features, dtype=float)
+    flat = features.reshape(-1, 7)
+    poses = np.tile(np.eye(4), (len(flat), 1, 1))
+    poses[:, :3, :3] = Rotation.from_rotvec(flat[:, 3:6] * np.radians(flat[:, 6:7])).as_matrix()
+    poses[:, :3, 3] = flat[:, :3]
+    return poses.reshape(features.shape[:-1] + (4, 4))
+
+
+def cover_under(scene: IronScene, grasp_poses: np.ndarray, normal: float, model: ContactModel) -> float:
+    """The cover's height [m] under which the contact model presses the soleplate with ``normal`` [N], on
+    average over the grasp poses (n, 4, 4) (the frames of one sample of the wrist sensor): the height at which the
+    corners' mean penetration (each clipped at 0, as :func:`predicted_features` has it) is ``normal`` over the
+    stiffness. A tilted soleplate presses with its lowest corners only: its centre's height plus the force over
+    the stiffness would put the cover too high by up to half the tilt's drop."""
+    heights = soleplate_corners(scene, grasp_poses @ model.iron_in_grasp)[..., 2]  # (n, 4)
+    depth = normal / model.stiffness
+    low, high = float(heights.min()), float(heights.max()) + depth
+    for _ in range(40):  # the mean clipped penetration grows with the height: bisect it
+        top = 0.5 * (low + high)
+        low, high = (top, high) if np.clip(top - heights, 0.0, None).mean() < depth else (low, top)
+    return 0.5 * (low + high)
 
 
 def predicted_features(scene: IronScene, grasp_poses: np.ndarray, model: ContactModel) -> np.ndarray:

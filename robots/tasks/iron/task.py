@@ -36,8 +36,10 @@ from robots.tasks.iron.prediction import (
     IRONED_FORCE,
     ContactModel,
     contact_forces,
+    cover_under,
     hand_over,
     identify,
+    pose_matrices,
     predicted_features,
 )
 from robots.tasks.iron.scene import IronScene
@@ -175,22 +177,21 @@ class Iron(SimulatedTask):
 
     def rebased(self, scene: IronScene, sensed, perceived) -> IronScene:
         """The board's cover where the arm last felt it: from the latest frame the wrist pressed with at least
-        :data:`.prediction.IRONED_FORCE`, the soleplate's height (from the encoders' pose) plus the force over the
-        identified stiffness (how deep the cover gave). Never pressed yet: as built.
+        :data:`.prediction.IRONED_FORCE`, the height under which the contact model presses the soleplate, placed
+        by the encoders' pose, with the force sensed (:func:`.prediction.cover_under`: the identified stiffness
+        over the corners' clipped penetration, so that a tilted iron's lower end is where it presses). Never
+        pressed yet: as built.
 
         The force is a sample of the wrist sensor, the mean of its readings over the sample's period (0.2 s, the
-        last :data:`SAMPLE_FRAMES` frames), where the encoders' pose is of the frame itself: the soleplate's
-        height is their mean over the frames of that period, so that force and depth are of the same moment."""
+        last :data:`SAMPLE_FRAMES` frames), where the encoders' pose is of the frame itself: the soleplate is
+        placed at each of the frames of that period, so that force and depth are of the same moment."""
         sensed = np.asarray(sensed, dtype=float)
         pressed = np.flatnonzero(sensed[:, 2] >= IRONED_FORCE)
         if pressed.size == 0 or "contact" not in scene.derived:
             return scene
         last = pressed[-1]
-        frames = sensed[max(0, last - SAMPLE_FRAMES + 1) : last + 1]
-        axis, angle = frames[:, 9:12], np.radians(frames[:, 12])
-        level = np.cos(angle) + axis[:, 2] ** 2 * (1.0 - np.cos(angle))  # each rotation's (z, z) entry
-        sole = float(np.mean(frames[:, 8] - scene.iron_half[2] * level))
-        top = sole + sensed[last, 2] / scene.derived["contact"].stiffness
+        poses = pose_matrices(sensed[max(0, last - SAMPLE_FRAMES + 1) : last + 1, 6:13])
+        top = cover_under(scene, poses, float(sensed[last, 2]), scene.derived["contact"])
         return dataclasses.replace(scene, board_shift=float(top - scene.built_top))
 
     # ------------------------------------------------------------------ teaching
