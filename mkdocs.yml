@@ -89,6 +89,7 @@ nav:
   - Results:
       - Block moving (DMF 2015): results/dmf-2015.md
       - Paint: results/paint.md
+      - Iron: results/iron.md
       - OET in a changing world: results/oet.md
       - Recognition: results/recognition.md
       - Perception: results/perception.md
