@@ -166,13 +166,20 @@ def test_a_block_let_go_off_the_table_is_not_seen_and_its_outcome_unknown(percep
     verification, settlings = verified(
         setup, straight_line(setup, np.array([setup.held_start, up, beyond]), 30), perception
     )
-    floor = [c["from_s"] for c in verification.physics["contacts"] if set(c["bodies"]) == {"floor", "green"}]
+    floor = [
+        (c["from_s"], c["to_s"]) for c in verification.physics["contacts"] if set(c["bodies"]) == {"floor", "green"}
+    ]
+    released = verification.physics["grasps"][-1]["released_s"]
 
     def check():
-        # The simulator has it on the floor, at rest: it settled after landing, not in the air.
+        # The simulator has it on the floor, at rest: it landed after the hand let go (it may bounce: each bounce is
+        # an interval of its own), it was still on the floor at the end, and settling ended after its last landing,
+        # not in the air.
         assert verification.outcome["true_final_green"][2] < -0.98
-        assert verification.physics["settled"] is True and len(floor) == 1
-        assert settlings[0][0] and settlings[0][1] > floor[0]
+        assert verification.physics["settled"] is True and floor and floor[0][0] > released
+        assert all(end < start for (_, end), (start, _) in zip(floor, floor[1:]))
+        assert floor[-1][1] == verification.physics["simulated_s"]
+        assert settlings[0][0] and settlings[0][1] > floor[-1][0]
         # The camera lost it on the way out and did not see it at the last look: the outcome is unknown.
         seen = verification.seen
         assert seen.objects["green"][0] and not seen.objects["green"][-1]
