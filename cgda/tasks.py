@@ -213,7 +213,9 @@ class Task(ABC):
     ) -> tuple[object, object]:
         """The kinematic environment (the search's inner loop) and the sensed one (verification).
 
-        Both implement :class:`cgda.execution.Environment` on the same start and search space; the sensed one
+        Both implement :class:`cgda.execution.Environment` on the same start and search space; the kinematic one
+        may also have ``released(trajectory (n_steps, J)) -> (F,)``, the predicted final features once the robot
+        let go of what it held (the verification's predicted outcome; else the last predicted sample); the sensed one
         also has ``verify(trajectory (n_steps, J))`` returning the verification, ``online()`` returning the
         world to drive online (a :class:`cgda.execution.OnlineEnvironment`, at the start), and ``close()``.
         ``perturbation``, if given, changes the sensed world at sample ``perturbation["frame"]`` of a motion

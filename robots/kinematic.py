@@ -245,3 +245,11 @@ class KinematicEnvironment:
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
         """Joint trajectories (n, n_steps, J) [rad] -> predicted features (n, n_steps, F)."""
         return self.setup.predict(self.setup.arm_trajectories(trajectories))
+
+    def released(self, trajectory: np.ndarray) -> np.ndarray:
+        """The predicted final features (F,) of a motion (n_steps, J) [rad] once the robot let go of what it held
+        and it came to rest (:meth:`robots.world.TaskWorld.let_go`, for a task that lets go): the moment the
+        verification takes the true and the perceived outcome at, so that the three are comparable."""
+        final = self.rollout(np.asarray(trajectory, dtype=float)[None])[0][-1]
+        task = self.setup.task
+        return task.let_go(self.setup.scene, final) if task.lets_go else final

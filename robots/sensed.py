@@ -444,6 +444,11 @@ class OnlineWorld:
         """The features of the camera's latest frame (it senses every 40 ms), shape (F,)."""
         return self.perceived[-1]
 
+    def seen(self, n: int) -> np.ndarray:
+        """Whether each feature of the last ``n`` samples sensed was measured, shape (n, F) bool (False: the camera
+        did not see it then, and :meth:`drive` gave the tracker's last sighting)."""
+        return self.sensed.setup.task.seen(np.array(self.sensed.sensed)).features[len(self.sensed.sensed) - n :]
+
     def model(self) -> KinematicEnvironment:
         """The kinematic environment started from the sensed joints and the scene as perceived now.
 

@@ -306,3 +306,45 @@ def test_the_last_waypoint_keeps_final_evaluations_to_find_what_is_left():
             _online(PatchWorld(), goal, ("lit",), final_evaluations=bad, **settings)
     with pytest.raises(SettingsError, match="not both"):
         _online(PatchWorld(), goal, ("lit",), final_evaluations=240, stage_evaluations=30, **settings)
+
+
+class BlindWorld(ReachWorld):
+    """A camera that does not see dy at samples ``blind`` (a range): there it reports dy as last seen (a tracker
+    holding its last sighting), and says so (``seen``)."""
+
+    def __init__(self, marker: np.ndarray, blind: range):
+        super().__init__(marker)
+        self.blind, self.mask = blind, [np.ones(2, dtype=bool)]
+        self.last_seen = self.perceive()
+        self.reported = [self.last_seen]  # what drive gave, sample by sample (the start included)
+
+    def drive(self, segment: np.ndarray) -> np.ndarray:
+        sensed = super().drive(segment)
+        for row, sample in zip(sensed, range(self.world["samples"] - len(segment) + 1, self.world["samples"] + 1)):
+            seen = np.array([True, sample not in self.blind])
+            row[~seen] = self.last_seen[~seen]
+            self.last_seen, self.mask, self.reported = row.copy(), [*self.mask, seen], [*self.reported, row.copy()]
+        return sensed
+
+    def seen(self, n: int) -> np.ndarray:
+        return np.array(self.mask[len(self.mask) - n :])
+
+
+def test_oet_takes_a_feature_it_did_not_see_from_the_model_not_the_trackers_stale_value(goal):
+    blind = range(5, 14)  # of 24 samples: across the first two segments
+    world = BlindWorld(MARKER, blind)
+    result = _online(world, goal, ("dx", "dy"), **SETTINGS)
+    true = hand(result.best_trajectory) - MARKER  # (25, 2): what a camera that saw would have perceived
+    # The marker stays put, so the model's prediction of the unseen samples is what they were.
+    np.testing.assert_allclose(result.best_features, true, atol=1e-12)
+    assert sum(record.unseen for record in result.waypoint_log) == len(blind)
+    # What the tracker held there is not it: the arm moved while dy was not seen.
+    stale = ~np.array(world.mask)[:, 1]
+    assert stale.sum() == len(blind) and np.abs(np.array(world.reported)[stale, 1] - true[stale, 1]).min() > 0.005
+
+
+def test_a_seen_mask_of_the_wrong_shape_is_refused(goal):
+    world = BlindWorld(MARKER, range(0))
+    world.seen = lambda n: np.ones((n, 1), dtype=bool)  # type: ignore[method-assign]
+    with pytest.raises(ValueError, match="env.seen returned"):
+        _online(world, goal, ("dx", "dy"), **SETTINGS)

@@ -98,3 +98,37 @@ def test_no_paint_motion_takes_the_brush_through_the_wall():
         & (path[..., 2] <= max(wall.z) + half)
     )
     assert facing.any() and np.all(path[..., 0][facing] <= wall.x - setup.scene.brush_radius + 1e-12)
+
+
+def test_the_predicted_outcome_is_taken_after_the_predictions_own_release(blocks):
+    from cgda.execution import ExecutionResult
+    from cgda.runner.steps.camera import World
+    from cgda.runner.steps.execute import Executed
+    from cgda.runner.steps.verify import verify_job
+
+    # The green block carried up and aside, off the red one, over the table: let go there, it falls to the table.
+    environment = KinematicEnvironment(blocks)
+    up = reach(blocks.humanoid, blocks.held_start + [0.0, 0.1, 0.1], blocks.arm_start, blocks.evolved)[blocks.evolved]
+    motion = waypoints_to_trajectory(blocks.start, up[None], 10)
+    last = environment.rollout(motion[None])[0][-1]
+    released = environment.released(motion)
+    assert last[5] > blocks.scene.rest_height + 0.05  # in the air at the motion's end
+    assert released[5] == pytest.approx(blocks.scene.rest_height) and np.all(released[:5] == last[:5])
+    # The kinematic verification reports that outcome, not the block hanging in the air.
+    result = ExecutionResult(
+        "fte",
+        blocks.feature_names,
+        up[None],
+        motion,
+        last[None],
+        0.0,
+        1,
+        np.zeros((0, 2)),
+        np.zeros(0, dtype=int),
+        {},
+        "budget",
+    )
+    document = verify_job(
+        "block-moving", 0, "talos", Executed(result, last[None], ""), "kinematic", World(16, 16, None)
+    ).document
+    assert document["predicted"]["final_green"][2] == pytest.approx(blocks.scene.rest_height)

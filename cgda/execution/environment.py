@@ -56,6 +56,11 @@ class OnlineEnvironment(Protocol):
     demonstrations had them; once someone moved them, the goal is where they are now, and a search against
     the old values would push them back rather than follow them. Without it the goal is used as it is.
 
+    Optionally, ``seen(n) -> (n, F)`` bool: whether each feature of the last ``n`` samples sensed was measured
+    (False: the robot did not see it then, and the value :meth:`drive` gave is a tracker's estimate, such as the
+    last sighting). OET does not take such a value for a measurement: it keeps the model's prediction of that
+    sample instead. Without it every sample is taken as measured.
+
     Attributes
     ----------
     feature_names : tuple of str, length n_features

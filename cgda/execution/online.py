@@ -11,7 +11,10 @@ for waypoint i = 1 .. W
        at rest at both ends (the next waypoint is not known yet); its fitness is the DTW between the goal's
        first :func:`~cgda.execution.problem.prefix_points` points (IET's prefix rule) and the features
        perceived so far followed by the segment's predicted features;
-    3. act: the best segment is driven in the world, sensed at every sample.
+    3. act: the best segment is driven in the world, sensed at every sample. A feature the robot did not see at
+       a sample (the environment's optional ``seen``) is not a measurement: the features kept for it are the
+       model's prediction of that sample (the driven segment's), not the tracker's stale value, and the
+       waypoint's record counts them (``unseen``).
 
 One addition to the issue's fitness, for the last waypoint only: there the motion ends, the robot lets go, and
 the world stays as the segment leaves it, as the demonstrations' ends are rests. So its candidates' last
@@ -58,7 +61,7 @@ from cgda.execution.result import ExecutionResult, WaypointRecord
 from cgda.execution.search import Resumable, StageSearch
 from cgda.execution.settings import Checkpointer, Progress, SearchSettings, no_progress
 
-_CHECKPOINT_FORMAT = "cgda-online-execution-checkpoint-2"
+_CHECKPOINT_FORMAT = "cgda-online-execution-checkpoint-3"
 _RESUMABLE_CHANGES = ("max_evaluations",)
 
 
@@ -110,6 +113,7 @@ def _record(data: dict) -> WaypointRecord:
         float(data["perceived_fitness"]),
         int(data["goal_points"]),
         str(data["stop_reason"]),
+        int(data["unseen"]),
     )
 
 
@@ -155,9 +159,9 @@ class _OnlineRun:
             f"{s['max_evaluations']} evaluations, best {best:.4g}"
         )
 
-    def _plan(self, joints: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, StageSearch, str]:
+    def _plan(self, joints: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, StageSearch, str, np.ndarray]:
         """Evolve the next waypoint (J,) [rad] from ``joints`` in the model of the world as sensed now, towards
-        ``goal`` (the goal's prefix for this waypoint, (P, F))."""
+        ``goal`` (the goal's prefix for this waypoint, (P, F)); with its segment's predicted features (S, F)."""
         state, s = self.state, self.settings
         model = self.env.model()
         steps = s["steps_per_segment"]
@@ -214,16 +218,30 @@ class _OnlineRun:
         waypoint = (
             joints if search.best_genes is None else genes_to_waypoints(search.best_genes, self.lower, self.upper)[0]
         )
-        return waypoint, search, reason
+        # The driven segment's prediction (a rollout of the plan, not a candidate: not counted in the budget), for
+        # the samples the robot will not see.
+        planned = waypoints_to_trajectory(joints, waypoint[None], steps)
+        predicted = np.asarray(model.rollout(planned[None]), dtype=float)[0, 1:][:, model_columns]
+        return waypoint, search, reason, predicted
 
-    def _drive(self, joints: np.ndarray, waypoint: np.ndarray, expected: int) -> None:
-        """Drive the segment from ``joints`` to ``waypoint`` and keep what was sensed along it."""
+    def _drive(self, joints: np.ndarray, waypoint: np.ndarray, expected: int, predicted: np.ndarray) -> int:
+        """Drive the segment from ``joints`` to ``waypoint`` and keep what was sensed along it: where a feature was
+        not seen, ``predicted`` (S, F) instead; the number of such features."""
         segment = waypoints_to_trajectory(joints, waypoint[None], self.settings["steps_per_segment"])[1:]
         sensed = np.asarray(self.env.drive(segment), dtype=float)
         if sensed.shape != (segment.shape[0], expected):
             raise ValueError(f"env.drive returned features {sensed.shape}, expected {(segment.shape[0], expected)}")
+        features = sensed[:, self.columns]
+        unseen = 0
+        if hasattr(self.env, "seen"):
+            seen = np.asarray(self.env.seen(segment.shape[0]), dtype=bool)
+            if seen.shape != sensed.shape:
+                raise ValueError(f"env.seen returned {seen.shape}, expected {sensed.shape}")
+            features = np.where(seen[:, self.columns], features, predicted)
+            unseen = int(np.count_nonzero(~seen[:, self.columns]))
         self.state.trajectory.extend(segment)
-        self.state.perceived.extend(sensed[:, self.columns])
+        self.state.perceived.extend(features)
+        return unseen
 
     def run(self) -> ExecutionResult:
         state, s = self.state, self.settings
@@ -239,8 +257,8 @@ class _OnlineRun:
             goal_points = prefix_points(state.waypoint, s["n_waypoints"], self.goal_values.shape[0])
             goal = self._goal()[:goal_points]
             spent = state.evaluations
-            waypoint, search, reason = self._plan(joints, goal)
-            self._drive(joints, waypoint, n_features)
+            waypoint, search, reason, predicted = self._plan(joints, goal)
+            unseen = self._drive(joints, waypoint, n_features, predicted)
             perceived_fitness = float(dtw_costs_to(np.array(state.perceived)[None], goal)[0])
             state.log.append(
                 WaypointRecord(
@@ -252,6 +270,7 @@ class _OnlineRun:
                     perceived_fitness,
                     goal_points,
                     reason,
+                    unseen,
                 )
             )
             state.waypoint += 1

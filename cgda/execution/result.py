@@ -32,6 +32,9 @@ class WaypointRecord:
         The length of that prefix.
     stop_reason : str
         Why the search for this waypoint ended.
+    unseen : int
+        Of the goal's features at the samples driven for this waypoint, how many the robot did not see (the
+        environment's ``seen``): those are the model's prediction of that sample, not measurements.
     """
 
     sensed_joints: np.ndarray
@@ -42,7 +45,7 @@ class WaypointRecord:
     perceived_fitness: float
     goal_points: int
     stop_reason: str
-    waypoint_log: tuple[WaypointRecord, ...] = field(default=())
+    unseen: int = 0
 
     def __post_init__(self) -> None:
         for name in ("sensed_joints", "sensed_features", "waypoint"):
@@ -58,6 +61,7 @@ class WaypointRecord:
             "perceived_fitness": float(self.perceived_fitness),
             "goal_points": int(self.goal_points),
             "stop_reason": self.stop_reason,
+            "unseen": int(self.unseen),
         }
 
 

@@ -28,7 +28,8 @@ from cgda.tasks import Task, get_task
 
 # 3: OET senses online. 4: its verification says what the camera saw (seen, perceived_unknown).
 # 5: paint: the hand stops 2 cm off the wall, and once it has met it the brush paints nothing more.
-VERSION = 5
+# 6: OET takes a feature the camera did not see from the model's prediction, not the tracker's last sighting.
+VERSION = 6
 
 
 @dataclass(frozen=True)

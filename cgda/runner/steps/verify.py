@@ -31,7 +31,8 @@ from cgda.tasks import Task, get_task
 # 3: what the camera saw (seen, perceived_unknown): an outcome it did not see is unknown.
 # 4: the hand grasps with its fingers (a grasp that can fail), the whole robot collides, the report shows failures.
 # 5: paint: its verification follows the motions of a new prediction (execute's 5).
-VERSION = 5
+# 6: the predicted outcome is taken after the prediction's release (a block let go falls), in both modes.
+VERSION = 6
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,14 @@ def verify_job(task: str, seed: int, robot: str, executed: Executed, mode: str, 
     """The outcome predicted from the motion's final features and, with ``camera``, as perceived."""
     kinematic = world.kinematic(task, seed, robot)
     execution = executed.execution
-    final = kinematic.rollout(execution.best_trajectory[None])[0][-1]
+    # After the prediction's own release, where the environment has one (a block let go falls onto what is
+    # under it), as the physical verification takes its outcome; else the motion's last predicted sample.
+    released = getattr(kinematic, "released", None)
+    final = (
+        kinematic.rollout(execution.best_trajectory[None])[0][-1]
+        if released is None
+        else released(execution.best_trajectory)
+    )
     outcome = get_task(task).world_outcome(final, final, final, world.values)
     predicted = {key: value for key, value in outcome.items() if not key.startswith(("true_", "predicted_"))}
     if mode != "camera":
