@@ -69,8 +69,12 @@ def test_a_wipe_really_unpaints_squares_and_the_model_starts_from_the_wall_as_se
         now = sensed.truth()[0]
         assert world.perceive()[0] == now  # as the camera sees the wall
         model = world.model()
-        assert sum(model.setup.scene.painted_start) == round(now / SQUARE) >= 1
-        assert not any(model.setup.scene.painted_start[k] for k in sensed.perturbed["squares"])
+        # The model starts from the wall as seen, square for square as the simulator has it: a wiped square the brush
+        # came over again in that frame is painted there too, and at least one wiped square is clean.
+        start = np.asarray(model.setup.scene.painted_start)
+        assert start.sum() == round(now / SQUARE) >= 1
+        np.testing.assert_array_equal(start, state["painted"])
+        assert not start[wiped].all()
         # Holding still, the model keeps what is seen painted (and may paint where the brush touches).
         assert model.rollout(np.tile(model.start, (1, 3, 1)))[0, -1, 0] >= world.perceive()[0]
 
