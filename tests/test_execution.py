@@ -394,6 +394,12 @@ def test_settings_that_cannot_work_are_refused(arm, goal):
     assert smallest.evaluations == 8 and smallest.best_waypoints.shape == (3, 3)
     with pytest.raises(SettingsError, match="final_rest: for an online strategy only"):
         _run(arm, goal[:, :2], final_rest=3)
+    # IET keeps final_evaluations for its last stage (the other two share the rest); FTE has no last stage.
+    kept = _run(arm, goal[:, :2], strategy="iet", max_evaluations=100, final_evaluations=40)
+    assert kept.settings["stage_evaluations"] == 30 and kept.evaluations <= 100
+    assert np.count_nonzero(kept.stages == 2) >= np.count_nonzero(kept.stages == 0)
+    with pytest.raises(SettingsError, match="final_evaluations: for a search of several stages"):
+        _run(arm, goal[:, :2], final_evaluations=20)
     with pytest.raises(SettingsError, match="goal_values"):
         _run(arm, goal, ("x", "y"))
 

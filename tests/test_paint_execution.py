@@ -93,6 +93,8 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
             max_evaluations=settings["max_evaluations"],
             target_fitness=settings["target_fitness"],
             seed=seed,
+            # As cgda run searches: IET keeps the last stage's evaluations (FTE has one stage).
+            final_evaluations=settings["final_evaluations"] if strategy == "iet" else None,
         ),
     )
     assert result.evaluations < BUDGET

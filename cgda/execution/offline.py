@@ -249,6 +249,8 @@ def execute(
         raise SettingsError(f"strategy {settings.strategy!r} executes online, in the world: use execute_online")
     if settings.online_only():
         raise SettingsError(f"{', '.join(settings.online_only())}: for an online strategy only")
+    if settings.final_evaluations is not None and len(strategy(settings.n_waypoints, 2)) == 1:
+        raise SettingsError(f"final_evaluations: for a search of several stages (IET), not {settings.strategy!r}")
     goal_values, names = checked_goal(goal_values, goal_feature_names)
     checked_motion(settings.n_waypoints, settings.steps_per_segment, settings.sigma0)
     limits = checked_limits(env.joint_lower, env.joint_upper, env.start)
@@ -273,6 +275,7 @@ def _resolved(settings: SearchSettings, stages: tuple[Stage, ...], population: i
         population,
         len(stages),
         stage_evaluations=settings.stage_evaluations,
+        final_evaluations=settings.final_evaluations,
         reserve=1 if len(stages) > 1 else 0,
     )
     return {

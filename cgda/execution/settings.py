@@ -62,7 +62,9 @@ class SearchSettings:
         Online only: a waypoint's search that has not improved for this many generations restarts from a
         point drawn evenly over the box; None: never.
     final_evaluations : int, optional
-        Online only: evaluations kept for the last waypoint, the others sharing the rest.
+        Evaluations kept for the last stage (IET) or waypoint (OET), the others sharing the rest: only the last
+        one sees the whole goal and can make up for what the ones before left undone. Not for a search of one
+        stage (FTE).
     final_rest : int, optional
         Online only: samples the last waypoint's end is held for against the goal's end; None:
         ``steps_per_segment``, 0: none.
@@ -84,4 +86,4 @@ class SearchSettings:
     def online_only(self) -> list[str]:
         """The online-only settings given (not None)."""
         given = asdict(self)
-        return [key for key in ("restart_after", "final_evaluations", "final_rest") if given[key] is not None]
+        return [key for key in ("restart_after", "final_rest") if given[key] is not None]

@@ -316,7 +316,7 @@ class ExecuteSection(Section):
     target_fitness: float | None = number(None, at_least=0)
     # OET: a waypoint's search that has not improved for this many generations restarts from a point drawn over the box.
     restart_after: int | None = integer(None, 1)
-    # OET: evaluations kept for the last waypoint's search; the other waypoints share the rest.
+    # IET, OET: evaluations kept for the last stage's (waypoint's) search; the others share the rest.
     final_evaluations: int | None = integer(None, 1)
     goal_points: int | None = integer(None, 2)
     robot: str = choice("talos", "robot")
@@ -329,7 +329,7 @@ class ExecuteSection(Section):
         stages = len(STRATEGIES[self.strategy](self.n_waypoints, 2))
         # The execution's own rule, asked at load. IET's reserved rollout is left out: with an equal share it
         # never binds (stages x a generation is more than one generation and one rollout).
-        final = self.final_evaluations if self.strategy == "oet" else None
+        final = self.final_evaluations if stages > 1 else None
         try:
             checked_budget(self.max_evaluations, self.population, stages, final_evaluations=final)
         except SettingsError as error:

@@ -28,7 +28,8 @@ from cgda.tasks import Task, get_task
 
 # 3: OET senses online. 4: its verification says what the camera saw (seen, perceived_unknown).
 # 5: paint: the hand stops 2 cm off the wall, and once it has met it the brush paints nothing more.
-# 6: OET takes a feature the camera did not see from the model's prediction, not the tracker's last sighting.
+# 6: OET takes a feature the camera did not see from the model's prediction, not the tracker's last sighting;
+#    IET keeps final_evaluations for its last stage, as OET for its last waypoint.
 VERSION = 6
 
 
@@ -56,7 +57,8 @@ def search_settings(settings: ExecuteSection, seed: int) -> SearchSettings:
         target_fitness=settings.target_fitness,
         seed=seed,
         restart_after=settings.restart_after if online else None,
-        final_evaluations=settings.final_evaluations if online else None,
+        # Kept for the last stage of IET's (offline) search as for OET's last waypoint; FTE has one stage.
+        final_evaluations=settings.final_evaluations if settings.strategy != "fte" else None,
     )
 
 
