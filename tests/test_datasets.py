@@ -87,8 +87,8 @@ def test_cgda_datasets_lists_what_ships_and_prints_a_path(capsys):
         assert f"{len(dataset.files())} files, {dataset.size() / 1e3:.0f} kB, in {dataset.folder}" in listing
     assert "icra2018" in listing and "source: https://github.com/roboticslab-uc3m/xgnitive" in listing
     assert (
-        "block_moving, block_moving_perturbed, block_moving_randomized, iron, iron_from_lab, iron_perturbed, paint, "
-        "paint_from_lab" in listing
+        "block_moving, block_moving_perturbed, block_moving_randomized, iron, iron_from_lab, iron_oet, iron_perturbed, "
+        "paint, paint_from_lab" in listing
     )
     assert main(["datasets", "icra2018/iron/jr3"]) == 0
     assert capsys.readouterr().out == f"{datasets.path('icra2018/iron/jr3')}\n"
