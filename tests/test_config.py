@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import inspect
-import time
 from pathlib import Path
 
 import pytest
@@ -148,18 +147,19 @@ def test_bad_configs_name_the_file_section_and_key(tmp_path, text, fragment):
     assert fragment in str(error.value) and str(error.value).startswith(f"{path}: ")
 
 
-def test_bad_configs_are_refused_by_cgda_run_fast_with_nothing_written(tmp_path, capsys):
-    load_config(EXPERIMENTS / "paint.toml")  # imports the registries once: the times below are the checks'
+def test_bad_configs_are_refused_by_cgda_run_before_any_step_with_nothing_written(tmp_path, capsys, monkeypatch):
+    def no_step(*args, **kwargs):
+        raise AssertionError("a step ran before the experiment file was refused")
+
+    # Refused before the first step starts (teaching takes minutes), not by a timing this busy machine cannot keep.
+    monkeypatch.setattr("cgda.runner.experiment.run_cell", no_step)
     for k, (text, fragment) in enumerate(BAD_CONFIGS):
         path = tmp_path / f"bad-{k}.toml"
         path.write_bytes(text if isinstance(text, bytes) else text.encode())
         out = tmp_path / f"out-{k}"
-        clock = time.perf_counter()
         status = main(["run", str(path), "--out", str(out), "--quiet"])
-        elapsed = time.perf_counter() - clock
         error = capsys.readouterr().err
         assert status == 2 and error.count("\n") == 1 and fragment in error, (text, error)
-        assert elapsed < 2.0, (text, elapsed)
         assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"bad-{j}.toml" for j in range(k + 1))
 
 
