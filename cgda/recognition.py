@@ -17,7 +17,7 @@ rescaling.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,7 +51,8 @@ def dmf_library(
     actions: Mapping[str, DemonstrationSet],
     goals: Mapping[str, GoalTrajectory] | None = None,
     *,
-    normalization: str = "standardize",
+    normalization: str | Sequence[str] = "standardize",
+    limits: Mapping[str, Sequence[float]] | None = None,
     **generalization: object,
 ) -> dict[str, GoalTrajectory]:
     """A library compared over the features DMF keeps for every action.
@@ -75,8 +76,14 @@ def dmf_library(
     goals : mapping of action name to GoalTrajectory, optional
         Actions known only by their goals: all their features count as kept, and they are narrowed to the
         common ones.
-    normalization : str
-        DMF's normalization for the selection (a name of :data:`cgda.stages.NORMALIZATIONS`).
+    normalization : str or sequence of str
+        DMF's normalization for the selection (a name of :data:`cgda.stages.NORMALIZATIONS`); with several, a
+        feature is kept where the selection keeps it under each. ``("standardize", "physical")`` judges a
+        feature both by the shape of its changes and by their size against its physical range: a feature
+        that records where a block started changes the same way from every start (standardized, it passes)
+        but by amounts that vary with the start (physically, it fails).
+    limits : mapping of feature name to (low, high), optional
+        Each feature's physical range, for the ``"physical"`` normalization.
 
     Returns
     -------
@@ -86,13 +93,16 @@ def dmf_library(
     from cgda.selection import select_features
 
     goals = dict(goals or {})
+    normalizations = (normalization,) if isinstance(normalization, str) else tuple(normalization)
     kept = {}
     for action, demonstrations in actions.items():
         if len(demonstrations) < 2:
             raise SettingsError(
                 f"action {action!r}: choosing features needs at least 2 demonstrations, not {len(demonstrations)}"
             )
-        kept[action] = set(select_features(demonstrations, normalization=normalization).kept)
+        kept[action] = set.intersection(
+            *(set(select_features(demonstrations, normalization=n, limits=limits).kept) for n in normalizations)
+        )
     kept.update({action: set(goal.feature_names) for action, goal in goals.items()})
     first = next(iter(actions.values())).feature_names if actions else next(iter(goals.values())).feature_names
     common = [name for name in first if all(name in names for names in kept.values())]

@@ -142,9 +142,9 @@ def _run_parts(
         write_reports(out / part, counts[part])
     for part, trials in reproduction.trials.items():
         if progress:
-            total = len(trials.settings) * len(seeds)
+            total = len(trials.settings) * len(trials.seeds_of(seeds))
             print(f"reproduce {reproduction.name}: {part} ({total} trials)", file=sys.stderr, flush=True)
-        counts[part] = run_trials(trials, seeds, out / part, **options)
+        counts[part] = run_trials(trials, trials.seeds_of(seeds), out / part, **options)
     return counts
 
 

@@ -26,10 +26,18 @@ class Trials:
     function : callable
         ``function(seed, settings) -> dict``: the trial's figures, JSON-ready, merged into its record. A
         module-level function (the engine sends it to a worker by reference).
+    seeds : int or None
+        A costly part's size: it runs on the first ``seeds`` of the reproduction's chosen seeds only (None: on
+        all of them).
     """
 
     settings: tuple[dict, ...]
     function: Callable[[int, dict], dict]
+    seeds: int | None = None
+
+    def seeds_of(self, chosen: Sequence[int]) -> tuple[int, ...]:
+        """The seeds this part runs on, of the reproduction's ``chosen`` ones."""
+        return tuple(chosen if self.seeds is None else chosen[: self.seeds])
 
 
 @dataclass(frozen=True)
