@@ -143,3 +143,22 @@ def test_bad_libraries_and_queries() -> None:
         recognize(np.zeros(3), {"up": goal})
     tie = recognize(np.zeros((3, 1)), {"first": goal, "second": goal})
     assert (tie.action, list(tie.costs)) == ("first", ["first", "second"])
+
+
+def test_a_library_of_several_normalizations_keeps_what_each_keeps(teaching) -> None:
+    from cgda.demonstrations import DemonstrationSet
+    from cgda.recognition import dmf_library
+    from cgda.selection import select_features
+
+    actions = {action: DemonstrationSet(tuple(demonstrations)) for action, demonstrations in teaching.items()}
+    limits = {name: (-0.5, 0.5) for name in BLOCK_FEATURES}
+    library = dmf_library(actions, normalization=("standardize", "physical"), limits=limits, interval_seconds=1.0)
+    each = [
+        set(select_features(demonstrations, normalization=normalization, limits=limits).kept)
+        for normalization in ("standardize", "physical")
+        for demonstrations in actions.values()
+    ]
+    expected = [name for name in BLOCK_FEATURES if all(name in kept for kept in each)]
+    assert expected and all(goal.feature_names == tuple(expected) for goal in library.values())
+    alone = dmf_library(actions, interval_seconds=1.0)
+    assert set(expected) <= set(next(iter(alone.values())).feature_names)

@@ -212,7 +212,9 @@ def test_recognition_is_registered_by_robots_and_its_trials_are_seeded():
     from robots.tasks.block_moving.recognition import demonstration_seeds, recognition_trial
 
     reproduction = get_reproduction("recognition")
-    assert reproduction.parts == () and set(reproduction.trials) == {"recognition"}
+    assert reproduction.parts == () and set(reproduction.trials) == {"recognition", "recognition-camera"}
+    assert reproduction.trials["recognition-camera"].seeds_of(SEEDS) == SEEDS[:3]  # the camera's costly trials
+    assert reproduction.trials["recognition"].seeds_of(SEEDS) == SEEDS
     seeds = demonstration_seeds(1000)
     assert seeds == demonstration_seeds(1000) and len(set(seeds)) == len(seeds) and min(seeds) >= 10_000
     trial = recognition_trial(1000, {"starts": "default", "sensing": "true"})

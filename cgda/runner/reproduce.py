@@ -172,7 +172,8 @@ def run_trials(
         out.mkdir(parents=True, exist_ok=True)
         (out / OUTPUT_MARK).write_text("a reproduction's trials, written by cgda\n")
         finished = {cell_id(r["settings"], r["seed"]) for r in read_results(out / RESULTS)}
-        todo = [(s, seed) for s in trials.settings for seed in seeds if cell_id(s, seed) not in finished]
+        # Seed by seed: a run cut short leaves whole seeds (every setting of its first seeds).
+        todo = [(s, seed) for seed in seeds for s in trials.settings if cell_id(s, seed) not in finished]
         counts = {"cells": len(trials.settings) * len(seeds), "resumed": 0, "run": 0, "failed": 0}
         counts["resumed"] = counts["cells"] - len(todo)
         with (

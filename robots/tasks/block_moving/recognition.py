@@ -149,7 +149,11 @@ def _snippets(results: Mapping) -> dict[str, str]:
             f"| {label} | {_text(figures['error'])} | {figures['libraries']} ({seed_text(figures['seeds'])}) | "
             f"{_text(worst)} (seed {worst['seed']}) | {features} |"
         )
-    snippets = {"table": "\n".join(lines)}
+    seeds = results["seeds"]
+    snippets = {
+        "table": "\n".join(lines),
+        "seeds": f"{len(seeds)} seed{'s' if len(seeds) > 1 else ''} ({seed_text(seeds)})",
+    }
     snippets.update({f"error.{label.replace(', ', '.')}": _text(f["error"]) for label, f in rows.items()})
     return snippets
 
@@ -170,8 +174,8 @@ PARTS = ("recognition", "recognition-camera")
 RECOGNITION = Reproduction(
     name="recognition",
     title="Recognition of block actions (Morante et al., ICRA 2014)",
-    source="the documentation's claim (docs/results/recognition.md): from all round, none misrecognized over the "
-    "kept features on 180 queries, 2.9 % on 240 others",
+    source="the lab's recognizer (Morante et al., ICRA 2014), which gives no rates on these actions; the claim held "
+    "here (issue 21): under 5 % misrecognized, with the upper end of the interval stated",
     parts=(),
     analyse=_analyse,
     render=_render,
