@@ -65,9 +65,10 @@ def dmf_library(
 
     Each demonstration's features are standardized for the selection (only for it: the goals keep their
     units), so that a feature is judged by how consistently it changes, not by its range: without it, features
-    of small range (heights) always pass and wide ones always fail. On the block actions with the green block
-    starting from all round (3 demonstrations per action), 2.9 % of 240 fresh queries are misrecognized this
-    way, 9 % without standardizing, 38 % over all 13 features.
+    of small range (heights) always pass and wide ones always fail. Standardized, a feature whose changes have
+    the same shape but not the same size from one demonstration to another passes too; adding ``"physical"``
+    (against each feature's physical range, ``limits``) drops it as well. ``cgda reproduce recognition`` gives
+    the rates on the block actions (docs/results/recognition.md).
 
     Parameters
     ----------

@@ -1,4 +1,5 @@
-"""The uncertainty of a reproduction's figures: Wilson intervals for rates, bootstrap intervals for medians.
+"""The uncertainty of a reproduction's figures: Wilson intervals for rates, bootstrap intervals for medians and
+for rates pooled over clusters.
 
 Pure functions of counts and numbers: no files, no processes.
 """
@@ -105,6 +106,31 @@ def bootstrap_median(
     low, high = np.quantile(medians, [tail, 1 - tail], method="inverted_cdf")
     q1, median, q3 = np.percentile(data, [25, 50, 75])
     return Median(len(data), float(median), float(q1), float(q3), float(low), float(high), confidence)
+
+
+def cluster_bootstrap_rate(
+    successes: Sequence[int], trials: Sequence[int], *, seed: int = 0, resamples: int = 10_000, confidence: float = 0.95
+) -> tuple[float, float]:
+    """The percentile bootstrap interval of a pooled rate over clusters: cluster k holds ``successes[k]`` of
+    ``trials[k]`` (shapes (n,)), and the clusters, not the trials, are drawn with replacement (``resamples``
+    samples of n, by ``numpy.random.default_rng(seed)``), each sample's rate sum(successes) / sum(trials).
+
+    For trials that share a cluster (the queries of one library), which a Wilson interval would count as
+    independent: where the clusters differ, this interval is the wider. Its ends are read off the resampled
+    rates as :func:`bootstrap_median`'s are.
+    """
+    hits, counts = np.asarray(successes, dtype=float), np.asarray(trials, dtype=float)
+    if hits.ndim != 1 or hits.shape != counts.shape or len(hits) == 0:
+        raise ValueError(f"successes and trials must be of one shape (n,), n >= 1, not {hits.shape}, {counts.shape}")
+    if np.any(hits < 0) or np.any(hits > counts) or not np.any(counts > 0):
+        raise ValueError("successes must be within 0..trials per cluster, and some cluster must have trials")
+    drawn = np.random.default_rng(seed).integers(0, len(hits), size=(resamples, len(hits)))
+    totals = counts[drawn].sum(axis=1)
+    # A sample of only empty clusters has no rate: it is left out.
+    rates = hits[drawn].sum(axis=1)[totals > 0] / totals[totals > 0]
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(rates, [tail, 1 - tail], method="inverted_cdf")
+    return float(low), float(high)
 
 
 def percent(value: float | None, digits: int = 1) -> str:

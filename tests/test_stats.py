@@ -73,3 +73,25 @@ def test_the_bootstrap_is_reproducible_from_its_seed():
     assert (
         median_text(bootstrap_median([1.0, 2.0, 3.0, 4.0, 5.0], seed=0)) == "3 (IQR 2-4; 95 % CI 1-5)"
     )  # as the exact distribution says
+
+
+def test_the_cluster_bootstrap_of_two_clusters_is_their_exact_distribution():
+    from cgda.stats import cluster_bootstrap_rate
+
+    # Samples of 2 of {0/10, 5/10}: both the first (p 1/4) rate 0, one each (1/2) 0.25, both the second (1/4) 0.5.
+    assert cluster_bootstrap_rate([0, 5], [10, 10]) == (0.0, 0.5)
+    assert cluster_bootstrap_rate([0, 5], [10, 10], confidence=0.4) == (0.25, 0.25)
+    # Clusters alike: every sample has their rate.
+    assert cluster_bootstrap_rate([3, 3, 3], [60, 60, 60]) == (0.05, 0.05)
+
+
+def test_the_cluster_bootstrap_is_wider_than_wilson_where_clusters_differ():
+    from cgda.stats import cluster_bootstrap_rate, wilson
+
+    hits, counts = [0] * 17 + [15, 11, 9], [60] * 20
+    low, high = cluster_bootstrap_rate(hits, counts, seed=1)
+    rate = wilson(sum(hits), sum(counts))
+    assert low < rate.value < high and high - low > rate.high - rate.low
+    assert cluster_bootstrap_rate(hits, counts, seed=1) == (low, high)
+    with pytest.raises(ValueError):
+        cluster_bootstrap_rate([2], [1])

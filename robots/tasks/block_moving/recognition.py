@@ -25,7 +25,7 @@ import numpy as np
 from cgda.demonstrations import Demonstration, DemonstrationSet
 from cgda.recognition import dmf_library, recognize
 from cgda.runner.reproduction import Reproduction, Trials, seed_text
-from cgda.stats import rate_text, wilson
+from cgda.stats import cluster_bootstrap_rate, rate_text, wilson
 from robots.tasks.block_moving.actions import ACTIONS, ActionTeacher, record_actions
 from robots.tasks.block_moving.features import BLOCK_FEATURES, block_features
 from robots.tasks.block_moving.scene import BlockScene
@@ -121,6 +121,13 @@ def _analyse(parts: Mapping[str, list[dict]]) -> dict:
                 counts[name] = counts.get(name, 0) + 1
             figures[_label(settings)] = {
                 "error": wilson(sum(r["wrong"] for r in trials), sum(r["queries"] for r in trials)).as_dict(),
+                # The queries of one library share it: the interval with the libraries drawn again.
+                "error_over_libraries": dict(
+                    zip(
+                        ("low", "high"),
+                        cluster_bootstrap_rate([r["wrong"] for r in trials], [r["queries"] for r in trials]),
+                    )
+                ),
                 "libraries": len(trials),
                 "seeds": sorted(r["seed"] for r in trials),
                 "worst_library": {"seed": worst["seed"], **rates[trials.index(worst)].as_dict()},
@@ -135,18 +142,23 @@ def _text(rate: Mapping) -> str:
     return rate_text(Rate(rate["successes"], rate["trials"], rate["low"], rate["high"]))
 
 
+def _interval(interval: Mapping) -> str:
+    return f"[{100 * interval['low']:.1f}, {100 * interval['high']:.1f}]"
+
+
 def _snippets(results: Mapping) -> dict[str, str]:
     rows = results["figures"]["settings"]
     lines = [
-        "| starts, sensing | misrecognized (95 % interval) | libraries (seeds) | worst library | features compared "
-        "(by how many libraries) |",
-        "|---|---|---|---|---|",
+        "| starts, sensing | misrecognized (95 % Wilson interval) | 95 % interval, libraries drawn again | libraries "
+        "(seeds) | worst library | features compared (by how many libraries) |",
+        "|---|---|---|---|---|---|",
     ]
     for label, figures in rows.items():
         worst = figures["worst_library"]
         features = ", ".join(f"{name.replace('|', chr(92) + '|')} {n}" for name, n in figures["features"].items())
         lines.append(
-            f"| {label} | {_text(figures['error'])} | {figures['libraries']} ({seed_text(figures['seeds'])}) | "
+            f"| {label} | {_text(figures['error'])} | {_interval(figures['error_over_libraries'])} | "
+            f"{figures['libraries']} ({seed_text(figures['seeds'])}) | "
             f"{_text(worst)} (seed {worst['seed']}) | {features} |"
         )
     seeds = results["seeds"]
@@ -154,7 +166,10 @@ def _snippets(results: Mapping) -> dict[str, str]:
         "table": "\n".join(lines),
         "seeds": f"{len(seeds)} seed{'s' if len(seeds) > 1 else ''} ({seed_text(seeds)})",
     }
-    snippets.update({f"error.{label.replace(', ', '.')}": _text(f["error"]) for label, f in rows.items()})
+    for label, figures in rows.items():
+        key = label.replace(", ", ".")
+        snippets[f"error.{key}"] = _text(figures["error"])
+        snippets[f"error-over-libraries.{key}"] = _interval(figures["error_over_libraries"])
     return snippets
 
 
@@ -165,8 +180,10 @@ def _render(results: Mapping) -> str:
         f"positions; through the head camera at {WIDTH} x {HEIGHT}, the first {CAMERA_QUERIES} of them, on the "
         f"first {CAMERA_SEEDS} seeds: a camera frame costs 0.04 s of a core); the library compared over the "
         f"features DMF keeps for every action under both the {' and the '.join(NORMALIZATIONS)} normalizations. "
-        "The error rate pools every query of every library (its interval counts queries as independent; the "
-        "worst library shows how much one draw matters).\n\n" + _snippets(results)["table"] + "\n"
+        "The error rate pools every query of every library; its Wilson interval counts the queries as independent, "
+        "the second interval draws the libraries again (a percentile bootstrap over them, "
+        "`cgda.stats.cluster_bootstrap_rate`): the queries of one library share it, and the worst library "
+        "shows how much one draw matters.\n\n" + _snippets(results)["table"] + "\n"
     )
 
 
