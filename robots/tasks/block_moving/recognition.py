@@ -39,7 +39,7 @@ N_INTERVALS = 10  # goal points: one every 0.3 to 0.6 s of a 3 to 6 s demonstrat
 WIDTH, HEIGHT = 320, 240  # the camera's: locates the blocks to about 2 mm
 # A feature is compared where DMF keeps it for every action both standardized (its changes' shape) and against
 # its physical range (their size): standardized alone keeps |x1-x2| and |y1-y2|, whose shape is the same from
-# every start but whose size is not, and misrecognized 5.9 % of 1200 queries from all round.
+# every start but whose size is not, and misrecognized 71 of 1200 queries from all round on seeds 1000-1019 (47 so).
 NORMALIZATIONS = ("standardize", "physical")
 # Where the green block starts about the red one [rad]: the teacher's default side, or anywhere round it.
 STARTS = {"default": None, "all-round": (-np.pi, np.pi)}
