@@ -213,7 +213,7 @@ def test_recognition_is_registered_by_robots_and_its_trials_are_seeded():
 
     reproduction = get_reproduction("recognition")
     assert reproduction.parts == () and set(reproduction.trials) == {"recognition", "recognition-camera"}
-    assert reproduction.trials["recognition-camera"].seeds_of(SEEDS) == SEEDS[:5]  # the camera's costly trials
+    assert reproduction.trials["recognition-camera"].seeds_of(SEEDS) == SEEDS[:10]  # the camera's costly trials
     assert reproduction.trials["recognition"].seeds_of(SEEDS) == SEEDS
     seeds = demonstration_seeds(1000)
     assert seeds == demonstration_seeds(1000) and len(set(seeds)) == len(seeds) and min(seeds) >= 10_000

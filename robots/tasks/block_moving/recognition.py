@@ -34,7 +34,7 @@ from robots.tasks.block_moving.task import BlockMoving
 LIBRARY = 3  # demonstrations per action in a library
 QUERIES = 20  # queries per action, on the true positions
 CAMERA_QUERIES = 5  # queries per action through the camera (see the module: a camera frame's cost)
-CAMERA_SEEDS = 5  # the camera's trials run on the first 5 of the reproduction's seeds
+CAMERA_SEEDS = 10  # the camera's trials run on the first 10 of the reproduction's seeds
 N_INTERVALS = 10  # goal points: one every 0.3 to 0.6 s of a 3 to 6 s demonstration
 WIDTH, HEIGHT = 320, 240  # the camera's: locates the blocks to about 2 mm
 # A feature is compared where DMF keeps it for every action both standardized (its changes' shape) and against
