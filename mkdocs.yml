@@ -99,4 +99,5 @@ nav:
           - Block moving (DMF 2015): results/data/dmf-2015/results.md
           - OET in a changing world: results/data/oet-2018/results.md
           - Paint: results/data/paint/results.md
+          - Recognition: results/data/recognition/results.md
   - Changelog: changelog.md
