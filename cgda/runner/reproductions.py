@@ -300,10 +300,11 @@ def _paint_snippets(results: Mapping) -> dict[str, str]:
 
 
 def _strategies_render(results: Mapping, snippets: Mapping[str, str], intro: str, titles: Mapping[str, str]) -> str:
-    """A strategies reproduction's results.md: ``intro``, then per part its title, its table and its outcomes."""
+    """A strategies reproduction's results.md: ``intro``, then per part, in the order of ``titles`` (the reader's,
+    whatever order the parts run in), its title, its table and its outcomes."""
     lines = [intro]
-    for part in results["figures"]["strategies"]:
-        lines += ["", f"## {titles.get(part, part)}", "", snippets[_snippet_key("table", part)], ""]
+    for part, title in titles.items():
+        lines += ["", f"## {title}", "", snippets[_snippet_key("table", part)], ""]
         lines += _outcome_lines(results, part)
     return "\n".join([*lines, "", "![success per strategy](success.png)"]) + "\n"
 
@@ -329,7 +330,8 @@ register(
         title="Paint: FTE and IET, taught and from the lab's recordings",
         source="the lab's logs (xgnitive; Morante et al., Advanced Robotics 2015): FTE 3010 evaluations for 90 %, "
         "IET 1426 for 83.9 %",
-        parts=("paint", "paint-from-lab"),
+        # The recordings' part first: it teaches nothing, so its figures come within the hour.
+        parts=("paint-from-lab", "paint"),
         analyse=_strategies_analyse,
         render=_paint_render,
         snippets=_paint_snippets,
