@@ -188,6 +188,44 @@ def test_a_path_dependent_paint_goal_is_painted_whole(arm, goal, strategy):
     assert np.all(np.diff(result.best_features[:, 0]) >= 0)
 
 
+class RecordingArm(PlanarArm):
+    """A :class:`PlanarArm` that records the shape (candidates, samples) of each rollout's trajectories."""
+
+    def __init__(self, targets: np.ndarray):
+        super().__init__(targets)
+        self.shapes: list[tuple[int, int]] = []
+
+    def rollout(self, trajectories: np.ndarray) -> np.ndarray:
+        self.shapes.append(trajectories.shape[:2])
+        return super().rollout(trajectories)
+
+
+def test_iet_looking_ahead_evolves_the_next_stages_waypoints_too_and_keeps_its_own(arm, goal):
+    recording = RecordingArm(arm.targets)
+    result = _run(recording, goal[:, :2], strategy="iet", lookahead=2, max_evaluations=210, stage_evaluations=70)
+    samples = np.array([shape[1] for shape in recording.shapes])
+    # Stages 0 and 1 look one waypoint ahead, the last has none left: 2, 3 and 3 waypoints rolled out.
+    rolled = [sorted(set(samples[result.stages == stage])) for stage in range(3)]
+    assert rolled == [[2 * STEPS + 1], [3 * STEPS + 1], [3 * STEPS + 1]]
+    # The waypoints kept are those the motion goes through; the result's features are its own.
+    np.testing.assert_array_equal(recording.rollout(result.best_trajectory[None])[0, :, :2], result.best_features)
+
+
+def test_a_refined_iet_evolves_every_waypoint_last_and_is_never_worse_than_its_incremental_motion(arm, goal):
+    settings = {"strategy": "iet", "stage_evaluations": 35, "seed": 2}
+    names = ("x", "y", "painted")
+    # Stopped before its last stage, a run holds its last waypoint where the one before is: the incremental
+    # motion the refinement starts from.
+    incremental = _run(arm, goal, names, max_evaluations=71, **settings)
+    recording = RecordingArm(arm.targets)
+    refined = _run(recording, goal, names, max_evaluations=78, refine_sigma0=0.05, **settings)
+    assert incremental.stop_reason == "budget" and refined.settings["refine_sigma0"] == 0.05
+    # The incremental motion, considered once, then one generation of every waypoint's genes.
+    assert recording.shapes[-2:] == [(1, 3 * STEPS + 1), (7, 3 * STEPS + 1)] and refined.evaluations == 78
+    assert refined.best_fitness <= incremental.best_fitness
+    assert refined.best_fitness == dtw_cost(arm.rollout(refined.best_trajectory[None])[0], goal)
+
+
 def test_goal_features_are_matched_by_name_not_position(arm, goal):
     forward = _run(arm, goal[:, :2], ("x", "y"), max_evaluations=200)
     swapped = _run(arm, goal[:, [1, 0]], ("y", "x"), max_evaluations=200)
@@ -299,11 +337,11 @@ def test_resuming_an_interrupted_run_ends_as_an_uninterrupted_one(arm, goal, tmp
     _assert_same(straight, again)  # a finished run resumed with the same budget does nothing more
 
 
-@pytest.mark.parametrize("strategy", ["fte", "iet"])
-def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(arm, goal, tmp_path, strategy):
+@pytest.mark.parametrize("strategy, extra", [("fte", {}), ("iet", {}), ("iet", {"lookahead": 2, "refine_sigma0": 0.1})])
+def test_a_run_killed_between_checkpoints_resumes_to_the_uninterrupted_result(arm, goal, tmp_path, strategy, extra):
     # The checkpoint is rewritten at most once a second, so a kill loses the generations since: resuming
     # from whatever state it holds repeats them and ends where the uninterrupted run ends.
-    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 4}
+    settings = {"strategy": strategy, "max_evaluations": 420, "seed": 4, **extra}
     straight = _run(arm, goal[:, :2], **settings)
     path = tmp_path / "run.checkpoint"
     with pytest.raises(Interrupted):
@@ -400,6 +438,12 @@ def test_settings_that_cannot_work_are_refused(arm, goal):
     assert np.count_nonzero(kept.stages == 2) >= np.count_nonzero(kept.stages == 0)
     with pytest.raises(SettingsError, match="final_evaluations: for a search of several stages"):
         _run(arm, goal[:, :2], final_evaluations=20)
+    with pytest.raises(SettingsError, match="lookahead, refine_sigma0: for a search of several stages"):
+        _run(arm, goal[:, :2], lookahead=2, refine_sigma0=0.1)
+    with pytest.raises(SettingsError, match="lookahead must be >= 1 stage"):
+        _run(arm, goal[:, :2], strategy="iet", lookahead=0)
+    with pytest.raises(SettingsError, match="refine_sigma0 must be > 0"):
+        _run(arm, goal[:, :2], strategy="iet", refine_sigma0=0.0)
     with pytest.raises(SettingsError, match="goal_values"):
         _run(arm, goal, ("x", "y"))
 

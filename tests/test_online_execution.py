@@ -234,6 +234,8 @@ def test_holding_the_last_waypoints_end_against_the_goals_end_lands_on_the_marke
     assert max(plain) > 0.01
     with pytest.raises(SettingsError, match="final_rest"):
         _online(ReachWorld(MARKER), goal, ReachModel.feature_names, final_rest=-1, **SETTINGS)
+    with pytest.raises(SettingsError, match="lookahead, refine_sigma0: for a search in the model"):
+        _online(ReachWorld(MARKER), goal, ReachModel.feature_names, lookahead=2, refine_sigma0=0.1, **SETTINGS)
 
 
 PATCH, PATCH_RADIUS = hand(np.array([0.2, -0.3, 0.2])), 0.03  # [m] the hand there, near the box's middle

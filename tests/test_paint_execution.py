@@ -15,14 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cgda.demonstrations import Demonstration
 from cgda.execution import SearchSettings, execute
-from cgda.generalization import generalize
 from cgda.runner.config import load_config
 from cgda.tasks import get_task
 from robots.kinematic import KinematicEnvironment, task_setup
 from robots.tasks.paint.prediction import painted_squares
-from robots.tasks.paint.teacher import PaintTeacher
+from robots.tasks.paint.teacher import truly_painted_goal
 
 PAINT = get_task("paint")
 CONFIG = load_config(Path(__file__).resolve().parents[1] / "experiments" / "paint.toml")
@@ -31,15 +29,7 @@ BUDGET = 1000  # the issue's: fewer evaluations than this
 
 def taught_goal(seed: int, demos: int) -> np.ndarray:
     """The generalized goal (K, 1) [%] of ``demos`` correct paint demonstrations taught with ``seed``."""
-    scene = PAINT.scene()
-    _, *streams = np.random.SeedSequence(seed).spawn(demos + 1)  # as teach(): the first picks the incorrect ones
-    teacher = PaintTeacher(scene)
-    demonstrations = []
-    for k, stream in enumerate(streams):
-        motion = teacher.demonstrate(np.random.default_rng(stream))
-        painted = PAINT.kinematic_features(scene, motion.paths["brush"])
-        demonstrations.append(Demonstration(f"demo-{k + 1:02d}", motion.times, painted, ("painted",)))
-    return generalize(demonstrations, "lab", n_intervals=CONFIG["generalize"]["n_intervals"]).values
+    return truly_painted_goal(PAINT.scene(), seed, demos, CONFIG["generalize"]["n_intervals"])
 
 
 @pytest.fixture(scope="module")
@@ -73,8 +63,9 @@ def test_the_paint_search_starts_on_the_wall_with_nothing_painted(paint_env):
     assert np.all(setup.joint_upper <= setup.humanoid.upper[list(PAINT.evolved_joints)])
 
 
+# Seeds 2 and 4: the lab's IET (no lookahead, no refinement) walks into a dead end there, 81 % and 25 % painted.
 @pytest.mark.parametrize("strategy", ["fte", "iet"])
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, 1, 2, 4])
 def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_env, strategy, seed):
     settings = CONFIG["execute"]
     goal = taught_goal(seed, CONFIG["teach"]["demos"])
@@ -95,6 +86,8 @@ def test_the_paint_search_paints_the_whole_wall_in_under_1000_evaluations(paint_
             seed=seed,
             # As cgda run searches: IET keeps the last stage's evaluations (FTE has one stage).
             final_evaluations=settings["final_evaluations"] if strategy == "iet" else None,
+            lookahead=settings["lookahead"] if strategy == "iet" else 1,
+            refine_sigma0=settings["refine_sigma0"] if strategy == "iet" else None,
         ),
     )
     assert result.evaluations < BUDGET

@@ -10,6 +10,14 @@
   waypoint at a time with the earlier best ones fixed. Stage ``i`` of ``W`` rolls out the motion through
   waypoint ``i`` and compares it with the goal's first :func:`~cgda.execution.problem.prefix_points` points;
   the last stage compares the whole motion with the whole goal.
+- **Looking ahead, refining** (settings of a search of several stages; the defaults are the lab's IET): with
+  ``lookahead`` L, stage ``i`` evolves its waypoints with those of the next L - 1 stages, compares the motion
+  through all of them with the goal's prefix through the last, and keeps its own: a stage then sees whether the
+  motion it leaves can go on (paint: a hand that meets the wall loses the brush, and a stage that ends there looks
+  as good as any to a prefix that stops there). With ``refine_sigma0``, the last stage evolves every waypoint
+  together, from the incremental motion (its last waypoint held) with that step, and keeps the incremental motion
+  if nothing beats it: only the last stage sees the whole goal, and alone its waypoint cannot repaint what an
+  earlier one missed.
 - **Stopping**: a fitness target, an evaluation budget that is never exceeded (every rolled-out candidate
   counts), or CMA-ES's own convergence tests. In IET a stage also ends on its share of the budget
   (``stage_evaluations``, cumulative: what a stage leaves unused goes to the next one); the last stage has
@@ -40,7 +48,7 @@ from cgda.execution.search import Resumable, StageSearch, population_fitness
 from cgda.execution.settings import Checkpointer, Progress, SearchSettings, no_progress
 from cgda.execution.strategies import STRATEGIES, Stage
 
-_CHECKPOINT_FORMAT = "cgda-execution-checkpoint-3"
+_CHECKPOINT_FORMAT = "cgda-execution-checkpoint-4"
 # Settings that may change when a run is resumed: raising the budget continues a finished run.
 _RESUMABLE_CHANGES = ("max_evaluations",)
 
@@ -108,20 +116,45 @@ class _Planner:
         self.state.evaluations += waypoints.shape[0]
         return features[:, :, self.columns]
 
+    def _refining(self, index: int) -> bool:
+        """Whether stage ``index`` is the refinement of every waypoint (``refine_sigma0``'s last stage)."""
+        return self.settings["refine_sigma0"] is not None and index == len(self.stages) - 1
+
+    def _window(self, index: int) -> tuple[Stage, ...]:
+        """The stages whose waypoints stage ``index`` evolves: its own and the next ``lookahead`` - 1, never the
+        refinement's."""
+        incremental = len(self.stages) - (1 if self.settings["refine_sigma0"] is not None else 0)
+        return self.stages[index : max(index + 1, min(index + self.settings["lookahead"], incremental))]
+
+    def _genes(self, waypoints: np.ndarray) -> np.ndarray:
+        """Waypoints (w, J) [rad] as genes (w * J,) in [0, 1]."""
+        return np.clip((waypoints - self.lower) / (self.upper - self.lower), 0.0, 1.0).ravel()
+
     def _stage_search(self, index: int) -> StageSearch:
-        stage = self.stages[index]
+        settings, fixed = self.settings, self.state.fixed
+        start = StageSearch.start
+        if self._refining(index):
+            # From the incremental motion, its last waypoint held where the one before it is.
+            motion = np.array(fixed + [fixed[-1] if fixed else self.start] * self.stages[index].count)
+            search = start(
+                self._genes(motion), settings["refine_sigma0"], settings["population"], settings["seed"], index
+            )
+            search.consider(self._genes(motion)[None], self._evaluate)
+            return search
         # The search starts where the arm is when the stage's motion begins: the last fixed waypoint, or the start.
-        here = self.state.fixed[-1] if self.state.fixed else self.start
-        mean = np.tile(np.clip((here - self.lower) / (self.upper - self.lower), 0.0, 1.0), stage.count)
-        settings = self.settings
-        return StageSearch.start(mean, settings["sigma0"], settings["population"], settings["seed"], index)
+        here = fixed[-1] if fixed else self.start
+        count = sum(stage.count for stage in self._window(index))
+        return start(
+            np.tile(self._genes(here), count), settings["sigma0"], settings["population"], settings["seed"], index
+        )
 
     def _evaluate(self, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Fitness (n,) and features (n, n_steps, F) of the current stage's genes (n, count * J)."""
+        """Fitness (n,) and features (n, n_steps, F) of the current stage's genes (n, evolved waypoints * J)."""
         state, J = self.state, self.lower.shape[0]
-        fixed = np.broadcast_to(np.reshape(state.fixed, (len(state.fixed), J)), (genes.shape[0], len(state.fixed), J))
+        kept = [] if self._refining(state.stage) else state.fixed
+        fixed = np.broadcast_to(np.reshape(kept, (len(kept), J)), (genes.shape[0], len(kept), J))
         features = self.rollout(np.concatenate([fixed, genes_to_waypoints(genes, self.lower, self.upper)], axis=1))
-        return population_fitness(features, self.goal_values[: self.stages[state.stage].goal_points]), features
+        return population_fitness(features, self.goal_values[: self._window(state.stage)[-1].goal_points]), features
 
     def _stop_reason(self, search: StageSearch) -> str | None:
         state, settings = self.state, self.settings
@@ -166,17 +199,27 @@ class _Planner:
             self.checkpoint.save(state.to_data(), force=True)
 
     def _evolved(self, search: StageSearch) -> list[np.ndarray]:
-        """The stage's best waypoints, (J,) each [rad]; none before its first generation."""
+        """The waypoints the current stage keeps of its best, (J,) each [rad] (its own, not those it looked ahead
+        to); none before its first generation."""
         if search.best_genes is None:
             return []
-        return list(genes_to_waypoints(search.best_genes, self.lower, self.upper))
+        return list(
+            genes_to_waypoints(search.best_genes, self.lower, self.upper)[: self.stages[self.state.stage].count]
+        )
+
+    def _motion(self, search: StageSearch) -> list[np.ndarray]:
+        """The waypoints of the motion so far, (J,) each [rad]: the refinement's best, or the fixed and the current
+        stage's kept ones."""
+        if self._refining(self.state.stage) and search.best_genes is not None:
+            return list(genes_to_waypoints(search.best_genes, self.lower, self.upper))
+        return list(self.state.fixed) + self._evolved(search)
 
     def result(self, reason: str) -> ExecutionResult:
         """The best motion; a run stopped before its last stage holds its last evolved pose to the end."""
         state, settings = self.state, self.settings
         search = state.search
         assert search is not None, "run() leaves the last stage's search in the state"
-        evolved = list(state.fixed) + self._evolved(search)
+        evolved = self._motion(search)
         n_waypoints = settings["n_waypoints"]
         if len(evolved) == n_waypoints and search.best_features is not None:
             best_waypoints, best_features, best_fitness = np.array(evolved), search.best_features, search.best_fitness
@@ -249,8 +292,8 @@ def execute(
         raise SettingsError(f"strategy {settings.strategy!r} executes online, in the world: use execute_online")
     if settings.online_only():
         raise SettingsError(f"{', '.join(settings.online_only())}: for an online strategy only")
-    if settings.final_evaluations is not None and len(strategy(settings.n_waypoints, 2)) == 1:
-        raise SettingsError(f"final_evaluations: for a search of several stages (IET), not {settings.strategy!r}")
+    if len(strategy(settings.n_waypoints, 2)) == 1 and (several := settings.several_stages_only()):
+        raise SettingsError(f"{', '.join(several)}: for a search of several stages (IET), not {settings.strategy!r}")
     goal_values, names = checked_goal(goal_values, goal_feature_names)
     checked_motion(settings.n_waypoints, settings.steps_per_segment, settings.sigma0)
     limits = checked_limits(env.joint_lower, env.joint_upper, env.start)
@@ -268,7 +311,11 @@ def execute(
 def _resolved(settings: SearchSettings, stages: tuple[Stage, ...], population: int) -> dict:
     """The settings as the search uses them (and its result and checkpoint record them): the population and
     each stage's budget resolved, after checking they fit."""
-    # Every stage evolves as many genes as the first, so they all have its population. A run of several stages
+    if settings.lookahead < 1:
+        raise SettingsError(f"lookahead must be >= 1 stage (1: none), not {settings.lookahead}")
+    if settings.refine_sigma0 is not None and settings.refine_sigma0 <= 0:
+        raise SettingsError(f"refine_sigma0 must be > 0, not {settings.refine_sigma0}")
+    # Every stage has the first's population, whether it evolves as many genes or, looking ahead, more. A run of several stages
     # keeps one evaluation to sense its completed motion if it stops early.
     stage_evaluations = checked_budget(
         settings.max_evaluations,
@@ -288,5 +335,7 @@ def _resolved(settings: SearchSettings, stages: tuple[Stage, ...], population: i
         "stage_evaluations": stage_evaluations,
         "target_fitness": settings.target_fitness,
         "seed": settings.seed,
+        "lookahead": settings.lookahead,
+        "refine_sigma0": settings.refine_sigma0,
         "metric": "l1",
     }

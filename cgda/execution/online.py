@@ -344,6 +344,8 @@ def execute_online(
 
 def _resolved(settings: SearchSettings, population: int) -> dict:
     """OET's settings as it uses them (and its result and checkpoint record them), after checking they fit."""
+    if settings.model_only():
+        raise SettingsError(f"{', '.join(settings.model_only())}: for a search in the model (IET), not online")
     if settings.restart_after is not None and settings.restart_after < 1:
         raise SettingsError(f"restart_after must be >= 1 generation, not {settings.restart_after}")
     stage_evaluations = checked_budget(

@@ -168,12 +168,21 @@ class StageSearch:
         fitness, features = evaluate(genes)
         self.optimizer.tell(list(genotypes), fitness.tolist())
         self.told.append((genotypes, np.array(fitness, dtype=float)))
+        self.stalled = 0 if self._keep_best(genes, fitness, features) else self.stalled + 1
+
+    def consider(self, genes: np.ndarray, evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]) -> None:
+        """Evaluate candidates ``genes`` (n, N) in [0, 1] the optimizer did not ask for (a motion known already),
+        and keep the best of them if it beats the best so far; the optimizer is not told."""
+        self._keep_best(genes, *evaluate(genes))
+
+    def _keep_best(self, genes: np.ndarray, fitness: np.ndarray, features: np.ndarray) -> bool:
+        """Keep the best of candidates ``genes`` (n, N) if it beats the best so far; whether it did."""
         best = int(np.argmin(fitness))
-        self.stalled += 1
-        if fitness[best] < self.best_fitness:
-            self.best_fitness = float(fitness[best])
-            self.best_genes, self.best_features = genes[best], features[best]
-            self.stalled = 0
+        if fitness[best] >= self.best_fitness:
+            return False
+        self.best_fitness = float(fitness[best])
+        self.best_genes, self.best_features = genes[best], features[best]
+        return True
 
     def restart(self, sigma0: float, seed: int, stage: int, mean: np.ndarray | None = None) -> None:
         """Start CMA-ES afresh with step ``sigma0`` and the same population, on the stage's next restart stream,

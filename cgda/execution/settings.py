@@ -68,6 +68,13 @@ class SearchSettings:
     final_rest : int, optional
         Online only: samples the last waypoint's end is held for against the goal's end; None:
         ``steps_per_segment``, 0: none.
+    lookahead : int
+        A search of several stages in the model (IET): each stage evolves its waypoints with those of the next
+        ``lookahead`` - 1 stages, against the goal through the last of them, and keeps its own; 1: the lab's IET.
+    refine_sigma0 : float, optional
+        A search of several stages in the model (IET): the last stage evolves every waypoint together from the
+        incremental motion, with this step (in units of each joint's range); None: the lab's IET, the last
+        waypoint alone.
     """
 
     strategy: str = "fte"
@@ -82,8 +89,20 @@ class SearchSettings:
     restart_after: int | None = None
     final_evaluations: int | None = None
     final_rest: int | None = None
+    lookahead: int = 1
+    refine_sigma0: float | None = None
 
     def online_only(self) -> list[str]:
         """The online-only settings given (not None)."""
         given = asdict(self)
         return [key for key in ("restart_after", "final_rest") if given[key] is not None]
+
+    def model_only(self) -> list[str]:
+        """The settings given that only a search in the model of several stages (IET) takes (not the lab's)."""
+        return [
+            key for key, given in (("lookahead", self.lookahead != 1), ("refine_sigma0", self.refine_sigma0)) if given
+        ]
+
+    def several_stages_only(self) -> list[str]:
+        """The settings given that only a search of several stages takes (not their defaults)."""
+        return (["final_evaluations"] if self.final_evaluations is not None else []) + self.model_only()

@@ -367,6 +367,10 @@ class ExecuteSection(Section):
     restart_after: int | None = integer(None, 1)
     # IET, OET: evaluations kept for the last stage's (waypoint's) search; the others share the rest.
     final_evaluations: int | None = integer(None, 1)
+    # IET: each stage looks this many stages ahead (1: the lab's IET); the last stage refines every waypoint
+    # together with this step (None: the lab's, the last waypoint alone). cgda.execution.offline says why.
+    lookahead: int = integer(1, 1)
+    refine_sigma0: float | None = number(None, above=0)
     goal_points: int | None = integer(None, 2)
     robot: str = choice("talos", "robot")
     # FTE and IET: per feature, the difference [its unit] the search's fitness counts as one (1 for the others):

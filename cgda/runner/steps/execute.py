@@ -19,7 +19,7 @@ import numpy as np
 
 from cgda._io import atomic_write
 from cgda.demonstrations import Demonstration, demonstration_text
-from cgda.execution import ExecutionResult, SearchSettings, execute, execute_online, is_online
+from cgda.execution import STRATEGIES, ExecutionResult, SearchSettings, execute, execute_online, is_online
 from cgda.generalization import GoalTrajectory
 from cgda.report import json_text, plot_fitness
 from cgda.runner.cache import Files, folder_files, step_key
@@ -48,8 +48,11 @@ class Executed:
 
 
 def search_settings(settings: ExecuteSection, seed: int) -> SearchSettings:
-    """``[execute]`` as the search takes it (OET's own keys only for an online strategy)."""
+    """``[execute]`` as the search takes it: OET's own keys only for an online strategy, IET's only for a search in
+    the model of several stages (one experiment file serves every strategy)."""
     online = is_online(settings.strategy)
+    staged = len(STRATEGIES.choose(settings.strategy)(settings.n_waypoints, 2)) > 1
+    incremental = staged and not online
     return SearchSettings(
         strategy=settings.strategy,
         n_waypoints=settings.n_waypoints,
@@ -61,7 +64,9 @@ def search_settings(settings: ExecuteSection, seed: int) -> SearchSettings:
         seed=seed,
         restart_after=settings.restart_after if online else None,
         # Kept for the last stage of IET's (offline) search as for OET's last waypoint; FTE has one stage.
-        final_evaluations=settings.final_evaluations if settings.strategy != "fte" else None,
+        final_evaluations=settings.final_evaluations if staged else None,
+        lookahead=settings.lookahead if incremental else 1,
+        refine_sigma0=settings.refine_sigma0 if incremental else None,
     )
 
 
@@ -131,6 +136,19 @@ class Scaled:
         return np.asarray(self.env.rollout(trajectories), dtype=float) * self.weights
 
 
+def _key_settings(settings: ExecuteSection) -> dict:
+    """``[execute]`` as the step's key holds it: without the settings that were added later and that this search
+    leaves at their defaults (feature scales; IET's lookahead and refinement, which FTE and OET never use), so an
+    execution keeps the key it had before they existed."""
+    used = search_settings(settings, seed=0)
+    unused = {
+        "feature_scales": not settings.feature_scales,
+        "lookahead": used.lookahead == 1,
+        "refine_sigma0": used.refine_sigma0 is None,
+    }
+    return settings.model_dump(exclude={key for key, default in unused.items() if default})
+
+
 class ExecuteStep:
     name = "execute"
     version = VERSION
@@ -144,10 +162,7 @@ class ExecuteStep:
             goal=inputs.key("generalize"),
             task=cell.task,
             seed=cell.seed,
-            # Without feature scales, the key of an execution before they existed.
-            settings=cell.config.execute.model_dump(
-                exclude={"feature_scales"} if not cell.config.execute.feature_scales else set()
-            ),
+            settings=_key_settings(cell.config.execute),
             **({"world": world.describe()} if world is not None else {}),
             **({"world_values": values} if (values := cell_world(cell.config)) is not None else {}),
         )

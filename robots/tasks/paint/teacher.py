@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from cgda.demonstrations import Demonstration
+from cgda.generalization import generalize
+from robots.tasks.paint.prediction import predicted_painted
 from robots.tasks.paint.scene import PaintScene
 from robots.teachers import RATE_HZ, Motion, minimum_jerk_path, sample_times, tremor
 
@@ -76,3 +79,17 @@ class PaintTeacher:
             brush += minimum_jerk_path(np.zeros(3), b - a, times, t0, t1)
         brush += tremor(rng, len(times), self.tremor)
         return Motion(times, {"brush": brush}, incorrect=incorrect)
+
+
+def truly_painted_goal(scene: PaintScene, seed: int, demos: int, n_intervals: int) -> np.ndarray:
+    """The goal (n_intervals, 1) [%] the lab's generalization makes of ``demos`` correct demonstrations taught with
+    ``seed``, from what they truly paint (no camera: what perception reproduces, tests/test_robots_teach.py), for
+    studying the search without teaching. The demonstrations are those :func:`robots.teach.teach` records."""
+    _, *streams = np.random.SeedSequence(seed).spawn(demos + 1)  # as teach(): the first picks the incorrect ones
+    teacher = PaintTeacher(scene)
+    demonstrations = []
+    for k, stream in enumerate(streams):
+        motion = teacher.demonstrate(np.random.default_rng(stream))
+        painted = predicted_painted(scene, motion.paths["brush"])
+        demonstrations.append(Demonstration(f"demo-{k + 1:02d}", motion.times, painted, ("painted",)))
+    return generalize(demonstrations, "lab", n_intervals=n_intervals).values
