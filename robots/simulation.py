@@ -643,22 +643,55 @@ class Simulation:
             pybullet.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba), physicsClientId=client
         )
         collision = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half, physicsClientId=client)
-        if name in self.bodies:
-            raise SettingsError(f"an object named {name!r} exists already")
         head = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius, physicsClientId=client)
         look = pybullet.createVisualShape(
             pybullet.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba), specularColor=[0.0] * 3, physicsClientId=client
         )
+        body = self.add_with_handle(
+            name,
+            (head, look),
+            (collision, visual),
+            position,
+            mass=mass,
+            handle_mass=0.01 * mass,
+            handle_position=(0.0, 0.0, 0.5 * length),
+            friction=friction,
+            handle_friction=0.0,
+        )
+        self._grips[body, 0] = grip_friction
+        return body
+
+    def add_with_handle(
+        self,
+        name: str,
+        base: tuple[int, int],
+        handle: tuple[int, int],
+        position: Sequence[float] | np.ndarray,
+        *,
+        mass: float,
+        handle_mass: float,
+        handle_position: Sequence[float],
+        handle_orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+        friction: float,
+        handle_friction: float,
+    ) -> int:
+        """Add a body of ``mass`` [kg] at ``position`` [m] with a handle: one link fixed to it at ``handle_position``
+        [m] and ``handle_orientation`` (quaternion x y z w) in the body's frame, of ``handle_mass`` [kg], whose
+        inertia is about its shape's centre. ``base`` and ``handle`` are each (collision, visual) PyBullet shape
+        ids; ``friction`` and ``handle_friction`` their surfaces' lateral friction."""
+        if name in self.bodies:
+            raise SettingsError(f"an object named {name!r} exists already")
+        client = self.client
         body = pybullet.createMultiBody(
             mass,
-            head,
-            look,
+            base[0],
+            base[1],
             list(position),
-            linkMasses=[0.01 * mass],
-            linkCollisionShapeIndices=[collision],
-            linkVisualShapeIndices=[visual],
-            linkPositions=[[0.0, 0.0, 0.5 * length]],
-            linkOrientations=[[0.0, 0.0, 0.0, 1.0]],
+            linkMasses=[handle_mass],
+            linkCollisionShapeIndices=[handle[0]],
+            linkVisualShapeIndices=[handle[1]],
+            linkPositions=[list(handle_position)],
+            linkOrientations=[list(handle_orientation)],
             linkInertialFramePositions=[[0.0, 0.0, 0.0]],
             linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]],
             linkParentIndices=[0],
@@ -667,8 +700,7 @@ class Simulation:
             physicsClientId=client,
         )
         pybullet.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=client)
-        pybullet.changeDynamics(body, 0, lateralFriction=0.0, physicsClientId=client)
-        self._grips[body, 0] = grip_friction
+        pybullet.changeDynamics(body, 0, lateralFriction=handle_friction, physicsClientId=client)
         self.bodies[name] = body
         return body
 

@@ -185,8 +185,6 @@ class IronScene:
         """The iron (over the cloth): a box, and its handle (a box link, :data:`HANDLE` in the hand's frame at the
         start, :data:`HANDLE_FRICTION`) from the iron's centre up, turned about the vertical as the hand
         is at the start pose (see the module's description)."""
-        if "iron" in simulation.bodies:
-            raise SettingsError("an object named 'iron' exists already")
         client = simulation.client
         hand = simulation.humanoid.hand_poses(self.start_pose(simulation.humanoid))
         yaw = Rotation.from_matrix(hand[:3, :3]).as_euler("zyx")[0]
@@ -201,27 +199,18 @@ class IronScene:
             pybullet.createVisualShape(k, halfExtents=list(h), rgbaColor=list(c), physicsClientId=client)
             for k, h, c in shapes
         ]
-        body = pybullet.createMultiBody(
-            (1.0 - HANDLE_MASS) * self.iron_mass,
-            collision[0],
-            visual[0],
-            list(self.hover + [0.0, 0.0, 0.1]),
-            linkMasses=[HANDLE_MASS * self.iron_mass],
-            linkCollisionShapeIndices=[collision[1]],
-            linkVisualShapeIndices=[visual[1]],
-            linkPositions=[[0.0, 0.0, handle[2]]],
-            linkOrientations=[Rotation.from_euler("z", yaw).as_quat().tolist()],
-            linkInertialFramePositions=[[0.0, 0.0, 0.0]],
-            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]],
-            linkParentIndices=[0],
-            linkJointTypes=[pybullet.JOINT_FIXED],
-            linkJointAxis=[[0.0, 0.0, 1.0]],
-            physicsClientId=client,
+        return simulation.add_with_handle(
+            "iron",
+            (collision[0], visual[0]),
+            (collision[1], visual[1]),
+            self.hover + [0.0, 0.0, 0.1],
+            mass=(1.0 - HANDLE_MASS) * self.iron_mass,
+            handle_mass=HANDLE_MASS * self.iron_mass,
+            handle_position=(0.0, 0.0, handle[2]),
+            handle_orientation=Rotation.from_euler("z", yaw).as_quat().tolist(),
+            friction=1.0,
+            handle_friction=HANDLE_FRICTION,
         )
-        pybullet.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=client)
-        pybullet.changeDynamics(body, 0, lateralFriction=HANDLE_FRICTION, physicsClientId=client)
-        simulation.bodies["iron"] = body
-        return body
 
     def move_board(self, simulation: Simulation, dz: float) -> None:
         """Move the board and the cloth on it up by ``dz`` [m] (down if negative)."""
