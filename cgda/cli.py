@@ -483,6 +483,19 @@ def _add_engine_options(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--address", help="the Ray cluster's address (default: RAY_ADDRESS, else a local Ray)")
 
 
+def _runner_options(args: argparse.Namespace) -> dict:
+    """What ``run``, ``sweep`` and ``reproduce`` pass on to the runner: the engine (:func:`_add_engine_options`),
+    the cache, whether to resume and whether to show progress."""
+    return {
+        "engine": args.engine,
+        "workers": args.workers,
+        "address": args.address,
+        "resume": args.resume,
+        "cache": args.cache,
+        "progress": not args.quiet,
+    }
+
+
 def _run(args: argparse.Namespace) -> int:
     from cgda._io import refuse_overlap
     from cgda.datasets import experiment_file
@@ -498,16 +511,7 @@ def _run(args: argparse.Namespace) -> int:
         refuse_overlap({"the run folder": out}, {"the config": config_file})
     from cgda.runner.experiment import run_experiment  # after the checks: they need none of what it imports
 
-    report = run_experiment(
-        config,
-        out,
-        progress=not args.quiet,
-        resume=args.resume,
-        cache=args.cache,
-        engine=args.engine,
-        workers=args.workers,
-        address=args.address,
-    )
+    report = run_experiment(config, out, **_runner_options(args))
     execution = report["execution"]
     outcome = ", ".join(
         f"{key} {value:.4g}"
@@ -548,16 +552,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(experiment_file(args.sweep))
     out = args.out or Path("sweeps") / args.sweep.stem
-    counts = run_sweep(
-        sweep,
-        out,
-        engine=args.engine,
-        workers=args.workers,
-        address=args.address,
-        resume=args.resume,
-        cache=args.cache,
-        progress=not args.quiet,
-    )
+    counts = run_sweep(sweep, out, **_runner_options(args))
     write_reports(out, counts)
     computed = ", ".join(f"{step} {n}" for step, n in counts["computed"].items())
     print(
@@ -608,17 +603,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         return 0
     from cgda.runner.reproduce import run_reproduction
 
-    results = run_reproduction(
-        args.name,
-        out,
-        seeds=args.seeds,
-        engine=args.engine,
-        workers=args.workers,
-        address=args.address,
-        resume=args.resume,
-        cache=args.cache,
-        progress=not args.quiet,
-    )
+    results = run_reproduction(args.name, out, seeds=args.seeds, **_runner_options(args))
     failed = sum(part["failed"] for part in results["parts"].values())
     cells = sum(part["cells"] for part in results["parts"].values())
     print(f"{args.name}: {cells} cells on {len(results['seeds'])} seeds ({failed} failed)")

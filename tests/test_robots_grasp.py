@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 import pytest
-from test_robots_physics import handed, straight_line
+from motions import handed, straight_line
 
 from robots.kinematic import task_setup
 from robots.sensed import SensedEnvironment

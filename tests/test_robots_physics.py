@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from motions import handed, straight_line
 
 from robots.humanoid import Humanoid
 from robots.kinematic import reach, task_setup
@@ -17,27 +18,6 @@ from robots.simulation import TIME_STEP, Simulation
 from robots.tasks.block_moving.scene import BlockScene
 
 pytestmark = [pytest.mark.slow, pytest.mark.physics]
-
-
-def handed(simulation: Simulation, name: str, where: np.ndarray):
-    """A person holds object ``name`` at ``where`` while the robot's fingers close on it, then lets go."""
-    simulation.set_position(name, where)
-    simulation.carry(name, where)
-    grasp = simulation.hold(name)
-    simulation.put_down(name)
-    return grasp
-
-
-def straight_line(setup, points: np.ndarray, samples: int) -> np.ndarray:
-    """Evolved-joint trajectory (samples, J) [rad] whose grasp point follows the polyline ``points`` (k, 3)."""
-    s = np.linspace(0.0, 1.0, samples)
-    knots = np.linspace(0.0, 1.0, len(points))
-    targets = np.stack([np.interp(s, knots, points[:, axis]) for axis in range(3)], axis=1)
-    arm, rows = setup.arm_start, []
-    for target in targets:
-        arm = reach(setup.humanoid, target, arm, setup.evolved)
-        rows.append(arm[setup.evolved])
-    return np.array(rows)
 
 
 def test_a_released_block_falls_to_the_table_and_settles():

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from motions import straight_line
 
 from cgda.runner.steps.verify import judged_success, seen_report
 from cgda.tasks import get_task
-from robots.kinematic import reach, task_setup
+from robots.kinematic import task_setup
 from robots.perception import Seen, hold_last_seen, unknown_outcome
 from robots.sensed import SensedEnvironment
 from robots.tasks.block_moving.perception import block_seen
@@ -112,18 +113,6 @@ class HoldingSensor:
         sensed = self.sensor.sense(frame)
         self.last = sensed if self.last is None else np.where(np.isfinite(sensed), sensed, self.last)
         return self.last
-
-
-def straight_line(setup, points: np.ndarray, samples: int) -> np.ndarray:
-    """Evolved-joint trajectory (samples, J) [rad] whose grasp point follows the polyline ``points`` (k, 3)."""
-    s = np.linspace(0.0, 1.0, samples)
-    knots = np.linspace(0.0, 1.0, len(points))
-    targets = np.stack([np.interp(s, knots, points[:, axis]) for axis in range(3)], axis=1)
-    arm, rows = setup.arm_start, []
-    for target in targets:
-        arm = reach(setup.humanoid, target, arm, setup.evolved)
-        rows.append(arm[setup.evolved])
-    return np.array(rows)
 
 
 def verified(setup, trajectory: np.ndarray, perception: str, move=None):
