@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from cgda.errors import SettingsError
@@ -174,6 +175,18 @@ def project(points: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray) -> tup
             [intrinsics.fx * camera[:, 0] / z + intrinsics.cx, intrinsics.fy * camera[:, 1] / z + intrinsics.cy], axis=1
         )
     return pixels, z
+
+
+def polygon_pixels(corners: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns, each shape (n_pixels,), of the pixels inside a convex polygon in the world (its
+    ``corners``, shape (k, 3) [m], in order); none where a corner is behind the camera (``pose``, as in
+    :func:`project`)."""
+    pixels, depth = project(corners, intrinsics, pose)
+    mask = np.zeros((intrinsics.height, intrinsics.width), dtype=np.uint8)
+    if np.all(depth > 0.0):
+        cv2.fillConvexPoly(mask, np.round(pixels).astype(np.int32), 1)
+    rows, columns = np.nonzero(mask)
+    return rows, columns
 
 
 @dataclass(frozen=True)

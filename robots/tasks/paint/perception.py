@@ -10,10 +10,9 @@ camera finds it (a board moved back shows its squares elsewhere in the image). A
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from robots.camera import Frame, back_project_pixels, project
+from robots.camera import Frame, back_project_pixels, polygon_pixels
 from robots.perception import ColourRange, Seen, to_hsv
 from robots.tasks.paint.features import PAINT_FEATURES
 from robots.tasks.paint.scene import PaintWall
@@ -61,17 +60,10 @@ class WallPerception:
         if self._pixels_for != key:
             self._pixels_for, self._pixels = key, {}
         if wall not in self._pixels:
-            k = frame.intrinsics
-            squares = []
-            for square in range(len(wall.centres)):
-                corners = wall.corners(square, inset=self.inset * wall.square)
-                pixels, depth = project(corners, k, frame.pose)
-                mask = np.zeros((k.height, k.width), dtype=np.uint8)
-                if np.all(depth > 0.0):
-                    cv2.fillConvexPoly(mask, np.round(pixels).astype(np.int32), 1)
-                rows, columns = np.nonzero(mask)
-                squares.append((rows, columns))
-            self._pixels[wall] = squares
+            self._pixels[wall] = [
+                polygon_pixels(wall.corners(square, inset=self.inset * wall.square), frame.intrinsics, frame.pose)
+                for square in range(len(wall.centres))
+            ]
         return self._pixels[wall]
 
     def located_wall(self, frame: Frame, voting: np.ndarray) -> PaintWall:
