@@ -675,10 +675,11 @@ class Simulation:
         friction: float,
         handle_friction: float,
     ) -> int:
-        """Add a body of ``mass`` [kg] at ``position`` [m] with a handle: one link fixed to it at ``handle_position``
-        [m] and ``handle_orientation`` (quaternion x y z w) in the body's frame, of ``handle_mass`` [kg], whose
-        inertia is about its shape's centre. ``base`` and ``handle`` are each (collision, visual) PyBullet shape
-        ids; ``friction`` and ``handle_friction`` their surfaces' lateral friction."""
+        """Add a body of ``mass`` [kg] (static if 0) at ``position`` [m] with a handle: one link fixed to it at
+        ``handle_position`` [m] and ``handle_orientation`` (quaternion x y z w) in the body's frame, of
+        ``handle_mass`` [kg] (each part's inertia about its own origin, from its collision shape). ``base`` and
+        ``handle`` are each (collision, visual) PyBullet shape ids; ``friction`` and ``handle_friction`` their
+        surfaces' lateral friction."""
         if name in self.bodies:
             raise SettingsError(f"an object named {name!r} exists already")
         client = self.client
