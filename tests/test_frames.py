@@ -19,7 +19,7 @@ from cgda.demonstrations import Demonstration, DemonstrationSet
 from cgda.errors import SettingsError
 from cgda.runner.config import load_config
 from cgda.runner.frames import frames_problem, in_frames
-from cgda.runner.steps.execute import Scaled, feature_weights
+from cgda.runner.steps.execute import Scaled, ScaledOnline, feature_weights
 from cgda.runner.steps.teach import recorded_key, recorded_set
 
 NAMES = ("Fx", "Fy", "Fz", "X", "Y", "Z", "ax", "ay", "az", "angle")
@@ -116,6 +116,52 @@ def test_feature_scales_weigh_the_search_and_nothing_else():
     assert scaled.start is Env.start and scaled.feature_names == ("a", "b")
 
 
+def test_feature_scales_weigh_what_oet_senses_and_predicts_and_its_goal():
+    class Model:
+        feature_names = ("a", "b")
+        joint_lower, joint_upper, start = np.zeros(1), np.ones(1), np.zeros(1)
+
+        def rollout(self, trajectories):
+            return np.ones(trajectories.shape[:2] + (2,))
+
+    class World:
+        feature_names = ("a", "b")
+        joint_lower, joint_upper = np.zeros(1), np.ones(1)
+        state = None
+
+        def joint_positions(self):
+            return np.array([0.5])
+
+        def perceive(self):
+            return np.array([2.0, 3.0])
+
+        def drive(self, segment):
+            return np.tile([2.0, 3.0], (len(segment), 1))
+
+        def model(self):
+            return Model()
+
+        def rebased_goal(self, goal, names):  # the world's own re-basing: b moved up by 1 (its own unit)
+            return goal + [0.0, 1.0] if list(names) == ["a", "b"] else goal
+
+        def save_state(self):
+            return "saved"
+
+        def restore_state(self, state):
+            self.state = state
+
+    world = World()
+    scaled = ScaledOnline(world, np.array([1.0, 100.0]))
+    assert np.array_equal(scaled.perceive(), [2.0, 300.0])
+    assert np.array_equal(scaled.drive(np.zeros((3, 1)))[2], [2.0, 300.0])
+    assert np.array_equal(scaled.model().rollout(np.zeros((1, 2, 1)))[0, 1], [1.0, 100.0])
+    # The goal goes in weighted, is re-based in its own units and comes out weighted: b up by 100.
+    assert np.array_equal(scaled.rebased_goal(np.array([[1.0, 200.0]]), ("a", "b")), [[1.0, 300.0]])
+    assert not hasattr(scaled, "seen") and scaled.joint_positions()[0] == 0.5
+    scaled.restore_state(scaled.save_state())
+    assert world.state == "saved"
+
+
 def _write(tmp_path, demonstrations, execute=""):
     config = tmp_path / "frames.toml"
     config.write_text(
@@ -133,7 +179,6 @@ def _write(tmp_path, demonstrations, execute=""):
         ("frames = {rebase = ['Q']}", "", "frames.rebase: 'Q' is not a recorded feature"),
         ("", "feature_scales = {X = 0.01}", "[execute] feature_scales: 'X' is not a feature of task 'paint'"),
         ("", "feature_scales = {painted = 0.0}", "0.0 is not > 0"),
-        ("", 'strategy = "oet"\nfeature_scales = {painted = 2.0}', "for a search in the model"),
     ],
 )
 def test_bad_frames_and_scales_are_refused_when_the_file_is_read(tmp_path, demonstrations, execute, fragment):

@@ -14,12 +14,12 @@ from robots.humanoid import Humanoid
 from robots.kinematic import reach
 from robots.simulation import GRAVITY, Simulation
 from robots.tasks.iron.prediction import ContactModel, hand_over, identify, predicted_features
-from robots.tasks.iron.scene import BOARD_STIFFNESS, IRON_MASS, IronScene
+from robots.tasks.iron.scene import BOARD_DAMPING, BOARD_STIFFNESS, IRON_MASS, IronScene
 from robots.tasks.iron.world import IronWorld, world_scene
 
 
-def _model(stiffness=1000.0, friction=0.3) -> ContactModel:
-    return ContactModel(stiffness, friction, 0.0, (), np.zeros(6), np.eye(4), np.eye(4))
+def _model(stiffness=1000.0, friction=0.3, damping=0.0) -> ContactModel:
+    return ContactModel(stiffness, friction, 0.0, (), np.zeros(6), np.eye(4), np.eye(4), damping)
 
 
 def _level_poses(points):
@@ -103,6 +103,7 @@ def test_the_contact_model_is_identified_from_the_simulator_and_predicts_its_for
     model = kinematic.setup.scene.derived["contact"]
     # The board's cover as built (four contact points of a box pressed flat), measured through the arm and grip.
     assert model.stiffness == pytest.approx(4.0 * BOARD_STIFFNESS, rel=0.05)
+    assert model.damping == pytest.approx(4.0 * BOARD_DAMPING, rel=0.1)  # from the presses' transients
     assert 0.2 < model.friction < 0.4
     motion = _press_motion(kinematic.setup, 0.015)
     predicted = kinematic.rollout(motion[None])[0]
@@ -184,22 +185,33 @@ def test_kinesthetic_demonstrations_iron_the_cloth_pressing_as_a_person_does(tmp
     assert wrong[1][0] > 10.0 and wrong[1][2] == 50.0
 
 
+def _frames(scene, sole_above, n=11):
+    """A run's frames (n, 25) holding the iron level over the cloth's centre, its soleplate ``sole_above`` [m] above
+    the cover as built, no force sensed."""
+    frames = np.zeros((n, 13 + 12))
+    frames[:, 6:13] = [0.5, -0.22, scene.built_top + scene.iron_half[2] + sole_above, 0.0, 0.0, 1.0, 330.0]
+    return frames
+
+
 def test_the_model_is_rebased_on_the_board_where_the_wrist_felt_it():
     task = get_task("iron")
     scene = IronScene()
     scene.derived["contact"] = _model()
-    assert task.rebased(scene, np.zeros((3, 13 + 12)), None) is scene  # never pressed: as built
-    # Pressing 10 N (1 cm into the cover) with the soleplate 1 cm above where the cover was built: raised 2 cm.
-    level = [0.0, 0.0, 1.0, 330.0]
-    frames = np.zeros((8, 13 + 12))
-    frames[:, 6:13] = [0.5, -0.22, scene.built_top + scene.iron_half[2] + 0.01, *level]
-    frames[-1, 2] = 10.0
+    assert task.rebased(scene, np.zeros((3, 13 + 12)), None) is scene  # no sample yet: as built
+    assert task.rebased(scene, _frames(scene, 0.03), None) is scene  # in the air over the cover: as built
+    # The sensor's sample of frames 6-10 (published at frame 10) presses 10 N (1 cm into the cover) with the
+    # soleplate 1 cm above where the cover was built: raised 2 cm.
+    frames = _frames(scene, 0.01)
+    frames[10, 2] = 10.0
     rebased = task.rebased(scene, frames, None)
     assert rebased.board_shift == pytest.approx(0.02)
     assert rebased.derived is scene.derived
-    # The force is a sample of the sensor's last 0.2 s (5 frames): it pairs with the soleplate's mean depth over
+    # A frame holds the last sample, taken over its own frames: one frame on, the same estimate.
+    assert task.rebased(scene, np.vstack([frames, frames[-1:]]), None).board_shift == pytest.approx(0.02)
+    # The sample is the mean of the sensor's readings over its frames: it pairs with the soleplate's mean depth over
     # them, here 4 mm higher than the last frame's (the arm went down 1.6 cm over the sample's frames).
     frames[-5:, 8] += np.linspace(0.012, -0.004, 5)
+    frames[-6, 8] = frames[-5, 8]
     assert task.rebased(scene, frames, None).board_shift == pytest.approx(0.024)
     # Tilted 10 degrees about y, the soleplate presses with its lower end only (two corners of four, each 2 cm
     # deep for the 10 N): the cover is 2 cm above that end, not 1 cm above the soleplate's centre.
@@ -208,6 +220,28 @@ def test_the_model_is_rebased_on_the_board_where_the_wrist_felt_it():
     frames[:, 9:13] = [0.0, 1.0, 0.0, 10.0]
     lower = frames[-1, 8] - scene.iron_half[0] * np.sin(tilt) - scene.iron_half[2] * np.cos(tilt)
     assert task.rebased(scene, frames, None).board_shift == pytest.approx(lower + 0.02 - scene.built_top, abs=1e-6)
+
+
+def test_the_rebased_board_counts_the_covers_damping_and_comes_down_where_the_iron_does_not_press():
+    task = get_task("iron")
+    scene = IronScene()
+    scene.derived["contact"] = _model(damping=80.0)
+    # Going down at 5 cm/s (2 mm a frame) the cover's damping pushes 4 N of the 10 N sensed: the spring's 6 N put
+    # the cover 6 mm above the soleplate's mean height over the sample (1 cm above the cover as built, say).
+    frames = _frames(scene, 0.01)
+    frames[4:, 8] += 0.002 * (8.0 - np.arange(4, 11))  # frames 6-10 from 4 mm above 1 cm to 4 mm below
+    frames[10, 2] = 10.0
+    assert task.rebased(scene, frames, None).board_shift == pytest.approx(0.016, abs=1e-6)
+    # Lowered: the soleplate 1 cm into where the cover was built, and nothing sensed: the cover is at most there.
+    lowered = _frames(scene, -0.01, n=16)
+    assert task.rebased(scene, lowered, None).board_shift == pytest.approx(-0.01, abs=1e-6)
+    # A press measured (frames 1-5, the soleplate 2 cm above the cover as built: raised 3 cm), a sample in the air
+    # above it (frames 6-10), then one that presses nothing lower: the estimate comes down from the press's.
+    lowered[5, 2] = 10.0
+    lowered[:6, 8] += 0.03
+    lowered[6:11, 8] += 0.06
+    assert task.rebased(scene, lowered[:11], None).board_shift == pytest.approx(0.03, abs=1e-6)
+    assert task.rebased(scene, lowered, None).board_shift == pytest.approx(-0.01, abs=1e-6)
 
 
 def test_a_motions_force_and_path_are_measured_along_the_dtw_path_to_the_goal():

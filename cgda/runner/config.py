@@ -369,22 +369,11 @@ class ExecuteSection(Section):
     final_evaluations: int | None = integer(None, 1)
     goal_points: int | None = integer(None, 2)
     robot: str = choice("talos", "robot")
-    # FTE and IET: per feature, the difference [its unit] the search's fitness counts as one (1 for the others):
-    # features in N, m and degrees weighed against each other (cgda.runner.steps.execute.Scaled).
+    # Per feature, the difference [its unit] the search's fitness counts as one (1 for the others): features in N, m
+    # and degrees weighed against each other (cgda.runner.steps.execute.Scaled, ScaledOnline for OET).
     feature_scales: dict[str, Annotated[float, AfterValidator(_positive)]] = Field(
         {}, description="a table {feature = a finite number > 0}"
     )
-
-    @model_validator(mode="after")
-    def _scales_offline(self) -> ExecuteSection:
-        from cgda.execution import is_online
-
-        if self.feature_scales and is_online(self.strategy):
-            raise problem(
-                f"feature_scales: for a search in the model (fte, iet), and strategy is {self.strategy!r} "
-                "(valid: no feature_scales with an online strategy)"
-            )
-        return self
 
     @model_validator(mode="after")
     def _budget_for_every_stage(self) -> ExecuteSection:

@@ -33,7 +33,9 @@ from cgda.tasks import Task, get_task
 # 5: paint: the hand stops 2 cm off the wall, and once it has met it the brush paints nothing more.
 # 6: OET takes a feature the camera did not see from the model's prediction, not the tracker's last sighting;
 #    IET keeps final_evaluations for its last stage, as OET for its last waypoint.
-VERSION = 6
+# 7: iron: OET re-bases the board from each of the wrist sensor's samples with its own frames, the cover's damping
+#    counted, and lowers it where the iron does not press.
+VERSION = 7
 
 
 @dataclass(frozen=True)
@@ -85,13 +87,17 @@ def execute_job(
         with sensed:
             environment = sensed.online()
             execution = execute_online(
-                environment,
-                goal_values,
+                ScaledOnline(environment, feature_weights(settings.feature_scales, environment.feature_names))
+                if settings.feature_scales
+                else environment,
+                goal_values * feature_weights(settings.feature_scales, goal.feature_names),
                 goal.feature_names,
                 search,
                 progress=hooks.progress,
                 checkpoint=hooks.checkpoint,
             )
+            if settings.feature_scales:
+                execution = unscaled(execution, feature_weights(settings.feature_scales, goal.feature_names))
             verification = environment.finish(execution.best_trajectory)
             online = camera_files(verification, execution, goal_values, sensed.perturbed, get_task(task))
     else:
@@ -104,7 +110,7 @@ def execute_job(
             progress=hooks.progress,
             checkpoint=hooks.checkpoint,
         )
-        execution = dataclasses.replace(execution, best_features=execution.best_features / weights)
+        execution = unscaled(execution, weights)
     times = np.arange(execution.best_trajectory.shape[0]) * SAMPLE_PERIOD
     motion = Demonstration("motion", times, execution.best_trajectory, kinematic.joint_names)
     return Executed(execution, goal_values, demonstration_text(motion, "csv"), online)
@@ -129,6 +135,59 @@ class Scaled:
     def rollout(self, trajectories: np.ndarray) -> np.ndarray:
         """The environment's features (n, n_steps, F), weighted."""
         return np.asarray(self.env.rollout(trajectories), dtype=float) * self.weights
+
+
+class ScaledOnline:
+    """An online environment (:class:`cgda.execution.OnlineEnvironment`) whose features, sensed and predicted, are
+    multiplied by ``weights`` (F,), as :class:`Scaled` weighs a model's for FTE and IET: OET's fitness then counts
+    each feature's difference in units of its scale. The world is the environment's, driven as it drives it."""
+
+    def __init__(self, env: Any, weights: np.ndarray):
+        self.env, self.weights = env, weights
+        self.feature_names = env.feature_names
+        self.joint_lower, self.joint_upper = env.joint_lower, env.joint_upper
+        if hasattr(env, "seen"):
+            self.seen = env.seen
+
+    def joint_positions(self) -> np.ndarray:
+        return self.env.joint_positions()
+
+    def perceive(self) -> np.ndarray:
+        """The environment's latest features (F,), weighted."""
+        return np.asarray(self.env.perceive(), dtype=float) * self.weights
+
+    def drive(self, segment: np.ndarray) -> np.ndarray:
+        """The environment's features sensed along ``segment`` (n, F), weighted."""
+        return np.asarray(self.env.drive(segment), dtype=float) * self.weights
+
+    def model(self) -> Scaled:
+        return Scaled(self.env.model(), self.weights)
+
+    def rebased_goal(self, goal_values: np.ndarray, goal_feature_names: Sequence[str]) -> np.ndarray:
+        """The environment's re-based goal (K, F) of the weighted goal's values, weighted again (the goal as it is)
+        where the environment re-bases none."""
+        rebased = getattr(self.env, "rebased_goal", None)
+        if rebased is None:
+            return goal_values
+        columns = [list(self.feature_names).index(name) for name in goal_feature_names]
+        weights = self.weights[columns]
+        return np.asarray(rebased(goal_values / weights, goal_feature_names), dtype=float) * weights
+
+    def save_state(self) -> Any:
+        return self.env.save_state()
+
+    def restore_state(self, state: Any) -> None:
+        self.env.restore_state(state)
+
+
+def unscaled(execution: ExecutionResult, weights: np.ndarray) -> ExecutionResult:
+    """A search's result on weighted features (``weights`` (F,) of the goal's features) with its features back in
+    their own units (those perceived along the motion, and at each of OET's waypoints)."""
+    log = tuple(
+        dataclasses.replace(record, sensed_features=record.sensed_features / weights)
+        for record in execution.waypoint_log
+    )
+    return dataclasses.replace(execution, best_features=execution.best_features / weights, waypoint_log=log)
 
 
 class ExecuteStep:

@@ -7,7 +7,8 @@ them (the cover's softness, the arm's and the grip's compliance in series, as on
 ``friction`` x that normal force against the soleplate's motion along the cover. Its parameters, and the sensor's
 bias, are *identified* when the task's world is built (:func:`identify`): the arm presses the iron, level, at a
 few depths in PyBullet and slides it once, and the least-squares fits of what the contacts report are the
-model's. They are cached per robot and scene (:data:`_IDENTIFIED`), as the hand's collision hull is.
+model's (the damping from the presses' transients, as the arm goes from one depth to the next). They are cached
+per robot and scene (:data:`_IDENTIFIED`), as the hand's collision hull is.
 
 The wrench predicted is what the tared wrist sensor would read (:mod:`robots.wrist`): the contact force and its
 moment about the sensor, in the sensor's frame, and the change in the iron's weight as the sensor turns away
@@ -60,6 +61,12 @@ class ContactModel:
         The sensor's frame in the grasp frame.
     iron_in_grasp : array, shape (4, 4)
         The iron's frame in the grasp frame (as it was taken, square to the board).
+    damping : float
+        [N s/m] normal force per metre per second of the corners' mean penetration rate, beyond the spring's
+        (the cover's damping): a soleplate going down into the cover at 0.1 m/s reads some 8 N more than at rest
+        at the same depth. The search's prediction leaves it out (:func:`predicted_features`: a planned press
+        settles); the online re-basing needs it (:func:`cover_under`), as a sample read while the iron went
+        down would put the cover a centimetre too high.
     """
 
     stiffness: float
@@ -69,11 +76,13 @@ class ContactModel:
     bias: np.ndarray
     sensor_in_grasp: np.ndarray
     iron_in_grasp: np.ndarray
+    damping: float = 0.0
 
     def describe(self) -> dict:
         """JSON-ready."""
         return {
             "stiffness_n_per_m": self.stiffness,
+            "damping_n_s_per_m": self.damping,
             "friction": self.friction,
             "stiffness_residual_n": self.stiffness_residual_n,
             "presses": [list(p) for p in self.presses],
@@ -93,14 +102,31 @@ def contact_forces(simulation: Simulation, iron: str = "iron", board: str = "boa
     return out
 
 
-def _settle(simulation: Simulation, sensor: WristSensor, steps: int) -> list:
+def _settle(simulation: Simulation, sensor: WristSensor, steps: int, scene: IronScene, record: list) -> list:
+    """Step ``steps`` times; the normal forces of the last half (settled). Every step's (the soleplate corners'
+    mean clipped penetration [m], the contacts' normal force [N]) goes into ``record``."""
     normals = []
     for k in range(steps):
         simulation.step()
         sensor.update()
+        normal = sum(n for _, _, n in contact_forces(simulation))
+        corners = soleplate_corners(scene, simulation.pose("iron"))[:, 2]
+        record.append((float(np.clip(scene.board_top - corners, 0.0, None).mean()), normal))
         if k >= steps // 2:
-            normals.append(sum(normal for _, _, normal in contact_forces(simulation)))
+            normals.append(normal)
     return normals
+
+
+def _damping(record: list, stiffness: float) -> float:
+    """The damping [N s/m] that explains, by least squares through the origin, what the steps of ``record`` ((mean
+    penetration [m], normal force [N]) each, a physics step apart) pressed beyond the spring, from the
+    penetration's rate (central differences), over the steps in contact."""
+    depth, normal = np.array(record).T
+    rate = np.gradient(depth, TIME_STEP)
+    touching = (depth > 0.0) & (normal > 0.0)
+    residual = normal[touching] - stiffness * depth[touching]
+    rate = rate[touching]
+    return float(rate @ residual / (rate @ rate)) if rate @ rate > 0.0 else 0.0
 
 
 def _slide_ratio(simulation: Simulation, sensor: WristSensor, humanoid: Humanoid, scene: IronScene, q: np.ndarray):
@@ -109,7 +135,7 @@ def _slide_ratio(simulation: Simulation, sensor: WristSensor, humanoid: Humanoid
     start = scene.hover - [0.0, 0.5 * length, 0.03 + depth]
     q = reach_pointing(humanoid, start, q, np.arange(humanoid.n_joints))
     simulation.command_arm(q)
-    _settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)))
+    _settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)), scene, [])
     steps = int(round(seconds / TIME_STEP))
     ratios = []
     for k in range(1, steps + 1):
@@ -168,13 +194,15 @@ def identify(humanoid: Humanoid, scene: IronScene, arm_start: np.ndarray, grip_f
         sensor = WristSensor(simulation)
         sensor_in_grasp = np.linalg.inv(grasp) @ sensor.pose()
         sensor.tare()
-        presses = []
+        presses: list[tuple[float, float]] = []
+        record: list[tuple[float, float]] = []
         q = arm_start
         for depth in DEPTHS:
             target = scene.hover - [0.0, 0.0, 0.03 + depth]
             q = reach_pointing(humanoid, target, q, np.arange(humanoid.n_joints))
             simulation.command_arm(q)
-            presses.append((depth, float(np.mean(_settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)))))))
+            settled = _settle(simulation, sensor, int(round(PRESS_SECONDS / TIME_STEP)), scene, record)
+            presses.append((depth, float(np.mean(settled))))
         friction = _slide_ratio(simulation, sensor, humanoid, scene, q)
     if taken.slipped_s is not None or taken.dropped_s is not None:
         raise SettingsError(
@@ -184,7 +212,16 @@ def identify(humanoid: Humanoid, scene: IronScene, arm_start: np.ndarray, grip_f
     depths, forces = np.array(presses).T
     stiffness = float(depths @ forces / (depths @ depths))
     residual = float(np.sqrt(np.mean((forces - stiffness * depths) ** 2)))
-    return ContactModel(stiffness, friction, residual, tuple(presses), sensor.bias, sensor_in_grasp, iron_in_grasp)
+    return ContactModel(
+        stiffness,
+        friction,
+        residual,
+        tuple(presses),
+        sensor.bias,
+        sensor_in_grasp,
+        iron_in_grasp,
+        _damping(record, stiffness),
+    )
 
 
 def soleplate_corners(scene: IronScene, iron_poses: np.ndarray) -> np.ndarray:
@@ -205,17 +242,26 @@ def pose_matrices(features: np.ndarray) -> np.ndarray:
 
 
 def cover_under(scene: IronScene, grasp_poses: np.ndarray, normal: float, model: ContactModel) -> float:
-    """The cover's height [m] under which the contact model presses the soleplate with ``normal`` [N], on
-    average over the grasp poses (n, 4, 4) (the frames of one sample of the wrist sensor): the height at which the
-    corners' mean penetration (each clipped at 0, as :func:`predicted_features` has it) is ``normal`` over the
-    stiffness. A tilted soleplate presses with its lowest corners only: its centre's height plus the force over
-    the stiffness would put the cover too high by up to half the tilt's drop."""
-    heights = soleplate_corners(scene, grasp_poses @ model.iron_in_grasp)[..., 2]  # (n, 4)
+    """The cover's height [m] under which the contact model presses the soleplate with ``normal`` [N] on average over
+    the frames of one sample of the wrist sensor: grasp poses (n + 1, 4, 4), a frame (40 ms) apart, the first the
+    frame before the sample's.
+
+    At each of the sample's frames each corner of the soleplate below the cover presses with the stiffness times
+    its depth and the damping times the rate it goes down (the frames' differences), never pulling (as
+    PyBullet's contacts); their mean over the corners and frames is ``normal`` at the height found. A tilted
+    soleplate presses with its lowest corners only: its centre's height plus the force over the stiffness would
+    put the cover too high by up to half the tilt's drop; and a sample taken as the iron went down reads the
+    damping's force too, which the spring alone would take for a centimetre's more depth."""
+    corners = soleplate_corners(scene, grasp_poses @ model.iron_in_grasp)[..., 2]  # (n + 1, 4)
+    heights, sinking = corners[1:], -np.diff(corners, axis=0) / FRAME_PERIOD  # (n, 4) [m], [m/s]
     depth = normal / model.stiffness
-    low, high = float(heights.min()), float(heights.max()) + depth
-    for _ in range(40):  # the mean clipped penetration grows with the height: bisect it
+    low = float(heights.min())
+    high = float(heights.max()) + depth + model.damping * float(np.abs(sinking).max()) / model.stiffness
+    for _ in range(40):  # the mean force grows with the height: bisect it
         top = 0.5 * (low + high)
-        low, high = (top, high) if np.clip(top - heights, 0.0, None).mean() < depth else (low, top)
+        below = heights < top
+        push = np.where(below, model.stiffness * (top - heights) + model.damping * sinking, 0.0)
+        low, high = (top, high) if np.clip(push, 0.0, None).mean() < normal else (low, top)
     return 0.5 * (low + high)
 
 

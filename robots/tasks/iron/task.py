@@ -81,6 +81,34 @@ def contact_model(humanoid, scene: IronScene, arm_start: np.ndarray, grip_force:
     return _IDENTIFIED[key]
 
 
+def cover_estimate(scene: IronScene, sensed: np.ndarray, model: ContactModel) -> float | None:
+    """The board's cover height [m] as the wrist sensor and the encoders tell it, from the frames of a run so far
+    (n_frames, R) (frame 0 the start; Fz in column 2, the hand's pose in 6:13); None where nothing told it yet.
+
+    The sensor's samples are read in turn, each the mean of its period's readings (0.2 s, :data:`SAMPLE_FRAMES`
+    frames), published at the end of frames :data:`SAMPLE_FRAMES`, 2 :data:`SAMPLE_FRAMES`, ... of the run (its
+    period restarts with the run, :meth:`Iron.reset_world`); it pairs with the encoders' poses of its own frames.
+    A sample that presses with at least :data:`.prediction.IRONED_FORCE` *measures* the cover: the height under
+    which the contact model presses the soleplate, at those poses, with that force (:func:`.prediction.cover_under`:
+    a tilted iron's lower end is where it presses). A lighter one bounds it: the cover is at most where the model
+    would press that little (a lowered board is not pressed at all, and the estimate comes down to the soleplate's
+    lowest corner, not below, as nothing says how far it went); the estimate is the last measurement, lowered by
+    every bound since. A sample pairs with its frames, not with the frame the run has reached: the sample a frame
+    holds may have been taken up to four frames before, where the soleplate was up to a centimetre higher or lower.
+    """
+    top = None
+    for end in range(SAMPLE_FRAMES, len(sensed), SAMPLE_FRAMES):
+        force = float(sensed[end, 2])
+        poses = pose_matrices(sensed[end - SAMPLE_FRAMES : end + 1, 6:13])  # the frame before the sample's, too
+        if force >= IRONED_FORCE:
+            top = cover_under(scene, poses, force, model)
+            continue
+        bound = cover_under(scene, poses, max(force, 0.0), model)
+        if bound < (scene.built_top if top is None else top):
+            top = bound
+    return top
+
+
 class Iron(SimulatedTask):
     """The ironing task (see the module's description)."""
 
@@ -177,23 +205,11 @@ class Iron(SimulatedTask):
         return {"kind": "raise" if dz > 0 else "lower", "body": "board", "board_rise_m": dz, "board_z_before": before}
 
     def rebased(self, scene: IronScene, sensed, perceived) -> IronScene:
-        """The board's cover where the arm last felt it: from the latest frame the wrist pressed with at least
-        :data:`.prediction.IRONED_FORCE`, the height under which the contact model presses the soleplate, placed
-        by the encoders' pose, with the force sensed (:func:`.prediction.cover_under`: the identified stiffness
-        over the corners' clipped penetration, so that a tilted iron's lower end is where it presses). Never
-        pressed yet: as built.
-
-        The force is a sample of the wrist sensor, the mean of its readings over the sample's period (0.2 s, the
-        last :data:`SAMPLE_FRAMES` frames), where the encoders' pose is of the frame itself: the soleplate is
-        placed at each of the frames of that period, so that force and depth are of the same moment."""
-        sensed = np.asarray(sensed, dtype=float)
-        pressed = np.flatnonzero(sensed[:, 2] >= IRONED_FORCE)
-        if pressed.size == 0 or "contact" not in scene.derived:
+        """The board's cover where the arm felt it (:func:`cover_estimate`), as built if it never told."""
+        if "contact" not in scene.derived:
             return scene
-        last = pressed[-1]
-        poses = pose_matrices(sensed[max(0, last - SAMPLE_FRAMES + 1) : last + 1, 6:13])
-        top = cover_under(scene, poses, float(sensed[last, 2]), scene.derived["contact"])
-        return dataclasses.replace(scene, board_shift=float(top - scene.built_top))
+        top = cover_estimate(scene, np.asarray(sensed, dtype=float), scene.derived["contact"])
+        return scene if top is None else dataclasses.replace(scene, board_shift=float(top - scene.built_top))
 
     # ------------------------------------------------------------------ teaching
 
