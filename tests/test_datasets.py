@@ -88,6 +88,7 @@ def test_cgda_datasets_lists_what_ships_and_prints_a_path(capsys):
     assert "icra2018" in listing and "source: https://github.com/roboticslab-uc3m/xgnitive" in listing
     assert (
         "block_moving, block_moving_perturbed, block_moving_randomized, iron, iron_from_lab, iron_oet, iron_perturbed, "
+        "iron_perturbed_lowered, "
         "paint, paint_from_lab" in listing
     )
     assert main(["datasets", "icra2018/iron/jr3"]) == 0
