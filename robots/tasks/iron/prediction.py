@@ -293,23 +293,42 @@ def predicted_features(scene: IronScene, grasp_poses: np.ndarray, model: Contact
         "...ji,...j->...i", start_sensor[..., :3, :3], start_moment
     )
     return np.concatenate(
-        [wrench_force, wrench_moment, pose_features(grasp_poses), ironed_percent(scene, iron, normal)[..., None]],
+        [
+            wrench_force,
+            wrench_moment,
+            pose_features(grasp_poses),
+            ironed_percent(scene, iron, normal, penetration)[..., None],
+        ],
         axis=-1,
     )
 
 
-def ironed_percent(scene: IronScene, iron_poses: np.ndarray, normal: np.ndarray) -> np.ndarray:
+def ironed_percent(scene: IronScene, iron_poses: np.ndarray, normal: np.ndarray, penetration: np.ndarray) -> np.ndarray:
     """The percentage ironed (..., n_steps) [%] for iron poses (..., n_steps, 4, 4) pressing with ``normal``
-    (..., n_steps) [N]: a cell is ironed from the first step its centre is under the soleplate, pressed into the
-    cover, with at least :data:`IRONED_FORCE` (both with :data:`MARGIN` to spare)."""
-    hx, hy, hz = scene.iron_half
+    (..., n_steps) [N], the soleplate's corners (:func:`soleplate_corners`) ``penetration`` (..., n_steps, 4) [m]
+    into the cover: a cell is ironed from the first step its centre is inside the footprint the simulator's contacts
+    make, pressed with at least :data:`IRONED_FORCE` (both with :data:`MARGIN` to spare).
+
+    PyBullet's contacts of a box on a box are the corners that went into it: their hull is the footprint
+    (:meth:`robots.tasks.iron.task.Iron.after_step`). All four: the soleplate; three (the iron tilted, one corner
+    up): the triangle of the three, without the half beyond the diagonal of the raised corner's neighbours, though
+    part of that half is under the cover too; one or two: a point or an edge, under which no cell's centre is by a
+    margin."""
+    hx, hy, _ = scene.iron_half
     centres = scene.centres  # (c, 3)
-    # Each cell centre in the iron's frame: under the soleplate where its x and y are inside it; the soleplate's
-    # height there, from its plane, says whether it presses into the cover.
+    # Each cell centre in the iron's frame: under the soleplate where its x and y are inside it.
     rotation, origin = iron_poses[..., None, :3, :3], iron_poses[..., None, :3, 3]
     local = np.einsum("...ji,...j->...i", rotation, centres + [0.0, 0.0, scene.board_shift] - origin)  # (..., n, c, 3)
     inside = (np.abs(local[..., 0]) <= hx - MARGIN[0]) & (np.abs(local[..., 1]) <= hy - MARGIN[0])
-    r = iron_poses[..., None, 2, :3]  # (..., n, 1, 3): the iron's axes' heights
-    sole = origin[..., 2] + r[..., 0] * local[..., 0] + r[..., 1] * local[..., 1] - r[..., 2] * hz
-    pressed = inside & (sole < scene.board_top) & (normal[..., None] >= IRONED_FORCE + MARGIN[1])
+    pressing = penetration > 0.0  # (..., n, 4)
+    count = pressing.sum(axis=-1)[..., None]  # (..., n, 1)
+    # With one corner up, how far inside the diagonal between its two neighbours the centre is (towards the
+    # opposite corner): the corners (-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy) (soleplate_corners'), so corner m's
+    # neighbours' diagonal has the normal (sx hy, sy hx) / |.| towards the opposite corner, m's signs (sx, sy).
+    signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    up = np.argmin(penetration, axis=-1)[..., None]  # (..., n, 1)
+    towards = -signs[up] * [hy, hx] / np.hypot(hx, hy)  # (..., n, 1, 2)
+    beyond = (local[..., :2] * towards).sum(axis=-1)  # (..., n, c): from the diagonal (through the soleplate's centre)
+    under = inside & ((count == 4) | ((count == 3) & (beyond >= MARGIN[0])))
+    pressed = under & (normal[..., None] >= IRONED_FORCE + MARGIN[1])
     return 100.0 * np.logical_or.accumulate(pressed, axis=-2).mean(axis=-1)
