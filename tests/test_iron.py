@@ -87,6 +87,31 @@ def test_the_contact_model_presses_by_depth_and_irons_what_the_soleplate_covers(
     assert np.all(air[:, :6] == 0.0) and air[-1, -1] == 0.0
 
 
+def test_a_tilted_iron_irons_only_under_the_corners_in_the_cover_as_the_simulators_contacts_make_it():
+    from scipy.spatial.transform import Rotation
+
+    from robots.tasks.iron.prediction import soleplate_corners
+
+    scene = IronScene()
+    hx, hy, _ = scene.iron_half
+    # Over the cloth's centre, turned about the diagonal through corners 1 and 3 so that corner 0 comes up 1.5 cm and
+    # corner 2 goes down as much; corners 1 and 3 1 cm into the cover.
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_rotvec(
+        np.arcsin(0.015 * np.hypot(hx, hy) / (2 * hx * hy)) * np.array([-hx, hy, 0.0]) / np.hypot(hx, hy)
+    ).as_matrix()
+    pose[:3, 3] = [*scene.board_centre, 0.0]
+    corners = soleplate_corners(scene, pose)
+    pose[2, 3] = scene.board_top - 0.01 - 0.5 * (corners[1, 2] + corners[3, 2])
+    depth = scene.board_top - soleplate_corners(scene, pose)[:, 2]
+    np.testing.assert_allclose(depth, [-0.005, 0.01, 0.025, 0.01], atol=1e-9)
+    features = predicted_features(scene, np.stack([pose] * 3), _model())
+    assert features[-1, 2] == pytest.approx(11.25, rel=0.03)  # the mean depth x K, read by the tilted sensor
+    # Three corners in the cover make a triangle of contacts: of the six cells under the soleplate (level: 50 %),
+    # the two whose centres are 1 cm inside the diagonal between corners 1 and 3, towards corner 2.
+    assert features[-1, -1] == pytest.approx(100.0 * 2 / 12)
+
+
 def _press_motion(setup, depth, steps=40):
     """Evolved-joint trajectory (steps, J): from the start down to ``depth`` [m] into the cover, then held."""
     target = setup.held_start - [0.0, 0.0, 0.03 + depth]

@@ -33,8 +33,9 @@ from cgda.tasks import Task, get_task
 # 5: paint: the hand stops 2 cm off the wall, and once it has met it the brush paints nothing more.
 # 6: OET takes a feature the camera did not see from the model's prediction, not the tracker's last sighting;
 #    IET keeps final_evaluations for its last stage, as OET for its last waypoint.
-# 7: iron: OET re-bases the board from each of the wrist sensor's samples with its own frames, the cover's damping
-#    counted, and lowers it where the iron does not press.
+# 7: iron: the prediction irons the cells in the footprint of the corners in the cover (as the simulator's contacts);
+#    OET re-bases the board from each wrist sample with its own frames, the cover's damping counted, and lowers it
+#    where the iron does not press; feature_scales weigh OET's features too.
 VERSION = 7
 
 
