@@ -205,3 +205,8 @@ def test_the_labs_iron_in_talos_frames_presses_with_a_positive_fz_from_the_tasks
         assert np.argmax(fz) == np.argmin(raw_fz) and fz.max() > 40.0
     moved = {**start, "X": 0.6}
     assert recorded_key(settings, start) != recorded_key(settings, moved)
+
+
+def test_oet_takes_feature_scales(tmp_path):
+    config = load_config(_write(tmp_path, "", 'strategy = "oet"\nfeature_scales = {painted = 2.0}'))
+    assert config["execute"]["feature_scales"] == {"painted": 2.0}
