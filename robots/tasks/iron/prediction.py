@@ -64,9 +64,10 @@ class ContactModel:
     damping : float
         [N s/m] normal force per metre per second of the corners' mean penetration rate, beyond the spring's
         (the cover's damping): a soleplate going down into the cover at 0.1 m/s reads some 8 N more than at rest
-        at the same depth. The search's prediction leaves it out (:func:`predicted_features`: a planned press
-        settles); the online re-basing needs it (:func:`cover_under`), as a sample read while the iron went
-        down would put the cover a centimetre too high.
+        at the same depth. The online re-basing needs it (:func:`cover_under`): a sample read while the iron went
+        down would put the cover a centimetre too high. The search's prediction leaves it out
+        (:func:`predicted_features`): with it, the taught searches of seeds 0 and 1 found no motion that irons the
+        whole cloth (docs/results/iron.md).
     """
 
     stiffness: float
