@@ -11,10 +11,9 @@ pose from the encoders that the task published (:class:`.scene.ArmReadout`).
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from robots.camera import Frame, project
+from robots.camera import Frame, polygon_pixels
 from robots.perception import ColourRange, to_hsv
 from robots.tasks.iron.scene import IronScene
 
@@ -37,15 +36,10 @@ class ClothPerception:
         # The head stands still up to the motors' jitter, a few micrometres: the masks are those of the pixels.
         key = (np.round(frame.pose, 4).tobytes(), frame.intrinsics)
         if self._masks_for != key:
-            k = frame.intrinsics
-            self._pixels = []
-            for cell in range(len(self.scene.centres)):
-                pixels, depth = project(self.scene.corners(cell, self.inset * self.scene.cell), k, frame.pose)
-                mask = np.zeros((k.height, k.width), dtype=np.uint8)
-                if np.all(depth > 0.0):
-                    cv2.fillConvexPoly(mask, np.round(pixels).astype(np.int32), 1)
-                rows, columns = np.nonzero(mask)
-                self._pixels.append((rows, columns))
+            self._pixels = [
+                polygon_pixels(self.scene.corners(cell, self.inset * self.scene.cell), frame.intrinsics, frame.pose)
+                for cell in range(len(self.scene.centres))
+            ]
             self._masks_for = key
         return self._pixels
 
