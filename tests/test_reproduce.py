@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from cgda.cli import main
-from cgda.runner import publish
+from cgda.runner import publish, reproduce
 from cgda.runner.reproduce import FOLDER, SEEDS, get_reproduction, run_reproduction, seeds_of, with_seeds
 from cgda.runner.reproductions import LAB_PAINT
 from cgda.runner.sweep import load_sweep
@@ -203,6 +203,22 @@ def test_a_small_reproduction_runs_resumes_and_publishes(tmp_path):
     assert root / publish.DATA / "dmf-2015" / "results.json" in written
     assert json.loads((root / publish.DATA / "dmf-2015" / "results.json").read_text()) == again
     assert list(publish.stale(root)) == []
+
+
+def test_an_interrupted_reproduction_records_the_time_it_ran_and_the_cells_it_recorded(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+
+    def interrupted(reproduction, sweeps, seeds, where, *args):
+        (where / "dmf-2015").mkdir(parents=True)
+        (where / "dmf-2015" / "results.jsonl").write_text('{"settings": {}, "seed": 1000}\n')
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce, "_run_parts", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_reproduction("dmf-2015", out, seeds=1, progress=False)
+    (run,) = json.loads((out / reproduce.WALL).read_text())["runs"]
+    assert run["interrupted"] is True and run["cells_run"] == 1 and run["wall_s"] >= 0.0
+    assert ", interrupted" in reproduce._run_text(run)
 
 
 # ------------------------------------------------------------------------------------- recognition

@@ -100,10 +100,21 @@ def run_reproduction(
         out.mkdir(parents=True, exist_ok=True)
         (out / OUTPUT_MARK).write_text("a reproduction's folder, written by cgda\n")
         start, started, load = time.monotonic(), datetime.now(timezone.utc), os.getloadavg()[0]
-        counts = _run_parts(
-            reproduction, sweeps, chosen, out, Path(cache) if cache else out / "cache", resume, progress, options
+        parts = [*sweeps, *reproduction.trials]
+        recorded = _recorded(out, parts)
+        try:
+            _run_parts(
+                reproduction, sweeps, chosen, out, Path(cache) if cache else out / "cache", resume, progress, options
+            )
+        except BaseException:
+            # Ctrl-C, SIGTERM (the CLI raises it) or a failure: the time it ran still went into the results.
+            _add_wall(
+                out, started, time.monotonic() - start, load, engine, workers, _recorded(out, parts) - recorded, True
+            )
+            raise
+        wall = _add_wall(
+            out, started, time.monotonic() - start, load, engine, workers, _recorded(out, parts) - recorded
         )
-        wall = _add_wall(out, started, time.monotonic() - start, load, engine, workers, counts)
         records = {
             part: [r for r in read_results(out / part / RESULTS) if r["seed"] in chosen]
             for part in [*sweeps, *reproduction.trials]
@@ -130,22 +141,20 @@ def _run_parts(
     resume: bool,
     progress: bool,
     options: Mapping,
-) -> dict:
-    """Each part's sweep (then its reports), then each part's trials; their counts."""
+) -> None:
+    """Each part's sweep (then its reports), then each part's trials."""
     from cgda.runner.sweep_report import write_reports
 
-    counts = {}
     for part, sweep in sweeps.items():
         if progress:
             print(f"reproduce {reproduction.name}: {part} ({len(sweep.checked)} cells)", file=sys.stderr, flush=True)
-        counts[part] = run_sweep(sweep, out / part, resume=resume, cache=cache, progress=progress, **options)
-        write_reports(out / part, counts[part])
+        counts = run_sweep(sweep, out / part, resume=resume, cache=cache, progress=progress, **options)
+        write_reports(out / part, counts)
     for part, trials in reproduction.trials.items():
         if progress:
             total = len(trials.settings) * len(trials.seeds_of(seeds))
             print(f"reproduce {reproduction.name}: {part} ({total} trials)", file=sys.stderr, flush=True)
-        counts[part] = run_trials(trials, trials.seeds_of(seeds), out / part, **options)
-    return counts
+        run_trials(trials, trials.seeds_of(seeds), out / part, **options)
 
 
 def run_trials(
@@ -237,7 +246,7 @@ def _run_text(run: Mapping) -> str:
     commit = f", commit {run['commit']}" if "commit" in run else ""
     return (
         f"{_hours(run['wall_s'])} from {run['started']}, {run['cells_run']} cells run, {run['engine']} on {workers}, "
-        f"load {run['load']:.1f}{commit}"
+        f"load {run['load']:.1f}{commit}{', interrupted' if run.get('interrupted') else ''}"
     )
 
 
@@ -266,8 +275,23 @@ def _part_summary(sweep: str, records: Sequence[Mapping]) -> dict:
     }
 
 
-def _add_wall(out: Path, started: datetime, seconds: float, load: float, engine: str, workers, counts) -> list:
-    """This run's wall time appended to ``out/wall.json``'s (an interrupted run's are lost: only whole runs)."""
+def _recorded(out: Path, parts: Sequence[str]) -> int:
+    """How many cells (or trials) the parts' ``results.jsonl`` hold."""
+    return sum(len(read_results(out / part / RESULTS)) for part in parts if (out / part / RESULTS).exists())
+
+
+def _add_wall(
+    out: Path,
+    started: datetime,
+    seconds: float,
+    load: float,
+    engine: str,
+    workers: int | None,
+    cells_run: int,
+    interrupted: bool = False,
+) -> list:
+    """This run's wall time appended to ``out/wall.json``'s, an interrupted run's too (``interrupted``), so that the
+    time a reproduction took is the sum over every run that made its records."""
     path = out / WALL
     runs = read_json_object(path).get("runs", []) if path.exists() else []
     runs.append(
@@ -277,8 +301,9 @@ def _add_wall(out: Path, started: datetime, seconds: float, load: float, engine:
             "load": round(load, 2),
             "engine": engine,
             "workers": workers,
-            "cells_run": sum(c["run"] for c in counts.values()),
+            "cells_run": cells_run,
             "commit": provenance()["commit"],
+            **({"interrupted": True} if interrupted else {}),
         }
     )
     atomic_write(path, json.dumps({"runs": runs}, indent=1) + "\n")
