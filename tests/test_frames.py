@@ -101,29 +101,25 @@ def test_a_rebase_onto_a_task_that_gives_no_start_is_refused():
         in_frames(_recording(), {"rebase": ["X"]}, {})
 
 
+class OnesModel:
+    """A model of one joint whose two features a and b are 1 wherever the arm goes."""
+
+    feature_names = ("a", "b")
+    joint_lower, joint_upper, start = np.zeros(1), np.ones(1), np.zeros(1)
+
+    def rollout(self, trajectories):
+        return np.ones(trajectories.shape[:2] + (2,))
+
+
 def test_feature_scales_weigh_the_search_and_nothing_else():
-    class Env:
-        feature_names = ("a", "b")
-        joint_lower, joint_upper, start = np.zeros(1), np.ones(1), np.zeros(1)
-
-        def rollout(self, trajectories):
-            return np.ones(trajectories.shape[:2] + (2,))
-
-    weights = feature_weights({"b": 0.01, "c": 5.0}, Env.feature_names)
+    weights = feature_weights({"b": 0.01, "c": 5.0}, OnesModel.feature_names)
     assert np.array_equal(weights, [1.0, 100.0])
-    scaled = Scaled(Env(), weights)
+    scaled = Scaled(OnesModel(), weights)
     assert np.array_equal(scaled.rollout(np.zeros((2, 3, 1)))[1, 2], [1.0, 100.0])
-    assert scaled.start is Env.start and scaled.feature_names == ("a", "b")
+    assert scaled.start is OnesModel.start and scaled.feature_names == ("a", "b")
 
 
 def test_feature_scales_weigh_what_oet_senses_and_predicts_and_its_goal():
-    class Model:
-        feature_names = ("a", "b")
-        joint_lower, joint_upper, start = np.zeros(1), np.ones(1), np.zeros(1)
-
-        def rollout(self, trajectories):
-            return np.ones(trajectories.shape[:2] + (2,))
-
     class World:
         feature_names = ("a", "b")
         joint_lower, joint_upper = np.zeros(1), np.ones(1)
@@ -139,7 +135,7 @@ def test_feature_scales_weigh_what_oet_senses_and_predicts_and_its_goal():
             return np.tile([2.0, 3.0], (len(segment), 1))
 
         def model(self):
-            return Model()
+            return OnesModel()
 
         def rebased_goal(self, goal, names):  # the world's own re-basing: b moved up by 1 (its own unit)
             return goal + [0.0, 1.0] if list(names) == ["a", "b"] else goal

@@ -110,3 +110,9 @@ def genes_to_waypoints(genes: np.ndarray, lower: np.ndarray, upper: np.ndarray) 
     J = lower.shape[0]
     unit = genes.reshape(*genes.shape[:-1], genes.shape[-1] // J, J)
     return lower + unit * (upper - lower)
+
+
+def waypoints_to_genes(waypoints: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The genes of joint waypoints (the inverse of :func:`genes_to_waypoints`): ``waypoints`` (W, J) or (J,)
+    [rad] -> genes (W * J,) in [0, 1], a waypoint outside the limits clipped to them."""
+    return np.clip((np.asarray(waypoints, dtype=float) - lower) / (upper - lower), 0.0, 1.0).ravel()

@@ -33,7 +33,7 @@ import numpy as np
 
 from cgda.errors import SettingsError
 from cgda.execution.environment import Environment
-from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
+from cgda.execution.motion import genes_to_waypoints, waypoints_to_genes, waypoints_to_trajectory
 from cgda.execution.problem import (
     checked_budget,
     checked_goal,
@@ -126,26 +126,25 @@ class _Planner:
         incremental = len(self.stages) - (1 if self.settings["refine_sigma0"] is not None else 0)
         return self.stages[index : max(index + 1, min(index + self.settings["lookahead"], incremental))]
 
-    def _genes(self, waypoints: np.ndarray) -> np.ndarray:
-        """Waypoints (w, J) [rad] as genes (w * J,) in [0, 1]."""
-        return np.clip((waypoints - self.lower) / (self.upper - self.lower), 0.0, 1.0).ravel()
-
     def _stage_search(self, index: int) -> StageSearch:
         settings, fixed = self.settings, self.state.fixed
         start = StageSearch.start
         if self._refining(index):
             # From the incremental motion, its last waypoint held where the one before it is.
             motion = np.array(fixed + [fixed[-1] if fixed else self.start] * self.stages[index].count)
-            search = start(
-                self._genes(motion), settings["refine_sigma0"], settings["population"], settings["seed"], index
-            )
-            search.consider(self._genes(motion)[None], self._evaluate)
+            genes = waypoints_to_genes(motion, self.lower, self.upper)
+            search = start(genes, settings["refine_sigma0"], settings["population"], settings["seed"], index)
+            search.consider(genes[None], self._evaluate)
             return search
         # The search starts where the arm is when the stage's motion begins: the last fixed waypoint, or the start.
         here = fixed[-1] if fixed else self.start
         count = sum(stage.count for stage in self._window(index))
         return start(
-            np.tile(self._genes(here), count), settings["sigma0"], settings["population"], settings["seed"], index
+            np.tile(waypoints_to_genes(here, self.lower, self.upper), count),
+            settings["sigma0"],
+            settings["population"],
+            settings["seed"],
+            index,
         )
 
     def _evaluate(self, genes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -292,7 +291,7 @@ def execute(
         raise SettingsError(f"strategy {settings.strategy!r} executes online, in the world: use execute_online")
     if settings.online_only():
         raise SettingsError(f"{', '.join(settings.online_only())}: for an online strategy only")
-    if len(strategy(settings.n_waypoints, 2)) == 1 and (several := settings.several_stages_only()):
+    if strategy.n_stages(settings.n_waypoints) == 1 and (several := settings.several_stages_only()):
         raise SettingsError(f"{', '.join(several)}: for a search of several stages (IET), not {settings.strategy!r}")
     goal_values, names = checked_goal(goal_values, goal_feature_names)
     checked_motion(settings.n_waypoints, settings.steps_per_segment, settings.sigma0)

@@ -46,7 +46,7 @@ import numpy as np
 from cgda.dtw import dtw_costs_to
 from cgda.errors import SettingsError
 from cgda.execution.environment import OnlineEnvironment
-from cgda.execution.motion import genes_to_waypoints, waypoints_to_trajectory
+from cgda.execution.motion import genes_to_waypoints, waypoints_to_genes, waypoints_to_trajectory
 from cgda.execution.problem import (
     checked_budget,
     checked_goal,
@@ -193,7 +193,7 @@ class _OnlineRun:
             )
             return dtw_costs_to(series, target, metric="l1"), segment
 
-        mean = np.clip((joints - self.lower) / (self.upper - self.lower), 0.0, 1.0)
+        mean = waypoints_to_genes(joints, self.lower, self.upper)
         search = StageSearch.start(mean, s["sigma0"], s["population"], s["seed"], state.waypoint)
         while True:
             reason = search.stop_reason(s["target_fitness"])

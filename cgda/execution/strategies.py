@@ -40,6 +40,11 @@ class Strategy:
     def __call__(self, n_waypoints: int, n_goal: int) -> tuple[Stage, ...]:
         return tuple(self.plan(n_waypoints, n_goal))
 
+    def n_stages(self, n_waypoints: int) -> int:
+        """How many stages it plans for ``n_waypoints`` waypoints (asked with the shortest goal, 2 points): a
+        search of one stage (FTE) takes no setting of the stages' budgets or of IET's."""
+        return len(self(n_waypoints, 2))
+
 
 def stages_problem(stages: tuple[Stage, ...], n_waypoints: int, n_goal: int) -> str | None:
     """What is wrong with ``stages`` for W waypoints and a goal of K points, or None: every stage evolves at

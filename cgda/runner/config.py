@@ -384,7 +384,7 @@ class ExecuteSection(Section):
         from cgda.execution import STRATEGIES
         from cgda.execution.problem import checked_budget
 
-        stages = len(STRATEGIES[self.strategy](self.n_waypoints, 2))
+        stages = STRATEGIES[self.strategy].n_stages(self.n_waypoints)
         # The execution's own rule, asked at load. IET's reserved rollout is left out: with an equal share it
         # never binds (stages x a generation is more than one generation and one rollout).
         final = self.final_evaluations if stages > 1 else None

@@ -54,7 +54,7 @@ def search_settings(settings: ExecuteSection, seed: int) -> SearchSettings:
     """``[execute]`` as the search takes it: OET's own keys only for an online strategy, IET's only for a search in
     the model of several stages (one experiment file serves every strategy)."""
     online = is_online(settings.strategy)
-    staged = len(STRATEGIES.choose(settings.strategy)(settings.n_waypoints, 2)) > 1
+    staged = STRATEGIES.choose(settings.strategy).n_stages(settings.n_waypoints) > 1
     incremental = staged and not online
     return SearchSettings(
         strategy=settings.strategy,
@@ -87,6 +87,7 @@ def execute_job(
     kinematic = environments(task, seed, settings.robot, world=world_key(values))[0]
     goal_values = goal.values if settings.goal_points is None else goal.resample(settings.goal_points)
     search = search_settings(settings, seed)
+    weights = feature_weights(settings.feature_scales, goal.feature_names)  # of the goal's features
     online: Files = {}
     if world is not None:
         sensed = world.sensed(task, seed, settings.robot)
@@ -96,18 +97,17 @@ def execute_job(
                 ScaledOnline(environment, feature_weights(settings.feature_scales, environment.feature_names))
                 if settings.feature_scales
                 else environment,
-                goal_values * feature_weights(settings.feature_scales, goal.feature_names),
+                goal_values * weights,
                 goal.feature_names,
                 search,
                 progress=hooks.progress,
                 checkpoint=hooks.checkpoint,
             )
             if settings.feature_scales:
-                execution = unscaled(execution, feature_weights(settings.feature_scales, goal.feature_names))
+                execution = unscaled(execution, weights)
             verification = environment.finish(execution.best_trajectory)
             online = camera_files(verification, execution, goal_values, sensed.perturbed, get_task(task))
     else:
-        weights = feature_weights(settings.feature_scales, goal.feature_names)
         execution = execute(
             Scaled(kinematic, feature_weights(settings.feature_scales, kinematic.feature_names)),
             goal_values * weights,
@@ -199,7 +199,7 @@ def unscaled(execution: ExecutionResult, weights: np.ndarray) -> ExecutionResult
 def _key_settings(settings: ExecuteSection) -> dict:
     """``[execute]`` as the step's key holds it: without the settings that were added later and that this search
     leaves at their defaults (feature scales; IET's lookahead and refinement, which FTE and OET never use), so an
-    execution keeps the key it had before they existed."""
+    execution's key is the one it would have without them (an FTE cell of a file that sets IET's keeps FTE's)."""
     used = search_settings(settings, seed=0)
     unused = {
         "feature_scales": not settings.feature_scales,
